@@ -1,0 +1,55 @@
+//! # policy-core
+//!
+//! The `no_std`, allocation-free, panic-free core of a reference implementation of Eldeeb et
+//! al., "Multi-UAV Path Learning for Age and Power Optimization in IoT with UAV Battery
+//! Recharge" (IEEE TVT 2023): `U` UAVs fly over a grid of IoT devices grouped in clusters,
+//! choosing each slot where to fly and which cluster's uplink to relay to the base station, to
+//! keep the Age of Information low at little device transmit power, without ever stranding a
+//! UAV with an empty battery.
+//!
+//! The trainer, the evaluator, the firmware simulator and the MCU image all step this one
+//! model. Layers, in the order data flows:
+//!
+//! - [`config`]: sizes, Table I constants, presets, validation (every bad value a named error);
+//! - [`physics`]: eqs. (1)–(8) in f32 with `libm` (host and Cortex-M compute the same bits);
+//! - [`deployment`]: devices, clusters and centroids, as the BS computed them;
+//! - [`world`]: the slot transition, AoI, reward, paper and mission episodes;
+//! - [`shield`]: actions and the safety mask that keeps every UAV able to reach a depot;
+//! - [`obs`]: the ego-centric observation of one UAV;
+//! - [`policy`]: RW, GA, NN and Tour baselines and the slot runner;
+//! - [`metrics`]: ergodic age and power, reward, energy per update.
+//!
+//! Capacities are compile-time constants: [`MAX_UAVS`], [`MAX_CLUSTERS`], [`MAX_DEVICES`],
+//! [`MAX_GRID`]. MSRV: see `rust-version` in `Cargo.toml`.
+#![cfg_attr(not(test), no_std)]
+#![deny(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod config;
+pub mod deployment;
+pub mod metrics;
+pub mod obs;
+pub mod physics;
+pub mod policy;
+pub mod rng;
+pub mod shield;
+pub mod world;
+
+/// Most UAVs in a scenario.
+pub const MAX_UAVS: usize = 8;
+/// Most clusters `L` (cluster claims are a 64-bit set).
+pub const MAX_CLUSTERS: usize = 64;
+/// Most IoT devices `K`.
+pub const MAX_DEVICES: usize = 256;
+/// Largest grid side `N` in cells.
+pub const MAX_GRID: u8 = 64;
+/// Most actions per UAV, `5 (MAX_CLUSTERS + 1)`.
+pub const MAX_ACTIONS: usize = 5 * (MAX_CLUSTERS + 1);
+/// Longest observation, `4 + 3 (MAX_UAVS - 1) + 2 MAX_CLUSTERS`.
+pub const MAX_OBS: usize = obs::obs_dim(MAX_UAVS, MAX_CLUSTERS);
+
+pub use config::{ConfigError, Preset, ScenarioConfig};
+pub use deployment::{Deployment, Device};
+pub use metrics::Metrics;
+pub use shield::{Action, ActionMask, Move};
+pub use world::{EpisodeMode, SlotReport, World};

@@ -1,0 +1,83 @@
+//! The ego-centric observation of one UAV (DESIGN.md §5), every feature in `[0, 1]`:
+//!
+//! | offset | features | meaning |
+//! |---|---|---|
+//! | 0 | 2 | own cell `i / (N-1)`, `j / (N-1)` |
+//! | 2 | 2 | own margin `beta / e_max`, own battery `e / e_max` (1 with the battery off) |
+//! | 4 | 3 (U-1) | each other UAV in index order: `i / (N-1)`, `j / (N-1)`, `beta / e_max` |
+//! | 4 + 3(U-1) | L | cluster ages `A_l / A_max` |
+//! | 4 + 3(U-1) + L | L | 1 if an earlier UAV claimed cluster `l` in this slot |
+//!
+//! One network serves every UAV (parameter sharing) because the layout is relative to the
+//! deciding UAV.
+
+use crate::world::World;
+
+/// Observation length for `U` UAVs and `L` clusters: `4 + 3 (U - 1) + 2 L`.
+pub const fn obs_dim(uavs: usize, clusters: usize) -> usize {
+    4 + 3 * uavs.saturating_sub(1) + 2 * clusters
+}
+
+impl World {
+    /// Observation length of this world.
+    pub fn obs_dim(&self) -> usize {
+        obs_dim(self.n_uavs(), self.n_clusters())
+    }
+
+    /// Writes UAV `u`'s observation into `out`; returns the number of features written
+    /// (`obs_dim()`, or fewer if `out` is short; 0 for an unknown UAV).
+    pub fn observe(&self, u: usize, out: &mut [f32]) -> usize {
+        if u >= self.n_uavs() {
+            return 0;
+        }
+        let cfg = self.config();
+        let span = f32::from(cfg.grid_n) - 1.0;
+        let e_max = f32::from(cfg.battery_quanta);
+        let a_max = f32::from(cfg.age_max);
+        let battery_on = cfg.battery_enabled;
+        let frac = |v: i32| -> f32 {
+            if !battery_on {
+                return 1.0;
+            }
+            (v as f32 / e_max).clamp(0.0, 1.0)
+        };
+        let mut w = Writer { out, n: 0 };
+        let uavs = self.uavs();
+        if let Some(me) = uavs.get(u) {
+            w.push(f32::from(me.cell[0]) / span);
+            w.push(f32::from(me.cell[1]) / span);
+            w.push(frac(self.beta(u)));
+            w.push(frac(me.battery));
+        }
+        for (v, other) in uavs.iter().enumerate() {
+            if v == u {
+                continue;
+            }
+            w.push(f32::from(other.cell[0]) / span);
+            w.push(f32::from(other.cell[1]) / span);
+            w.push(frac(self.beta(v)));
+        }
+        for &a in self.ages() {
+            w.push(f32::from(a) / a_max);
+        }
+        let claimed = self.claimed();
+        for l in 0..self.n_clusters() {
+            w.push(if (claimed >> l) & 1 == 1 { 1.0 } else { 0.0 });
+        }
+        w.n
+    }
+}
+
+struct Writer<'a> {
+    out: &'a mut [f32],
+    n: usize,
+}
+
+impl Writer<'_> {
+    fn push(&mut self, v: f32) {
+        if let Some(slot) = self.out.get_mut(self.n) {
+            *slot = v;
+            self.n += 1;
+        }
+    }
+}

@@ -1,0 +1,109 @@
+//! Policies: the paper's baselines (RW, GA, NN), a strong hand-designed Tour baseline, and the
+//! slot runner. Every decision passes through the safety shield ([`crate::shield`]).
+
+mod ga;
+mod nearest;
+mod rw;
+mod tour;
+
+pub use ga::Greedy;
+pub use nearest::NearestNeighbour;
+pub use rw::RandomWalk;
+pub use tour::Tour;
+
+use crate::metrics::Metrics;
+use crate::shield::{Action, ActionMask, Move};
+use crate::world::{SlotReport, World};
+
+/// A decision rule for one UAV at a time.
+pub trait Policy {
+    /// Short name (`rw`, `ga`, `nn`, `tour`, ...).
+    fn name(&self) -> &'static str;
+
+    /// Called at the start of each episode, after the world was reset.
+    fn reset(&mut self, _world: &World, _seed: u64) {}
+
+    /// The action of UAV `u`, given its shield mask. An illegal answer is replaced by the
+    /// shield's fallback, so a policy cannot strand a UAV.
+    fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action;
+}
+
+/// Runs one slot: every deciding UAV in index order asks `policy`, the shield filters, the
+/// world steps. Returns the slot report.
+pub fn step_slot<P: Policy + ?Sized>(world: &mut World, policy: &mut P) -> SlotReport {
+    for u in 0..world.n_uavs() {
+        if world.needs_decision(u) {
+            let mask = world.mask(u);
+            let a = mask.shield(policy.decide(world, u, &mask));
+            // `a` is legal for this very mask, so `act` cannot refuse it.
+            let _ = world.act(u, a);
+        }
+    }
+    world.end_slot()
+}
+
+/// Resets the world and the policy with `seed`, runs one episode (paper mode) or mission,
+/// and adds it to `metrics`.
+pub fn run_episode<P: Policy + ?Sized>(
+    world: &mut World,
+    policy: &mut P,
+    seed: u64,
+    metrics: &mut Metrics,
+) {
+    world.reset(seed);
+    policy.reset(world, seed);
+    loop {
+        let r = step_slot(world, policy);
+        metrics.record(&r);
+        if r.done {
+            break;
+        }
+    }
+    metrics.end_episode();
+}
+
+/// Among the moves allowed by `allowed` (bit per [`Move`]), the one that brings `from` closest
+/// to `to` in Manhattan distance; ties go to the axis with the larger gap, then to index order.
+pub fn step_toward(from: [u8; 2], to: [u8; 2], allowed: u8, n: u8) -> Option<Move> {
+    let mut best: Option<(u32, u32, Move)> = None;
+    let gap_x = from[0].abs_diff(to[0]);
+    let gap_y = from[1].abs_diff(to[1]);
+    for mv in Move::ALL {
+        if allowed & (1 << mv as u8) == 0 {
+            continue;
+        }
+        let Some(next) = mv.apply(from, n) else {
+            continue;
+        };
+        let d = crate::world::manhattan(next, to);
+        let along_major = match mv {
+            Move::East | Move::West => u32::from(gap_x < gap_y),
+            Move::North | Move::South => u32::from(gap_y < gap_x),
+            Move::Hover => 1,
+        };
+        let key = (d, along_major);
+        if best.is_none_or(|(bd, bm, _)| key < (bd, bm)) {
+            best = Some((d, along_major, mv));
+        }
+    }
+    best.map(|(_, _, m)| m)
+}
+
+/// The free cluster maximising `score`, among those with `score > floor` (ties: lowest index).
+pub(crate) fn best_cluster(
+    mask: &ActionMask,
+    mut score: impl FnMut(usize) -> f32,
+    floor: f32,
+) -> Option<u8> {
+    let mut best: Option<(f32, u8)> = None;
+    for l in 0..usize::from(mask.n_clusters) {
+        if (mask.clusters >> l) & 1 == 0 {
+            continue;
+        }
+        let s = score(l);
+        if s > floor && best.is_none_or(|(bs, _)| s > bs) {
+            best = Some((s, l as u8));
+        }
+    }
+    best.map(|(_, l)| l)
+}

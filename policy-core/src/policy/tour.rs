@@ -1,0 +1,217 @@
+//! Tour: a strong hand-designed baseline (beyond the paper; its conclusion suggests "a free
+//! flight passing above these centroids").
+//!
+//! At each episode start the clusters are split among the UAVs: one short closed tour over all
+//! centroid cells (nearest-neighbour construction, then 2-opt) is cut into `U` contiguous arcs
+//! of equal size, and each UAV takes the arc nearest to where it starts. Each UAV then flies its
+//! arc as a closed tour, centroid cell by centroid cell. Every slot it schedules the free
+//! cluster with the best immediate trade-off `g * delta_l * A_l - lambda * P_l / K` (age served
+//! against the transmit power its devices need from the UAV's new cell) — with `lambda = 0`
+//! that is the oldest cluster; with a large `lambda` mostly the cluster below. It schedules
+//! nothing when no cluster is worth its power.
+
+use heapless::Vec;
+
+use super::{best_cluster, step_toward, Policy};
+use crate::shield::{Action, ActionMask, Move};
+use crate::world::{depot_cell, manhattan, World};
+use crate::{MAX_CLUSTERS, MAX_UAVS};
+
+/// The Tour baseline.
+#[derive(Clone, Debug)]
+pub struct Tour {
+    lambda: f32,
+    age_gain: f32,
+    tours: [Vec<u8, MAX_CLUSTERS>; MAX_UAVS],
+    next: [usize; MAX_UAVS],
+}
+
+impl Tour {
+    /// A tour policy that weighs power with `lambda` (use the reward's `lambda`).
+    pub fn new(lambda: f32) -> Self {
+        Self::with_age_gain(lambda, 1.0)
+    }
+
+    /// As [`Tour::new`] with the age term scaled by `age_gain` (> 1 favours age).
+    pub fn with_age_gain(lambda: f32, age_gain: f32) -> Self {
+        Self {
+            lambda,
+            age_gain,
+            tours: Default::default(),
+            next: [0; MAX_UAVS],
+        }
+    }
+
+    /// UAV `u`'s tour (cluster indices in flying order).
+    pub fn tour(&self, u: usize) -> &[u8] {
+        self.tours.get(u).map_or(&[], |t| t.as_slice())
+    }
+
+    fn plan(&mut self, world: &World) {
+        let l = world.n_clusters();
+        let cells: Vec<[u8; 2], MAX_CLUSTERS> = (0..l).map(|c| world.centroid_cell(c)).collect();
+        let dist = |a: u8, b: u8| -> u32 {
+            match (cells.get(usize::from(a)), cells.get(usize::from(b))) {
+                (Some(&x), Some(&y)) => manhattan(x, y),
+                _ => 0,
+            }
+        };
+        // Nearest-neighbour tour from the cluster nearest to depot 0.
+        let n = world.config().grid_n;
+        let start_cell = depot_cell(n, 0);
+        let mut order: Vec<u8, MAX_CLUSTERS> = Vec::new();
+        let mut used = 0u64;
+        let mut cur = (0..l)
+            .min_by_key(|&c| cells.get(c).map_or(u32::MAX, |&x| manhattan(x, start_cell)))
+            .unwrap_or(0) as u8;
+        for _ in 0..l {
+            let _ = order.push(cur);
+            used |= 1 << cur;
+            let cand = (0..l as u8)
+                .filter(|&c| (used >> c) & 1 == 0)
+                .min_by_key(|&c| (dist(cur, c), c));
+            match cand {
+                Some(c) => cur = c,
+                None => break,
+            }
+        }
+        two_opt(&mut order, &dist);
+
+        // Cut into U arcs of near-equal size; give each UAV the nearest unassigned arc.
+        let uavs = world.n_uavs().max(1);
+        let mut arcs: Vec<(usize, usize), MAX_UAVS> = Vec::new();
+        let mut start = 0;
+        for a in 0..uavs {
+            let len = l / uavs + usize::from(a < l % uavs);
+            let _ = arcs.push((start, start + len));
+            start += len;
+        }
+        let mut taken = [false; MAX_UAVS];
+        for (u, tour) in self.tours.iter_mut().enumerate() {
+            tour.clear();
+            let Some(me) = world.uav(u) else {
+                continue;
+            };
+            let best = arcs
+                .iter()
+                .enumerate()
+                .filter(|(a, _)| !taken.get(*a).copied().unwrap_or(true))
+                .min_by_key(|(a, &(s, e))| {
+                    let near = order
+                        .get(s..e)
+                        .unwrap_or(&[])
+                        .iter()
+                        .filter_map(|&c| cells.get(usize::from(c)))
+                        .map(|&x| manhattan(x, me.cell))
+                        .min()
+                        .unwrap_or(u32::MAX);
+                    (near, *a)
+                })
+                .map(|(a, &r)| (a, r));
+            if let Some((a, (s, e))) = best {
+                if let Some(t) = taken.get_mut(a) {
+                    *t = true;
+                }
+                for &c in order.get(s..e).unwrap_or(&[]) {
+                    let _ = tour.push(c);
+                }
+                two_opt(tour, &dist);
+            }
+        }
+        // Start each UAV at the waypoint nearest to it.
+        for (u, next) in self.next.iter_mut().enumerate() {
+            *next = 0;
+            let (Some(me), Some(tour)) = (world.uav(u), self.tours.get(u)) else {
+                continue;
+            };
+            if let Some((i, _)) = tour.iter().enumerate().min_by_key(|(i, &c)| {
+                (
+                    cells.get(usize::from(c)).map_or(u32::MAX, |&x| manhattan(x, me.cell)),
+                    *i,
+                )
+            }) {
+                *next = i;
+            }
+        }
+    }
+}
+
+/// 2-opt on a closed tour until no reversal shortens it (bounded passes).
+fn two_opt(order: &mut [u8], dist: &impl Fn(u8, u8) -> u32) {
+    let n = order.len();
+    if n < 4 {
+        return;
+    }
+    for _ in 0..32 {
+        let mut improved = false;
+        for i in 0..n - 1 {
+            for j in i + 2..n {
+                let (a, b) = (order[i], order[i + 1]);
+                let (c, d) = (order[j], order[(j + 1) % n]);
+                if a == d {
+                    continue;
+                }
+                if dist(a, c) + dist(b, d) < dist(a, b) + dist(c, d) {
+                    order[i + 1..=j].reverse();
+                    improved = true;
+                }
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+}
+
+impl Policy for Tour {
+    fn name(&self) -> &'static str {
+        "tour"
+    }
+
+    fn reset(&mut self, world: &World, _seed: u64) {
+        self.plan(world);
+    }
+
+    fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action {
+        let Some(me) = world.uav(u) else {
+            return Action::IDLE;
+        };
+        if self.tour(u).is_empty() {
+            self.plan(world);
+        }
+        let n = world.config().grid_n;
+        // Advance past waypoints already reached.
+        let (Some(tour), Some(next)) = (self.tours.get(u), self.next.get_mut(u)) else {
+            return Action::IDLE;
+        };
+        let len = tour.len();
+        let mut target = me.cell;
+        for _ in 0..len {
+            let c = tour.get(*next % len).copied().unwrap_or(0);
+            target = world.centroid_cell(usize::from(c));
+            if target != me.cell {
+                break;
+            }
+            *next = (*next + 1) % len;
+        }
+        let moves = mask.moves_plain | mask.moves_sched;
+        let mv = step_toward(me.cell, target, moves, n).unwrap_or(Move::Hover);
+        let next_cell = mv.apply(me.cell, n).unwrap_or(me.cell);
+        let schedule = if mask.moves_sched & (1 << mv as u8) != 0 {
+            let inv_k = 1.0 / f32::from(world.config().devices);
+            let (lambda, gain) = (self.lambda, self.age_gain);
+            let floor = if lambda > 0.0 { 0.0 } else { f32::NEG_INFINITY };
+            best_cluster(
+                mask,
+                |l| {
+                    gain * world.cluster_weight(l) * f32::from(world.cluster_age(l))
+                        - lambda * world.cluster_power_mw(l, next_cell) * inv_k
+                },
+                floor,
+            )
+        } else {
+            None
+        };
+        Action { mv, schedule }
+    }
+}

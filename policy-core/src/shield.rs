@@ -1,0 +1,313 @@
+//! Actions and the safety shield (paper constraint P1b, made explicit).
+//!
+//! An action of one UAV in one slot is `(move, schedule)`, index `a = move * (L + 1) + s` with
+//! `s = 0` for no schedule and `s = l + 1` for cluster `l`. The shield masks an action when
+//! (1) its move leaves the grid, (2) it would leave the battery margin `beta < 0` after the slot,
+//! (3) it schedules a cluster an earlier UAV already scheduled this slot, or (4) in mission mode,
+//! the UAV is flying home and the move does not bring it closer to a depot.
+//!
+//! Because a move towards the nearest depot never lowers `beta` (it spends at most `c_move` and
+//! saves `c_move` of reserve), some action stays legal while `beta >= 0`; [`ActionMask`] always
+//! has at least one legal action for a UAV that is asked to decide.
+
+use core::fmt;
+
+/// One of the five moves. North is +y (grid `j + 1`), East is +x (grid `i + 1`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[repr(u8)]
+pub enum Move {
+    /// Stay in the cell.
+    Hover = 0,
+    /// `j + 1`.
+    North = 1,
+    /// `j - 1`.
+    South = 2,
+    /// `i + 1`.
+    East = 3,
+    /// `i - 1`.
+    West = 4,
+}
+
+impl Move {
+    /// All moves in index order.
+    pub const ALL: [Move; 5] = [Move::Hover, Move::North, Move::South, Move::East, Move::West];
+
+    /// The move with index `i` (0..5).
+    pub fn from_index(i: usize) -> Option<Move> {
+        Move::ALL.get(i).copied()
+    }
+
+    /// The cell after this move from `cell`, or `None` if it leaves an `n x n` grid.
+    pub fn apply(self, cell: [u8; 2], n: u8) -> Option<[u8; 2]> {
+        let [i, j] = cell;
+        match self {
+            Move::Hover => Some(cell),
+            Move::North => (j + 1 < n).then_some([i, j + 1]),
+            Move::South => j.checked_sub(1).map(|j| [i, j]),
+            Move::East => (i + 1 < n).then_some([i + 1, j]),
+            Move::West => i.checked_sub(1).map(|i| [i, j]),
+        }
+    }
+}
+
+/// A decision of one UAV for one slot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Action {
+    /// Where to fly.
+    pub mv: Move,
+    /// Which cluster's uplink to grant (`None`: relay nothing).
+    pub schedule: Option<u8>,
+}
+
+impl Action {
+    /// Hover and schedule nothing.
+    pub const IDLE: Action = Action {
+        mv: Move::Hover,
+        schedule: None,
+    };
+
+    /// The flat index `move * (L + 1) + s`.
+    pub fn index(self, clusters: usize) -> usize {
+        let s = match self.schedule {
+            None => 0,
+            Some(l) => usize::from(l) + 1,
+        };
+        self.mv as usize * (clusters + 1) + s
+    }
+
+    /// The action with flat index `a`, or `None` if `a >= 5 (L + 1)`.
+    pub fn from_index(a: usize, clusters: usize) -> Option<Action> {
+        let per = clusters + 1;
+        let mv = Move::from_index(a / per)?;
+        let s = a % per;
+        Some(Action {
+            mv,
+            schedule: if s == 0 { None } else { Some((s - 1) as u8) },
+        })
+    }
+}
+
+/// Which actions one UAV may take now. Legality factorises: a move may be legal without a
+/// schedule and/or with one (scheduling adds relay energy), and a cluster is free or claimed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ActionMask {
+    /// Bit `m`: move `m` is legal with no schedule.
+    pub moves_plain: u8,
+    /// Bit `m`: move `m` is legal with a schedule.
+    pub moves_sched: u8,
+    /// Bit `l`: cluster `l` may be scheduled (not claimed this slot).
+    pub clusters: u64,
+    /// `L`.
+    pub n_clusters: u8,
+}
+
+impl ActionMask {
+    /// A mask with exactly one legal action, `(Hover, None)`: for a UAV that does not decide.
+    pub const fn idle(n_clusters: u8) -> Self {
+        Self {
+            moves_plain: 1,
+            moves_sched: 0,
+            clusters: 0,
+            n_clusters,
+        }
+    }
+
+    /// Number of actions `5 (L + 1)`.
+    pub fn n_actions(&self) -> usize {
+        5 * (usize::from(self.n_clusters) + 1)
+    }
+
+    /// Whether `a` is legal.
+    pub fn is_legal(&self, a: Action) -> bool {
+        let bit = 1u8 << (a.mv as u8);
+        match a.schedule {
+            None => self.moves_plain & bit != 0,
+            Some(l) => {
+                l < self.n_clusters
+                    && self.moves_sched & bit != 0
+                    && (self.clusters >> l) & 1 == 1
+            }
+        }
+    }
+
+    /// Whether the action with flat index `a` is legal (false for out-of-range indices).
+    pub fn is_legal_index(&self, a: usize) -> bool {
+        Action::from_index(a, usize::from(self.n_clusters)).is_some_and(|act| self.is_legal(act))
+    }
+
+    /// Whether move `m` is legal with or without a schedule.
+    pub fn move_allowed(&self, m: Move) -> bool {
+        (self.moves_plain | self.moves_sched) & (1 << m as u8) != 0
+    }
+
+    /// Free clusters, as a bit set restricted to `0..L`.
+    fn free_clusters(&self) -> u64 {
+        let all = if self.n_clusters >= 64 {
+            u64::MAX
+        } else {
+            (1u64 << self.n_clusters) - 1
+        };
+        self.clusters & all
+    }
+
+    /// Number of legal actions.
+    pub fn count(&self) -> u32 {
+        let free = self.free_clusters().count_ones();
+        self.moves_plain.count_ones() + self.moves_sched.count_ones() * free
+    }
+
+    /// The `k`-th legal action in index order (`k < count()`), else `None`.
+    pub fn nth_legal(&self, mut k: u32) -> Option<Action> {
+        let free = self.free_clusters();
+        let nfree = free.count_ones();
+        for mv in Move::ALL {
+            let bit = 1u8 << mv as u8;
+            if self.moves_plain & bit != 0 {
+                if k == 0 {
+                    return Some(Action { mv, schedule: None });
+                }
+                k -= 1;
+            }
+            if self.moves_sched & bit != 0 {
+                if k < nfree {
+                    return Some(Action {
+                        mv,
+                        schedule: Some(nth_set_bit(free, k)),
+                    });
+                }
+                k -= nfree;
+            }
+        }
+        None
+    }
+
+    /// Writes the mask as flags over all `5 (L + 1)` flat indices; returns how many were written.
+    pub fn write_flags(&self, out: &mut [bool]) -> usize {
+        let n = self.n_actions().min(out.len());
+        for (a, slot) in out.iter_mut().take(n).enumerate() {
+            *slot = self.is_legal_index(a);
+        }
+        n
+    }
+
+    /// A legal action to fall back on when a policy proposes an illegal one: the legal action
+    /// with the lowest index (prefers hovering without a schedule, then the first legal move).
+    pub fn fallback(&self) -> Action {
+        self.nth_legal(0).unwrap_or(Action::IDLE)
+    }
+
+    /// `a` if legal, else [`ActionMask::fallback`]: how every policy's output reaches the world.
+    pub fn shield(&self, a: Action) -> Action {
+        if self.is_legal(a) {
+            a
+        } else {
+            self.fallback()
+        }
+    }
+}
+
+/// Index of the `k`-th set bit of `bits` (k < popcount).
+fn nth_set_bit(mut bits: u64, k: u32) -> u8 {
+    for _ in 0..k {
+        bits &= bits.wrapping_sub(1);
+    }
+    bits.trailing_zeros() as u8
+}
+
+/// Why the world refused an action.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ActError {
+    /// No such UAV.
+    NoSuchUav(u8),
+    /// The UAV has already acted in this slot, or is landed and does not decide.
+    NotDeciding(u8),
+    /// The shield masks this action.
+    Illegal,
+}
+
+impl fmt::Display for ActError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ActError::NoSuchUav(u) => write!(f, "no UAV {u} in this scenario"),
+            ActError::NotDeciding(u) => write!(f, "UAV {u} does not decide now"),
+            ActError::Illegal => f.write_str("the safety shield masks this action"),
+        }
+    }
+}
+
+impl core::error::Error for ActError {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn action_index_round_trips() {
+        for l in [1usize, 10, 25, 64] {
+            for a in 0..5 * (l + 1) {
+                let act = Action::from_index(a, l).unwrap();
+                assert_eq!(act.index(l), a);
+            }
+            assert_eq!(Action::from_index(5 * (l + 1), l), None);
+        }
+        assert_eq!(Action::IDLE.index(25), 0);
+    }
+
+    #[test]
+    fn moves_stay_on_grid() {
+        assert_eq!(Move::West.apply([0, 3], 11), None);
+        assert_eq!(Move::South.apply([3, 0], 11), None);
+        assert_eq!(Move::East.apply([10, 3], 11), None);
+        assert_eq!(Move::North.apply([3, 10], 11), None);
+        assert_eq!(Move::North.apply([3, 4], 11), Some([3, 5]));
+        assert_eq!(Move::East.apply([3, 4], 11), Some([4, 4]));
+    }
+
+    #[test]
+    fn mask_count_and_nth_agree_with_is_legal() {
+        let mask = ActionMask {
+            moves_plain: 0b10101,
+            moves_sched: 0b00111,
+            clusters: 0b1011_0110,
+            n_clusters: 8,
+        };
+        let legal: heapless::Vec<usize, 64> = (0..mask.n_actions())
+            .filter(|&a| mask.is_legal_index(a))
+            .collect();
+        assert_eq!(legal.len() as u32, mask.count());
+        for (k, &a) in legal.iter().enumerate() {
+            assert_eq!(mask.nth_legal(k as u32).unwrap().index(8), a);
+        }
+        assert_eq!(mask.nth_legal(mask.count()), None);
+        let mut flags = [false; 45];
+        assert_eq!(mask.write_flags(&mut flags), 45);
+        assert_eq!(flags.iter().filter(|&&f| f).count() as u32, mask.count());
+    }
+
+    #[test]
+    fn shield_replaces_illegal_actions() {
+        let mask = ActionMask {
+            moves_plain: 0b00010,
+            moves_sched: 0b00010,
+            clusters: 0b1,
+            n_clusters: 4,
+        };
+        let bad = Action {
+            mv: Move::Hover,
+            schedule: Some(2),
+        };
+        let fixed = mask.shield(bad);
+        assert!(mask.is_legal(fixed));
+        assert_eq!(fixed.mv, Move::North);
+        let out_of_range = Action {
+            mv: Move::North,
+            schedule: Some(9),
+        };
+        assert!(!mask.is_legal(out_of_range));
+        assert_eq!(ActionMask::idle(4).count(), 1);
+    }
+}

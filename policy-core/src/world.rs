@@ -1,0 +1,648 @@
+//! The world model (paper §II–§III): UAV cells and batteries, per-cluster ages, the slot
+//! transition, the reward (eq. 12, normalised as DESIGN.md §4), and both episode modes.
+//!
+//! Within a slot, UAVs decide in index order: each calls [`World::mask`] / [`World::observe`],
+//! then [`World::act`]; a later UAV sees the earlier ones' claims and new cells. [`World::end_slot`]
+//! closes the slot: ages (eq. 8), reward, battery margins, landing and take-off.
+
+use heapless::Vec;
+
+use crate::config::{ConfigError, ScenarioConfig, StartMode};
+use crate::deployment::Deployment;
+use crate::physics::{self, EnergyCosts};
+use crate::rng::Pcg32;
+use crate::shield::{ActError, Action, ActionMask, Move};
+use crate::{MAX_CLUSTERS, MAX_UAVS};
+
+/// How episodes run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum EpisodeMode {
+    /// The paper's episode: ends after the slot in which some UAV needs to recharge
+    /// (or after `episode_slots`, if set).
+    Paper,
+    /// A flight-controller mission of `slots` slots: a UAV that needs to recharge is flown
+    /// home by the shield, lands, recharges for `charge_slots`, and takes off again.
+    Mission {
+        /// Mission length `T` in slots.
+        slots: u32,
+    },
+}
+
+/// What a UAV is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum UavStatus {
+    /// Serving; the policy decides freely within the shield.
+    Flying,
+    /// Flying home to recharge; the shield only allows moves towards the nearest depot.
+    Homing,
+    /// Landed on a depot, recharging for `left` more slots.
+    Charging {
+        /// Slots left on the ground.
+        left: u32,
+    },
+}
+
+/// One UAV's state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct UavState {
+    /// Grid cell `(i, j)`.
+    pub cell: [u8; 2],
+    /// Battery in quanta (`e_u`).
+    pub battery: i32,
+    /// Flying, homing or charging.
+    pub status: UavStatus,
+    /// Whether it acted in the current slot.
+    pub acted: bool,
+}
+
+/// Per-cluster constants, derived once from the deployment.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ClusterInfo {
+    /// Sum of the members' weights `delta_k`.
+    weight: f32,
+    /// Members.
+    size: u16,
+    /// Mean of the member positions (m).
+    mean: [f32; 2],
+    /// `sum (p_k - mean)` (rounding residue, kept so the power sum is exact algebraically).
+    s1: [f32; 2],
+    /// `sum |p_k - mean|^2`.
+    s2: f32,
+    /// The grid cell nearest to the centroid.
+    centroid_cell: [u8; 2],
+}
+
+/// Bit flags of what happened to each UAV in a slot (bit `u`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SlotEvents {
+    /// UAVs that started flying home.
+    pub started_homing: u8,
+    /// UAVs that landed.
+    pub landed: u8,
+    /// UAVs that finished recharging and took off.
+    pub took_off: u8,
+}
+
+/// The outcome of one slot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SlotReport {
+    /// Index of the slot just closed (0-based, within the episode).
+    pub slot: u32,
+    /// Shared reward `-sum delta_k A_k(t+1) - lambda (1/K) sum P_k(t)`.
+    pub reward: f32,
+    /// `sum delta_k A_k(t+1)` (slots).
+    pub age: f32,
+    /// `(1/K) sum_k P_k(t)` (mW).
+    pub power_mw: f32,
+    /// UAV propulsion + relay energy spent this slot (J).
+    pub energy_j: f32,
+    /// Device updates delivered this slot.
+    pub updates: u16,
+    /// Whether the episode is over.
+    pub done: bool,
+    /// Homing, landing and take-off events.
+    pub events: SlotEvents,
+}
+
+/// The whole simulated world. Fixed size, no allocation; `Clone` gives an independent copy.
+#[derive(Clone, Debug)]
+pub struct World {
+    cfg: ScenarioConfig,
+    mode: EpisodeMode,
+    costs: EnergyCosts,
+    threshold: i32,
+    power_coef_mw: f32,
+    height2: f32,
+    inv_k: f32,
+    lambda: f32,
+    clusters: Vec<ClusterInfo, MAX_CLUSTERS>,
+    ages: [u16; MAX_CLUSTERS],
+    uavs: Vec<UavState, MAX_UAVS>,
+    claimed: u64,
+    slot: u32,
+    done: bool,
+    slot_power_mw: f32,
+    slot_energy_j: f32,
+    slot_updates: u16,
+    rng: Pcg32,
+}
+
+impl World {
+    /// A world for a validated deployment, reset with seed 0.
+    pub fn new(dep: &Deployment, mode: EpisodeMode) -> Result<World, ConfigError> {
+        dep.validate()?;
+        let cfg = dep.config;
+        let costs = EnergyCosts::new(&cfg);
+        let mut clusters: Vec<ClusterInfo, MAX_CLUSTERS> = Vec::new();
+        for l in 0..cfg.clusters {
+            let members = dep.devices.iter().filter(|d| d.cluster == l);
+            let (mut sx, mut sy, mut w, mut n) = (0.0f32, 0.0f32, 0.0f32, 0u16);
+            for d in members.clone() {
+                let p = physics::cell_offset_m(&cfg, d.cell);
+                sx += p[0];
+                sy += p[1];
+                w += d.weight;
+                n += 1;
+            }
+            let nf = f32::from(n.max(1));
+            let mean = [sx / nf, sy / nf];
+            let (mut s1x, mut s1y, mut s2) = (0.0f32, 0.0f32, 0.0f32);
+            for d in members {
+                let p = physics::cell_offset_m(&cfg, d.cell);
+                let (dx, dy) = (p[0] - mean[0], p[1] - mean[1]);
+                s1x += dx;
+                s1y += dy;
+                s2 += dx * dx + dy * dy;
+            }
+            let c = dep.centroids.get(usize::from(l)).copied().unwrap_or(mean);
+            let info = ClusterInfo {
+                weight: w,
+                size: n,
+                mean,
+                s1: [s1x, s1y],
+                s2,
+                centroid_cell: nearest_cell(&cfg, c),
+            };
+            // Capacity is guaranteed by validation (L <= MAX_CLUSTERS).
+            let _ = clusters.push(info);
+        }
+        // Normalise weights so that sum delta = 1 (the age term is then in slots).
+        let total: f32 = clusters.iter().map(|c| c.weight).sum();
+        for c in clusters.iter_mut() {
+            c.weight /= total;
+        }
+        let h = cfg.physics.uav_height_m;
+        let mut world = World {
+            cfg,
+            mode,
+            costs,
+            threshold: costs.recharge_threshold(),
+            power_coef_mw: physics::tx_power_coefficient_mw(&cfg.physics),
+            height2: h * h,
+            inv_k: 1.0 / f32::from(cfg.devices),
+            lambda: 0.0,
+            clusters,
+            ages: [1; MAX_CLUSTERS],
+            uavs: Vec::new(),
+            claimed: 0,
+            slot: 0,
+            done: false,
+            slot_power_mw: 0.0,
+            slot_energy_j: 0.0,
+            slot_updates: 0,
+            rng: Pcg32::new(0),
+        };
+        world.reset(0);
+        Ok(world)
+    }
+
+    /// Starts a new episode: ages 1, full batteries, UAVs at their depots (or random cells,
+    /// drawn from `seed`, in the `reference-code` preset).
+    pub fn reset(&mut self, seed: u64) {
+        self.rng = Pcg32::new(seed);
+        self.ages = [1; MAX_CLUSTERS];
+        self.uavs.clear();
+        let n = self.cfg.grid_n;
+        for u in 0..self.cfg.uavs {
+            let cell = match self.cfg.start {
+                StartMode::Depots => depot_cell(n, u % self.cfg.depots),
+                StartMode::RandomCells => [
+                    self.rng.below(u32::from(n)) as u8,
+                    self.rng.below(u32::from(n)) as u8,
+                ],
+            };
+            let _ = self.uavs.push(UavState {
+                cell,
+                battery: i32::from(self.cfg.battery_quanta),
+                status: UavStatus::Flying,
+                acted: false,
+            });
+        }
+        self.claimed = 0;
+        self.slot = 0;
+        self.done = false;
+        self.clear_slot_accumulators();
+    }
+
+    fn clear_slot_accumulators(&mut self) {
+        self.slot_power_mw = 0.0;
+        self.slot_energy_j = 0.0;
+        self.slot_updates = 0;
+    }
+
+    /// Sets `lambda`, the weight of the power term in the reward.
+    pub fn set_lambda(&mut self, lambda: f32) {
+        self.lambda = lambda;
+    }
+
+    /// The reward's power weight.
+    pub fn lambda(&self) -> f32 {
+        self.lambda
+    }
+
+    /// Switches the episode mode (takes effect from the next slot).
+    pub fn set_mode(&mut self, mode: EpisodeMode) {
+        self.mode = mode;
+    }
+
+    /// The episode mode.
+    pub fn mode(&self) -> EpisodeMode {
+        self.mode
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ScenarioConfig {
+        &self.cfg
+    }
+
+    /// Battery costs.
+    pub fn costs(&self) -> &EnergyCosts {
+        &self.costs
+    }
+
+    /// Margin below which a UAV must recharge.
+    pub fn recharge_threshold(&self) -> i32 {
+        self.threshold
+    }
+
+    /// `U`.
+    pub fn n_uavs(&self) -> usize {
+        self.uavs.len()
+    }
+
+    /// `L`.
+    pub fn n_clusters(&self) -> usize {
+        self.clusters.len()
+    }
+
+    /// `5 (L + 1)`.
+    pub fn n_actions(&self) -> usize {
+        5 * (self.clusters.len() + 1)
+    }
+
+    /// Slot index within the episode.
+    pub fn slot(&self) -> u32 {
+        self.slot
+    }
+
+    /// Whether the episode has ended.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// UAV `u`'s state.
+    pub fn uav(&self, u: usize) -> Option<&UavState> {
+        self.uavs.get(u)
+    }
+
+    /// All UAV states in index order.
+    pub fn uavs(&self) -> &[UavState] {
+        &self.uavs
+    }
+
+    /// Age `A_l` of cluster `l` (slots; 0 for an unknown cluster).
+    pub fn cluster_age(&self, l: usize) -> u16 {
+        self.ages.get(l).copied().unwrap_or(0)
+    }
+
+    /// Ages of all clusters.
+    pub fn ages(&self) -> &[u16] {
+        self.ages.get(..self.clusters.len()).unwrap_or(&[])
+    }
+
+    /// Sum of the member weights of cluster `l` (the weights sum to 1 over all clusters).
+    pub fn cluster_weight(&self, l: usize) -> f32 {
+        self.clusters.get(l).map_or(0.0, |c| c.weight)
+    }
+
+    /// Number of devices in cluster `l`.
+    pub fn cluster_size(&self, l: usize) -> u16 {
+        self.clusters.get(l).map_or(0, |c| c.size)
+    }
+
+    /// Cluster `l`'s centroid (mean of its devices' cell centres), metres from the BS.
+    pub fn cluster_centroid_m(&self, l: usize) -> [f32; 2] {
+        self.clusters.get(l).map_or([0.0, 0.0], |c| c.mean)
+    }
+
+    /// The grid cell nearest to cluster `l`'s centroid.
+    pub fn centroid_cell(&self, l: usize) -> [u8; 2] {
+        self.clusters.get(l).map_or([0, 0], |c| c.centroid_cell)
+    }
+
+    /// Clusters claimed so far in this slot (bit `l`).
+    pub fn claimed(&self) -> u64 {
+        self.claimed
+    }
+
+    /// Age term `sum delta_k A_k` of the current state.
+    pub fn weighted_age(&self) -> f32 {
+        self.clusters
+            .iter()
+            .zip(self.ages.iter())
+            .map(|(c, &a)| c.weight * f32::from(a))
+            .sum()
+    }
+
+    /// Eq. (2) summed over cluster `l`'s devices, for a UAV at `cell`: `sum_k P_k` in mW.
+    pub fn cluster_power_mw(&self, l: usize, cell: [u8; 2]) -> f32 {
+        let Some(c) = self.clusters.get(l) else {
+            return 0.0;
+        };
+        let p = physics::cell_offset_m(&self.cfg, cell);
+        let (dx, dy) = (p[0] - c.mean[0], p[1] - c.mean[1]);
+        let n = f32::from(c.size);
+        // sum |u - p_k|^2 = n |u - m|^2 - 2 (u - m) . sum (p_k - m) + sum |p_k - m|^2
+        let d2 = n * (dx * dx + dy * dy) - 2.0 * (dx * c.s1[0] + dy * c.s1[1]) + c.s2;
+        self.power_coef_mw * (d2.max(0.0) + n * self.height2)
+    }
+
+    /// Manhattan distance (cells) from `cell` to the nearest depot.
+    pub fn depot_distance(&self, cell: [u8; 2]) -> u32 {
+        let n = self.cfg.grid_n;
+        (0..self.cfg.depots)
+            .map(|d| manhattan(cell, depot_cell(n, d)))
+            .min()
+            .unwrap_or(0)
+    }
+
+    /// Battery margin `beta_u = e_u - h_u c_move` (paper §III-B); `i32::MAX` with the battery off.
+    pub fn beta(&self, u: usize) -> i32 {
+        match self.uavs.get(u) {
+            Some(s) => self.margin(s.cell, s.battery),
+            None => 0,
+        }
+    }
+
+    fn margin(&self, cell: [u8; 2], battery: i32) -> i32 {
+        if !self.cfg.battery_enabled {
+            return i32::MAX;
+        }
+        battery - self.depot_distance(cell) as i32 * self.costs.c_move
+    }
+
+    /// Whether UAV `u` still has to decide in this slot (not landed, not yet acted).
+    pub fn needs_decision(&self, u: usize) -> bool {
+        !self.done
+            && self
+                .uavs
+                .get(u)
+                .is_some_and(|s| !s.acted && !matches!(s.status, UavStatus::Charging { .. }))
+    }
+
+    /// The safety shield's mask for UAV `u` now. A UAV that does not decide gets
+    /// [`ActionMask::idle`]. Never empty for a deciding UAV with `beta >= 0`.
+    pub fn mask(&self, u: usize) -> ActionMask {
+        let l = self.clusters.len() as u8;
+        let Some(s) = self.uavs.get(u) else {
+            return ActionMask::idle(l);
+        };
+        if !self.needs_decision(u) {
+            return ActionMask::idle(l);
+        }
+        let n = self.cfg.grid_n;
+        let homing = s.status == UavStatus::Homing;
+        let here = self.depot_distance(s.cell);
+        let mut plain = 0u8;
+        let mut sched = 0u8;
+        for mv in Move::ALL {
+            let Some(next) = mv.apply(s.cell, n) else {
+                continue;
+            };
+            let h_next = self.depot_distance(next);
+            if homing && h_next >= here {
+                continue;
+            }
+            let bit = 1u8 << mv as u8;
+            if !self.cfg.battery_enabled {
+                plain |= bit;
+                sched |= bit;
+                continue;
+            }
+            let moved = mv != Move::Hover;
+            let c2 = self.c2(next);
+            let reserve = h_next as i32 * self.costs.c_move;
+            if s.battery - self.costs.slot_cost(moved, false, c2) - reserve >= 0 {
+                plain |= bit;
+            }
+            if s.battery - self.costs.slot_cost(moved, true, c2) - reserve >= 0 {
+                sched |= bit;
+            }
+        }
+        let all = if l >= 64 { u64::MAX } else { (1u64 << l) - 1 };
+        let mask = ActionMask {
+            moves_plain: plain,
+            moves_sched: sched,
+            clusters: all & !self.claimed,
+            n_clusters: l,
+        };
+        if mask.count() == 0 {
+            // Unreachable while beta >= 0 (see the module docs); hovering idle is the least harm.
+            return ActionMask::idle(l);
+        }
+        mask
+    }
+
+    fn c2(&self, cell: [u8; 2]) -> f32 {
+        let p = physics::cell_offset_m(&self.cfg, cell);
+        p[0] * p[0] + p[1] * p[1]
+    }
+
+    /// UAV `u` takes action `a` in this slot. The move happens at once (later UAVs see the new
+    /// cell); a scheduled cluster is claimed and its devices upload to the UAV's new cell.
+    pub fn act(&mut self, u: usize, a: Action) -> Result<(), ActError> {
+        if u >= self.uavs.len() {
+            return Err(ActError::NoSuchUav(u as u8));
+        }
+        if !self.needs_decision(u) {
+            return Err(ActError::NotDeciding(u as u8));
+        }
+        if !self.mask(u).is_legal(a) {
+            return Err(ActError::Illegal);
+        }
+        self.apply(u, a);
+        Ok(())
+    }
+
+    /// Like [`World::act`], but an illegal action is replaced by the shield's fallback.
+    /// Returns the action actually taken.
+    pub fn act_shielded(&mut self, u: usize, a: Action) -> Result<Action, ActError> {
+        if u >= self.uavs.len() {
+            return Err(ActError::NoSuchUav(u as u8));
+        }
+        if !self.needs_decision(u) {
+            return Err(ActError::NotDeciding(u as u8));
+        }
+        let taken = self.mask(u).shield(a);
+        self.apply(u, taken);
+        Ok(taken)
+    }
+
+    fn apply(&mut self, u: usize, a: Action) {
+        let n = self.cfg.grid_n;
+        let Some(s) = self.uavs.get(u).copied() else {
+            return;
+        };
+        let next = a.mv.apply(s.cell, n).unwrap_or(s.cell);
+        let moved = a.mv != Move::Hover;
+        let scheduled = a.schedule.is_some();
+        let c2 = self.c2(next);
+        let cost = if self.cfg.battery_enabled {
+            self.costs.slot_cost(moved, scheduled, c2)
+        } else {
+            0
+        };
+        if let Some(l) = a.schedule {
+            self.claimed |= 1u64 << l;
+            self.slot_power_mw += self.cluster_power_mw(usize::from(l), next);
+            self.slot_updates += self.cluster_size(usize::from(l));
+        }
+        self.slot_energy_j += physics::slot_energy_j(&self.cfg, moved, scheduled, c2);
+        if let Some(st) = self.uavs.get_mut(u) {
+            st.cell = next;
+            st.battery -= cost;
+            st.acted = true;
+        }
+    }
+
+    /// Closes the slot: UAVs that did not act hover idle (through the shield), ages advance
+    /// (eq. 8), the reward is computed, margins are checked, landings and take-offs happen.
+    pub fn end_slot(&mut self) -> SlotReport {
+        if self.done {
+            return SlotReport {
+                slot: self.slot,
+                reward: 0.0,
+                age: self.weighted_age(),
+                power_mw: 0.0,
+                energy_j: 0.0,
+                updates: 0,
+                done: true,
+                events: SlotEvents::default(),
+            };
+        }
+        for u in 0..self.uavs.len() {
+            if self.needs_decision(u) {
+                let a = self.mask(u).shield(Action::IDLE);
+                self.apply(u, a);
+            }
+        }
+        // Eq. (8): served clusters restart at age 1, the others age by one, capped at A_max.
+        let a_max = self.cfg.age_max;
+        let mut age = 0.0f32;
+        for (l, c) in self.clusters.iter().enumerate() {
+            if let Some(a) = self.ages.get_mut(l) {
+                *a = if (self.claimed >> l) & 1 == 1 {
+                    1
+                } else {
+                    (*a + 1).min(a_max)
+                };
+                age += c.weight * f32::from(*a);
+            }
+        }
+        let power = self.slot_power_mw * self.inv_k;
+        let reward = -age - self.lambda * power;
+
+        let mut events = SlotEvents::default();
+        let mut needs_recharge = false;
+        let mission = matches!(self.mode, EpisodeMode::Mission { .. });
+        for u in 0..self.uavs.len() {
+            let Some(s) = self.uavs.get(u).copied() else {
+                continue;
+            };
+            let bit = 1u8 << u;
+            let mut status = s.status;
+            let mut battery = s.battery;
+            match s.status {
+                UavStatus::Charging { left } => {
+                    if left <= 1 {
+                        battery = i32::from(self.cfg.battery_quanta);
+                        status = UavStatus::Flying;
+                        events.took_off |= bit;
+                    } else {
+                        status = UavStatus::Charging { left: left - 1 };
+                    }
+                }
+                UavStatus::Flying | UavStatus::Homing if self.cfg.battery_enabled => {
+                    let low = self.margin(s.cell, s.battery) < self.threshold;
+                    if !mission {
+                        needs_recharge |= low;
+                    } else if (low || s.status == UavStatus::Homing)
+                        && self.depot_distance(s.cell) == 0
+                    {
+                        status = UavStatus::Charging {
+                            left: self.cfg.charge_slots,
+                        };
+                        events.landed |= bit;
+                    } else if low && s.status == UavStatus::Flying {
+                        status = UavStatus::Homing;
+                        events.started_homing |= bit;
+                    }
+                }
+                _ => {}
+            }
+            if let Some(st) = self.uavs.get_mut(u) {
+                st.status = status;
+                st.battery = battery;
+                st.acted = false;
+            }
+        }
+        let closed = self.slot;
+        self.slot += 1;
+        self.done = match self.mode {
+            EpisodeMode::Paper => {
+                needs_recharge || (self.cfg.episode_slots > 0 && self.slot >= self.cfg.episode_slots)
+            }
+            EpisodeMode::Mission { slots } => self.slot >= slots,
+        };
+        let report = SlotReport {
+            slot: closed,
+            reward,
+            age,
+            power_mw: power,
+            energy_j: self.slot_energy_j,
+            updates: self.slot_updates,
+            done: self.done,
+            events,
+        };
+        self.claimed = 0;
+        self.clear_slot_accumulators();
+        report
+    }
+}
+
+/// Depot `d` (0..4) of an `n x n` grid: (0,0), (N-1,N-1), (0,N-1), (N-1,0).
+pub fn depot_cell(n: u8, d: u8) -> [u8; 2] {
+    let m = n.saturating_sub(1);
+    match d % 4 {
+        0 => [0, 0],
+        1 => [m, m],
+        2 => [0, m],
+        _ => [m, 0],
+    }
+}
+
+/// Manhattan distance between two cells.
+pub fn manhattan(a: [u8; 2], b: [u8; 2]) -> u32 {
+    u32::from(a[0].abs_diff(b[0])) + u32::from(a[1].abs_diff(b[1]))
+}
+
+/// The cell whose centre is nearest to the point `p` (m, BS at the origin).
+pub fn nearest_cell(cfg: &ScenarioConfig, p: [f32; 2]) -> [u8; 2] {
+    let half = (f32::from(cfg.grid_n) - 1.0) * 0.5;
+    let max = f32::from(cfg.grid_n - 1);
+    let idx = |v: f32| -> u8 {
+        let x = libm::roundf(v / cfg.cell_m + half);
+        // NaN fails both comparisons and maps to 0.
+        if x >= 0.0 {
+            x.min(max) as u8
+        } else {
+            0
+        }
+    };
+    [idx(p[0]), idx(p[1])]
+}
