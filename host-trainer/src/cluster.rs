@@ -70,7 +70,7 @@ impl ClusterParams {
     /// which [`size_constrained_kmeans`] then reports as an error).
     pub fn for_points(n_points: usize, capacity: usize, seed: u64) -> Self {
         let n_clusters = n_points.checked_div(capacity).map_or(0, |q| {
-            if n_points % capacity == 0 {
+            if n_points.is_multiple_of(capacity) {
                 q
             } else {
                 q + 1

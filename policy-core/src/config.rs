@@ -517,7 +517,10 @@ mod tests {
         assert_eq!(p.n_actions(), 130);
         let r = ScenarioConfig::reference_code();
         assert_eq!(r.validate(), Ok(()));
-        assert_eq!((r.grid_n, r.devices, r.clusters, r.age_max), (10, 40, 10, 100));
+        assert_eq!(
+            (r.grid_n, r.devices, r.clusters, r.age_max),
+            (10, 40, 10, 100)
+        );
         assert!(!r.battery_enabled);
         assert_eq!(r.episode_slots, 100);
         assert_eq!(r.start, StartMode::RandomCells);
@@ -528,7 +531,8 @@ mod tests {
     #[test]
     fn every_invalid_value_is_a_named_error() {
         let base = ScenarioConfig::paper();
-        let cases: [(fn(&mut ScenarioConfig), ConfigError); 16] = [
+        type Case = (fn(&mut ScenarioConfig), ConfigError);
+        let cases: [Case; 16] = [
             (|c| c.grid_n = 0, ConfigError::GridSize(0)),
             (|c| c.grid_n = 1, ConfigError::GridSize(1)),
             (|c| c.devices = 0, ConfigError::NoDevices),
@@ -543,7 +547,10 @@ mod tests {
             (|c| c.age_max = 0, ConfigError::ZeroAgeMax),
             (|c| c.battery_quanta = 0, ConfigError::ZeroBattery),
             (|c| c.battery_quanta = 1, ConfigError::BatteryTooSmall),
-            (|c| c.physics.g0 = f32::NAN, ConfigError::NonFinite(Param::G0)),
+            (
+                |c| c.physics.g0 = f32::NAN,
+                ConfigError::NonFinite(Param::G0),
+            ),
             (|c| c.physics.p0_w = -1.0, ConfigError::Negative(Param::P0)),
         ];
         for (mutate, expected) in cases {
@@ -553,7 +560,10 @@ mod tests {
         }
         let mut c = base;
         c.clusters = 20;
-        assert!(matches!(c.validate(), Err(ConfigError::ClustersDontFit { .. })));
+        assert!(matches!(
+            c.validate(),
+            Err(ConfigError::ClustersDontFit { .. })
+        ));
         let mut c = base;
         c.physics.speed_mps = 0.0;
         assert_eq!(c.validate(), Err(ConfigError::NotPositive(Param::Speed)));

@@ -240,7 +240,10 @@ pub(crate) mod tests {
         );
         let mut d = good.clone();
         d.devices[0].weight = f32::NAN;
-        assert_eq!(d.validate(), Err(ConfigError::NonFinite(Param::DeviceWeight)));
+        assert_eq!(
+            d.validate(),
+            Err(ConfigError::NonFinite(Param::DeviceWeight))
+        );
         let mut d = good.clone();
         for dev in d.devices.iter_mut() {
             dev.weight = 0.0;
@@ -248,7 +251,10 @@ pub(crate) mod tests {
         assert_eq!(d.validate(), Err(ConfigError::ZeroWeightSum));
         let mut d = good.clone();
         d.centroids.pop();
-        assert!(matches!(d.validate(), Err(ConfigError::CentroidCount { .. })));
+        assert!(matches!(
+            d.validate(),
+            Err(ConfigError::CentroidCount { .. })
+        ));
     }
 
     #[test]

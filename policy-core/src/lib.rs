@@ -33,6 +33,7 @@ pub mod physics;
 pub mod policy;
 pub mod rng;
 pub mod shield;
+pub mod wire;
 pub mod world;
 
 /// Most UAVs in a scenario.

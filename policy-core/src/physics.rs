@@ -43,7 +43,8 @@ pub fn propulsion_power_w(p: &Physics, v: f32) -> f32 {
     let x = v * v / (2.0 * p.induced_velocity_mps * p.induced_velocity_mps);
     let bracket = 1.0 / (libm::sqrtf(1.0 + x * x) + x);
     let induced = p.p1_w * libm::sqrtf(bracket);
-    let parasite = 0.5 * p.drag_ratio * p.air_density * p.rotor_solidity * p.rotor_area_m2 * v * v * v;
+    let parasite =
+        0.5 * p.drag_ratio * p.air_density * p.rotor_solidity * p.rotor_area_m2 * v * v * v;
     blade + induced + parasite
 }
 
@@ -104,9 +105,14 @@ impl EnergyCosts {
     /// Whether every derived quantity is a finite number that fits the battery arithmetic.
     pub fn is_finite(&self) -> bool {
         let limit = 1.0e6;
-        [self.flight_move, self.flight_hover, self.relay_coef, self.max_c2]
-            .iter()
-            .all(|v| v.is_finite() && *v >= 0.0)
+        [
+            self.flight_move,
+            self.flight_hover,
+            self.relay_coef,
+            self.max_c2,
+        ]
+        .iter()
+        .all(|v| v.is_finite() && *v >= 0.0)
             && self.flight_move + self.relay_coef * (self.dh2 + self.max_c2) < limit
             && self.flight_hover + self.relay_coef * (self.dh2 + self.max_c2) < limit
     }
@@ -149,7 +155,11 @@ pub fn slot_energy_j(cfg: &ScenarioConfig, moved: bool, scheduled: bool, c2_afte
     let p = &cfg.physics;
     let tau = cfg.cell_m / p.speed_mps;
     let v = if moved { p.speed_mps } else { 0.0 };
-    let relay = if scheduled { relay_energy(p, c2_after) } else { 0.0 };
+    let relay = if scheduled {
+        relay_energy(p, c2_after)
+    } else {
+        0.0
+    };
     propulsion_power_w(p, v) * tau + relay
 }
 

@@ -31,7 +31,13 @@ pub enum Move {
 
 impl Move {
     /// All moves in index order.
-    pub const ALL: [Move; 5] = [Move::Hover, Move::North, Move::South, Move::East, Move::West];
+    pub const ALL: [Move; 5] = [
+        Move::Hover,
+        Move::North,
+        Move::South,
+        Move::East,
+        Move::West,
+    ];
 
     /// The move with index `i` (0..5).
     pub fn from_index(i: usize) -> Option<Move> {
@@ -126,9 +132,7 @@ impl ActionMask {
         match a.schedule {
             None => self.moves_plain & bit != 0,
             Some(l) => {
-                l < self.n_clusters
-                    && self.moves_sched & bit != 0
-                    && (self.clusters >> l) & 1 == 1
+                l < self.n_clusters && self.moves_sched & bit != 0 && (self.clusters >> l) & 1 == 1
             }
         }
     }

@@ -118,6 +118,10 @@ pub struct World {
     threshold: i32,
     power_coef_mw: f32,
     height2: f32,
+    /// `P(v) tau`, `P(0) tau` and `E_u / ((h_u-h_BS)^2 + |c|^2)` in J, for the energy metric.
+    energy_move_j: f32,
+    energy_hover_j: f32,
+    relay_j_coef: f32,
     inv_k: f32,
     lambda: f32,
     clusters: Vec<ClusterInfo, MAX_CLUSTERS>,
@@ -184,6 +188,10 @@ impl World {
             threshold: costs.recharge_threshold(),
             power_coef_mw: physics::tx_power_coefficient_mw(&cfg.physics),
             height2: h * h,
+            energy_move_j: physics::slot_energy_j(&cfg, true, false, 0.0),
+            energy_hover_j: physics::slot_energy_j(&cfg, false, false, 0.0),
+            relay_j_coef: cfg.physics.noise_w / cfg.physics.g0
+                * physics::snr_threshold(&cfg.physics),
             inv_k: 1.0 / f32::from(cfg.devices),
             lambda: 0.0,
             clusters,
@@ -407,18 +415,27 @@ impl World {
         }
         let n = self.cfg.grid_n;
         let homing = s.status == UavStatus::Homing;
-        let here = self.depot_distance(s.cell);
+        let here = if homing {
+            self.depot_distance(s.cell)
+        } else {
+            0
+        };
         let mut plain = 0u8;
         let mut sched = 0u8;
         for mv in Move::ALL {
             let Some(next) = mv.apply(s.cell, n) else {
                 continue;
             };
+            let bit = 1u8 << mv as u8;
+            if !self.cfg.battery_enabled && !homing {
+                plain |= bit;
+                sched |= bit;
+                continue;
+            }
             let h_next = self.depot_distance(next);
             if homing && h_next >= here {
                 continue;
             }
-            let bit = 1u8 << mv as u8;
             if !self.cfg.battery_enabled {
                 plain |= bit;
                 sched |= bit;
@@ -483,6 +500,16 @@ impl World {
         Ok(taken)
     }
 
+    /// Shields `a` with `mask` — which must be `self.mask(u)` of the current state, as in
+    /// [`crate::policy::step_slot`] — and applies it; saves recomputing the mask.
+    pub(crate) fn act_masked(&mut self, u: usize, a: Action, mask: &ActionMask) -> Action {
+        let taken = mask.shield(a);
+        if self.needs_decision(u) {
+            self.apply(u, taken);
+        }
+        taken
+    }
+
     fn apply(&mut self, u: usize, a: Action) {
         let n = self.cfg.grid_n;
         let Some(s) = self.uavs.get(u).copied() else {
@@ -502,7 +529,14 @@ impl World {
             self.slot_power_mw += self.cluster_power_mw(usize::from(l), next);
             self.slot_updates += self.cluster_size(usize::from(l));
         }
-        self.slot_energy_j += physics::slot_energy_j(&self.cfg, moved, scheduled, c2);
+        self.slot_energy_j += if moved {
+            self.energy_move_j
+        } else {
+            self.energy_hover_j
+        };
+        if scheduled {
+            self.slot_energy_j += self.relay_j_coef * (self.costs.dh2 + c2);
+        }
         if let Some(st) = self.uavs.get_mut(u) {
             st.cell = next;
             st.battery -= cost;
@@ -595,7 +629,8 @@ impl World {
         self.slot += 1;
         self.done = match self.mode {
             EpisodeMode::Paper => {
-                needs_recharge || (self.cfg.episode_slots > 0 && self.slot >= self.cfg.episode_slots)
+                needs_recharge
+                    || (self.cfg.episode_slots > 0 && self.slot >= self.cfg.episode_slots)
             }
             EpisodeMode::Mission { slots } => self.slot >= slots,
         };
@@ -692,14 +727,26 @@ mod tests {
         let m = w.mask(0);
         let legal = |mv: Move| m.is_legal(Action { mv, schedule: None });
         assert!(!legal(Move::Hover), "hover costs 5 > beta");
-        assert!(!legal(Move::North) && !legal(Move::East), "away from the depot");
-        assert!(legal(Move::South) && legal(Move::West), "towards the depot keeps beta");
-        assert!(m.is_legal(Action { mv: Move::West, schedule: Some(0) }));
+        assert!(
+            !legal(Move::North) && !legal(Move::East),
+            "away from the depot"
+        );
+        assert!(
+            legal(Move::South) && legal(Move::West),
+            "towards the depot keeps beta"
+        );
+        assert!(m.is_legal(Action {
+            mv: Move::West,
+            schedule: Some(0)
+        }));
         // Homing: only moves that shorten the way home, whatever the battery.
         w.uavs[0].battery = 200;
         w.uavs[0].status = UavStatus::Homing;
         let m = w.mask(0);
-        assert_eq!(m.moves_plain, (1 << Move::South as u8) | (1 << Move::West as u8));
+        assert_eq!(
+            m.moves_plain,
+            (1 << Move::South as u8) | (1 << Move::West as u8)
+        );
     }
 
     #[test]
@@ -734,7 +781,13 @@ mod tests {
         };
         w.act(0, a).unwrap();
         assert_eq!(
-            w.act(1, Action { mv: Move::Hover, schedule: Some(3) }),
+            w.act(
+                1,
+                Action {
+                    mv: Move::Hover,
+                    schedule: Some(3)
+                }
+            ),
             Err(ActError::Illegal),
             "cluster 3 was claimed by UAV 0"
         );
@@ -833,7 +886,14 @@ mod tests {
         assert_eq!(w.observe(0, &mut obs), 57);
         // UAV 0 at depot (0,0), full battery; UAV 1 at (10,10).
         assert_eq!(&obs[..7], &[0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0]);
-        w.act(0, Action { mv: Move::North, schedule: Some(2) }).unwrap();
+        w.act(
+            0,
+            Action {
+                mv: Move::North,
+                schedule: Some(2),
+            },
+        )
+        .unwrap();
         let n = w.observe(1, &mut obs);
         assert_eq!(n, 57);
         assert_eq!(&obs[..4], &[1.0, 1.0, 1.0, 1.0]);

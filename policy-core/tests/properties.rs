@@ -116,14 +116,21 @@ fn run_checked(w: &mut World, p: &mut dyn Policy, seed: u64, max_slots: u32) -> 
     while slots < max_slots {
         let r = step_slot(w, p);
         slots += 1;
-        assert!(r.power_mw.is_finite() && r.power_mw >= 0.0, "power {}", r.power_mw);
+        assert!(
+            r.power_mw.is_finite() && r.power_mw >= 0.0,
+            "power {}",
+            r.power_mw
+        );
         assert!(r.energy_j.is_finite() && r.energy_j >= 0.0);
         assert!(r.reward.is_finite());
         for &a in w.ages() {
             assert!((1..=cfg.age_max).contains(&a), "age {a}");
         }
         for (u, s) in w.uavs().iter().enumerate() {
-            assert!(s.cell[0] < cfg.grid_n && s.cell[1] < cfg.grid_n, "UAV {u} left the grid");
+            assert!(
+                s.cell[0] < cfg.grid_n && s.cell[1] < cfg.grid_n,
+                "UAV {u} left the grid"
+            );
             if cfg.battery_enabled {
                 let beta = w.beta(u);
                 assert!(beta >= 0, "UAV {u} beta {beta} < 0");
@@ -207,6 +214,10 @@ fn paper_missions_do_recharge() {
                 break;
             }
         }
-        assert!(landings.iter().all(|&n| n >= 2), "{}: {landings:?}", p.name());
+        assert!(
+            landings.iter().all(|&n| n >= 2),
+            "{}: {landings:?}",
+            p.name()
+        );
     }
 }

@@ -34,9 +34,8 @@ pub fn step_slot<P: Policy + ?Sized>(world: &mut World, policy: &mut P) -> SlotR
     for u in 0..world.n_uavs() {
         if world.needs_decision(u) {
             let mask = world.mask(u);
-            let a = mask.shield(policy.decide(world, u, &mask));
-            // `a` is legal for this very mask, so `act` cannot refuse it.
-            let _ = world.act(u, a);
+            let a = policy.decide(world, u, &mask);
+            world.act_masked(u, a, &mask);
         }
     }
     world.end_slot()

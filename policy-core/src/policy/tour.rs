@@ -3,12 +3,19 @@
 //!
 //! At each episode start the clusters are split among the UAVs: one short closed tour over all
 //! centroid cells (nearest-neighbour construction, then 2-opt) is cut into `U` contiguous arcs
-//! of equal size, and each UAV takes the arc nearest to where it starts. Each UAV then flies its
-//! arc as a closed tour, centroid cell by centroid cell. Every slot it schedules the free
-//! cluster with the best immediate trade-off `g * delta_l * A_l - lambda * P_l / K` (age served
-//! against the transmit power its devices need from the UAV's new cell) — with `lambda = 0`
-//! that is the oldest cluster; with a large `lambda` mostly the cluster below. It schedules
-//! nothing when no cluster is worth its power.
+//! of equal size, and each UAV takes the arc nearest to where it starts, re-optimised as its own
+//! closed tour. Scores trade the age a cluster would shed against the transmit power its
+//! devices need: `g * delta_l * A_l - lambda * P_l / K` (`g` = [`DEFAULT_AGE_GAIN`]).
+//!
+//! - Motion: each slot the UAV heads for the centroid of its own free cluster with the best
+//!   score seen from its cell (or, with [`Tour::circuit`], simply flies its closed tour
+//!   centroid by centroid).
+//! - Schedule: the free cluster with the best score from the UAV's new cell — the cluster below
+//!   when power matters, the oldest near one when age does; nothing when no cluster is worth
+//!   its power (`lambda > 0`).
+//!
+//! Heading for the best own cluster halves GA's power at about GA's age on the `paper` preset;
+//! flying the fixed circuit saves more power but ages more (measured in the README).
 
 use heapless::Vec;
 
@@ -17,11 +24,16 @@ use crate::shield::{Action, ActionMask, Move};
 use crate::world::{depot_cell, manhattan, World};
 use crate::{MAX_CLUSTERS, MAX_UAVS};
 
+/// Default weight of the age term against power in Tour's score (tuned on the `paper` preset,
+/// lambda = 25: see the crate README's measurements).
+pub const DEFAULT_AGE_GAIN: f32 = 8.0;
+
 /// The Tour baseline.
 #[derive(Clone, Debug)]
 pub struct Tour {
     lambda: f32,
     age_gain: f32,
+    circuit: bool,
     tours: [Vec<u8, MAX_CLUSTERS>; MAX_UAVS],
     next: [usize; MAX_UAVS],
 }
@@ -29,7 +41,7 @@ pub struct Tour {
 impl Tour {
     /// A tour policy that weighs power with `lambda` (use the reward's `lambda`).
     pub fn new(lambda: f32) -> Self {
-        Self::with_age_gain(lambda, 1.0)
+        Self::with_age_gain(lambda, DEFAULT_AGE_GAIN)
     }
 
     /// As [`Tour::new`] with the age term scaled by `age_gain` (> 1 favours age).
@@ -37,9 +49,16 @@ impl Tour {
         Self {
             lambda,
             age_gain,
+            circuit: false,
             tours: Default::default(),
             next: [0; MAX_UAVS],
         }
+    }
+
+    /// Fly the closed tour waypoint by waypoint instead of heading for the best own cluster.
+    pub fn circuit(mut self, on: bool) -> Self {
+        self.circuit = on;
+        self
     }
 
     /// UAV `u`'s tour (cluster indices in flying order).
@@ -126,7 +145,9 @@ impl Tour {
             };
             if let Some((i, _)) = tour.iter().enumerate().min_by_key(|(i, &c)| {
                 (
-                    cells.get(usize::from(c)).map_or(u32::MAX, |&x| manhattan(x, me.cell)),
+                    cells
+                        .get(usize::from(c))
+                        .map_or(u32::MAX, |&x| manhattan(x, me.cell)),
                     *i,
                 )
             }) {
@@ -195,6 +216,24 @@ impl Policy for Tour {
             *next = (*next + 1) % len;
         }
         let moves = mask.moves_plain | mask.moves_sched;
+        if !self.circuit {
+            // Fly towards the own cluster with the best trade-off seen from here.
+            let inv_k = 1.0 / f32::from(world.config().devices);
+            let mut best = f32::NEG_INFINITY;
+            for &c in tour.iter() {
+                let l = usize::from(c);
+                if (mask.clusters >> l) & 1 == 0 {
+                    continue;
+                }
+                let score =
+                    self.age_gain * world.cluster_weight(l) * f32::from(world.cluster_age(l))
+                        - self.lambda * world.cluster_power_mw(l, me.cell) * inv_k;
+                if score > best {
+                    best = score;
+                    target = world.centroid_cell(l);
+                }
+            }
+        }
         let mv = step_toward(me.cell, target, moves, n).unwrap_or(Move::Hover);
         let next_cell = mv.apply(me.cell, n).unwrap_or(me.cell);
         let schedule = if mask.moves_sched & (1 << mv as u8) != 0 {

@@ -1,0 +1,219 @@
+//! Evaluation of policies on a scenario: the metrics table and its JSON.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use policy_core::metrics::round_robin_age_bound;
+use policy_core::policy::{run_episode, Greedy, NearestNeighbour, Policy, RandomWalk, Tour};
+use policy_core::rng::derive_seed;
+use policy_core::{Deployment, EpisodeMode, Metrics, World};
+use serde::Serialize;
+
+/// A policy named on the command line.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PolicySpec {
+    /// Random walk.
+    Rw,
+    /// Greedy age.
+    Ga,
+    /// Nearest neighbour.
+    Nn,
+    /// The Tour baseline.
+    Tour,
+    /// A trained DQN from a run folder or checkpoint.
+    Dqn(PathBuf),
+}
+
+impl PolicySpec {
+    /// Display name.
+    pub fn name(&self) -> String {
+        match self {
+            PolicySpec::Rw => "rw".into(),
+            PolicySpec::Ga => "ga".into(),
+            PolicySpec::Nn => "nn".into(),
+            PolicySpec::Tour => "tour".into(),
+            PolicySpec::Dqn(p) => format!("dqn:{}", p.display()),
+        }
+    }
+}
+
+/// Parses `rw,ga,nn,tour,dqn:PATH`.
+pub fn parse_policies(s: &str) -> Result<Vec<PolicySpec>> {
+    let mut out = Vec::new();
+    for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let spec = match part {
+            "rw" => PolicySpec::Rw,
+            "ga" => PolicySpec::Ga,
+            "nn" => PolicySpec::Nn,
+            "tour" => PolicySpec::Tour,
+            p if p.starts_with("dqn:") => PolicySpec::Dqn(PathBuf::from(&p[4..])),
+            other => bail!("unknown policy `{other}` (expected rw, ga, nn, tour or dqn:PATH)"),
+        };
+        out.push(spec);
+    }
+    if out.is_empty() {
+        bail!("no policy given (expected e.g. --policy rw,ga,nn,tour)");
+    }
+    Ok(out)
+}
+
+/// Builds a policy. `lambda` parametrises Tour; `seed` the random baselines.
+pub fn make_policy(
+    spec: &PolicySpec,
+    dep: &Deployment,
+    lambda: f32,
+    seed: u64,
+) -> Result<Box<dyn Policy>> {
+    Ok(match spec {
+        PolicySpec::Rw => Box::new(RandomWalk::new(seed)),
+        PolicySpec::Ga => Box::new(Greedy),
+        PolicySpec::Nn => Box::new(NearestNeighbour::new(seed)),
+        PolicySpec::Tour => Box::new(Tour::new(lambda)),
+        PolicySpec::Dqn(path) => crate::dqn_policy::load_policy(path, dep)?,
+    })
+}
+
+/// Evaluation settings.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct EvalSettings {
+    /// Episodes (or missions) per policy.
+    pub episodes: u32,
+    /// Reward weight of power.
+    pub lambda: f32,
+    /// Mission length; `None` runs paper episodes.
+    pub mission_slots: Option<u32>,
+    /// Base seed; episode `i` uses `derive_seed(seed, i)` for every policy (common random numbers).
+    pub seed: u64,
+}
+
+/// One policy's evaluation.
+#[derive(Clone, Debug, Serialize)]
+pub struct PolicyResult {
+    /// Policy name.
+    pub policy: String,
+    /// Ergodic age `sum delta_k A_k` (slots).
+    pub ergodic_age: f64,
+    /// Ergodic IoT power `(1/K) sum P_k` (mW).
+    pub ergodic_power_mw: f64,
+    /// Accumulated reward per episode.
+    pub reward_per_episode: f64,
+    /// Mean episode length (slots).
+    pub episode_len: f64,
+    /// UAV propulsion + relay energy per delivered device update (kJ).
+    pub energy_per_update_kj: f64,
+    /// Slots evaluated.
+    pub slots: u64,
+    /// Episodes evaluated.
+    pub episodes: u64,
+    /// Landings to recharge per UAV (mission mode).
+    pub recharges: Vec<u32>,
+}
+
+impl PolicyResult {
+    fn from_metrics(policy: String, m: &Metrics, uavs: usize) -> Self {
+        Self {
+            policy,
+            ergodic_age: m.ergodic_age(),
+            ergodic_power_mw: m.ergodic_power_mw(),
+            reward_per_episode: m.reward_per_episode(),
+            episode_len: m.mean_episode_len(),
+            energy_per_update_kj: m.energy_per_update_j() / 1000.0,
+            slots: m.slots,
+            episodes: m.episodes,
+            recharges: m.recharges[..uavs].to_vec(),
+        }
+    }
+}
+
+/// Runs `policy` for the configured episodes; `tick` is called after each.
+pub fn evaluate(
+    dep: &Deployment,
+    policy: &mut dyn Policy,
+    name: String,
+    s: &EvalSettings,
+    mut tick: impl FnMut(),
+) -> Result<PolicyResult> {
+    let mode = match s.mission_slots {
+        Some(t) => EpisodeMode::Mission { slots: t },
+        None => EpisodeMode::Paper,
+    };
+    let mut world = World::new(dep, mode)?;
+    world.set_lambda(s.lambda);
+    let mut m = Metrics::new();
+    for i in 0..s.episodes {
+        run_episode(
+            &mut world,
+            policy,
+            derive_seed(s.seed, u64::from(i)),
+            &mut m,
+        );
+        tick();
+    }
+    Ok(PolicyResult::from_metrics(name, &m, world.n_uavs()))
+}
+
+/// Evaluates several policies with a progress bar.
+pub fn evaluate_all(
+    dep: &Deployment,
+    specs: &[PolicySpec],
+    s: &EvalSettings,
+    quiet: bool,
+) -> Result<Vec<PolicyResult>> {
+    let total = u64::from(s.episodes) * specs.len() as u64;
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(total)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix:>10} [{bar:30}] {pos}/{len} episodes {elapsed_precise} eta {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let mut out = Vec::new();
+    for spec in specs {
+        let mut p = make_policy(spec, dep, s.lambda, s.seed)?;
+        bar.set_prefix(spec.name());
+        out.push(evaluate(dep, p.as_mut(), spec.name(), s, || bar.inc(1))?);
+    }
+    bar.finish_and_clear();
+    Ok(out)
+}
+
+/// The round-robin age bound of the deployment.
+pub fn rr_bound(dep: &Deployment) -> f64 {
+    round_robin_age_bound(
+        usize::from(dep.config.clusters),
+        usize::from(dep.config.uavs),
+    )
+}
+
+/// Renders the results as a text table.
+pub fn table(results: &[PolicyResult], bound: f64) -> String {
+    let mut s = format!(
+        "{:<24} {:>12} {:>14} {:>16} {:>11} {:>16} {:>9}\n",
+        "policy",
+        "ergodic age",
+        "power (mW)",
+        "reward/episode",
+        "ep. length",
+        "kJ per update",
+        "RR bound"
+    );
+    for r in results {
+        s.push_str(&format!(
+            "{:<24} {:>12.3} {:>14.4} {:>16.2} {:>11.1} {:>16.3} {:>9.3}\n",
+            r.policy,
+            r.ergodic_age,
+            r.ergodic_power_mw,
+            r.reward_per_episode,
+            r.episode_len,
+            r.energy_per_update_kj,
+            bound
+        ));
+    }
+    s
+}

@@ -1,0 +1,309 @@
+//! Scenario generation (devices, size-constrained k-means clusters, centroids) and the
+//! scenario file format.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use policy_core::config::Preset;
+use policy_core::{Deployment, Device, ScenarioConfig};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::cluster::{size_constrained_kmeans, ClusterParams};
+
+/// The `format` string of scenario files.
+pub const FORMAT: &str = "uav-aoi-scenario";
+/// The scenario file version this build writes and reads.
+pub const VERSION: u32 = 1;
+
+/// How a scenario was generated (stored in the file, so it can be regenerated).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Generator {
+    /// Preset name the configuration started from.
+    pub preset: String,
+    /// Seed of device placement and clustering.
+    pub seed: u64,
+    /// k-means++ starts.
+    pub starts: usize,
+    /// Total squared distance of devices to their centroids (m²).
+    pub clustering_cost_m2: f64,
+}
+
+/// A scenario file: the deployment plus how it was made.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioFile {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// File version ([`VERSION`]).
+    pub version: u32,
+    /// Generation parameters.
+    pub generator: Generator,
+    /// FNV-1a hash of the deployment (what model blobs are bound to).
+    pub scenario_hash: u32,
+    /// Configuration, devices, clusters and centroids.
+    pub deployment: Deployment,
+}
+
+/// Overrides of a preset from the command line.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Overrides {
+    /// `K`.
+    pub devices: Option<u16>,
+    /// `U`.
+    pub uavs: Option<u8>,
+    /// `N`.
+    pub grid: Option<u8>,
+    /// `D`.
+    pub depots: Option<u8>,
+    /// `C`.
+    pub capacity: Option<u8>,
+}
+
+/// The configuration of a named preset with overrides; `L` follows as `ceil(K / C)`.
+pub fn configure(preset: &str, o: &Overrides) -> Result<ScenarioConfig> {
+    let Some(mut cfg) = ScenarioConfig::preset_by_name(preset) else {
+        bail!("unknown preset `{preset}` (expected `paper` or `reference-code`)");
+    };
+    let base = cfg;
+    if let Some(k) = o.devices {
+        cfg.devices = k;
+    }
+    if let Some(u) = o.uavs {
+        cfg.uavs = u;
+    }
+    if let Some(n) = o.grid {
+        cfg.grid_n = n;
+    }
+    if let Some(d) = o.depots {
+        cfg.depots = d;
+    }
+    if let Some(c) = o.capacity {
+        cfg.cluster_capacity = c;
+    }
+    let l = cfg.default_clusters();
+    cfg.clusters = u8::try_from(l).unwrap_or(u8::MAX);
+    if cfg != base {
+        cfg.preset = Preset::Custom;
+    }
+    cfg.validate()
+        .with_context(|| format!("invalid scenario configuration (preset `{preset}`)"))?;
+    Ok(cfg)
+}
+
+/// Places `K` devices uniformly on cell centres (seeded) and clusters them.
+pub fn generate(
+    cfg: ScenarioConfig,
+    preset: &str,
+    seed: u64,
+    starts: usize,
+) -> Result<ScenarioFile> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let n = u32::from(cfg.grid_n);
+    let k = usize::from(cfg.devices);
+    let cells: Vec<[u8; 2]> = (0..k)
+        .map(|_| [rng.random_range(0..n) as u8, rng.random_range(0..n) as u8])
+        .collect();
+    let points: Vec<[f64; 2]> = cells
+        .iter()
+        .map(|&c| {
+            let p = policy_core::physics::cell_offset_m(&cfg, c);
+            [f64::from(p[0]), f64::from(p[1])]
+        })
+        .collect();
+    let mut params = ClusterParams::new(
+        usize::from(cfg.clusters),
+        usize::from(cfg.cluster_capacity),
+        seed,
+    );
+    params.starts = starts;
+    let clustering = size_constrained_kmeans(&points, &params).context("clustering failed")?;
+    let weight = 1.0 / cfg.devices as f32;
+    let mut devices = heapless::Vec::new();
+    for (cell, &cl) in cells.iter().zip(&clustering.assignment) {
+        let d = Device {
+            cell: *cell,
+            cluster: cl as u8,
+            weight,
+        };
+        if devices.push(d).is_err() {
+            bail!(
+                "more devices than the capacity of {}",
+                policy_core::MAX_DEVICES
+            );
+        }
+    }
+    let mut centroids = heapless::Vec::new();
+    for c in &clustering.centroids {
+        if centroids.push([c[0] as f32, c[1] as f32]).is_err() {
+            bail!(
+                "more clusters than the capacity of {}",
+                policy_core::MAX_CLUSTERS
+            );
+        }
+    }
+    let deployment = Deployment {
+        config: cfg,
+        devices,
+        centroids,
+    };
+    deployment
+        .validate()
+        .context("generated deployment is invalid")?;
+    Ok(ScenarioFile {
+        format: FORMAT.to_string(),
+        version: VERSION,
+        generator: Generator {
+            preset: preset.to_string(),
+            seed,
+            starts,
+            clustering_cost_m2: clustering.cost,
+        },
+        scenario_hash: deployment.scenario_hash(),
+        deployment,
+    })
+}
+
+impl ScenarioFile {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<ScenarioFile> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read scenario file {}", path.display()))?;
+        let file: ScenarioFile = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a valid scenario file", path.display()))?;
+        if file.format != FORMAT {
+            bail!(
+                "{}: format is `{}`, expected `{FORMAT}`",
+                path.display(),
+                file.format
+            );
+        }
+        if file.version != VERSION {
+            bail!(
+                "{}: scenario version {} is not supported (this build reads {VERSION})",
+                path.display(),
+                file.version
+            );
+        }
+        file.deployment
+            .validate()
+            .with_context(|| format!("{}: invalid deployment", path.display()))?;
+        let hash = file.deployment.scenario_hash();
+        if hash != file.scenario_hash {
+            bail!(
+                "{}: scenario hash {:08x} does not match its contents ({hash:08x}); the file was edited or damaged",
+                path.display(),
+                file.scenario_hash
+            );
+        }
+        Ok(file)
+    }
+
+    /// Writes the file as pretty JSON, atomically (temporary file, then rename).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(self)?;
+        crate::util::write_atomic(path, text.as_bytes())
+    }
+
+    /// A short human-readable summary.
+    pub fn summary(&self) -> String {
+        let d = &self.deployment;
+        let c = &d.config;
+        let mut sizes = vec![0usize; usize::from(c.clusters)];
+        for dev in &d.devices {
+            sizes[usize::from(dev.cluster)] += 1;
+        }
+        let min = sizes.iter().min().copied().unwrap_or(0);
+        let max = sizes.iter().max().copied().unwrap_or(0);
+        let mut distinct: Vec<[u8; 2]> = d.devices.iter().map(|d| d.cell).collect();
+        distinct.sort_unstable();
+        distinct.dedup();
+        format!(
+            "scenario {:08x} (preset {}, seed {})\n  grid {}x{} cells of {} m, BS at the centre, {} depot(s)\n  {} devices on {} distinct cells, {} clusters of {}..={} devices (C = {})\n  {} UAVs, {} actions/UAV, observation {} features\n  clustering cost {:.0} m^2 ({:.1} m rms to centroid)",
+            self.scenario_hash,
+            self.generator.preset,
+            self.generator.seed,
+            c.grid_n,
+            c.grid_n,
+            c.cell_m,
+            c.depots,
+            c.devices,
+            distinct.len(),
+            c.clusters,
+            min,
+            max,
+            c.cluster_capacity,
+            c.uavs,
+            c.n_actions(),
+            c.obs_dim(),
+            self.generator.clustering_cost_m2,
+            (self.generator.clustering_cost_m2 / f64::from(c.devices)).sqrt(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_scenario_is_valid_and_deterministic() {
+        let cfg = configure("paper", &Overrides::default()).unwrap();
+        let a = generate(cfg, "paper", 1, 4).unwrap();
+        let b = generate(cfg, "paper", 1, 4).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.deployment.devices.len(), 100);
+        assert_eq!(a.deployment.centroids.len(), 25);
+        let c = generate(cfg, "paper", 2, 4).unwrap();
+        assert_ne!(a.scenario_hash, c.scenario_hash);
+    }
+
+    #[test]
+    fn overrides_recompute_clusters_and_are_validated() {
+        let o = Overrides {
+            devices: Some(50),
+            uavs: Some(3),
+            ..Default::default()
+        };
+        let cfg = configure("paper", &o).unwrap();
+        assert_eq!((cfg.devices, cfg.uavs, cfg.clusters), (50, 3, 13));
+        assert_eq!(cfg.preset, Preset::Custom);
+        let bad = Overrides {
+            uavs: Some(0),
+            ..Default::default()
+        };
+        assert!(configure("paper", &bad).is_err());
+        let bad = Overrides {
+            depots: Some(7),
+            ..Default::default()
+        };
+        assert!(configure("paper", &bad).is_err());
+        assert!(configure("nope", &Overrides::default()).is_err());
+    }
+
+    #[test]
+    fn load_rejects_edited_and_broken_files() {
+        let dir = std::env::temp_dir().join(format!("scn-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let cfg = configure("paper", &Overrides::default()).unwrap();
+        let f = generate(cfg, "paper", 3, 2).unwrap();
+        let p = dir.join("s.json");
+        f.save(&p).unwrap();
+        assert_eq!(ScenarioFile::load(&p).unwrap(), f);
+        let mut edited = f.clone();
+        edited.deployment.devices[0].cell = [0, 0];
+        edited.deployment.devices[1].cell = [0, 0];
+        std::fs::write(&p, serde_json::to_string(&edited).unwrap()).unwrap();
+        let err = format!("{:#}", ScenarioFile::load(&p).unwrap_err());
+        assert!(err.contains("hash"), "{err}");
+        std::fs::write(&p, "{not json").unwrap();
+        assert!(ScenarioFile::load(&p).is_err());
+        let mut bad = f.clone();
+        bad.deployment.devices[0].cluster = 99;
+        std::fs::write(&p, serde_json::to_string(&bad).unwrap()).unwrap();
+        let err = format!("{:#}", ScenarioFile::load(&p).unwrap_err());
+        assert!(err.contains("cluster"), "{err}");
+        assert!(ScenarioFile::load(&dir.join("missing.json")).is_err());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -1,0 +1,160 @@
+//! Little-endian cursors over payload bytes that cannot panic.
+//!
+//! A [`Reader`] past the end of its input reads zeros: that is exactly MAVLink 2's
+//! zero-extension of truncated payloads. A [`Writer`] past the end of its output drops bytes;
+//! every message writes into an array of its own full length, so that never happens.
+
+/// Reads little-endian values in sequence; missing bytes read as zero.
+pub(crate) struct Reader<'a> {
+    buf: &'a [u8],
+    pos: usize,
+}
+
+impl<'a> Reader<'a> {
+    pub(crate) const fn new(buf: &'a [u8]) -> Self {
+        Reader { buf, pos: 0 }
+    }
+
+    fn array<const N: usize>(&mut self) -> [u8; N] {
+        let mut out = [0u8; N];
+        if let Some(src) = self.buf.get(self.pos..) {
+            for (d, s) in out.iter_mut().zip(src) {
+                *d = *s;
+            }
+        }
+        self.pos = self.pos.saturating_add(N);
+        out
+    }
+
+    pub(crate) fn u8(&mut self) -> u8 {
+        u8::from_le_bytes(self.array())
+    }
+
+    pub(crate) fn i8(&mut self) -> i8 {
+        i8::from_le_bytes(self.array())
+    }
+
+    pub(crate) fn u16(&mut self) -> u16 {
+        u16::from_le_bytes(self.array())
+    }
+
+    pub(crate) fn i16(&mut self) -> i16 {
+        i16::from_le_bytes(self.array())
+    }
+
+    pub(crate) fn u32(&mut self) -> u32 {
+        u32::from_le_bytes(self.array())
+    }
+
+    pub(crate) fn i32(&mut self) -> i32 {
+        i32::from_le_bytes(self.array())
+    }
+
+    pub(crate) fn f32(&mut self) -> f32 {
+        f32::from_le_bytes(self.array())
+    }
+
+    pub(crate) fn u16_array<const N: usize>(&mut self) -> [u16; N] {
+        let mut out = [0u16; N];
+        for v in out.iter_mut() {
+            *v = self.u16();
+        }
+        out
+    }
+}
+
+/// Writes little-endian values in sequence; bytes past the end are dropped.
+pub(crate) struct Writer<'a> {
+    buf: &'a mut [u8],
+    pos: usize,
+}
+
+impl<'a> Writer<'a> {
+    pub(crate) fn new(buf: &'a mut [u8]) -> Self {
+        Writer { buf, pos: 0 }
+    }
+
+    fn bytes(&mut self, src: &[u8]) {
+        if let Some(dst) = self.buf.get_mut(self.pos..) {
+            for (d, s) in dst.iter_mut().zip(src) {
+                *d = *s;
+            }
+        }
+        self.pos = self.pos.saturating_add(src.len());
+    }
+
+    pub(crate) fn u8(&mut self, v: u8) {
+        self.bytes(&v.to_le_bytes());
+    }
+
+    pub(crate) fn i8(&mut self, v: i8) {
+        self.bytes(&v.to_le_bytes());
+    }
+
+    pub(crate) fn u16(&mut self, v: u16) {
+        self.bytes(&v.to_le_bytes());
+    }
+
+    pub(crate) fn i16(&mut self, v: i16) {
+        self.bytes(&v.to_le_bytes());
+    }
+
+    pub(crate) fn u32(&mut self, v: u32) {
+        self.bytes(&v.to_le_bytes());
+    }
+
+    pub(crate) fn i32(&mut self, v: i32) {
+        self.bytes(&v.to_le_bytes());
+    }
+
+    pub(crate) fn f32(&mut self, v: f32) {
+        self.bytes(&v.to_le_bytes());
+    }
+
+    pub(crate) fn u16_array(&mut self, vs: &[u16]) {
+        for &v in vs {
+            self.u16(v);
+        }
+    }
+
+    /// Bytes written so far (including any dropped past the end).
+    #[cfg(test)]
+    pub(crate) const fn position(&self) -> usize {
+        self.pos
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_reader_zero_extends() {
+        let mut r = Reader::new(&[0x78, 0x56, 0x34]);
+        assert_eq!(r.u32(), 0x0034_5678);
+        assert_eq!(r.u16(), 0);
+        assert_eq!(r.f32(), 0.0);
+    }
+
+    #[test]
+    fn test_writer_drops_past_end() {
+        let mut buf = [0u8; 3];
+        let mut w = Writer::new(&mut buf);
+        w.u16(0xBEEF);
+        w.u32(0x1122_3344);
+        assert_eq!(w.position(), 6);
+        assert_eq!(buf, [0xEF, 0xBE, 0x44]);
+    }
+
+    #[test]
+    fn test_signed_and_float() {
+        let mut buf = [0u8; 11];
+        let mut w = Writer::new(&mut buf);
+        w.i8(-1);
+        w.i16(-2);
+        w.i32(-3);
+        w.f32(1.5);
+        let mut r = Reader::new(&buf);
+        assert_eq!((r.i8(), r.i16(), r.i32(), r.f32()), (-1, -2, -3, 1.5));
+    }
+}

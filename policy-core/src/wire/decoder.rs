@@ -1,0 +1,377 @@
+//! Stream decoder: frames out of an arbitrary byte stream (serial link, UDP, a log file).
+
+use super::frame::{check_header, parse_frame, FrameRepr, MAGIC, MAX_FRAME_LEN};
+use super::WireError;
+
+/// Size of the decoder's buffer: the longest MAVLink 2 frame, signature included.
+pub const DECODER_BUF_LEN: usize = 280;
+
+/// Splits a byte stream into MAVLink 2 frames, resynchronising after garbage and errors.
+///
+/// * Bytes before a `0xFD` are skipped silently (counted in [`skipped`](Self::skipped)).
+/// * A candidate frame is judged as soon as its bytes allow: a bad incompat flag, an
+///   unknown message id or an impossible length at the header, a bad checksum once the
+///   whole frame is in. Each such frame is reported once as an `Err`, and scanning restarts
+///   at the byte after its `0xFD`, so a valid frame hidden inside it is still found.
+///
+/// Feed it with [`decode`](Self::decode) (an iterator over everything a slice completes) or
+/// byte by byte with [`push`](Self::push). The decoder holds at most one partial frame in a
+/// fixed 280-byte buffer; it never allocates and never panics.
+#[derive(Debug, Clone)]
+pub struct Decoder {
+    buf: [u8; DECODER_BUF_LEN],
+    len: usize,
+    skipped: u32,
+}
+
+impl Default for Decoder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Decoder {
+    /// An empty decoder (usable in a `static`).
+    pub const fn new() -> Self {
+        Decoder {
+            buf: [0; DECODER_BUF_LEN],
+            len: 0,
+            skipped: 0,
+        }
+    }
+
+    /// Feeds one byte; returns what it completes, if anything.
+    ///
+    /// After an error the bytes already buffered are rescanned and may hold more than one
+    /// result; `push` returns the first, the next call (or [`poll`](Self::poll)) the
+    /// others. [`decode`](Self::decode) drains them for you.
+    pub fn push(&mut self, byte: u8) -> Option<Result<FrameRepr, WireError>> {
+        self.append(byte);
+        self.poll()
+    }
+
+    /// Everything that the bytes of `data` complete, in stream order.
+    pub fn decode<'d, 'b>(&'d mut self, data: &'b [u8]) -> Decode<'d, 'b> {
+        Decode {
+            decoder: self,
+            input: data,
+        }
+    }
+
+    /// Judges the buffered bytes without new input: returns the next result if the buffer
+    /// holds one, `None` once it holds nothing or only the start of a frame.
+    pub fn poll(&mut self) -> Option<Result<FrameRepr, WireError>> {
+        loop {
+            let len = self.len.min(DECODER_BUF_LEN);
+            let buf = self.buf.get(..len).unwrap_or(&[]);
+            match check_header(buf) {
+                Ok(None) => return None,
+                Ok(Some((frame_len, _))) if frame_len > len => return None,
+                Ok(Some(_)) => {
+                    return match parse_frame(buf) {
+                        Ok((repr, n)) => {
+                            self.consume(n);
+                            Some(Ok(repr))
+                        }
+                        Err(e) => {
+                            self.consume(1);
+                            Some(Err(e))
+                        }
+                    };
+                }
+                Err(WireError::BadMagic) => {
+                    let n = buf.iter().position(|&b| b == MAGIC).unwrap_or(len);
+                    self.skipped = self
+                        .skipped
+                        .saturating_add(u32::try_from(n).unwrap_or(u32::MAX));
+                    self.consume(n);
+                }
+                Err(e) => {
+                    self.consume(1);
+                    return Some(Err(e));
+                }
+            }
+        }
+    }
+
+    /// Number of bytes skipped as garbage outside any candidate frame (saturating).
+    pub const fn skipped(&self) -> u32 {
+        self.skipped
+    }
+
+    /// Number of bytes buffered: the start of a frame, or bytes waiting to be rescanned.
+    pub const fn buffered(&self) -> usize {
+        self.len
+    }
+
+    /// Drops the buffered bytes (e.g. after a link reset).
+    pub fn reset(&mut self) {
+        self.len = 0;
+    }
+
+    fn append(&mut self, byte: u8) {
+        // Nothing buffered and not a start marker: skip without touching the buffer.
+        if self.len == 0 && byte != MAGIC {
+            self.skipped = self.skipped.saturating_add(1);
+            return;
+        }
+        // Cannot happen (a judged buffer is shorter than MAX_FRAME_LEN < DECODER_BUF_LEN),
+        // but if it did, losing the oldest byte is the safe answer.
+        if self.len >= DECODER_BUF_LEN {
+            self.consume(1);
+        }
+        if let Some(slot) = self.buf.get_mut(self.len) {
+            *slot = byte;
+            self.len = self.len.saturating_add(1);
+        }
+    }
+
+    /// Removes the first `n` buffered bytes.
+    fn consume(&mut self, n: usize) {
+        let Some(live) = self.buf.get_mut(..self.len) else {
+            // len is never above the buffer size; if it were, start over.
+            self.len = 0;
+            return;
+        };
+        if n >= live.len() {
+            self.len = 0;
+        } else {
+            live.copy_within(n.., 0);
+            self.len = live.len() - n;
+        }
+    }
+}
+
+const _: () = assert!(MAX_FRAME_LEN < DECODER_BUF_LEN);
+
+/// Iterator returned by [`Decoder::decode`].
+#[derive(Debug)]
+pub struct Decode<'d, 'b> {
+    decoder: &'d mut Decoder,
+    input: &'b [u8],
+}
+
+impl Decode<'_, '_> {
+    /// The input bytes not fed to the decoder yet.
+    pub fn remaining(&self) -> &[u8] {
+        self.input
+    }
+}
+
+impl core::iter::FusedIterator for Decode<'_, '_> {}
+
+impl Iterator for Decode<'_, '_> {
+    type Item = Result<FrameRepr, WireError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if let Some(result) = self.decoder.poll() {
+                return Some(result);
+            }
+            let (&byte, rest) = self.input.split_first()?;
+            self.input = rest;
+            self.decoder.append(byte);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::frame::tests::{fixtures, heartbeat_repr, same, HEARTBEAT_BYTES};
+    use super::super::message::{Heartbeat, Message};
+    use super::*;
+    use std::vec::Vec;
+
+    fn decode_all(bytes: &[u8]) -> Vec<Result<FrameRepr, WireError>> {
+        let mut d = Decoder::new();
+        let mut out: Vec<_> = d.decode(bytes).collect();
+        assert!(d.buffered() < MAX_FRAME_LEN);
+        out.extend(core::iter::from_fn(|| d.poll()));
+        out
+    }
+
+    fn stream_of_fixtures() -> Vec<u8> {
+        fixtures()
+            .iter()
+            .flat_map(|(b, _)| b.iter().copied())
+            .collect()
+    }
+
+    #[test]
+    fn test_fixture_stream() {
+        let stream = stream_of_fixtures();
+        let got = decode_all(&stream);
+        let want = fixtures();
+        assert_eq!(got.len(), want.len());
+        for (g, (_, w)) in got.iter().zip(want.iter()) {
+            assert!(same(g.as_ref().expect("valid frame"), w));
+        }
+    }
+
+    #[test]
+    fn test_chunking_does_not_matter() {
+        let stream = stream_of_fixtures();
+        let whole = decode_all(&stream);
+        for chunk in [1, 2, 3, 7, 20, 64] {
+            let mut d = Decoder::new();
+            let mut got = Vec::new();
+            for c in stream.chunks(chunk) {
+                got.extend(d.decode(c));
+            }
+            assert_eq!(got.len(), whole.len(), "chunk {chunk}");
+        }
+        // push(), byte by byte.
+        let mut d = Decoder::new();
+        let n = stream.iter().filter_map(|&b| d.push(b)).count();
+        assert_eq!(n, whole.len());
+        assert_eq!(d.buffered(), 0);
+    }
+
+    #[test]
+    fn test_garbage_between_frames() {
+        let mut stream = Vec::new();
+        stream.extend_from_slice(b"\x00\x01garbage\xFE\xFF");
+        stream.extend_from_slice(&HEARTBEAT_BYTES);
+        stream.extend_from_slice(b"more junk \x55\xAA");
+        stream.extend_from_slice(&HEARTBEAT_BYTES);
+        let mut d = Decoder::new();
+        let got: Vec<_> = d.decode(&stream).collect();
+        assert_eq!(got, [Ok(heartbeat_repr()), Ok(heartbeat_repr())]);
+        assert_eq!(d.skipped(), 11 + 12);
+    }
+
+    #[test]
+    fn test_resync_after_false_start() {
+        // A stray 0xFD whose "header" claims a long HEARTBEAT-sized frame that swallows a real
+        // frame: reported as BadCrc once complete, then the real frame is found inside it.
+        let mut stream = std::vec![0xFD, 9, 0, 0, 0, 0, 0, 0, 0, 0];
+        stream.extend_from_slice(&HEARTBEAT_BYTES);
+        let got = decode_all(&stream);
+        assert_eq!(got, [Err(WireError::BadCrc), Ok(heartbeat_repr())]);
+    }
+
+    #[test]
+    fn test_resync_after_bad_header() {
+        // 0xFD followed by a signed-frame flag, then an unknown id, then a real frame.
+        let mut stream = std::vec![0xFD, 9, 0x01];
+        stream.extend_from_slice(&[0xFD, 1, 0, 0, 0, 1, 1, 0x39, 0x30, 0x00, 0, 0, 0]);
+        stream.extend_from_slice(&HEARTBEAT_BYTES);
+        let got = decode_all(&stream);
+        assert_eq!(
+            got,
+            [
+                Err(WireError::Unsupported),
+                Err(WireError::UnknownMessage(12345)),
+                Ok(heartbeat_repr())
+            ]
+        );
+    }
+
+    #[test]
+    fn test_bad_length_is_reported() {
+        let mut bytes = HEARTBEAT_BYTES;
+        bytes[1] = 40;
+        let mut stream = bytes.to_vec();
+        stream.extend_from_slice(&HEARTBEAT_BYTES);
+        assert_eq!(
+            decode_all(&stream),
+            [Err(WireError::BadLength), Ok(heartbeat_repr())]
+        );
+    }
+
+    #[test]
+    fn test_bad_crc_then_good() {
+        let mut bad = HEARTBEAT_BYTES;
+        bad[12] ^= 0x10;
+        let mut stream = bad.to_vec();
+        stream.extend_from_slice(&HEARTBEAT_BYTES);
+        assert_eq!(
+            decode_all(&stream),
+            [Err(WireError::BadCrc), Ok(heartbeat_repr())]
+        );
+    }
+
+    #[test]
+    fn test_bit_flips_in_stream() {
+        // Every single-bit flip of every fixture, followed by an intact heartbeat: the flip is
+        // never accepted, nothing panics, and the heartbeat behind it is always recovered.
+        for (bytes, _) in fixtures() {
+            for i in 0..bytes.len() {
+                for bit in 0..8 {
+                    let mut stream = bytes.to_vec();
+                    stream[i] ^= 1 << bit;
+                    stream.extend_from_slice(&HEARTBEAT_BYTES);
+                    let got = decode_all(&stream);
+                    let oks: Vec<_> = got.iter().filter_map(|r| r.as_ref().ok()).collect();
+                    assert!(
+                        !oks.is_empty() && oks.iter().all(|r| **r == heartbeat_repr()),
+                        "flip {i}:{bit}: {got:?}"
+                    );
+                    assert!(got.iter().any(|r| r.is_err()) || i == 0, "flip {i}:{bit}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn test_pseudo_random_garbage_never_panics() {
+        let mut x: u32 = 0x1234_5678;
+        let mut noise = [0u8; 4096];
+        for b in noise.iter_mut() {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            // Plenty of start markers to exercise the rescans.
+            *b = if x % 7 == 0 { MAGIC } else { x as u8 };
+        }
+        let mut d = Decoder::new();
+        let mut count = 0;
+        for chunk in noise.chunks(33) {
+            for r in d.decode(chunk) {
+                count += 1;
+                if let Ok(repr) = r {
+                    let mut buf = [0u8; MAX_FRAME_LEN];
+                    let n = repr.emit(&mut buf).expect("fits");
+                    assert!(same(&parse_frame(&buf[..n]).expect("re-parses").0, &repr));
+                }
+            }
+            assert!(d.buffered() < MAX_FRAME_LEN);
+        }
+        assert!(count > 0);
+        // A real frame after the noise is still found.
+        let mut stream = HEARTBEAT_BYTES.to_vec();
+        stream.extend_from_slice(&HEARTBEAT_BYTES);
+        let got: Vec<_> = d.decode(&stream).filter_map(Result::ok).collect();
+        assert!(got.contains(&heartbeat_repr()));
+    }
+
+    #[test]
+    fn test_push_leaves_backlog_for_poll() {
+        // A stray header announcing a full BATTERY_STATUS (66 bytes) swallows two complete
+        // heartbeats. The push that completes it reports BadCrc; the heartbeats wait in the
+        // buffer and come out of poll() without further input.
+        let mut stream = std::vec![0xFD, 54, 0, 0, 0, 0, 0, 147, 0, 0];
+        stream.extend_from_slice(&HEARTBEAT_BYTES);
+        stream.extend_from_slice(&HEARTBEAT_BYTES);
+        stream.extend_from_slice(&[0; 14]);
+        assert_eq!(stream.len(), 66);
+        let mut d = Decoder::new();
+        let pushed: Vec<_> = stream.iter().filter_map(|&b| d.push(b)).collect();
+        assert_eq!(pushed, [Err(WireError::BadCrc)]);
+        let polled: Vec<_> = core::iter::from_fn(|| d.poll()).collect();
+        assert_eq!(polled, [Ok(heartbeat_repr()), Ok(heartbeat_repr())]);
+        assert_eq!(d.buffered(), 0);
+    }
+
+    #[test]
+    fn test_static_decoder_and_reset() {
+        static EMPTY: Decoder = Decoder::new();
+        let mut d = EMPTY.clone();
+        assert!(d.push(0xFD).is_none());
+        assert_eq!(d.buffered(), 1);
+        d.reset();
+        assert_eq!(d.buffered(), 0);
+        let hb: Message = Heartbeat::default().into();
+        assert_eq!(hb.msg_id(), 0);
+    }
+}

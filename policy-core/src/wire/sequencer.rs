@@ -1,0 +1,99 @@
+//! Per-sender packet sequence numbers.
+
+use super::frame::FrameRepr;
+use super::message::Message;
+
+/// The sending side of one MAVLink system (one UAV): its ids and its wrapping sequence
+/// counter. Each frame it stamps gets the next sequence number, 0 after 255.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Sequencer {
+    sysid: u8,
+    compid: u8,
+    next: u8,
+}
+
+impl Sequencer {
+    /// A sequencer for `sysid`/`compid` whose first frame gets sequence number 0.
+    pub const fn new(sysid: u8, compid: u8) -> Self {
+        Sequencer {
+            sysid,
+            compid,
+            next: 0,
+        }
+    }
+
+    /// System id stamped on every frame.
+    pub const fn sysid(&self) -> u8 {
+        self.sysid
+    }
+
+    /// Component id stamped on every frame.
+    pub const fn compid(&self) -> u8 {
+        self.compid
+    }
+
+    /// Sequence number the next frame will get.
+    pub const fn peek(&self) -> u8 {
+        self.next
+    }
+
+    /// Takes the next sequence number.
+    pub fn next_seq(&mut self) -> u8 {
+        let seq = self.next;
+        self.next = self.next.wrapping_add(1);
+        seq
+    }
+
+    /// Wraps `msg` in a frame from this system with the next sequence number.
+    pub fn frame(&mut self, msg: impl Into<Message>) -> FrameRepr {
+        FrameRepr {
+            seq: self.next_seq(),
+            sysid: self.sysid,
+            compid: self.compid,
+            msg: msg.into(),
+        }
+    }
+}
+
+/// Number of frames lost between two consecutive sequence numbers of one sender
+/// (0 when `current` directly follows `previous`), modulo 256.
+pub const fn frames_lost(previous: u8, current: u8) -> u8 {
+    current.wrapping_sub(previous).wrapping_sub(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::message::Heartbeat;
+    use super::*;
+
+    #[test]
+    fn test_wraps() {
+        let mut s = Sequencer::new(3, 1);
+        for expect in 0..=255u8 {
+            assert_eq!(s.next_seq(), expect);
+        }
+        assert_eq!(s.peek(), 0);
+        let f = s.frame(Heartbeat::default());
+        assert_eq!((f.seq, f.sysid, f.compid), (0, 3, 1));
+        assert_eq!(s.frame(Heartbeat::default()).seq, 1);
+    }
+
+    #[test]
+    fn test_independent_per_system() {
+        let mut a = Sequencer::new(1, 1);
+        let mut b = Sequencer::new(2, 1);
+        a.next_seq();
+        a.next_seq();
+        assert_eq!((a.next_seq(), b.next_seq()), (2, 0));
+        assert_eq!((a.sysid(), b.sysid(), b.compid()), (1, 2, 1));
+    }
+
+    #[test]
+    fn test_frames_lost() {
+        assert_eq!(frames_lost(4, 5), 0);
+        assert_eq!(frames_lost(255, 0), 0);
+        assert_eq!(frames_lost(250, 3), 8);
+        assert_eq!(frames_lost(7, 7), 255);
+    }
+}
