@@ -1,0 +1,536 @@
+//! The flight-controller loop: telemetry in, shielded decision, command, MAVLink frames out.
+//!
+//! `no_std` and allocation-free: this module uses only `core` and `policy-core` (the crate
+//! builds it without `std` when the `host` feature is off), keeps its state in fixed-size
+//! arrays, and encodes every frame into one [`FRAME_BUF_LEN`]-byte buffer that it hands to a
+//! [`FrameSink`]. The decision path cannot panic: no indexing, no unwrapping; whatever should
+//! never happen is counted in [`MissionSummary::faults`].
+//!
+//! One [`FlightController::slot`] call is one slot of the whole fleet, UAVs in index order in
+//! each phase (see the crate docs for the frames of each phase). [`run_mission`] loops it until
+//! the world reports the end of the mission and returns a [`MissionSummary`].
+#![deny(
+    clippy::std_instead_of_core,
+    clippy::alloc_instead_of_core,
+    clippy::indexing_slicing,
+    clippy::unwrap_used,
+    clippy::expect_used,
+    clippy::panic
+)]
+
+use policy_core::physics;
+use policy_core::policy::Policy;
+use policy_core::shield::{Action, Move};
+use policy_core::wire::{
+    consts, BatteryStatus, CommandLong, FrameRepr, Heartbeat, Message, Sequencer,
+    SetPositionTargetLocalNed, CHECKSUM_LEN, HEADER_LEN, MAX_PAYLOAD_LEN,
+};
+use policy_core::world::{SlotReport, UavState, UavStatus, World};
+use policy_core::{Metrics, MAX_UAVS};
+
+/// Size of the frame buffer: the longest frame the loop emits (a full `BATTERY_STATUS`).
+pub const FRAME_BUF_LEN: usize = HEADER_LEN + MAX_PAYLOAD_LEN + CHECKSUM_LEN;
+
+/// Heartbeat `base_mode` in the air: armed, guided (position set-points) and auto.
+pub const BASE_MODE_AIRBORNE: u8 = consts::MAV_MODE_FLAG_SAFETY_ARMED
+    | consts::MAV_MODE_FLAG_GUIDED_ENABLED
+    | consts::MAV_MODE_FLAG_AUTO_ENABLED;
+/// Heartbeat `base_mode` on the ground (charging): guided and auto, disarmed.
+pub const BASE_MODE_GROUND: u8 =
+    consts::MAV_MODE_FLAG_GUIDED_ENABLED | consts::MAV_MODE_FLAG_AUTO_ENABLED;
+
+/// Where the frames go: a serial port, a UDP socket, a log file, a test recorder.
+///
+/// Every closure `FnMut(&[u8])` is a sink (it gets the frame's bytes); implement the trait
+/// directly to see the frame before encoding as well (the tests do).
+pub trait FrameSink {
+    /// One frame: what was encoded, and its bytes on the wire.
+    fn frame(&mut self, repr: &FrameRepr, bytes: &[u8]);
+}
+
+impl<F: FnMut(&[u8])> FrameSink for F {
+    fn frame(&mut self, _repr: &FrameRepr, bytes: &[u8]) {
+        self(bytes)
+    }
+}
+
+/// What the loop did in one slot, for recorders (tests, mission logs). All methods have
+/// empty defaults; `()` records nothing.
+pub trait MissionLog {
+    /// UAV `u` takes `action` in `slot` and is at `cell` after its move.
+    fn action(&mut self, _slot: u32, _u: usize, _action: Action, _cell: [u8; 2]) {}
+    /// The slot closed with `report`; `world` is the state after it.
+    fn slot_closed(&mut self, _report: &SlotReport, _world: &World) {}
+}
+
+impl MissionLog for () {}
+
+/// The kinds of frame the loop emits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum FrameKind {
+    /// `HEARTBEAT`.
+    Heartbeat,
+    /// `COMMAND_LONG` `MAV_CMD_NAV_TAKEOFF`.
+    Takeoff,
+    /// `COMMAND_LONG` `MAV_CMD_NAV_LAND`.
+    Land,
+    /// `COMMAND_LONG` `MAV_CMD_NAV_RETURN_TO_LAUNCH`.
+    ReturnToLaunch,
+    /// `COMMAND_LONG` `MAV_CMD_USER_1` (uplink grant).
+    UplinkGrant,
+    /// `COMMAND_LONG` with any other command (the loop sends none).
+    OtherCommand,
+    /// `SET_POSITION_TARGET_LOCAL_NED`.
+    PositionTarget,
+    /// `BATTERY_STATUS`.
+    BatteryStatus,
+}
+
+impl FrameKind {
+    /// All kinds, in the order summaries print them.
+    pub const ALL: [FrameKind; 8] = [
+        FrameKind::Heartbeat,
+        FrameKind::Takeoff,
+        FrameKind::Land,
+        FrameKind::ReturnToLaunch,
+        FrameKind::UplinkGrant,
+        FrameKind::OtherCommand,
+        FrameKind::PositionTarget,
+        FrameKind::BatteryStatus,
+    ];
+
+    /// The kind of a message.
+    pub fn of(msg: &Message) -> FrameKind {
+        match msg {
+            Message::Heartbeat(_) => FrameKind::Heartbeat,
+            Message::CommandLong(c) => match c.command {
+                consts::MAV_CMD_NAV_TAKEOFF => FrameKind::Takeoff,
+                consts::MAV_CMD_NAV_LAND => FrameKind::Land,
+                consts::MAV_CMD_NAV_RETURN_TO_LAUNCH => FrameKind::ReturnToLaunch,
+                consts::MAV_CMD_USER_1 => FrameKind::UplinkGrant,
+                _ => FrameKind::OtherCommand,
+            },
+            Message::SetPositionTargetLocalNed(_) => FrameKind::PositionTarget,
+            Message::BatteryStatus(_) => FrameKind::BatteryStatus,
+        }
+    }
+
+    /// Stable key used in summaries and JSON (`heartbeat`, `takeoff`, ...).
+    pub const fn key(self) -> &'static str {
+        match self {
+            FrameKind::Heartbeat => "heartbeat",
+            FrameKind::Takeoff => "takeoff",
+            FrameKind::Land => "land",
+            FrameKind::ReturnToLaunch => "return_to_launch",
+            FrameKind::UplinkGrant => "uplink_grant",
+            FrameKind::OtherCommand => "other_command",
+            FrameKind::PositionTarget => "position_target",
+            FrameKind::BatteryStatus => "battery_status",
+        }
+    }
+
+    /// MAVLink name (`COMMAND_LONG/NAV_TAKEOFF` for the commands).
+    pub const fn mavlink_name(self) -> &'static str {
+        match self {
+            FrameKind::Heartbeat => "HEARTBEAT",
+            FrameKind::Takeoff => "COMMAND_LONG/NAV_TAKEOFF",
+            FrameKind::Land => "COMMAND_LONG/NAV_LAND",
+            FrameKind::ReturnToLaunch => "COMMAND_LONG/NAV_RETURN_TO_LAUNCH",
+            FrameKind::UplinkGrant => "COMMAND_LONG/USER_1 (grant)",
+            FrameKind::OtherCommand => "COMMAND_LONG/other",
+            FrameKind::PositionTarget => "SET_POSITION_TARGET_LOCAL_NED",
+            FrameKind::BatteryStatus => "BATTERY_STATUS",
+        }
+    }
+}
+
+/// Frames per kind, and bytes on the wire.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FrameCounts {
+    counts: [u32; 8],
+    /// Bytes of all frames.
+    pub bytes: u64,
+}
+
+impl FrameCounts {
+    /// No frames.
+    pub const fn new() -> Self {
+        Self {
+            counts: [0; 8],
+            bytes: 0,
+        }
+    }
+
+    /// Counts one frame of `kind` and `len` bytes.
+    pub fn add(&mut self, kind: FrameKind, len: usize) {
+        if let Some(c) = self.counts.get_mut(kind as usize) {
+            *c = c.saturating_add(1);
+        }
+        self.bytes = self.bytes.saturating_add(len as u64);
+    }
+
+    /// Frames of `kind`.
+    pub fn get(&self, kind: FrameKind) -> u32 {
+        self.counts.get(kind as usize).copied().unwrap_or(0)
+    }
+
+    /// All frames.
+    pub fn total(&self) -> u32 {
+        self.counts.iter().fold(0u32, |a, &c| a.saturating_add(c))
+    }
+}
+
+/// What a mission did: the metrics `host-trainer eval` computes, and the frames sent.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MissionSummary {
+    /// Ergodic age, power, reward, energy and recharges, recorded exactly as
+    /// `policy_core::policy::run_episode` records them.
+    pub metrics: Metrics,
+    /// Frames per kind.
+    pub frames: FrameCounts,
+    /// Slots run.
+    pub slots: u32,
+    /// Decisions the shield replaced (the policy proposed an illegal action).
+    pub shield_overrides: u32,
+    /// Things that cannot happen: a refused shielded action, a frame that did not fit the
+    /// buffer, a UAV index beyond [`MAX_UAVS`]. Always 0; counted rather than panicking.
+    pub faults: u32,
+}
+
+impl MissionSummary {
+    /// Nothing yet.
+    pub const fn new() -> Self {
+        Self {
+            metrics: Metrics::new(),
+            frames: FrameCounts::new(),
+            slots: 0,
+            shield_overrides: 0,
+            faults: 0,
+        }
+    }
+}
+
+impl Default for MissionSummary {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The link of one UAV: its MAVLink sequence counter and its energy since the last charge.
+#[derive(Clone, Copy, Debug)]
+struct UavLink {
+    seq: Sequencer,
+    /// UAV propulsion + relay energy since the last take-off (J).
+    energy_j: f32,
+}
+
+/// Constants of the deployment the frames need.
+#[derive(Clone, Copy, Debug)]
+struct FrameConsts {
+    /// `tau = d_g / v` in ms.
+    tau_ms: u32,
+    /// Flight height `h_u` (m).
+    height_m: f32,
+    /// `e_max` (quanta).
+    e_max: i32,
+    /// Quanta of a hover slot, `ceil(e_F(0))` (for the remaining flight time).
+    hover_quanta: i32,
+    /// Margin below which the battery reports LOW: twice the recharge threshold.
+    low_margin: i32,
+    battery_enabled: bool,
+}
+
+/// The flight-controller state of the whole fleet (all UAVs in one process). Fixed size.
+#[derive(Clone, Debug)]
+pub struct FlightController {
+    links: [UavLink; MAX_UAVS],
+    k: FrameConsts,
+    buf: [u8; FRAME_BUF_LEN],
+    summary: MissionSummary,
+}
+
+impl FlightController {
+    /// A controller for the fleet of `world`: UAV `u` is MAVLink system `u + 1`, component 1.
+    pub fn new(world: &World) -> Self {
+        let cfg = world.config();
+        let tau_s = cfg.cell_m / cfg.physics.speed_mps;
+        let links = core::array::from_fn(|u| UavLink {
+            seq: Sequencer::new(sysid(u), consts::MAV_COMP_ID_AUTOPILOT1),
+            energy_j: 0.0,
+        });
+        FlightController {
+            links,
+            k: FrameConsts {
+                // Positive and bounded by validation; `as` saturates in any case.
+                tau_ms: (tau_s * 1000.0 + 0.5) as u32,
+                height_m: cfg.physics.uav_height_m,
+                e_max: i32::from(cfg.battery_quanta),
+                hover_quanta: world.costs().slot_cost(false, false, 0.0),
+                low_margin: world.recharge_threshold().saturating_mul(2),
+                battery_enabled: cfg.battery_enabled,
+            },
+            buf: [0; FRAME_BUF_LEN],
+            summary: MissionSummary::new(),
+        }
+    }
+
+    /// The slot length `tau` in ms (`time_boot_ms` of slot `t` is `t * tau`).
+    pub fn tau_ms(&self) -> u32 {
+        self.k.tau_ms
+    }
+
+    /// What the loop did so far.
+    pub fn summary(&self) -> MissionSummary {
+        self.summary
+    }
+
+    /// One slot of the fleet, see [`FlightController::slot_logged`].
+    pub fn slot<P, S>(&mut self, world: &mut World, policy: &mut P, sink: &mut S) -> SlotReport
+    where
+        P: Policy + ?Sized,
+        S: FrameSink + ?Sized,
+    {
+        self.slot_logged(world, policy, sink, &mut ())
+    }
+
+    /// One slot of the fleet, in four phases, UAVs in index order in each:
+    ///
+    /// 1. telemetry: each UAV's `HEARTBEAT` (its state at the slot start); in slot 0, the
+    ///    mission-start `NAV_TAKEOFF` of every UAV that is not on the ground;
+    /// 2. decision: each UAV that decides reads the world (its cell and battery, the BS's
+    ///    ages and this slot's claims), its policy proposes, the shield
+    ///    ([`World::mask`], [`policy_core::ActionMask::shield`]) filters, [`World::act`]
+    ///    commands; a move sends `SET_POSITION_TARGET_LOCAL_NED`, a schedule the uplink grant;
+    /// 3. [`World::end_slot`] closes the slot (ages, reward, homing, landing, recharge);
+    /// 4. events and battery: `NAV_RETURN_TO_LAUNCH` / `NAV_LAND` / `NAV_TAKEOFF` for the
+    ///    UAVs that started homing / landed / took off again, then each UAV's `BATTERY_STATUS`.
+    pub fn slot_logged<P, S, L>(
+        &mut self,
+        world: &mut World,
+        policy: &mut P,
+        sink: &mut S,
+        log: &mut L,
+    ) -> SlotReport
+    where
+        P: Policy + ?Sized,
+        S: FrameSink + ?Sized,
+        L: MissionLog + ?Sized,
+    {
+        let t = world.slot();
+        let n = world.n_uavs();
+        if n > MAX_UAVS {
+            self.summary.faults = self.summary.faults.saturating_add(1);
+        }
+        let n = n.min(MAX_UAVS);
+
+        // 1. Telemetry.
+        for u in 0..n {
+            let Some(s) = world.uav(u).copied() else {
+                continue;
+            };
+            self.send(u, heartbeat(&s).into(), sink);
+            if t == 0 && !on_ground(&s) {
+                if let Some(link) = self.links.get_mut(u) {
+                    link.energy_j = 0.0;
+                }
+                let takeoff = CommandLong::takeoff(sysid(u), self.k.height_m);
+                self.send(u, takeoff.into(), sink);
+            }
+        }
+
+        // 2. Decision and command.
+        for u in 0..n {
+            if !world.needs_decision(u) {
+                continue;
+            }
+            let mask = world.mask(u);
+            let proposed = policy.decide(world, u, &mask);
+            let action = mask.shield(proposed);
+            if action != proposed {
+                self.summary.shield_overrides = self.summary.shield_overrides.saturating_add(1);
+            }
+            if world.act(u, action).is_err() {
+                self.summary.faults = self.summary.faults.saturating_add(1);
+                continue;
+            }
+            let cell = world.uav(u).map_or([0, 0], |s| s.cell);
+            log.action(t, u, action, cell);
+            self.command(world, u, t, action, cell, sink);
+        }
+
+        // 3. Close the slot.
+        let report = world.end_slot();
+        self.summary.metrics.record(&report);
+        self.summary.slots = self.summary.slots.saturating_add(1);
+        log.slot_closed(&report, world);
+
+        // 4. Events and battery.
+        let ev = report.events;
+        for u in 0..n {
+            let bit = |set: u8| (set >> u) & 1 == 1;
+            let id = sysid(u);
+            if bit(ev.started_homing) {
+                self.send(u, CommandLong::return_to_launch(id).into(), sink);
+            }
+            if bit(ev.landed) {
+                self.send(u, CommandLong::land(id).into(), sink);
+            }
+            if bit(ev.took_off) {
+                if let Some(link) = self.links.get_mut(u) {
+                    link.energy_j = 0.0;
+                }
+                self.send(u, CommandLong::takeoff(id, self.k.height_m).into(), sink);
+            }
+            let Some(s) = world.uav(u).copied() else {
+                continue;
+            };
+            let battery = self.battery(u, &s, world.beta(u));
+            self.send(u, battery.into(), sink);
+        }
+        if report.done {
+            self.summary.metrics.end_episode();
+        }
+        report
+    }
+
+    /// The frames of UAV `u`'s command in slot `t`, and its energy bookkeeping.
+    fn command<S: FrameSink + ?Sized>(
+        &mut self,
+        world: &World,
+        u: usize,
+        t: u32,
+        action: Action,
+        cell: [u8; 2],
+        sink: &mut S,
+    ) {
+        let cfg = world.config();
+        let [gx, gy] = physics::cell_offset_m(cfg, cell);
+        let moved = action.mv != Move::Hover;
+        let scheduled = action.schedule.is_some();
+        if let Some(link) = self.links.get_mut(u) {
+            link.energy_j += physics::slot_energy_j(cfg, moved, scheduled, gx * gx + gy * gy);
+        }
+        let id = sysid(u);
+        if moved {
+            let time_boot_ms = t.wrapping_mul(self.k.tau_ms);
+            let target =
+                SetPositionTargetLocalNed::cell_move(time_boot_ms, id, gx, gy, self.k.height_m);
+            self.send(u, target.into(), sink);
+        }
+        if let Some(l) = action.schedule {
+            self.send(u, CommandLong::uplink_grant(id, u16::from(l)).into(), sink);
+        }
+    }
+
+    /// `BATTERY_STATUS` of UAV `u` after the slot (see the crate docs for the fields).
+    fn battery(&self, u: usize, s: &UavState, beta: i32) -> BatteryStatus {
+        let k = &self.k;
+        let level = s.battery.max(0);
+        let mut b = BatteryStatus::unknown();
+        b.battery_function = consts::MAV_BATTERY_FUNCTION_ALL;
+        b.battery_remaining = if k.e_max > 0 {
+            (level.saturating_mul(100) / k.e_max).min(100) as i8
+        } else {
+            -1
+        };
+        let energy_j = self.links.get(u).map_or(0.0, |l| l.energy_j);
+        // hJ, rounded; `as` saturates.
+        b.energy_consumed = (energy_j / 100.0 + 0.5) as i32;
+        b.time_remaining = if k.battery_enabled && k.hover_quanta > 0 {
+            let slots = u32::try_from(level / k.hover_quanta).unwrap_or(0);
+            i32::try_from(slots.saturating_mul(k.tau_ms) / 1000).unwrap_or(i32::MAX)
+        } else {
+            0
+        };
+        b.charge_state = match s.status {
+            UavStatus::Charging { .. } => consts::MAV_BATTERY_CHARGE_STATE_CHARGING,
+            UavStatus::Homing => consts::MAV_BATTERY_CHARGE_STATE_CRITICAL,
+            UavStatus::Flying if beta < k.low_margin => consts::MAV_BATTERY_CHARGE_STATE_LOW,
+            UavStatus::Flying => consts::MAV_BATTERY_CHARGE_STATE_OK,
+        };
+        b
+    }
+
+    /// Stamps `msg` with UAV `u`'s next sequence number, encodes it and hands it to `sink`.
+    fn send<S: FrameSink + ?Sized>(&mut self, u: usize, msg: Message, sink: &mut S) {
+        let Some(link) = self.links.get_mut(u) else {
+            self.summary.faults = self.summary.faults.saturating_add(1);
+            return;
+        };
+        let repr = link.seq.frame(msg);
+        match repr.emit(&mut self.buf) {
+            Ok(n) => {
+                let bytes = self.buf.get(..n).unwrap_or(&[]);
+                sink.frame(&repr, bytes);
+                self.summary.frames.add(FrameKind::of(&repr.msg), n);
+            }
+            Err(_) => self.summary.faults = self.summary.faults.saturating_add(1),
+        }
+    }
+}
+
+/// MAVLink system id of UAV `u` (`u + 1`; 0 is the broadcast address).
+pub const fn sysid(u: usize) -> u8 {
+    (u as u8).wrapping_add(1)
+}
+
+/// UAV index of MAVLink system `sysid` (`None` for 0, the broadcast address).
+pub const fn uav_index(sysid: u8) -> Option<usize> {
+    match sysid.checked_sub(1) {
+        Some(u) => Some(u as usize),
+        None => None,
+    }
+}
+
+fn on_ground(s: &UavState) -> bool {
+    matches!(s.status, UavStatus::Charging { .. })
+}
+
+/// The heartbeat of a UAV in state `s`: ACTIVE and armed in flight, CRITICAL while the
+/// shield flies it home, STANDBY and disarmed while it charges on a depot.
+fn heartbeat(s: &UavState) -> Heartbeat {
+    match s.status {
+        UavStatus::Flying => Heartbeat::quadrotor(BASE_MODE_AIRBORNE, consts::MAV_STATE_ACTIVE),
+        UavStatus::Homing => Heartbeat::quadrotor(BASE_MODE_AIRBORNE, consts::MAV_STATE_CRITICAL),
+        UavStatus::Charging { .. } => {
+            Heartbeat::quadrotor(BASE_MODE_GROUND, consts::MAV_STATE_STANDBY)
+        }
+    }
+}
+
+/// Starts a mission (or episode) the way `policy_core::policy::run_episode` does: the world,
+/// then the policy, reset with `seed`.
+pub fn start_mission<P: Policy + ?Sized>(world: &mut World, policy: &mut P, seed: u64) {
+    world.reset(seed);
+    policy.reset(world, seed);
+}
+
+/// Runs the flight-controller loop until the world reports the end of the mission (call
+/// [`start_mission`] first). Allocation-free: everything lives on the stack or in `world`,
+/// `policy` and `sink`.
+pub fn run_mission<P, S>(world: &mut World, policy: &mut P, sink: &mut S) -> MissionSummary
+where
+    P: Policy + ?Sized,
+    S: FrameSink + ?Sized,
+{
+    run_mission_logged(world, policy, sink, &mut ())
+}
+
+/// [`run_mission`] with a [`MissionLog`].
+pub fn run_mission_logged<P, S, L>(
+    world: &mut World,
+    policy: &mut P,
+    sink: &mut S,
+    log: &mut L,
+) -> MissionSummary
+where
+    P: Policy + ?Sized,
+    S: FrameSink + ?Sized,
+    L: MissionLog + ?Sized,
+{
+    let mut fc = FlightController::new(world);
+    while !world.is_done() {
+        fc.slot_logged(world, policy, sink, log);
+    }
+    fc.summary()
+}

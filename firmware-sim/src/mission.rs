@@ -1,0 +1,339 @@
+//! A mission from a scenario file, run exactly as `host-trainer eval` runs episode 0; the
+//! frame-file and UDP sinks; the summary and its JSON.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr, UdpSocket};
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use policy_core::metrics::Metrics;
+use policy_core::rng::derive_seed;
+use policy_core::wire::FrameRepr;
+use policy_core::{Deployment, EpisodeMode, World};
+use serde::Serialize;
+use serde_json::{json, Value};
+
+use crate::baseline::{Baseline, BaselineKind};
+use crate::fc::{self, FrameCounts, FrameKind, FrameSink, MissionLog, MissionSummary};
+
+/// What to fly.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MissionSpec {
+    /// The baseline policy.
+    pub policy: BaselineKind,
+    /// Mission length `T` (slots).
+    pub mission_slots: u32,
+    /// Weight of the power term in the reward (and Tour's trade-off).
+    pub lambda: f32,
+    /// Base seed; the mission uses `derive_seed(seed, 0)`, as episode 0 of
+    /// `host-trainer eval --seed seed`.
+    pub seed: u64,
+}
+
+impl MissionSpec {
+    /// The seed the world and the policy are reset with.
+    pub fn episode_seed(&self) -> u64 {
+        derive_seed(self.seed, 0)
+    }
+
+    /// Checks the numbers a user can get wrong.
+    pub fn validate(&self) -> Result<()> {
+        if self.mission_slots == 0 {
+            bail!("--mission-slots must be at least 1");
+        }
+        if !self.lambda.is_finite() || self.lambda < 0.0 {
+            bail!("--lambda must be a finite number >= 0, got {}", self.lambda);
+        }
+        Ok(())
+    }
+}
+
+/// The world of a mission, before the reset: mission mode, `lambda` set.
+pub fn mission_world(dep: &Deployment, spec: &MissionSpec) -> Result<World> {
+    spec.validate()?;
+    let mut world = World::new(
+        dep,
+        EpisodeMode::Mission {
+            slots: spec.mission_slots,
+        },
+    )
+    .context("invalid deployment")?;
+    world.set_lambda(spec.lambda);
+    Ok(world)
+}
+
+/// Flies the mission and hands every frame to `sink`.
+pub fn simulate<S: FrameSink + ?Sized>(
+    dep: &Deployment,
+    spec: &MissionSpec,
+    sink: &mut S,
+) -> Result<MissionSummary> {
+    simulate_logged(dep, spec, sink, &mut ())
+}
+
+/// [`simulate`] with a [`MissionLog`].
+pub fn simulate_logged<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
+    dep: &Deployment,
+    spec: &MissionSpec,
+    sink: &mut S,
+    log: &mut L,
+) -> Result<MissionSummary> {
+    let mut world = mission_world(dep, spec)?;
+    // As host_trainer::eval::make_policy builds it: the base seed, re-derived at reset.
+    let mut policy = Baseline::new(spec.policy, spec.lambda, spec.seed);
+    fc::start_mission(&mut world, &mut policy, spec.episode_seed());
+    Ok(fc::run_mission_logged(&mut world, &mut policy, sink, log))
+}
+
+/// The metrics in `host-trainer eval`'s terms (same formulas as its `PolicyResult`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Results {
+    /// Ergodic age `sum delta_k A_k` (slots).
+    pub ergodic_age: f64,
+    /// Ergodic IoT power `(1/K) sum P_k` (mW).
+    pub ergodic_power_mw: f64,
+    /// Accumulated reward of the mission.
+    pub reward_per_episode: f64,
+    /// Slots per mission.
+    pub episode_len: f64,
+    /// UAV propulsion + relay energy per delivered device update (kJ).
+    pub energy_per_update_kj: f64,
+    /// Slots run.
+    pub slots: u64,
+    /// Missions run (1).
+    pub episodes: u64,
+    /// Landings to recharge, per UAV.
+    pub recharges: Vec<u32>,
+}
+
+impl Results {
+    /// From the metrics of a fleet of `uavs` UAVs.
+    pub fn from_metrics(m: &Metrics, uavs: usize) -> Results {
+        Results {
+            ergodic_age: m.ergodic_age(),
+            ergodic_power_mw: m.ergodic_power_mw(),
+            reward_per_episode: m.reward_per_episode(),
+            episode_len: m.mean_episode_len(),
+            energy_per_update_kj: m.energy_per_update_j() / 1000.0,
+            slots: m.slots,
+            episodes: m.episodes,
+            recharges: m.recharges.iter().take(uavs).copied().collect(),
+        }
+    }
+}
+
+/// Frame counts as a JSON object keyed by [`FrameKind::key`], plus `total` and `bytes`.
+pub fn frames_json(c: &FrameCounts) -> Value {
+    let mut m = serde_json::Map::new();
+    for k in FrameKind::ALL {
+        m.insert(k.key().into(), json!(c.get(k)));
+    }
+    m.insert("total".into(), json!(c.total()));
+    m.insert("bytes".into(), json!(c.bytes));
+    Value::Object(m)
+}
+
+/// Writes frames to a file (through a temporary file beside it, renamed at [`finish`]).
+/// A write error stops further writes and is reported by [`finish`].
+///
+/// [`finish`]: FrameFile::finish
+pub struct FrameFile {
+    path: PathBuf,
+    tmp: PathBuf,
+    out: Option<BufWriter<File>>,
+    error: Option<std::io::Error>,
+}
+
+impl FrameFile {
+    /// Creates the temporary file for `path`.
+    pub fn create(path: &Path) -> Result<FrameFile> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+        let f = File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        Ok(FrameFile {
+            path: path.to_path_buf(),
+            tmp,
+            out: Some(BufWriter::new(f)),
+            error: None,
+        })
+    }
+
+    /// Appends one frame.
+    pub fn write(&mut self, bytes: &[u8]) {
+        if let Some(out) = self.out.as_mut() {
+            if let Err(e) = out.write_all(bytes) {
+                self.error = Some(e);
+                self.out = None;
+            }
+        }
+    }
+
+    /// Flushes, syncs and renames the file into place.
+    pub fn finish(mut self) -> Result<()> {
+        let result = (|| -> std::io::Result<()> {
+            if let Some(e) = self.error.take() {
+                return Err(e);
+            }
+            if let Some(out) = self.out.take() {
+                let f = out.into_inner().map_err(|e| e.into_error())?;
+                f.sync_all()?;
+            }
+            std::fs::rename(&self.tmp, &self.path)
+        })();
+        if result.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        result.with_context(|| format!("cannot write {}", self.path.display()))
+    }
+}
+
+/// Sends each frame as one UDP datagram. A missing listener never stops the mission: send
+/// errors are counted, not returned.
+pub struct UdpLink {
+    socket: UdpSocket,
+    target: SocketAddr,
+    /// Datagrams sent.
+    pub sent: u64,
+    /// Datagrams that failed to send.
+    pub errors: u64,
+}
+
+impl UdpLink {
+    /// A socket for `target`; only a loopback address unless `allow_any`.
+    pub fn open(target: SocketAddr, allow_any: bool) -> Result<UdpLink> {
+        if !target.ip().is_loopback() && !allow_any {
+            bail!(
+                "--udp {target} is not a loopback address; pass --udp-any to send frames off this machine"
+            );
+        }
+        let local = match (target.ip(), target.ip().is_loopback()) {
+            (IpAddr::V4(_), true) => SocketAddr::from((Ipv4Addr::LOCALHOST, 0)),
+            (IpAddr::V4(_), false) => SocketAddr::from((Ipv4Addr::UNSPECIFIED, 0)),
+            (IpAddr::V6(_), true) => SocketAddr::from((Ipv6Addr::LOCALHOST, 0)),
+            (IpAddr::V6(_), false) => SocketAddr::from((Ipv6Addr::UNSPECIFIED, 0)),
+        };
+        let socket = UdpSocket::bind(local)
+            .with_context(|| format!("cannot open a UDP socket on {local}"))?;
+        Ok(UdpLink {
+            socket,
+            target,
+            sent: 0,
+            errors: 0,
+        })
+    }
+
+    /// The destination.
+    pub fn target(&self) -> SocketAddr {
+        self.target
+    }
+
+    /// Sends one frame; errors are counted.
+    pub fn send(&mut self, bytes: &[u8]) {
+        match self.socket.send_to(bytes, self.target) {
+            Ok(_) => self.sent += 1,
+            Err(_) => self.errors += 1,
+        }
+    }
+}
+
+/// The host sink: the frame file and the UDP link, either optional.
+pub struct HostSink {
+    /// Frame file.
+    pub file: Option<FrameFile>,
+    /// UDP link.
+    pub udp: Option<UdpLink>,
+}
+
+impl FrameSink for HostSink {
+    fn frame(&mut self, _repr: &FrameRepr, bytes: &[u8]) {
+        if let Some(f) = self.file.as_mut() {
+            f.write(bytes);
+        }
+        if let Some(u) = self.udp.as_mut() {
+            u.send(bytes);
+        }
+    }
+}
+
+/// The summary table printed by `firmware-sim run`.
+pub fn summary_text(s: &MissionSummary, uavs: usize) -> String {
+    let r = Results::from_metrics(&s.metrics, uavs);
+    let mut out = String::new();
+    out.push_str(&format!("  slots                 {}\n", r.slots));
+    out.push_str(&format!(
+        "  ergodic age           {} slots\n",
+        r.ergodic_age
+    ));
+    out.push_str(&format!(
+        "  ergodic power         {} mW\n",
+        r.ergodic_power_mw
+    ));
+    out.push_str(&format!(
+        "  reward (mission)      {}\n",
+        r.reward_per_episode
+    ));
+    out.push_str(&format!(
+        "  energy per update     {} kJ\n",
+        r.energy_per_update_kj
+    ));
+    out.push_str(&format!("  recharges per UAV     {:?}\n", r.recharges));
+    out.push_str(&format!("  shield overrides      {}\n", s.shield_overrides));
+    out.push_str(&frames_text(&s.frames));
+    out
+}
+
+/// Frame counts, one line per kind.
+pub fn frames_text(c: &FrameCounts) -> String {
+    let mut out = String::from("  frames\n");
+    for k in FrameKind::ALL {
+        out.push_str(&format!("    {:<36} {:>8}\n", k.mavlink_name(), c.get(k)));
+    }
+    out.push_str(&format!(
+        "    {:<36} {:>8} ({} bytes)\n",
+        "total",
+        c.total(),
+        c.bytes
+    ));
+    out
+}
+
+/// The summary JSON of a mission: seed, configuration, metrics and frame counts. `extra`
+/// (an object) is merged in (output paths, UDP counters).
+pub fn summary_json(
+    s: &MissionSummary,
+    spec: &MissionSpec,
+    file: &host_trainer::scenario::ScenarioFile,
+    scenario_path: &Path,
+    extra: Value,
+) -> Value {
+    let dep = &file.deployment;
+    let uavs = usize::from(dep.config.uavs);
+    let mut doc = json!({
+        "command": "firmware-sim run",
+        "version": env!("CARGO_PKG_VERSION"),
+        "settings": {
+            "policy": spec.policy.name(),
+            "mission_slots": spec.mission_slots,
+            "lambda": spec.lambda,
+            "seed": spec.seed,
+            "episode_seed": spec.episode_seed(),
+        },
+        "mode": "mission",
+        "scenario_file": scenario_path.display().to_string(),
+        "scenario_hash": format!("{:08x}", file.scenario_hash),
+        "scenario_generator": file.generator,
+        "config": dep.config,
+        "results": Results::from_metrics(&s.metrics, uavs),
+        "shield_overrides": s.shield_overrides,
+        "faults": s.faults,
+        "frames": frames_json(&s.frames),
+    });
+    if let (Some(d), Value::Object(e)) = (doc.as_object_mut(), extra) {
+        d.extend(e);
+    }
+    doc
+}
