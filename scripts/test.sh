@@ -18,6 +18,26 @@ fi
 export WIRE_REFEREE_PYTHON="$PWD/.venv/bin/python"
 export WIRE_REFEREE_REQUIRED=1
 
+step "MCU image tools: qemu-system-arm, binutils-arm-none-eabi, gcc, thumbv7em-none-eabihf"
+# For tests/tests/mcu_qemu.rs (the Cortex-M4F image under QEMU) and tools/mcu-footprint.sh.
+# A no-op when everything is installed already.
+if ! command -v qemu-system-arm >/dev/null || ! command -v arm-none-eabi-size >/dev/null \
+    || ! command -v gcc >/dev/null; then
+    sudo=""
+    [ "$(id -u)" -eq 0 ] || sudo="sudo"
+    $sudo apt-get update -qq
+    $sudo apt-get install -y -qq qemu-system-arm binutils-arm-none-eabi gcc >/dev/null
+fi
+rustup target list --installed | grep -qx thumbv7em-none-eabihf \
+    || rustup target add thumbv7em-none-eabihf >/dev/null
+# Missing MCU tools now fail the MCU tests instead of skipping them.
+export MCU_TESTS_REQUIRED=1
+
+step "MCU image (firmware-sim/mcu, its own workspace): cargo fmt --check, clippy -D warnings"
+(cd firmware-sim/mcu && cargo fmt -- --check \
+    && cargo clippy --release -- -D warnings \
+    && cargo clippy --release --features defmt -- -D warnings)
+
 step "cargo fmt --check"
 cargo fmt --all -- --check
 

@@ -1,0 +1,68 @@
+//! Host side of the image build: embeds the deployment and passes the linker scripts.
+//!
+//! The deployment is the `deployment` field of a scenario JSON written by
+//! `host-trainer scenario` (default `scenarios/paper-seed1.json`, or the file named by the
+//! environment variable `UAV_MCU_SCENARIO`). It is deserialised into
+//! `policy_core::Deployment` with serde_json, validated, and postcard-encoded into
+//! `$OUT_DIR/deployment.postcard`, which the image `include_bytes!`s and decodes with
+//! `postcard::from_bytes`. The BS does the clustering; the device only receives the result.
+
+use std::env;
+use std::fs;
+use std::path::PathBuf;
+
+use policy_core::Deployment;
+
+fn main() {
+    let manifest = PathBuf::from(env::var_os("CARGO_MANIFEST_DIR").expect("CARGO_MANIFEST_DIR"));
+    let out = PathBuf::from(env::var_os("OUT_DIR").expect("OUT_DIR"));
+
+    // Memory layout and linker scripts (only when linking for a Cortex-M target).
+    let target = env::var("TARGET").unwrap_or_default();
+    fs::copy(manifest.join("memory.x"), out.join("memory.x")).expect("copy memory.x");
+    println!("cargo:rustc-link-search={}", out.display());
+    println!("cargo:rerun-if-changed=memory.x");
+    if target.starts_with("thumb") {
+        println!("cargo:rustc-link-arg-bins=-Tlink.x");
+        if env::var_os("CARGO_FEATURE_DEFMT").is_some() {
+            println!("cargo:rustc-link-arg-bins=-Tdefmt.x");
+        }
+    }
+
+    // The deployment.
+    println!("cargo:rerun-if-env-changed=UAV_MCU_SCENARIO");
+    let scenario = match env::var_os("UAV_MCU_SCENARIO") {
+        Some(p) => PathBuf::from(p),
+        None => manifest.join("scenarios/paper-seed1.json"),
+    };
+    println!("cargo:rerun-if-changed={}", scenario.display());
+    let text = fs::read_to_string(&scenario)
+        .unwrap_or_else(|e| panic!("cannot read scenario {}: {e}", scenario.display()));
+    let json: serde_json::Value = serde_json::from_str(&text)
+        .unwrap_or_else(|e| panic!("{}: not JSON: {e}", scenario.display()));
+    let dep_json = json
+        .get("deployment")
+        .unwrap_or_else(|| panic!("{}: no `deployment` field", scenario.display()));
+    let dep: Deployment = serde_json::from_value(dep_json.clone())
+        .unwrap_or_else(|e| panic!("{}: bad deployment: {e}", scenario.display()));
+    if let Err(e) = dep.validate() {
+        panic!("{}: invalid deployment: {e}", scenario.display());
+    }
+    let bytes = postcard::to_allocvec(&dep).expect("postcard encode");
+    // Round trip: what the MCU decodes is what the host read.
+    let back: Deployment = postcard::from_bytes(&bytes).expect("postcard decode");
+    assert_eq!(back, dep, "postcard round trip changed the deployment");
+    fs::write(out.join("deployment.postcard"), &bytes).expect("write deployment.postcard");
+    fs::write(
+        out.join("scenario.rs"),
+        format!(
+            "/// Scenario hash (`Deployment::scenario_hash`) of the embedded deployment.\n\
+             pub const SCENARIO_HASH: u32 = 0x{:08x};\n\
+             /// Length of the postcard-encoded deployment in bytes.\n\
+             pub const DEPLOYMENT_LEN: usize = {};\n",
+            dep.scenario_hash(),
+            bytes.len()
+        ),
+    )
+    .expect("write scenario.rs");
+}

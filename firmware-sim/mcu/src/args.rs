@@ -1,0 +1,112 @@
+//! Mission settings from the semihosting command line: `key=value` words after the first
+//! (the image's file name), e.g. `qemu-system-arm ... -kernel IMAGE -append "policy=ga slots=500"`.
+//!
+//! | key | values | default |
+//! |---|---|---|
+//! | `policy` | `tour`, `ga`, `nn`, `rw` | `tour` |
+//! | `slots` | mission length `T`, >= 1 | 2000 |
+//! | `seed` | base seed (the mission uses `derive_seed(seed, 0)`) | 1 |
+//! | `lambda` | power weight, a whole number | 25 |
+//! | `trace` | `1`: one line per decision, `0`: digest only | 1 |
+
+use firmware_sim::baseline::BaselineKind;
+
+/// What to fly.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Settings {
+    /// The baseline.
+    pub policy: BaselineKind,
+    /// Mission length in slots.
+    pub slots: u32,
+    /// Base seed.
+    pub seed: u64,
+    /// Power weight `lambda` (whole numbers: the image carries no float parser).
+    pub lambda: u32,
+    /// One report line per decision.
+    pub trace: bool,
+}
+
+/// A bad command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ArgError {
+    /// A word that is not `key=value` with a known key.
+    UnknownKey,
+    /// `policy=` names no baseline.
+    UnknownPolicy,
+    /// A number that does not parse or is out of range.
+    BadNumber,
+    /// Not UTF-8.
+    NotText,
+}
+
+impl ArgError {
+    /// One-line description.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            ArgError::UnknownKey => "unknown argument (use policy= slots= seed= lambda= trace=)",
+            ArgError::UnknownPolicy => "unknown policy (use tour, ga, nn or rw)",
+            ArgError::BadNumber => "bad number (slots >= 1, lambda <= 1000000, trace 0 or 1)",
+            ArgError::NotText => "command line is not UTF-8",
+        }
+    }
+}
+
+impl Settings {
+    /// The defaults: Tour, 2000 slots, seed 1, lambda 25, trace on.
+    pub const DEFAULT: Settings = Settings {
+        policy: BaselineKind::Tour,
+        slots: 2000,
+        seed: 1,
+        lambda: 25,
+        trace: true,
+    };
+
+    /// Parses a command line; the first word (the image's name) is skipped.
+    pub fn parse(line: &[u8]) -> Result<Settings, ArgError> {
+        let line = core::str::from_utf8(line).map_err(|_| ArgError::NotText)?;
+        let mut s = Settings::DEFAULT;
+        for word in line.split_ascii_whitespace().skip(1) {
+            let (key, value) = word.split_once('=').ok_or(ArgError::UnknownKey)?;
+            match key {
+                "policy" => {
+                    s.policy = BaselineKind::from_name(value).ok_or(ArgError::UnknownPolicy)?
+                }
+                "slots" => {
+                    s.slots = number(value)
+                        .and_then(|n| u32::try_from(n).ok())
+                        .filter(|&n| n >= 1)
+                        .ok_or(ArgError::BadNumber)?
+                }
+                "seed" => s.seed = number(value).ok_or(ArgError::BadNumber)?,
+                "lambda" => {
+                    s.lambda = number(value)
+                        .and_then(|n| u32::try_from(n).ok())
+                        .filter(|&n| n <= 1_000_000)
+                        .ok_or(ArgError::BadNumber)?
+                }
+                "trace" => {
+                    s.trace = match value {
+                        "0" => false,
+                        "1" => true,
+                        _ => return Err(ArgError::BadNumber),
+                    }
+                }
+                _ => return Err(ArgError::UnknownKey),
+            }
+        }
+        Ok(s)
+    }
+}
+
+/// A decimal `u64` (ranges are checked by the callers).
+fn number(text: &str) -> Option<u64> {
+    if text.is_empty() || text.len() > 20 {
+        return None;
+    }
+    let mut n: u64 = 0;
+    for b in text.bytes() {
+        let d = b.checked_sub(b'0').filter(|&d| d <= 9)?;
+        n = n.checked_mul(10)?.checked_add(u64::from(d))?;
+    }
+    Some(n)
+}
