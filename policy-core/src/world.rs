@@ -218,7 +218,7 @@ impl World {
         let n = self.cfg.grid_n;
         for u in 0..self.cfg.uavs {
             let cell = match self.cfg.start {
-                StartMode::Depots => depot_cell(n, u % self.cfg.depots),
+                StartMode::Depots => depot_cell(n, u.checked_rem(self.cfg.depots).unwrap_or(0)),
                 StartMode::RandomCells => [
                     self.rng.below(u32::from(n)) as u8,
                     self.rng.below(u32::from(n)) as u8,

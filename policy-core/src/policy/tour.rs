@@ -68,7 +68,10 @@ impl Tour {
 
     fn plan(&mut self, world: &World) {
         let l = world.n_clusters();
-        let cells: Vec<[u8; 2], MAX_CLUSTERS> = (0..l).map(|c| world.centroid_cell(c)).collect();
+        let mut cells: Vec<[u8; 2], MAX_CLUSTERS> = Vec::new();
+        for c in 0..l {
+            let _ = cells.push(world.centroid_cell(c));
+        }
         let dist = |a: u8, b: u8| -> u32 {
             match (cells.get(usize::from(a)), cells.get(usize::from(b))) {
                 (Some(&x), Some(&y)) => manhattan(x, y),
@@ -173,8 +176,10 @@ fn two_opt(order: &mut [u8], dist: &impl Fn(u8, u8) -> u32) {
                     continue;
                 }
                 if dist(a, c) + dist(b, d) < dist(a, b) + dist(c, d) {
-                    order[i + 1..=j].reverse();
-                    improved = true;
+                    if let Some(run) = order.get_mut(i + 1..=j) {
+                        run.reverse();
+                        improved = true;
+                    }
                 }
             }
         }
