@@ -2,12 +2,18 @@
 //!
 //! The host side of the project (std): scenario generation with size-constrained k-means
 //! ([`cluster`], [`scenario`]), evaluation of policies against the paper's baselines
-//! ([`eval`]), and loading of trained policies ([`dqn_policy`]). The `host-trainer` binary is
-//! the command-line front end; every physical quantity comes from `policy-core`.
+//! ([`eval`]), DQN training ([`dqn`]: the engine — replay, Double-DQN learner, checkpoints —
+//! and [`dqn::WorldEnv`], the world behind it; [`training`]: run folders, metrics, held-out
+//! evaluation, resume), loading of trained policies ([`dqn_policy`]) and λ/U/K sweeps
+//! ([`sweep`]). The `host-trainer` binary is the command-line front end; every physical
+//! quantity comes from `policy-core`.
 #![deny(unsafe_code)]
 
 pub mod cluster;
+pub mod dqn;
 pub mod dqn_policy;
 pub mod eval;
 pub mod scenario;
+pub mod sweep;
+pub mod training;
 pub mod util;

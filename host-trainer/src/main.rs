@@ -1,8 +1,9 @@
-//! `host-trainer`: scenario generation, evaluation against baselines, DQN training, export.
+//! `host-trainer`: scenario generation, evaluation against baselines, DQN training and sweeps.
 //!
 //! Run `host-trainer --help` for the commands.
 
-use host_trainer::{eval, scenario, util};
+use host_trainer::training::{self, RunBudget, TrainOptions};
+use host_trainer::{eval, scenario, sweep, util};
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -14,7 +15,7 @@ use serde_json::json;
 use host_trainer::scenario::{Overrides, ScenarioFile};
 
 /// Multi-UAV path learning for Age-of-Information and power optimisation with battery recharge
-/// (Eldeeb et al., IEEE TVT 2023): scenarios, baselines, evaluation.
+/// (Eldeeb et al., IEEE TVT 2023): scenarios, baselines, DQN training, evaluation, sweeps.
 #[derive(Parser, Debug)]
 #[command(name = "host-trainer", version, about, long_about = None)]
 struct Cli {
@@ -81,6 +82,163 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Train a DQN on a scenario into a run folder (config.json, metrics.csv, eval.csv,
+    /// latest.ckpt, best.ckpt).
+    Train {
+        /// Scenario file from `host-trainer scenario`.
+        #[arg(long)]
+        scenario: PathBuf,
+        /// Weight of the power term in the reward.
+        #[arg(long, default_value_t = 25.0)]
+        lambda: f32,
+        /// Run folder.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        budget: BudgetArgs,
+        #[command(flatten)]
+        net: NetArgs,
+        /// Master seed (network init, exploration, replay sampling, episodes); default 1.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Continue the run in --out from its latest.ckpt (see README "Training").
+        #[arg(long)]
+        resume: bool,
+        /// Train on recharge missions of this many slots instead of paper episodes.
+        #[arg(long)]
+        mission_slots: Option<u32>,
+    },
+    /// Train one DQN per (U, K, lambda) point and evaluate each with the baselines; one JSON.
+    Sweep {
+        /// Base scenario file.
+        #[arg(long)]
+        scenario: PathBuf,
+        /// Comma-separated lambda values.
+        #[arg(long, default_value = "0,5,10,25,50,100")]
+        lambdas: String,
+        /// Comma-separated UAV counts (default: the scenario's).
+        #[arg(long)]
+        uavs: Option<String>,
+        /// Comma-separated device counts K (default: the scenario's).
+        #[arg(long)]
+        k: Option<String>,
+        /// Output folder (one run folder per point, sweep.json).
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        budget: BudgetArgs,
+        #[command(flatten)]
+        net: NetArgs,
+        /// Evaluation episodes per policy and point.
+        #[arg(long, default_value_t = 200)]
+        eval_episodes: u32,
+        /// Base seed of the evaluation episodes.
+        #[arg(long, default_value_t = 1)]
+        eval_seed: u64,
+        /// Master seed of every training run.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Recharge missions of this many slots instead of paper episodes.
+        #[arg(long)]
+        mission_slots: Option<u32>,
+        /// Reuse points whose run folder already has a best.ckpt (no retraining).
+        #[arg(long)]
+        reuse: bool,
+        /// No progress bars.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+/// Training budget; the first limit reached stops (checked between episodes). Without any,
+/// the default is 600 000 slots (`--resume`: the run's stored budget).
+#[derive(clap::Args, Debug)]
+struct BudgetArgs {
+    /// Wall-clock minutes of training (all sessions of the run).
+    #[arg(long)]
+    budget_minutes: Option<f64>,
+    /// Training episodes.
+    #[arg(long)]
+    episodes: Option<u64>,
+    /// Training slots.
+    #[arg(long)]
+    slots: Option<u64>,
+}
+
+impl BudgetArgs {
+    fn to_budget(&self) -> Result<RunBudget> {
+        if self.budget_minutes.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
+            anyhow::bail!("--budget-minutes must be a positive number");
+        }
+        if self.episodes == Some(0) || self.slots == Some(0) {
+            anyhow::bail!("--episodes and --slots must be at least 1");
+        }
+        Ok(RunBudget {
+            minutes: self.budget_minutes,
+            episodes: self.episodes,
+            slots: self.slots,
+        })
+    }
+}
+
+/// Network, engine and learner settings.
+#[derive(clap::Args, Debug)]
+struct NetArgs {
+    /// Hidden layer widths (default the paper's 64,128,256,128,128).
+    #[arg(long)]
+    hidden: Option<String>,
+    /// Learn-step engine: native (hand-written f32, default) or burn (autodiff reference).
+    #[arg(long)]
+    engine: Option<String>,
+    /// Compute device; only `cpu` in this build (no GPU backend compiled in).
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// JSON object of DQN settings that replace the defaults (field names of config.json's `dqn`).
+    #[arg(long)]
+    dqn_config: Option<PathBuf>,
+    /// Slots between held-out greedy evaluations and checkpoints.
+    #[arg(long, default_value_t = 20_000)]
+    eval_every: u64,
+    /// Episodes per held-out evaluation.
+    #[arg(long, default_value_t = 20)]
+    heldout_episodes: u32,
+    /// Leave the replay buffer out of latest.ckpt (smaller files; --resume then refills it).
+    #[arg(long)]
+    no_replay_checkpoint: bool,
+}
+
+impl NetArgs {
+    #[allow(clippy::too_many_arguments)]
+    fn to_options(
+        &self,
+        scenario: PathBuf,
+        lambda: f32,
+        out: PathBuf,
+        budget: RunBudget,
+        seed: Option<u64>,
+        resume: bool,
+        mission_slots: Option<u32>,
+        quiet: bool,
+    ) -> Result<TrainOptions> {
+        training::check_device(&self.device)?;
+        Ok(TrainOptions {
+            scenario,
+            lambda,
+            out,
+            budget,
+            seed,
+            hidden: self.hidden.as_deref().map(training::parse_hidden).transpose()?,
+            engine: self.engine.as_deref().map(training::parse_engine).transpose()?,
+            dqn_config: self.dqn_config.clone(),
+            resume,
+            mission_slots,
+            eval_every: self.eval_every,
+            eval_episodes: self.heldout_episodes,
+            checkpoint_replay: !self.no_replay_checkpoint,
+            quiet,
+            command_line: std::env::args().collect(),
+        })
+    }
 }
 
 fn main() -> ExitCode {
@@ -176,6 +334,128 @@ fn run(cli: Cli) -> Result<()> {
                     .with_context(|| format!("writing {}", path.display()))?;
                 println!("wrote {}", path.display());
             }
+        }
+        Command::Train {
+            scenario,
+            lambda,
+            out,
+            budget,
+            net,
+            seed,
+            resume,
+            mission_slots,
+        } => {
+            let opts = net.to_options(
+                scenario,
+                lambda,
+                out,
+                budget.to_budget()?,
+                seed,
+                resume,
+                mission_slots,
+                false,
+            )?;
+            let r = training::run(&opts)?;
+            println!(
+                "trained {}: {} episodes, {} slots, {} learn steps in {:.1} min",
+                r.run_dir.display(),
+                r.episodes,
+                r.slots,
+                r.learn_steps,
+                r.wall_s / 60.0
+            );
+            if let (Some(b), Some(s)) = (r.best_score, r.best_slot) {
+                println!("best held-out score (age + lambda * power) {b:.4} at slot {s}");
+            }
+            if let Some(e) = &r.last_eval {
+                println!(
+                    "last held-out evaluation: age {:.3}, power {:.4} mW, {:.1} slots/episode",
+                    e.ergodic_age, e.ergodic_power_mw, e.episode_len
+                );
+            }
+            println!(
+                "evaluate: host-trainer eval --scenario {} --policy dqn:{},rw,ga,nn,tour --lambda {lambda}",
+                opts.scenario.display(),
+                r.run_dir.display()
+            );
+        }
+        Command::Sweep {
+            scenario,
+            lambdas,
+            uavs,
+            k,
+            out,
+            budget,
+            net,
+            eval_episodes,
+            eval_seed,
+            seed,
+            mission_slots,
+            reuse,
+            quiet,
+        } => {
+            if eval_episodes == 0 {
+                anyhow::bail!("--eval-episodes must be at least 1");
+            }
+            let lambdas = sweep::parse_list::<f32>(&lambdas, "--lambdas")?;
+            let budget = budget.to_budget()?;
+            let template = net.to_options(
+                scenario.clone(),
+                0.0,
+                out.clone(),
+                budget,
+                Some(seed),
+                false,
+                mission_slots,
+                quiet,
+            )?;
+            let opts = sweep::SweepOptions {
+                scenario,
+                lambdas,
+                uavs: uavs
+                    .as_deref()
+                    .map(|s| sweep::parse_list(s, "--uavs"))
+                    .transpose()?,
+                devices: k.as_deref().map(|s| sweep::parse_list(s, "--k")).transpose()?,
+                out: out.clone(),
+                budget,
+                seed,
+                episodes: eval_episodes,
+                eval_seed,
+                mission_slots,
+                train_template: template,
+                reuse,
+                quiet,
+                command_line: std::env::args().collect(),
+            };
+            let doc = sweep::run(&opts)?;
+            let n = doc["points"].as_array().map_or(0, Vec::len);
+            println!(
+                "{:<6} {:>3} {:>4} {:>10} {:>12} {:>10} {:>12} {:>10} {:>12}",
+                "lambda", "U", "K", "DQN age", "DQN mW", "GA age", "GA mW", "Tour age", "Tour mW"
+            );
+            for p in doc["points"].as_array().into_iter().flatten() {
+                let b = |name: &str, f: &str| {
+                    p["baselines"]
+                        .as_array()
+                        .and_then(|a| a.iter().find(|r| r["policy"] == name))
+                        .and_then(|r| r[f].as_f64())
+                        .unwrap_or(f64::NAN)
+                };
+                println!(
+                    "{:<6} {:>3} {:>4} {:>10.3} {:>12.4} {:>10.3} {:>12.4} {:>10.3} {:>12.4}",
+                    p["lambda"],
+                    p["uavs"],
+                    p["devices"],
+                    p["dqn"]["ergodic_age"].as_f64().unwrap_or(f64::NAN),
+                    p["dqn"]["ergodic_power_mw"].as_f64().unwrap_or(f64::NAN),
+                    b("ga", "ergodic_age"),
+                    b("ga", "ergodic_power_mw"),
+                    b("tour", "ergodic_age"),
+                    b("tour", "ergodic_power_mw"),
+                );
+            }
+            println!("{n} point(s); wrote {}", out.join("sweep.json").display());
         }
     }
     Ok(())

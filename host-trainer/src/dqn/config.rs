@@ -1,0 +1,279 @@
+//! Hyperparameters of the DQN trainer (one doc line per field, CleanRL style).
+
+use core::fmt;
+
+use serde::{Deserialize, Serialize};
+
+/// Which implementation runs the learn step.
+///
+/// Both compute the same update (tested against each other); they differ in speed only.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Engine {
+    /// Hand-written f32 forward/backward/Adam on `gemm` kernels, single thread (the fast path).
+    Native,
+    /// burn autodiff on the flex CPU backend with burn's Adam (the reference path).
+    Burn,
+}
+
+/// How the target network follows the online network.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "kind")]
+pub enum TargetUpdate {
+    /// Copy the online weights every `period` learn steps (paper Alg. 1, "every O instants").
+    Hard {
+        /// Learn steps between copies.
+        period: u64,
+    },
+    /// Polyak averaging after every learn step: `target = tau * online + (1 - tau) * target`.
+    Soft {
+        /// Interpolation factor in (0, 1].
+        tau: f32,
+    },
+}
+
+/// DQN hyperparameters. `Default` gives the paper's network and optimiser settings.
+///
+/// Exploration is linear in the global slot count (CleanRL's `linear_schedule`), but over an
+/// absolute number of slots rather than a fraction of the run, so that it does not depend on how
+/// the run is budgeted (episodes or wall-clock time).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DqnConfig {
+    /// Master seed; network init, exploration, replay sampling and episode seeds derive from it.
+    pub seed: u64,
+    /// Implementation of the learn step.
+    pub engine: Engine,
+    /// Hidden layer widths of the Q-network, ReLU after each (paper: 64, 128, 256, 128, 128).
+    pub hidden: Vec<usize>,
+    /// Replay buffer capacity in transitions (one transition per agent decision).
+    pub buffer_size: usize,
+    /// Transitions sampled (uniformly, with replacement) per learn step.
+    pub batch_size: usize,
+    /// Discount factor per slot.
+    pub gamma: f32,
+    /// Adam learning rate.
+    pub learning_rate: f32,
+    /// Adam first-moment decay.
+    pub adam_beta1: f32,
+    /// Adam second-moment decay.
+    pub adam_beta2: f32,
+    /// Adam denominator epsilon (PyTorch default 1e-8; burn's own default is 1e-5).
+    pub adam_eps: f32,
+    /// Huber loss threshold on the TD error (1 = smooth L1, as in PyTorch).
+    pub huber_delta: f32,
+    /// Clip the global L2 norm of the gradient (PyTorch `clip_grad_norm_`); `None` disables.
+    pub max_grad_norm: Option<f32>,
+    /// Double DQN target (argmax from the online net, value from the target net); false = max of target.
+    pub double_dqn: bool,
+    /// Target network update rule.
+    pub target_update: TargetUpdate,
+    /// Exploration rate at slot 0.
+    pub start_e: f32,
+    /// Exploration rate after `exploration_slots` slots.
+    pub end_e: f32,
+    /// Slots over which epsilon falls linearly from `start_e` to `end_e`.
+    pub exploration_slots: u64,
+    /// Slots played before the first learn step.
+    pub learning_starts: u64,
+    /// Learn every `train_frequency` slots.
+    pub train_frequency: u64,
+    /// Learn steps each time learning is due.
+    pub gradient_steps: u32,
+    /// Rewards are multiplied by this before they enter the replay buffer (metrics stay unscaled).
+    pub reward_scale: f32,
+}
+
+impl Default for DqnConfig {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            engine: Engine::Native,
+            hidden: vec![64, 128, 256, 128, 128],
+            buffer_size: 100_000,
+            batch_size: 64,
+            gamma: 0.99,
+            learning_rate: 1e-4,
+            adam_beta1: 0.9,
+            adam_beta2: 0.999,
+            adam_eps: 1e-8,
+            huber_delta: 1.0,
+            max_grad_norm: Some(10.0),
+            double_dqn: true,
+            target_update: TargetUpdate::Hard { period: 500 },
+            start_e: 1.0,
+            end_e: 0.05,
+            exploration_slots: 250_000,
+            learning_starts: 2_000,
+            train_frequency: 1,
+            gradient_steps: 1,
+            reward_scale: 1.0,
+        }
+    }
+}
+
+/// A configuration value that cannot be trained with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConfigError {
+    /// `hidden` is empty or has a zero width.
+    BadHidden,
+    /// `batch_size` is zero or larger than `buffer_size`.
+    BadBatch,
+    /// `gamma` is outside [0, 1].
+    BadGamma,
+    /// A learning-rate, Adam, Huber or clipping parameter is not positive and finite.
+    BadOptimizer,
+    /// Epsilon outside [0, 1].
+    BadEpsilon,
+    /// Hard period zero or soft tau outside (0, 1].
+    BadTargetUpdate,
+    /// `train_frequency` is zero.
+    BadFrequency,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::BadHidden => "hidden layers must be non-empty with non-zero widths",
+            Self::BadBatch => "batch_size must be in 1..=buffer_size",
+            Self::BadGamma => "gamma must be in [0, 1]",
+            Self::BadOptimizer => {
+                "learning rate, Adam, Huber and clipping parameters must be positive"
+            }
+            Self::BadEpsilon => "start_e and end_e must be in [0, 1]",
+            Self::BadTargetUpdate => "target update needs period >= 1 or tau in (0, 1]",
+            Self::BadFrequency => "train_frequency must be >= 1",
+        })
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+impl DqnConfig {
+    /// The network and batch of the authors' public code (`reference-code` preset): two hidden
+    /// layers of 256; one batch of 64 per slot stands for their 2 agents x batch 32.
+    pub fn reference_code() -> Self {
+        Self {
+            hidden: vec![256, 256],
+            ..Self::default()
+        }
+    }
+
+    /// Epsilon at global slot `slot`: linear from `start_e` to `end_e` over `exploration_slots`,
+    /// constant afterwards.
+    pub fn epsilon(&self, slot: u64) -> f32 {
+        if self.exploration_slots == 0 || slot >= self.exploration_slots {
+            return self.end_e;
+        }
+        let frac = slot as f64 / self.exploration_slots as f64;
+        (self.start_e as f64 + (self.end_e as f64 - self.start_e as f64) * frac) as f32
+    }
+
+    /// Layer widths from input to output: `[obs_dim, hidden.., n_actions]`.
+    pub fn layer_dims(&self, obs_dim: usize, n_actions: usize) -> Vec<usize> {
+        let mut dims = Vec::with_capacity(self.hidden.len() + 2);
+        dims.push(obs_dim);
+        dims.extend_from_slice(&self.hidden);
+        dims.push(n_actions);
+        dims
+    }
+
+    /// Checks every field; a valid config cannot make the trainer panic.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let pos = |x: f32| x.is_finite() && x > 0.0;
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return Err(ConfigError::BadHidden);
+        }
+        if self.batch_size == 0 || self.batch_size > self.buffer_size {
+            return Err(ConfigError::BadBatch);
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return Err(ConfigError::BadGamma);
+        }
+        let betas_ok =
+            (0.0..1.0).contains(&self.adam_beta1) && (0.0..1.0).contains(&self.adam_beta2);
+        if !pos(self.learning_rate)
+            || !pos(self.adam_eps)
+            || !betas_ok
+            || !pos(self.huber_delta)
+            || self.max_grad_norm.is_some_and(|m| !pos(m))
+            || !self.reward_scale.is_finite()
+        {
+            return Err(ConfigError::BadOptimizer);
+        }
+        if !(0.0..=1.0).contains(&self.start_e) || !(0.0..=1.0).contains(&self.end_e) {
+            return Err(ConfigError::BadEpsilon);
+        }
+        match self.target_update {
+            TargetUpdate::Hard { period: 0 } => return Err(ConfigError::BadTargetUpdate),
+            TargetUpdate::Soft { tau } if !(tau > 0.0 && tau <= 1.0) => {
+                return Err(ConfigError::BadTargetUpdate)
+            }
+            _ => {}
+        }
+        if self.train_frequency == 0 {
+            return Err(ConfigError::BadFrequency);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn epsilon_schedule_values() {
+        let cfg = DqnConfig {
+            start_e: 1.0,
+            end_e: 0.1,
+            exploration_slots: 1000,
+            ..DqnConfig::default()
+        };
+        assert_eq!(cfg.epsilon(0), 1.0);
+        assert!((cfg.epsilon(500) - 0.55).abs() < 1e-6);
+        assert!((cfg.epsilon(250) - 0.775).abs() < 1e-6);
+        assert!((cfg.epsilon(999) - 0.1009).abs() < 1e-6);
+        assert_eq!(cfg.epsilon(1000), 0.1);
+        assert_eq!(cfg.epsilon(10_000_000), 0.1);
+        let flat = DqnConfig {
+            exploration_slots: 0,
+            ..cfg
+        };
+        assert_eq!(flat.epsilon(0), 0.1);
+    }
+
+    #[test]
+    fn default_is_valid_and_round_trips_through_json() {
+        let cfg = DqnConfig::default();
+        assert_eq!(cfg.validate(), Ok(()));
+        let text = serde_json::to_string(&cfg).unwrap();
+        let back: DqnConfig = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, cfg);
+        let partial: DqnConfig =
+            serde_json::from_str(r#"{"seed": 7, "target_update": {"kind": "soft", "tau": 0.005}}"#)
+                .unwrap();
+        assert_eq!(partial.seed, 7);
+        assert_eq!(partial.target_update, TargetUpdate::Soft { tau: 0.005 });
+        assert_eq!(partial.hidden, cfg.hidden);
+    }
+
+    #[test]
+    fn validate_names_the_bad_field() {
+        let bad = |f: fn(&mut DqnConfig)| {
+            let mut c = DqnConfig::default();
+            f(&mut c);
+            c.validate().unwrap_err()
+        };
+        assert_eq!(bad(|c| c.hidden.clear()), ConfigError::BadHidden);
+        assert_eq!(bad(|c| c.batch_size = 0), ConfigError::BadBatch);
+        assert_eq!(bad(|c| c.gamma = 1.5), ConfigError::BadGamma);
+        assert_eq!(bad(|c| c.learning_rate = 0.0), ConfigError::BadOptimizer);
+        assert_eq!(bad(|c| c.end_e = -0.1), ConfigError::BadEpsilon);
+        assert_eq!(
+            bad(|c| c.target_update = TargetUpdate::Soft { tau: 0.0 }),
+            ConfigError::BadTargetUpdate
+        );
+        assert_eq!(bad(|c| c.train_frequency = 0), ConfigError::BadFrequency);
+    }
+}

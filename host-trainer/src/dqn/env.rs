@@ -1,0 +1,31 @@
+//! The environment interface the trainer drives.
+//!
+//! The trainer owns no physics: it talks to the world only through [`MultiAgentEnv`]. The real
+//! implementation lives with the scenario code; [`super::toy::ToyEnv`] is a stand-in with the same
+//! sizes for tests and benchmarks; [`super::world_env::WorldEnv`] is the real world.
+
+pub use policy_core::SlotReport;
+
+/// A multi-agent environment in which agents decide one after another within a slot (later agents
+/// see earlier agents' claims).
+pub trait MultiAgentEnv {
+    /// Number of agents (UAVs); agents decide in index order within a slot.
+    fn n_agents(&self) -> usize;
+    /// Length of one agent's observation vector.
+    fn obs_dim(&self) -> usize;
+    /// Number of discrete actions per agent.
+    fn n_actions(&self) -> usize;
+    /// Starts a new episode; everything random in it derives from `seed`.
+    fn reset(&mut self, seed: u64);
+    /// Does agent `u` decide in this slot (false while landed/charging)?
+    fn is_active(&self, u: usize) -> bool;
+    /// Observation of agent `u` at its decision point in the current slot (features in [0,1]).
+    fn observe(&self, u: usize, out: &mut [f32]);
+    /// Legal actions of agent `u` now: out[a] = true if legal. At least one action is always legal.
+    fn legal(&self, u: usize, out: &mut [bool]);
+    /// Agent `u` commits action `a` (legal) for this slot.
+    fn act(&mut self, u: usize, a: usize);
+    /// Closes the slot after every active agent acted. The trainer uses the shared `reward` and
+    /// `done`, and averages `age` and `power_mw` over the episode for its metrics.
+    fn end_slot(&mut self) -> SlotReport;
+}

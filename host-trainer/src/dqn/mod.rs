@@ -1,0 +1,43 @@
+//! DQN trainer for the multi-UAV path-planning problem (paper §III-C, Alg. 1; DESIGN.md §5).
+//!
+//! One Q-network shared by all agents (parameter sharing, ego-centric observations), a replay
+//! buffer of per-agent transitions, a target network, linear epsilon decay and masked actions:
+//! the shield's legal mask applies both when acting and inside the Double-DQN target.
+//!
+//! Layers, top to bottom:
+//! - [`train`]: the loop (CleanRL `dqn.py` shape), callbacks and per-episode metrics;
+//! - [`config`]: hyperparameters; [`checkpoint`]: save and resume;
+//! - [`learner`]: TD target and loss, and the two interchangeable learners —
+//!   [`native`] (hand-written `f32` backprop and Adam on `gemm`, the fast default) and
+//!   [`burn_learner`] (burn autodiff + burn Adam, the reference they are tested against);
+//! - [`replay`]: ring buffer and lazy completion of per-agent transitions;
+//! - [`mlp`] (plain `f32` network that acts), [`qnet`] (the same network as a burn `Module`),
+//!   [`linalg`] (checked `gemm` wrapper), [`rng`] (seeded streams);
+//! - [`env`]: the environment trait; [`world_env`]: `policy_core::World` behind it (paper and
+//!   mission episodes); [`toy`]: a stand-in with the real sizes.
+
+pub mod burn_learner;
+pub mod checkpoint;
+pub mod config;
+pub mod env;
+pub mod learner;
+pub mod linalg;
+pub mod mlp;
+pub mod native;
+pub mod qnet;
+pub mod replay;
+pub mod rng;
+pub mod toy;
+pub mod train;
+pub mod world_env;
+
+pub use checkpoint::{
+    load_checkpoint, load_checkpoint_with_meta, save_checkpoint, save_checkpoint_with_meta,
+    CheckpointError,
+};
+pub use config::{ConfigError, DqnConfig, Engine, TargetUpdate};
+pub use env::MultiAgentEnv;
+pub use mlp::{Mlp, PlainLayers};
+pub use qnet::QNet;
+pub use train::{train, Budget, Callbacks, Control, EpisodeMetrics, Trainer};
+pub use world_env::WorldEnv;

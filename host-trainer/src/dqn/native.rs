@@ -1,0 +1,497 @@
+//! The native learner: forward, backward, global-norm clipping and Adam written out in `f32`
+//! over [`Mlp`]'s flat parameters, with the matrix products on `gemm`.
+//!
+//! It computes what [`super::burn_learner::BurnLearner`] computes with burn's autodiff (the
+//! tests compare the two after identical steps) in a fraction of the time: no graph, no
+//! allocation per step, one forward of `2B` rows for `s` and `s'` through the online net.
+
+use serde::{Deserialize, Serialize};
+
+use super::config::DqnConfig;
+use super::learner::{huber, td_targets};
+use super::linalg::matmul;
+use super::mlp::{Mlp, Workspace};
+use super::replay::Batch;
+
+/// The optimiser and loss settings a learn step needs (taken from [`DqnConfig`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepParams {
+    /// Adam learning rate.
+    pub lr: f32,
+    /// Adam first-moment decay.
+    pub beta1: f32,
+    /// Adam second-moment decay.
+    pub beta2: f32,
+    /// Adam epsilon.
+    pub eps: f32,
+    /// Huber threshold.
+    pub huber_delta: f32,
+    /// Global gradient-norm clip.
+    pub max_grad_norm: Option<f32>,
+    /// Double DQN target.
+    pub double_dqn: bool,
+}
+
+impl StepParams {
+    /// The learn-step settings of a configuration.
+    pub fn from_config(cfg: &DqnConfig) -> Self {
+        Self {
+            lr: cfg.learning_rate,
+            beta1: cfg.adam_beta1,
+            beta2: cfg.adam_beta2,
+            eps: cfg.adam_eps,
+            huber_delta: cfg.huber_delta,
+            max_grad_norm: cfg.max_grad_norm,
+            double_dqn: cfg.double_dqn,
+        }
+    }
+}
+
+/// Adam moments over the flat parameter vector, and the step count (PyTorch's `state_steps`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AdamState {
+    /// Steps taken.
+    pub t: u64,
+    /// First moments.
+    pub m: Vec<f32>,
+    /// Second moments.
+    pub v: Vec<f32>,
+}
+
+/// Online and target network, Adam state and scratch buffers.
+#[derive(Clone, Debug)]
+pub struct NativeLearner {
+    online: Mlp,
+    target: Mlp,
+    adam: AdamState,
+    p: StepParams,
+    grads: Vec<f32>,
+    ws_online: Workspace,
+    ws_target: Workspace,
+    deltas: Vec<Vec<f32>>,
+    dq: Vec<f32>,
+    y: Vec<f32>,
+}
+
+/// Milliseconds spent in the parts of the last learn steps (accumulated; for the benchmark).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTimes {
+    /// Online (s and s') and target (s') forward passes and the TD targets.
+    pub forward: f64,
+    /// Loss gradient and backpropagation.
+    pub backward: f64,
+    /// Clipping and Adam.
+    pub update: f64,
+}
+
+impl NativeLearner {
+    /// A learner starting from `online`, with the target a copy of it and fresh Adam state.
+    pub fn new(online: Mlp, p: StepParams) -> Self {
+        let target = online.clone();
+        let adam = AdamState {
+            t: 0,
+            m: vec![0.0; online.params().len()],
+            v: vec![0.0; online.params().len()],
+        };
+        Self::from_parts(online, target, adam, p)
+    }
+
+    /// A learner from saved parts. `target` must have `online`'s shape and `adam` its size.
+    pub fn from_parts(online: Mlp, target: Mlp, adam: AdamState, p: StepParams) -> Self {
+        assert_eq!(online.dims(), target.dims());
+        assert_eq!(adam.m.len(), online.params().len());
+        assert_eq!(adam.v.len(), online.params().len());
+        let n_layers = online.n_layers();
+        Self {
+            grads: vec![0.0; online.params().len()],
+            online,
+            target,
+            adam,
+            p,
+            ws_online: Workspace::default(),
+            ws_target: Workspace::default(),
+            deltas: vec![Vec::new(); n_layers],
+            dq: Vec::new(),
+            y: Vec::new(),
+        }
+    }
+
+    /// The online network.
+    pub fn online(&self) -> &Mlp {
+        &self.online
+    }
+
+    /// The target network.
+    pub fn target(&self) -> &Mlp {
+        &self.target
+    }
+
+    /// The Adam state.
+    pub fn adam(&self) -> &AdamState {
+        &self.adam
+    }
+
+    /// Gradient of the last learn step (before clipping), in the flat parameter layout.
+    pub fn last_gradient(&self) -> &[f32] {
+        &self.grads
+    }
+
+    /// `target = tau * online + (1 - tau) * target`; `tau = 1` copies.
+    pub fn update_target(&mut self, tau: f32) {
+        if tau >= 1.0 {
+            self.target
+                .params_mut()
+                .copy_from_slice(self.online.params());
+            return;
+        }
+        for (t, &o) in self
+            .target
+            .params_mut()
+            .iter_mut()
+            .zip(self.online.params())
+        {
+            *t = tau * o + (1.0 - tau) * *t;
+        }
+    }
+
+    /// One learn step on `batch`; returns the mean Huber loss before the update.
+    pub fn learn(&mut self, batch: &Batch) -> f32 {
+        self.learn_timed(batch, None)
+    }
+
+    /// [`learn`](Self::learn), adding the time of its parts to `times`.
+    pub fn learn_timed(&mut self, batch: &Batch, times: Option<&mut StepTimes>) -> f32 {
+        // The whole step is compiled for the best instruction set the CPU has (pulp's safe
+        // run-time dispatch), so the elementwise loops (bias, ReLU, Adam) vectorise with AVX-512
+        // or AVX2 rather than the SSE2 baseline. No loop here reorders a sum, so the result does
+        // not depend on the instruction set picked; the gemm kernels do their own dispatch.
+        struct Step<'a> {
+            learner: &'a mut NativeLearner,
+            batch: &'a Batch,
+            times: Option<&'a mut StepTimes>,
+        }
+        impl pulp::WithSimd for Step<'_> {
+            type Output = f32;
+            // Inlined (with `learn_impl`) into pulp's `#[target_feature]` function; a closure
+            // would not be, and would stay at the baseline instruction set.
+            #[inline(always)]
+            fn with_simd<S: pulp::Simd>(self, _simd: S) -> f32 {
+                self.learner.learn_impl(self.batch, self.times)
+            }
+        }
+        pulp::Arch::new().dispatch(Step {
+            learner: self,
+            batch,
+            times,
+        })
+    }
+
+    #[inline(always)]
+    fn learn_impl(&mut self, batch: &Batch, times: Option<&mut StepTimes>) -> f32 {
+        let clock = std::time::Instant::now();
+        let (b, d, na) = (batch.size, batch.obs_dim, batch.n_actions);
+        let n_layers = self.online.n_layers();
+        let dims = self.online.dims();
+
+        // Forward: online over [s; s'] in one pass (s' only needed for the Double-DQN argmax),
+        // target over s'.
+        let rows = if self.p.double_dqn { 2 * b } else { b };
+        self.online
+            .forward(&batch.states, rows, &mut self.ws_online);
+        let q_target_next = self
+            .target
+            .forward(&batch.states[b * d..], b, &mut self.ws_target);
+        let q_online = &self.ws_online.acts[n_layers - 1];
+        let q_select = if self.p.double_dqn {
+            &q_online[b * na..2 * b * na]
+        } else {
+            q_target_next
+        };
+        self.y.resize(b, 0.0);
+        td_targets(q_select, q_target_next, batch, &mut self.y);
+        let t_forward = clock.elapsed();
+
+        // Loss and its gradient with respect to Q(s, .): one non-zero per row, kept as
+        // `dq[i]` at column `actions[i]`.
+        for (l, delta) in self.deltas.iter_mut().enumerate() {
+            delta.resize(b * dims[l + 1], 0.0);
+        }
+        let mut loss = 0.0f64;
+        let dq = &mut self.dq;
+        dq.resize(b, 0.0);
+        for i in 0..b {
+            let a = batch.actions[i] as usize;
+            let diff = q_online[i * na + a] - self.y[i];
+            loss += huber(diff, self.p.huber_delta) as f64;
+            dq[i] = diff.clamp(-self.p.huber_delta, self.p.huber_delta) / b as f32;
+        }
+
+        // Backward through the cached activations of the first b rows. Output layer: the
+        // gradient is one-hot per row, so dW and the delta below are row scatters and gathers
+        // instead of two products.
+        let top = n_layers - 1;
+        {
+            let (n_in, n_out) = (dims[top], dims[top + 1]);
+            let off = self.online.offset(top);
+            let (gw, gb) = self.grads[off..off + n_in * n_out + n_out].split_at_mut(n_in * n_out);
+            let input: &[f32] = if top == 0 {
+                &batch.states[..b * n_in]
+            } else {
+                &self.ws_online.acts[top - 1][..b * n_in]
+            };
+            let (w, _) = self.online.layer(top);
+            gw.fill(0.0);
+            gb.fill(0.0);
+            for i in 0..b {
+                let (a, g) = (batch.actions[i] as usize, dq[i]);
+                let h = &input[i * n_in..(i + 1) * n_in];
+                gb[a] += g;
+                for (k, &hk) in h.iter().enumerate() {
+                    gw[k * n_out + a] += g * hk;
+                }
+                if top > 0 {
+                    // delta_{top-1}[i] = g * W[:, a] * relu'(h).
+                    let prev = &mut self.deltas[top - 1][i * n_in..(i + 1) * n_in];
+                    for (k, (p, &hk)) in prev.iter_mut().zip(h).enumerate() {
+                        *p = if hk > 0.0 { g * w[k * n_out + a] } else { 0.0 };
+                    }
+                }
+            }
+        }
+        // Hidden layers.
+        for l in (0..top).rev() {
+            let (n_in, n_out) = (dims[l], dims[l + 1]);
+            let off = self.online.offset(l);
+            let (gw, gb) = self.grads[off..off + n_in * n_out + n_out].split_at_mut(n_in * n_out);
+            let (lower, upper) = self.deltas.split_at_mut(l);
+            let delta = &upper[0][..b * n_out];
+            let input: &[f32] = if l == 0 {
+                &batch.states[..b * n_in]
+            } else {
+                &self.ws_online.acts[l - 1][..b * n_in]
+            };
+            // dW = input^T delta, db = column sums of delta.
+            matmul(n_in, n_out, b, gw, false, input, true, delta, false);
+            gb.fill(0.0);
+            for row in delta.chunks_exact(n_out) {
+                gb.iter_mut().zip(row).for_each(|(g, &v)| *g += v);
+            }
+            if l > 0 {
+                // delta_{l-1} = (delta W^T) * relu'(h_{l-1}).
+                let prev = &mut lower[l - 1][..b * n_in];
+                let (w, _) = self.online.layer(l);
+                matmul(b, n_in, n_out, prev, false, delta, false, w, true);
+                prev.iter_mut().zip(input).for_each(|(g, &h)| {
+                    if h <= 0.0 {
+                        *g = 0.0
+                    }
+                });
+            }
+        }
+        let t_backward = clock.elapsed();
+
+        // Global-norm clipping (PyTorch clip_grad_norm_), then Adam (PyTorch's formula).
+        // The clip factor is applied inside the Adam loop; the stored gradient stays unclipped.
+        let mut coef = 1.0f32;
+        if let Some(max_norm) = self.p.max_grad_norm {
+            let norm = sum_squares(&self.grads).sqrt() as f32;
+            coef = (max_norm / (norm + 1e-6)).min(1.0);
+        }
+        self.adam.t += 1;
+        let t = self.adam.t as f64;
+        let bc1 = 1.0 - (self.p.beta1 as f64).powf(t);
+        let bc2_sqrt = (1.0 - (self.p.beta2 as f64).powf(t)).sqrt();
+        let step = (self.p.lr as f64 / bc1) as f32;
+        let inv_bc2_sqrt = (1.0 / bc2_sqrt) as f32;
+        let (b1, b2, eps) = (self.p.beta1, self.p.beta2, self.p.eps);
+        let params = self.online.params_mut();
+        for (((p, &g), m), v) in params
+            .iter_mut()
+            .zip(&self.grads)
+            .zip(&mut self.adam.m)
+            .zip(&mut self.adam.v)
+        {
+            let g = g * coef;
+            *m = flush(b1 * *m + (1.0 - b1) * g);
+            *v = flush(b2 * *v + (1.0 - b2) * g * g);
+            *p -= step * *m / (v.sqrt() * inv_bc2_sqrt + eps);
+        }
+        if let Some(times) = times {
+            let t_all = clock.elapsed();
+            times.forward += t_forward.as_secs_f64() * 1e3;
+            times.backward += (t_backward - t_forward).as_secs_f64() * 1e3;
+            times.update += (t_all - t_backward).as_secs_f64() * 1e3;
+        }
+        (loss / b as f64) as f32
+    }
+}
+
+/// Moments of parameters whose gradient stays zero (dead ReLUs, unused actions) decay
+/// geometrically into the subnormal range, where x86 arithmetic is ~100x slower; below 1e-30
+/// they are set to zero. This changes no update: `m < 1e-30` moves a weight by less than
+/// `lr * 1e-22`, and `sqrt(v) < 1e-15` is far below `eps`.
+#[inline(always)]
+fn flush(x: f32) -> f32 {
+    if x.abs() < 1e-30 {
+        0.0
+    } else {
+        x
+    }
+}
+
+/// Sum of squares with 16 independent lanes (vectorises; fixed order, so reproducible).
+fn sum_squares(x: &[f32]) -> f64 {
+    let mut lanes = [0.0f32; 16];
+    let chunks = x.chunks_exact(16);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for (l, &v) in lanes.iter_mut().zip(c) {
+            *l += v * v;
+        }
+    }
+    lanes.iter().map(|&l| l as f64).sum::<f64>() + tail.iter().map(|&v| (v * v) as f64).sum::<f64>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dqn::burn_learner::BurnLearner;
+    use crate::dqn::rng::Rng;
+
+    /// A random batch with legal masks (at least one action legal per row) and some terminals.
+    fn random_batch(rng: &mut Rng, b: usize, d: usize, na: usize) -> Batch {
+        let mut batch = Batch::new(b, d, na);
+        batch.states.iter_mut().for_each(|x| *x = rng.unit_f32());
+        let w = batch.mask_words();
+        for i in 0..b {
+            batch.actions[i] = rng.below(na) as u32;
+            batch.rewards[i] = rng.uniform(-30.0, -1.0);
+            batch.discounts[i] = if rng.below(5) == 0 { 0.0 } else { 0.99 };
+            for a in 0..na {
+                if rng.below(3) > 0 || a == i % na {
+                    batch.next_legal[i * w + a / 64] |= 1 << (a % 64);
+                }
+            }
+        }
+        batch
+    }
+
+    fn params(max_grad_norm: Option<f32>, double_dqn: bool) -> StepParams {
+        StepParams {
+            lr: 1e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            huber_delta: 1.0,
+            max_grad_norm,
+            double_dqn,
+        }
+    }
+
+    fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max)
+    }
+
+    /// The hand-written backward pass, clipping and Adam against burn's autodiff and Adam.
+    fn compare_with_burn(p: StepParams, dims: &[usize], steps: usize) {
+        let mut rng = Rng::new(5, 0);
+        let init = Mlp::init(dims, &mut rng).unwrap();
+        let mut native = NativeLearner::new(init.clone(), p);
+        let mut reference = BurnLearner::new(&init, p);
+        for step in 0..steps {
+            let batch = random_batch(&mut rng, 32, dims[0], *dims.last().unwrap());
+            let l_native = native.learn(&batch);
+            let l_burn = reference.learn(&batch);
+            assert!(
+                (l_native - l_burn).abs() <= 1e-4 * l_burn.abs().max(1.0),
+                "step {step}: loss {l_native} vs {l_burn}"
+            );
+            let diff = max_diff(native.online().params(), reference.online().params());
+            assert!(diff < 2e-5, "step {step}: weights differ by {diff}");
+            if step == 1 {
+                native.update_target(1.0);
+                reference.update_target(1.0);
+            }
+            if step == 2 {
+                native.update_target(0.3);
+                reference.update_target(0.3);
+            }
+        }
+        let target_native = native
+            .target()
+            .to_layers()
+            .into_iter()
+            .flat_map(|(w, b)| w.into_iter().chain(b))
+            .collect::<Vec<_>>();
+        let target_burn = reference
+            .target_layers()
+            .into_iter()
+            .flat_map(|(w, b)| w.into_iter().chain(b))
+            .collect::<Vec<_>>();
+        assert!(max_diff(&target_native, &target_burn) < 2e-5);
+        assert_ne!(native.online().params(), init.params(), "the weights moved");
+    }
+
+    #[test]
+    fn native_step_matches_burn_autodiff_and_adam() {
+        compare_with_burn(params(None, true), &[7, 16, 12, 5], 5);
+    }
+
+    #[test]
+    fn native_global_norm_clipping_matches_burn() {
+        // A small max norm so that clipping is active on every step.
+        compare_with_burn(params(Some(0.05), true), &[7, 16, 12, 5], 5);
+    }
+
+    #[test]
+    fn native_vanilla_target_matches_burn() {
+        compare_with_burn(params(Some(10.0), false), &[6, 20, 70], 4);
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        // Plain SGD view: with lr tiny the Adam step is irrelevant; compare the stored
+        // gradient with central differences of the loss.
+        let mut rng = Rng::new(8, 0);
+        let dims = [4, 6, 3];
+        let init = Mlp::init(&dims, &mut rng).unwrap();
+        let batch = random_batch(&mut rng, 8, 4, 3);
+        let p = params(None, true);
+        let loss_at = |net: &Mlp| {
+            // The target net stays at the base point.
+            let mut ws = Workspace::default();
+            let q_online_next = net.forward(&batch.states[8 * 4..], 8, &mut ws).to_vec();
+            let q_target_next = init
+                .forward(&batch.states[8 * 4..], 8, &mut Workspace::default())
+                .to_vec();
+            let mut y = vec![0.0; 8];
+            td_targets(&q_online_next, &q_target_next, &batch, &mut y);
+            let q = net.forward(&batch.states[..8 * 4], 8, &mut ws).to_vec();
+            (0..8)
+                .map(|i| huber(q[i * 3 + batch.actions[i] as usize] - y[i], 1.0) as f64)
+                .sum::<f64>()
+                / 8.0
+        };
+        let mut learner = NativeLearner::new(init.clone(), p);
+        learner.learn(&batch);
+        let grad = learner.last_gradient().to_vec();
+        // The argmax in the target is piecewise constant, so finite differences see only the
+        // gradient through Q(s, a), as the analytic one does.
+        for k in (0..init.params().len()).step_by(5) {
+            let h = 1e-3;
+            let mut plus = init.clone();
+            plus.params_mut()[k] += h;
+            let mut minus = init.clone();
+            minus.params_mut()[k] -= h;
+            let fd = (loss_at(&plus) - loss_at(&minus)) / (2.0 * h as f64);
+            assert!(
+                (fd as f32 - grad[k]).abs() < 2e-3,
+                "param {k}: fd {fd} vs {}",
+                grad[k]
+            );
+        }
+    }
+}

@@ -1,0 +1,690 @@
+//! The training loop, read top to bottom in [`Trainer::run`] (CleanRL `dqn.py` shape).
+//!
+//! One global step is one slot: every active agent decides in index order (epsilon-greedy over
+//! its legal actions, greedy = masked argmax of the shared online net), the environment closes
+//! the slot, finished per-agent transitions enter the replay buffer, and — once learning has
+//! started — a learn step runs and the target network follows.
+//!
+//! A run is bit-reproducible for a given configuration, environment and machine: every random
+//! draw comes from a seeded ChaCha stream (exploration, replay sampling, network init, episode
+//! reset seeds), the native engine runs on one thread with fixed-order kernels, and nothing
+//! depends on wall-clock time except a [`Budget::wall_clock`] stop.
+
+use std::time::{Duration, Instant};
+
+use super::config::{ConfigError, DqnConfig, TargetUpdate};
+use super::env::MultiAgentEnv;
+use super::learner::Learner;
+use super::mlp::{masked_argmax, Workspace};
+use super::native::StepTimes;
+use super::replay::{mask_words, pack_mask, Batch, PendingTransitions, ReplayBuffer};
+use super::rng::{episode_seed, stream, Rng};
+
+/// When a [`Trainer::run`] stops; limits count from the start of that call, the first one
+/// reached wins. Episode and wall-clock limits are checked between episodes (an episode is
+/// never cut); the slot limit stops right after that many slots, possibly mid-episode (the
+/// unfinished episode is abandoned and the next run starts a fresh one).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Budget {
+    /// Episodes to play.
+    pub episodes: Option<u64>,
+    /// Wall-clock time.
+    pub wall_clock: Option<Duration>,
+    /// Slots (global steps) to play.
+    pub slots: Option<u64>,
+}
+
+impl Budget {
+    /// Stop after `n` episodes.
+    pub fn episodes(n: u64) -> Self {
+        Self {
+            episodes: Some(n),
+            ..Self::default()
+        }
+    }
+
+    /// Stop at the first episode end after `minutes` of wall-clock time.
+    pub fn minutes(minutes: f64) -> Self {
+        Self {
+            wall_clock: Some(Duration::from_secs_f64(minutes * 60.0)),
+            ..Self::default()
+        }
+    }
+
+    /// Stop after exactly `n` slots.
+    pub fn slots(n: u64) -> Self {
+        Self {
+            slots: Some(n),
+            ..Self::default()
+        }
+    }
+}
+
+/// Per-episode metrics; the names are fixed (they are the CSV header).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpisodeMetrics {
+    /// Episode index since the start of training (0-based).
+    pub episode: u64,
+    /// Slots played since the start of training, this episode included.
+    pub global_slot: u64,
+    /// Learn steps since the start of training.
+    pub learn_steps: u64,
+    /// Sum of the shared reward over the episode (unscaled).
+    pub reward: f64,
+    /// Slots in the episode.
+    pub length: u32,
+    /// Ergodic age over the episode: the mean over its slots of [`SlotReport::age`] (slots).
+    pub age: f64,
+    /// Ergodic power over the episode: the mean over its slots of [`SlotReport::power_mw`] (mW).
+    pub power_mw: f64,
+    /// Exploration rate at the episode's last slot.
+    pub epsilon: f32,
+    /// Mean loss of the episode's learn steps (`None` before learning starts).
+    pub loss: Option<f32>,
+    /// Slots per second of wall-clock time over the episode.
+    pub slots_per_s: f64,
+}
+
+impl EpisodeMetrics {
+    /// CSV header matching [`to_csv_row`](Self::to_csv_row).
+    pub const CSV_HEADER: &'static str =
+        "episode,global_slot,learn_steps,reward,length,age,power,epsilon,loss,slots_per_s";
+
+    /// One CSV row (empty `loss` before learning starts).
+    pub fn to_csv_row(&self) -> String {
+        let loss = self.loss.map(|l| format!("{l:.6}")).unwrap_or_default();
+        format!(
+            "{},{},{},{:.4},{},{:.4},{:.6},{:.4},{},{:.1}",
+            self.episode,
+            self.global_slot,
+            self.learn_steps,
+            self.reward,
+            self.length,
+            self.age,
+            self.power_mw,
+            self.epsilon,
+            loss,
+            self.slots_per_s
+        )
+    }
+}
+
+/// What a callback wants the loop to do next.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Control {
+    /// Keep training.
+    Continue,
+    /// Stop after this episode.
+    Stop,
+}
+
+/// Hooks of the loop: logging, progress bars, periodic checkpoints, early stopping.
+pub trait Callbacks {
+    /// Once per [`Trainer::run`], before the first slot (print or store the configuration).
+    fn on_start(&mut self, _cfg: &DqnConfig) {}
+    /// After every finished episode; `trainer` can be checkpointed from here.
+    fn on_episode(&mut self, _metrics: &EpisodeMetrics, _trainer: &Trainer) -> Control {
+        Control::Continue
+    }
+}
+
+/// Callbacks that do nothing.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoCallbacks;
+
+impl Callbacks for NoCallbacks {}
+
+impl<F: FnMut(&EpisodeMetrics) -> Control> Callbacks for F {
+    fn on_episode(&mut self, metrics: &EpisodeMetrics, _trainer: &Trainer) -> Control {
+        self(metrics)
+    }
+}
+
+/// Why training could not run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrainError {
+    /// The configuration is invalid.
+    Config(ConfigError),
+    /// The environment's sizes differ from the trainer's (observation, actions, agents).
+    EnvMismatch,
+}
+
+impl core::fmt::Display for TrainError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Config(e) => write!(f, "invalid configuration: {e}"),
+            Self::EnvMismatch => f.write_str("environment sizes differ from the trainer's"),
+        }
+    }
+}
+
+impl std::error::Error for TrainError {}
+
+/// What one [`Trainer::run`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunSummary {
+    /// Episodes finished.
+    pub episodes: u64,
+    /// Slots played.
+    pub slots: u64,
+    /// Wall-clock time.
+    pub elapsed: Duration,
+}
+
+/// Time spent in each part of the loop, when profiling is on (milliseconds, accumulated).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SlotProfile {
+    /// Slots measured.
+    pub slots: u64,
+    /// Observation, legal mask and action choice (network forward of one row), all agents.
+    pub act: f64,
+    /// `env.act`, `env.end_slot` and transition bookkeeping.
+    pub env: f64,
+    /// Replay sampling.
+    pub sample: f64,
+    /// Learn steps and target updates.
+    pub learn: f64,
+    /// Learn-step parts (native engine only).
+    pub learn_parts: StepTimes,
+}
+
+/// Counters of the run so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Counters {
+    /// Finished episodes.
+    pub episode: u64,
+    /// Slots played.
+    pub global_slot: u64,
+    /// Learn steps taken.
+    pub learn_steps: u64,
+}
+
+/// The whole training state: learner, replay buffer, random streams, counters.
+pub struct Trainer {
+    pub(crate) cfg: DqnConfig,
+    pub(crate) obs_dim: usize,
+    pub(crate) n_actions: usize,
+    pub(crate) n_agents: usize,
+    pub(crate) learner: Learner,
+    pub(crate) replay: ReplayBuffer,
+    pub(crate) rng_act: Rng,
+    pub(crate) rng_replay: Rng,
+    pub(crate) counters: Counters,
+    pending: PendingTransitions,
+    batch: Batch,
+    obs: Vec<f32>,
+    legal: Vec<bool>,
+    legal_bits: Vec<u64>,
+    ws: Workspace,
+    profile: Option<SlotProfile>,
+}
+
+impl Trainer {
+    /// A fresh trainer for an environment of the given sizes.
+    pub fn new(
+        cfg: DqnConfig,
+        obs_dim: usize,
+        n_actions: usize,
+        n_agents: usize,
+    ) -> Result<Self, TrainError> {
+        cfg.validate().map_err(TrainError::Config)?;
+        let learner = Learner::new(&cfg, obs_dim, n_actions);
+        let replay = ReplayBuffer::new(cfg.buffer_size, obs_dim, n_actions);
+        let rng_act = Rng::new(cfg.seed, stream::ACT);
+        let rng_replay = Rng::new(cfg.seed, stream::REPLAY);
+        Ok(Self::assemble(
+            cfg,
+            obs_dim,
+            n_actions,
+            n_agents,
+            learner,
+            replay,
+            rng_act,
+            rng_replay,
+            Counters::default(),
+        ))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn assemble(
+        cfg: DqnConfig,
+        obs_dim: usize,
+        n_actions: usize,
+        n_agents: usize,
+        learner: Learner,
+        replay: ReplayBuffer,
+        rng_act: Rng,
+        rng_replay: Rng,
+        counters: Counters,
+    ) -> Self {
+        Self {
+            batch: Batch::new(cfg.batch_size, obs_dim, n_actions),
+            cfg,
+            obs_dim,
+            n_actions,
+            n_agents,
+            learner,
+            replay,
+            rng_act,
+            rng_replay,
+            counters,
+            pending: PendingTransitions::new(n_agents),
+            obs: vec![0.0; obs_dim],
+            legal: vec![false; n_actions],
+            legal_bits: vec![0; mask_words(n_actions)],
+            ws: Workspace::default(),
+            profile: None,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &DqnConfig {
+        &self.cfg
+    }
+
+    /// Counters so far.
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// Current exploration rate.
+    pub fn epsilon(&self) -> f32 {
+        self.cfg.epsilon(self.counters.global_slot)
+    }
+
+    /// The learner (online network for acting, target weights, state).
+    pub fn learner(&self) -> &Learner {
+        &self.learner
+    }
+
+    /// The replay buffer.
+    pub fn replay(&self) -> &ReplayBuffer {
+        &self.replay
+    }
+
+    /// Starts (or restarts) accumulating a [`SlotProfile`].
+    pub fn enable_profiling(&mut self) {
+        self.profile = Some(SlotProfile::default());
+    }
+
+    /// The profile so far, if profiling is on.
+    pub fn profile(&self) -> Option<&SlotProfile> {
+        self.profile.as_ref()
+    }
+
+    /// Epsilon-greedy over the legal actions in `self.legal` for the observation in `self.obs`:
+    /// with probability `eps` a uniformly random legal action, else the masked argmax of the
+    /// online Q-values. One uniform draw per decision either way (reproducible streams).
+    fn select_action(&mut self, eps: f32) -> usize {
+        let explore = self.rng_act.unit_f32() < eps;
+        if explore {
+            let n_legal = self.legal.iter().filter(|&&l| l).count();
+            let k = self.rng_act.below(n_legal.max(1));
+            return self
+                .legal
+                .iter()
+                .enumerate()
+                .filter(|(_, &l)| l)
+                .nth(k)
+                .map_or(0, |(a, _)| a);
+        }
+        let q = self.learner.online().forward(&self.obs, 1, &mut self.ws);
+        let legal = &self.legal;
+        masked_argmax(q, |a| legal[a]).unwrap_or(0)
+    }
+
+    /// Greedy action of the current online network for one observation (evaluation).
+    pub fn greedy_action(&mut self, obs: &[f32], legal: &[bool]) -> usize {
+        let q = self.learner.online().forward(obs, 1, &mut self.ws);
+        masked_argmax(q, |a| legal[a]).unwrap_or(0)
+    }
+
+    /// Trains on `env` until `budget` is spent or a callback stops it.
+    pub fn run<E: MultiAgentEnv>(
+        &mut self,
+        env: &mut E,
+        budget: Budget,
+        callbacks: &mut impl Callbacks,
+    ) -> Result<RunSummary, TrainError> {
+        if (env.obs_dim(), env.n_actions(), env.n_agents())
+            != (self.obs_dim, self.n_actions, self.n_agents)
+        {
+            return Err(TrainError::EnvMismatch);
+        }
+        callbacks.on_start(&self.cfg);
+        let start = Instant::now();
+        let (episode0, slot0) = (self.counters.episode, self.counters.global_slot);
+        let out_of_slots = |c: &Counters| budget.slots.is_some_and(|n| c.global_slot - slot0 >= n);
+
+        'episodes: loop {
+            if budget
+                .episodes
+                .is_some_and(|n| self.counters.episode - episode0 >= n)
+                || budget.wall_clock.is_some_and(|w| start.elapsed() >= w)
+                || out_of_slots(&self.counters)
+            {
+                break;
+            }
+            env.reset(episode_seed(self.cfg.seed, self.counters.episode));
+            self.pending.clear();
+            let episode_start = Instant::now();
+            let (mut reward, mut length, mut loss_sum, mut loss_n) = (0.0f64, 0u32, 0.0f64, 0u32);
+            let (mut age_sum, mut power_sum) = (0.0f64, 0.0f64);
+
+            loop {
+                let t0 = self.profile.is_some().then(Instant::now);
+                // 1. Every active agent decides, in index order; its previous transition is
+                //    completed with this observation.
+                let eps = self.cfg.epsilon(self.counters.global_slot);
+                let mut t_act = Duration::ZERO;
+                for u in 0..self.n_agents {
+                    if !env.is_active(u) {
+                        continue;
+                    }
+                    let ta = self.profile.is_some().then(Instant::now);
+                    env.observe(u, &mut self.obs);
+                    env.legal(u, &mut self.legal);
+                    pack_mask(&self.legal, &mut self.legal_bits);
+                    let action = self.select_action(eps);
+                    if let Some(ta) = ta {
+                        t_act += ta.elapsed();
+                    }
+                    self.pending
+                        .decide(u, &self.obs, &self.legal_bits, action, &mut self.replay);
+                    env.act(u, action);
+                }
+
+                // 2. The slot closes: shared reward to every open transition.
+                let report = env.end_slot();
+                let (r, done) = (report.reward, report.done);
+                age_sum += f64::from(report.age);
+                power_sum += f64::from(report.power_mw);
+                self.pending
+                    .reward(r * self.cfg.reward_scale, self.cfg.gamma);
+                if done {
+                    self.pending.finish(&mut self.replay);
+                }
+                self.counters.global_slot += 1;
+                reward += r as f64;
+                length += 1;
+                let t1 = self.profile.is_some().then(Instant::now);
+
+                // 3. Learn: sample, Double-DQN TD target, Huber loss, clipped Adam step.
+                let mut t_sample = Duration::ZERO;
+                if self.counters.global_slot > self.cfg.learning_starts
+                    && self
+                        .counters
+                        .global_slot
+                        .is_multiple_of(self.cfg.train_frequency)
+                    && self.replay.len() >= self.cfg.batch_size
+                {
+                    for _ in 0..self.cfg.gradient_steps {
+                        let ts = self.profile.is_some().then(Instant::now);
+                        self.replay
+                            .sample(&mut self.rng_replay, self.cfg.gamma, &mut self.batch);
+                        if let Some(ts) = ts {
+                            t_sample += ts.elapsed();
+                        }
+                        let times = self.profile.as_mut().map(|p| &mut p.learn_parts);
+                        loss_sum += self.learner.learn(&self.batch, times) as f64;
+                        loss_n += 1;
+                        self.counters.learn_steps += 1;
+
+                        // 4. Target network.
+                        match self.cfg.target_update {
+                            TargetUpdate::Hard { period } => {
+                                if self.counters.learn_steps.is_multiple_of(period) {
+                                    self.learner.update_target(1.0);
+                                }
+                            }
+                            TargetUpdate::Soft { tau } => self.learner.update_target(tau),
+                        }
+                    }
+                }
+                if let (Some(p), Some(t0), Some(t1)) = (self.profile.as_mut(), t0, t1) {
+                    let ms = |d: Duration| d.as_secs_f64() * 1e3;
+                    p.slots += 1;
+                    p.act += ms(t_act);
+                    p.env += ms(t1 - t0) - ms(t_act);
+                    p.sample += ms(t_sample);
+                    p.learn += ms(t1.elapsed()) - ms(t_sample);
+                }
+                if done {
+                    break;
+                }
+                if out_of_slots(&self.counters) {
+                    break 'episodes;
+                }
+            }
+
+            // 5. Episode metrics.
+            let metrics = EpisodeMetrics {
+                episode: self.counters.episode,
+                global_slot: self.counters.global_slot,
+                learn_steps: self.counters.learn_steps,
+                reward,
+                length,
+                age: age_sum / f64::from(length.max(1)),
+                power_mw: power_sum / f64::from(length.max(1)),
+                epsilon: self.cfg.epsilon(self.counters.global_slot - 1),
+                loss: (loss_n > 0).then(|| (loss_sum / loss_n as f64) as f32),
+                slots_per_s: length as f64 / episode_start.elapsed().as_secs_f64().max(1e-9),
+            };
+            self.counters.episode += 1;
+            if callbacks.on_episode(&metrics, self) == Control::Stop {
+                break;
+            }
+        }
+        Ok(RunSummary {
+            episodes: self.counters.episode - episode0,
+            slots: self.counters.global_slot - slot0,
+            elapsed: start.elapsed(),
+        })
+    }
+}
+
+/// Builds a trainer for `env` and runs it on `budget`.
+pub fn train<E: MultiAgentEnv>(
+    env: &mut E,
+    cfg: DqnConfig,
+    budget: Budget,
+    callbacks: &mut impl Callbacks,
+) -> Result<Trainer, TrainError> {
+    let mut trainer = Trainer::new(cfg, env.obs_dim(), env.n_actions(), env.n_agents())?;
+    trainer.run(env, budget, callbacks)?;
+    Ok(trainer)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dqn::config::Engine;
+    use crate::dqn::toy::{ToyEnv, ToySpec};
+
+    pub(crate) fn small_config(seed: u64) -> DqnConfig {
+        DqnConfig {
+            seed,
+            hidden: vec![32, 32],
+            buffer_size: 2_000,
+            batch_size: 16,
+            learning_starts: 50,
+            exploration_slots: 300,
+            target_update: TargetUpdate::Hard { period: 25 },
+            learning_rate: 1e-3,
+            ..DqnConfig::default()
+        }
+    }
+
+    #[test]
+    fn smoke_run_of_200_slots_learns_and_reports() {
+        for engine in [Engine::Native, Engine::Burn] {
+            let mut env = ToyEnv::new(ToySpec::reference_code());
+            let cfg = DqnConfig {
+                engine,
+                ..small_config(3)
+            };
+            let init = Learner::new(&cfg, 27, 55).online().clone();
+            let mut episodes = Vec::new();
+            let trainer = train(
+                &mut env,
+                cfg,
+                Budget::slots(200),
+                &mut |m: &EpisodeMetrics| {
+                    episodes.push(*m);
+                    Control::Continue
+                },
+            )
+            .unwrap();
+            let c = trainer.counters();
+            assert_eq!(c.global_slot, 200);
+            assert_eq!(c.learn_steps, 150, "one learn step per slot after slot 50");
+            assert_eq!(episodes.len(), 2, "two full 100-slot episodes");
+            assert!(episodes[1].loss.is_some_and(|l| l.is_finite()));
+            assert!(episodes[0].age >= 1.0 && episodes[0].power_mw >= 0.0);
+            assert!(episodes[0].reward < 0.0 && episodes[0].length == 100);
+            assert_eq!(
+                trainer.replay().len(),
+                400,
+                "one transition per agent and slot"
+            );
+            assert_ne!(
+                trainer.learner().online().params(),
+                init.params(),
+                "{engine:?}: the weights changed"
+            );
+            assert!(trainer
+                .learner()
+                .online()
+                .params()
+                .iter()
+                .all(|p| p.is_finite()));
+        }
+    }
+
+    #[test]
+    fn two_runs_with_one_seed_give_identical_weights() {
+        let run = || {
+            let mut env = ToyEnv::new(ToySpec::reference_code());
+            let t = train(
+                &mut env,
+                DqnConfig {
+                    hidden: vec![64, 64],
+                    ..small_config(9)
+                },
+                Budget::slots(2_000),
+                &mut NoCallbacks,
+            )
+            .unwrap();
+            (
+                t.learner().online().clone(),
+                t.learner().target_layers(),
+                t.counters(),
+            )
+        };
+        let (a, b) = (run(), run());
+        assert_eq!(a.0.params(), b.0.params());
+        assert_eq!(a.1, b.1);
+        assert_eq!(a.2, b.2);
+        let mut env = ToyEnv::new(ToySpec::reference_code());
+        let other = train(
+            &mut env,
+            DqnConfig {
+                hidden: vec![64, 64],
+                ..small_config(10)
+            },
+            Budget::slots(2_000),
+            &mut NoCallbacks,
+        )
+        .unwrap();
+        assert_ne!(
+            other.learner().online().params(),
+            a.0.params(),
+            "another seed, other weights"
+        );
+    }
+
+    #[test]
+    fn inactive_agents_store_spanning_transitions() {
+        let spec = ToySpec {
+            charging: Some((10, 3)),
+            episode_len: (30, 30),
+            ..ToySpec::reference_code()
+        };
+        let mut env = ToyEnv::new(spec);
+        let cfg = DqnConfig {
+            learning_starts: 1_000,
+            ..small_config(4)
+        };
+        let t = train(&mut env, cfg, Budget::episodes(1), &mut NoCallbacks).unwrap();
+        // Each agent is active 7 slots of 10: 21 decisions each over 30 slots.
+        assert_eq!(t.replay().len(), 42);
+        let spans: Vec<u32> = (0..42).map(|i| t.replay().meta(i).2).collect();
+        assert!(
+            spans.contains(&4),
+            "a decision before a 3-slot charge spans 4 slots"
+        );
+        assert_eq!(
+            (0..42).filter(|&i| t.replay().meta(i).3).count(),
+            2,
+            "one terminal per agent"
+        );
+    }
+
+    #[test]
+    fn callbacks_can_stop_and_sizes_are_checked() {
+        let mut env = ToyEnv::new(ToySpec::reference_code());
+        let mut n = 0;
+        let t = train(
+            &mut env,
+            small_config(1),
+            Budget::episodes(10),
+            &mut |_: &EpisodeMetrics| {
+                n += 1;
+                if n == 2 {
+                    Control::Stop
+                } else {
+                    Control::Continue
+                }
+            },
+        )
+        .unwrap();
+        assert_eq!(t.counters().episode, 2);
+        let mut wrong = ToyEnv::new(ToySpec::paper());
+        let mut t = t;
+        assert_eq!(
+            t.run(&mut wrong, Budget::episodes(1), &mut NoCallbacks),
+            Err(TrainError::EnvMismatch)
+        );
+        let bad = DqnConfig {
+            gamma: 2.0,
+            ..small_config(1)
+        };
+        assert!(matches!(
+            train(&mut env, bad, Budget::episodes(1), &mut NoCallbacks),
+            Err(TrainError::Config(_))
+        ));
+    }
+
+    #[test]
+    fn csv_row_matches_header() {
+        let m = EpisodeMetrics {
+            episode: 3,
+            global_slot: 400,
+            learn_steps: 350,
+            reward: -123.5,
+            length: 100,
+            age: 7.25,
+            power_mw: 0.0123,
+            epsilon: 0.5,
+            loss: None,
+            slots_per_s: 1000.0,
+        };
+        assert_eq!(
+            m.to_csv_row().split(',').count(),
+            EpisodeMetrics::CSV_HEADER.split(',').count()
+        );
+        assert!(m
+            .to_csv_row()
+            .starts_with("3,400,350,-123.5000,100,7.2500,0.012300,0.5000,,"));
+    }
+}

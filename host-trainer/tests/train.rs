@@ -1,0 +1,232 @@
+//! `host-trainer train`, `eval --policy dqn:...` and `sweep` as a user runs them: a ~300-slot
+//! smoke training on the real world, the run folder, loading for evaluation, resume, and the
+//! refusal of a checkpoint trained on another scenario.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_host-trainer"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ht-train-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ok(out: Output) -> String {
+    assert!(
+        out.status.success(),
+        "stdout:\n{}\nstderr:\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn fails(out: Output) -> String {
+    assert_eq!(out.status.code(), Some(1), "expected exit code 1");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn scenario(dir: &Path, name: &str, seed: &str) -> PathBuf {
+    let p = dir.join(name);
+    ok(bin()
+        .args(["scenario", "--preset", "paper", "--seed", seed, "--out"])
+        .arg(&p)
+        .output()
+        .unwrap());
+    p
+}
+
+/// Small and fast: a 32x32 network, learning from slot 50.
+fn small_settings(dir: &Path) -> PathBuf {
+    let p = dir.join("small.json");
+    std::fs::write(
+        &p,
+        r#"{"hidden": [32, 32], "buffer_size": 5000, "batch_size": 16, "learning_starts": 50,
+            "exploration_slots": 200, "target_update": {"kind": "hard", "period": 50}}"#,
+    )
+    .unwrap();
+    p
+}
+
+fn train(scen: &Path, run: &Path, settings: &Path, extra: &[&str]) -> Output {
+    bin()
+        .args(["train", "--lambda", "25", "--eval-every", "100"])
+        .args(["--heldout-episodes", "2", "--scenario"])
+        .arg(scen)
+        .arg("--out")
+        .arg(run)
+        .arg("--dqn-config")
+        .arg(settings)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn csv_rows(p: &Path) -> Vec<String> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(str::to_string)
+        .collect()
+}
+
+#[test]
+fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenario() {
+    let d = tmp("smoke");
+    let scen = scenario(&d, "scenario.json", "1");
+    let settings = small_settings(&d);
+    let run = d.join("run");
+    let text = ok(train(&scen, &run, &settings, &["--slots", "300", "--seed", "3"]));
+    assert!(text.contains("trained"), "{text}");
+
+    // The run folder.
+    for f in ["config.json", "metrics.csv", "eval.csv", "latest.ckpt", "best.ckpt"] {
+        assert!(run.join(f).is_file(), "{f} missing");
+    }
+    let cfg: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("config.json")).unwrap()).unwrap();
+    assert_eq!(cfg["seed"], 3);
+    assert_eq!(cfg["dqn"]["seed"], 3);
+    assert_eq!(cfg["dqn"]["hidden"], serde_json::json!([32, 32]));
+    assert!((cfg["dqn"]["gamma"].as_f64().unwrap() - 0.99).abs() < 1e-6);
+    assert_eq!(cfg["lambda"], 25.0);
+    assert_eq!(cfg["mode"], "paper");
+    assert_eq!(cfg["scenario_hash"].as_str().unwrap().len(), 8);
+    assert!(cfg["command_line"].as_array().unwrap().len() > 3);
+    let rows = csv_rows(&run.join("metrics.csv"));
+    assert_eq!(
+        rows[0],
+        "episode,global_slot,learn_steps,reward,length,age,power,epsilon,loss,slots_per_s,wall_s"
+    );
+    assert!(rows.len() >= 6, "300 slots hold several paper episodes");
+    let last: Vec<&str> = rows.last().unwrap().split(',').collect();
+    assert_eq!(last.len(), 11);
+    assert!(last[1].parse::<u64>().unwrap() >= 300);
+    assert!(last[8].parse::<f64>().unwrap().is_finite(), "loss after learning starts");
+    let evals = csv_rows(&run.join("eval.csv"));
+    assert_eq!(
+        evals[0],
+        "global_slot,episode,wall_s,age,power,reward,length,score,best"
+    );
+    assert!(evals.len() >= 4, "held-out evaluations every 100 slots");
+    let episodes_before = rows.len() - 1;
+
+    // Evaluation of the run folder (best.ckpt) and of a checkpoint file, beside a baseline.
+    let out = ok(bin()
+        .args(["eval", "--quiet", "--episodes", "5", "--scenario"])
+        .arg(&scen)
+        .arg("--policy")
+        .arg(format!(
+            "dqn:{},dqn:{},ga",
+            run.display(),
+            run.join("latest.ckpt").display()
+        ))
+        .output()
+        .unwrap());
+    assert_eq!(out.matches("dqn:").count(), 2, "{out}");
+
+    // Resume to 500 slots: counters go on, the CSV continues.
+    ok(train(&scen, &run, &settings, &["--slots", "500", "--resume"]));
+    let rows = csv_rows(&run.join("metrics.csv"));
+    assert!(rows.len() - 1 > episodes_before);
+    let episodes: Vec<u64> = rows[1..]
+        .iter()
+        .map(|r| r.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(
+        episodes.windows(2).all(|w| w[1] == w[0] + 1),
+        "one row per episode, in order, across the resume"
+    );
+    let last: Vec<&str> = rows.last().unwrap().split(',').collect();
+    assert!(last[1].parse::<u64>().unwrap() >= 500);
+
+    // A new run cannot overwrite it; resume refuses other settings or another scenario.
+    let e = fails(train(&scen, &run, &settings, &["--slots", "100"]));
+    assert!(e.contains("--resume"), "{e}");
+    let other = scenario(&d, "other.json", "2");
+    let e = fails(train(&other, &run, &settings, &["--resume", "--slots", "900"]));
+    assert!(e.contains("trained on scenario"), "{e}");
+
+    // Evaluation on another scenario is refused with a clear error.
+    for target in [run.clone(), run.join("best.ckpt")] {
+        let e = fails(
+            bin()
+                .args(["eval", "--quiet", "--episodes", "2", "--scenario"])
+                .arg(&other)
+                .arg("--policy")
+                .arg(format!("dqn:{}", target.display()))
+                .output()
+                .unwrap(),
+        );
+        assert!(e.starts_with("error: ") && e.contains("trained on scenario"), "{e}");
+    }
+}
+
+#[test]
+fn bad_train_flags_are_one_line_errors() {
+    let d = tmp("bad");
+    let scen = scenario(&d, "scenario.json", "1");
+    let settings = small_settings(&d);
+    let run = d.join("run");
+    for (extra, needle) in [
+        (&["--device", "cuda"][..], "device `cuda`"),
+        (&["--hidden", "64,x"][..], "hidden width"),
+        (&["--engine", "torch"][..], "unknown engine"),
+        (&["--slots", "0"][..], "at least 1"),
+        (&["--resume"][..], "nothing to resume"),
+    ] {
+        let e = fails(train(&scen, &run, &settings, extra));
+        assert!(e.starts_with("error: ") && e.contains(needle), "{extra:?}: {e}");
+    }
+    let e = fails(
+        bin()
+            .args(["eval", "--quiet", "--scenario"])
+            .arg(&scen)
+            .arg("--policy")
+            .arg(format!("dqn:{}", d.join("missing").display()))
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("no such checkpoint"), "{e}");
+}
+
+#[test]
+fn a_tiny_sweep_reports_dqn_and_baseline_points() {
+    let d = tmp("sweep");
+    let scen = scenario(&d, "scenario.json", "1");
+    let settings = small_settings(&d);
+    let out = d.join("sweep");
+    let text = ok(bin()
+        .args(["sweep", "--quiet", "--lambdas", "0,50", "--slots", "150"])
+        .args(["--eval-episodes", "3", "--eval-every", "100", "--heldout-episodes", "1"])
+        .arg("--scenario")
+        .arg(&scen)
+        .arg("--out")
+        .arg(&out)
+        .arg("--dqn-config")
+        .arg(&settings)
+        .output()
+        .unwrap());
+    assert!(text.contains("2 point(s)"), "{text}");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    let points = doc["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    for p in points {
+        assert!(p["dqn"]["ergodic_age"].as_f64().unwrap() >= 1.0);
+        let names: Vec<&str> = p["baselines"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| b["policy"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["rw", "ga", "nn", "tour"]);
+        assert_eq!(p["dqn"]["episodes"], 3);
+    }
+    assert_eq!(points[1]["lambda"], 50.0);
+}
