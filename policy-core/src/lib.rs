@@ -16,7 +16,10 @@
 //! - [`world`]: the slot transition, AoI, reward, paper and mission episodes;
 //! - [`shield`]: actions and the safety mask that keeps every UAV able to reach a depot;
 //! - [`obs`]: the ego-centric observation of one UAV;
-//! - [`policy`]: RW, GA, NN and Tour baselines and the slot runner;
+//! - [`nn`]: f32 reference and integer-only int8 Q-network inference, masked argmax;
+//! - [`blob`]: the versioned, CRC-checked, zero-copy model-blob format;
+//! - [`policy`]: RW, GA, NN and Tour baselines, the Q-network policy, the slot runner;
+//! - [`wire`]: MAVLink v2 frames (checked views, encoder, resynchronising decoder);
 //! - [`metrics`]: ergodic age and power, reward, energy per update.
 //!
 //! Capacities are compile-time constants: [`MAX_UAVS`], [`MAX_CLUSTERS`], [`MAX_DEVICES`],
@@ -25,9 +28,11 @@
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
 
+pub mod blob;
 pub mod config;
 pub mod deployment;
 pub mod metrics;
+pub mod nn;
 pub mod obs;
 pub mod physics;
 pub mod policy;

@@ -1,13 +1,15 @@
 //! Policies: the paper's baselines (RW, GA, NN), a strong hand-designed Tour baseline, and the
-//! slot runner. Every decision passes through the safety shield ([`crate::shield`]).
+//! slot runner, and [`QNetPolicy`] for trained networks (f32 or int8 model blobs). Every decision passes through the safety shield ([`crate::shield`]).
 
 mod ga;
 mod nearest;
+mod qnet;
 mod rw;
 mod tour;
 
 pub use ga::Greedy;
 pub use nearest::NearestNeighbour;
+pub use qnet::QNetPolicy;
 pub use rw::RandomWalk;
 pub use tour::Tour;
 

@@ -1,0 +1,686 @@
+//! Integer-only int8 inference.
+//!
+//! Quantisation scheme (all constants folded on the host, see `quant.rs`):
+//!
+//! - Weights: per-output-channel symmetric int8, `w ≈ s_w[o] * w_q`, row-major `[out][in]`.
+//! - Activations: per-layer scale, zero point 0. The observation (features in [0, 1]) is
+//!   quantised with `input_scale` by [`quantize_input`], the only float operation. Hidden
+//!   activations follow a ReLU, so they are clamped to `[0, 127]` (scale = max / 127).
+//! - Accumulator: `acc[o] = b_q[o] + sum_i w_q[o][i] * x_q[i]` in i32, with the bias already
+//!   in accumulator scale `s_x * s_w[o]`.
+//! - Requantisation: `round(acc * m * 2^-(31 + shift))` with a Q31 mantissa `m` and a shift
+//!   per output channel ([`requantize`], TFLite's single-rounding form with an i64 product).
+//!   Hidden layers clamp it to `[0, 127]` (the ReLU); the output layer saturates it to i32 on
+//!   one scale common to all actions, so the masked argmax compares integers.
+
+use super::{
+    check_chain, check_dims, check_len, masked_argmax_i32, rows, words, NnError, MAX_LAYERS,
+    MAX_WIDTH,
+};
+
+/// Smallest per-channel shift (a left shift by 30: multipliers up to 2^30).
+pub const SHIFT_MIN: i8 = -30;
+/// Largest per-channel shift (multipliers down to 2^-63).
+pub const SHIFT_MAX: i8 = 31;
+
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for i8 {}
+    impl Sealed for u8 {}
+}
+
+/// An int8 weight as stored: `i8`, or its two's-complement byte (`u8`), which is what a
+/// borrowed blob holds (a `&[u8]` cannot be viewed as `&[i8]` without `unsafe`).
+pub trait Int8: Copy + sealed::Sealed {
+    /// The signed value.
+    fn to_i8(self) -> i8;
+}
+
+impl Int8 for i8 {
+    #[inline(always)]
+    fn to_i8(self) -> i8 {
+        self
+    }
+}
+
+impl Int8 for u8 {
+    #[inline(always)]
+    fn to_i8(self) -> i8 {
+        i8::from_ne_bytes([self])
+    }
+}
+
+/// `sum_i w[i] * x[i]` over `min(w.len(), x.len())` terms, in i32 (wrapping; it cannot
+/// overflow below 2^17 terms, far above [`MAX_WIDTH`]).
+///
+/// The one inner kernel of the int8 network. Each product of two int8 values fits an i16;
+/// blocks of 32 are summed in i32, which x86-64 vectorises (`pmaddwd`-style widening
+/// multiply-add). A target-specific version (Cortex-M4 `SMLAD`) can replace this body.
+#[inline]
+pub fn dot_i8<W: Int8>(w: &[W], x: &[i8]) -> i32 {
+    const BLOCK: usize = 32;
+    let (mut w, mut x) = (w, x);
+    let mut acc = 0i32;
+    while let (Some((wb, wt)), Some((xb, xt))) = (
+        w.split_first_chunk::<BLOCK>(),
+        x.split_first_chunk::<BLOCK>(),
+    ) {
+        let mut s = 0i32;
+        for (&a, &b) in wb.iter().zip(xb) {
+            s += i32::from(i16::from(a.to_i8()) * i16::from(b));
+        }
+        acc = acc.wrapping_add(s);
+        (w, x) = (wt, xt);
+    }
+    for (&a, &b) in w.iter().zip(x) {
+        acc = acc.wrapping_add(i32::from(i16::from(a.to_i8()) * i16::from(b)));
+    }
+    acc
+}
+
+/// `round(acc * multiplier * 2^-(31 + shift))`, rounding half toward +inf, exact in i64.
+///
+/// `multiplier` is a Q31 mantissa (normally in `[2^30, 2^31)`), `shift` a right shift
+/// (negative: left). The total shift `31 + shift` is clamped to 1..=62, i.e. `shift` to
+/// [`SHIFT_MIN`]..=[`SHIFT_MAX`], so no input overflows or panics:
+/// `|acc * multiplier| <= 2^62` and the rounding term is at most 2^61.
+#[inline(always)]
+pub fn requantize(acc: i32, multiplier: i32, shift: i8) -> i64 {
+    let total = (31 + i32::from(shift)).clamp(1, 62).unsigned_abs();
+    let prod = i64::from(acc) * i64::from(multiplier);
+    (prod + (1i64 << (total - 1))) >> total
+}
+
+/// [`requantize`] clamped to `[0, 127]`: a hidden layer's int8 activation after its ReLU.
+#[inline(always)]
+pub fn requantize_relu_i8(acc: i32, multiplier: i32, shift: i8) -> i8 {
+    let v = requantize(acc, multiplier, shift).clamp(0, 127);
+    i8::try_from(v).unwrap_or(i8::MAX)
+}
+
+/// [`requantize`] saturated to i32: an output Q-value on the common output scale.
+#[inline(always)]
+pub fn requantize_i32(acc: i32, multiplier: i32, shift: i8) -> i32 {
+    let v = requantize(acc, multiplier, shift).clamp(i64::from(i32::MIN), i64::from(i32::MAX));
+    i32::try_from(v).unwrap_or(0)
+}
+
+/// One observation feature to int8: `x * inv_scale`, clamped to `[-127, 127]`, rounded to
+/// nearest (ties to even); NaN gives 0.
+///
+/// One f32 multiply, compares, and an add/subtract of `1.5 * 2^23` that rounds to an
+/// integer under IEEE round-to-nearest-even: the same bits on every target, soft-float
+/// included.
+#[inline(always)]
+pub fn quantize_input(x: f32, inv_scale: f32) -> i8 {
+    const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23
+    let v = x * inv_scale;
+    // Constant, ordered bounds: `clamp` cannot panic here.
+    let c = if v.is_nan() {
+        0.0
+    } else {
+        v.clamp(-127.0, 127.0)
+    };
+    // `as` from f32 saturates and is exact here: (c + ROUND) - ROUND is an integer in
+    // [-127, 127].
+    ((c + ROUND) - ROUND) as i8
+}
+
+/// One fully connected int8 layer over borrowed bytes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct LayerI8View<'a> {
+    in_dim: usize,
+    out_dim: usize,
+    weights: &'a [u8],
+    bias: &'a [u8],
+    multiplier: &'a [u8],
+    shift: &'a [u8],
+}
+
+impl<'a> LayerI8View<'a> {
+    /// A zero-sized placeholder (fills unused slots of a network).
+    pub const EMPTY: LayerI8View<'static> = LayerI8View {
+        in_dim: 0,
+        out_dim: 0,
+        weights: &[],
+        bias: &[],
+        multiplier: &[],
+        shift: &[],
+    };
+
+    /// Checks and wraps a layer. `weights`: `out_dim * in_dim` int8 bytes, row-major
+    /// `[out][in]`; `bias`: `out_dim` little-endian i32 in accumulator scale; `multiplier`:
+    /// `out_dim` little-endian i32 Q31 mantissas, each `>= 0`; `shift`: `out_dim` i8 bytes,
+    /// each in [`SHIFT_MIN`]..=[`SHIFT_MAX`].
+    pub fn new(
+        in_dim: usize,
+        out_dim: usize,
+        weights: &'a [u8],
+        bias: &'a [u8],
+        multiplier: &'a [u8],
+        shift: &'a [u8],
+    ) -> Result<Self, NnError> {
+        check_dims(in_dim, out_dim)?;
+        check_len(weights, in_dim * out_dim, 1)?;
+        check_len(bias, out_dim, 4)?;
+        check_len(multiplier, out_dim, 4)?;
+        check_len(shift, out_dim, 1)?;
+        if words(multiplier).any(|m| i32::from_le_bytes(m) < 0) {
+            return Err(NnError::BadQuantParam);
+        }
+        if shift
+            .iter()
+            .map(|&s| i8::from_ne_bytes([s]))
+            .any(|s| !(SHIFT_MIN..=SHIFT_MAX).contains(&s))
+        {
+            return Err(NnError::BadQuantParam);
+        }
+        Ok(LayerI8View {
+            in_dim,
+            out_dim,
+            weights,
+            bias,
+            multiplier,
+            shift,
+        })
+    }
+
+    /// Input width.
+    pub fn in_dim(&self) -> usize {
+        self.in_dim
+    }
+
+    /// Output width.
+    pub fn out_dim(&self) -> usize {
+        self.out_dim
+    }
+
+    /// The int8 weight bytes, row-major `[out][in]`.
+    pub fn weights(&self) -> &'a [u8] {
+        self.weights
+    }
+
+    /// The bias bytes (little-endian i32, accumulator scale).
+    pub fn bias(&self) -> &'a [u8] {
+        self.bias
+    }
+
+    /// The multiplier bytes (little-endian i32, Q31).
+    pub fn multiplier(&self) -> &'a [u8] {
+        self.multiplier
+    }
+
+    /// The shift bytes (i8).
+    pub fn shift(&self) -> &'a [u8] {
+        self.shift
+    }
+
+    /// Accumulator of output channel `o`: `b_q[o] + dot(w_q[o], x)` (saturating add).
+    /// `None` if `o >= out_dim`.
+    pub fn accumulator(&self, x: &[i8], o: usize) -> Option<i32> {
+        let row = rows(self.weights, self.in_dim).nth(o)?;
+        let b = i32::from_le_bytes(words(self.bias).nth(o)?);
+        Some(b.saturating_add(dot_i8(row, x)))
+    }
+
+    /// A hidden layer: `y[o] = requantize_relu_i8(acc[o], m[o], shift[o])`.
+    pub fn forward_hidden(&self, x: &[i8], y: &mut [i8]) -> Result<(), NnError> {
+        self.check_io(x.len(), y.len())?;
+        self.run_hidden(x, y);
+        Ok(())
+    }
+
+    /// The output layer: `y[o] = requantize_i32(acc[o], m[o], shift[o])`.
+    pub fn forward_output(&self, x: &[i8], y: &mut [i32]) -> Result<(), NnError> {
+        self.check_io(x.len(), y.len())?;
+        self.run_output(x, y);
+        Ok(())
+    }
+
+    fn check_io(&self, x_len: usize, y_len: usize) -> Result<(), NnError> {
+        if x_len != self.in_dim {
+            return Err(NnError::InputLength);
+        }
+        if y_len != self.out_dim {
+            return Err(NnError::OutputLength);
+        }
+        Ok(())
+    }
+
+    /// `acc[o] = dot_i8(w_q[o], x)` for every output channel (bias not yet added). One
+    /// tight loop of kernel calls, then one of requantisation: faster than interleaving.
+    #[inline(always)]
+    fn dots(&self, x: &[i8], acc: &mut [i32; MAX_WIDTH]) {
+        for (a, row) in acc.iter_mut().zip(rows(self.weights, self.in_dim)) {
+            *a = dot_i8(row, x);
+        }
+    }
+
+    /// Per output channel: bias, multiplier, shift. Zips stop at the shortest slice, so
+    /// unchecked data cannot make this panic.
+    #[inline(always)]
+    fn params(&self) -> impl Iterator<Item = (i32, i32, i8)> + 'a {
+        words(self.bias)
+            .zip(words(self.multiplier))
+            .zip(self.shift)
+            .map(|((b, m), &s)| {
+                (
+                    i32::from_le_bytes(b),
+                    i32::from_le_bytes(m),
+                    i8::from_ne_bytes([s]),
+                )
+            })
+    }
+
+    #[inline]
+    fn run_hidden(&self, x: &[i8], y: &mut [i8]) {
+        let mut acc = [0i32; MAX_WIDTH];
+        self.dots(x, &mut acc);
+        for ((yo, &a), (b, m, s)) in y.iter_mut().zip(acc.iter()).zip(self.params()) {
+            *yo = requantize_relu_i8(b.saturating_add(a), m, s);
+        }
+    }
+
+    #[inline]
+    fn run_output(&self, x: &[i8], y: &mut [i32]) {
+        let mut acc = [0i32; MAX_WIDTH];
+        self.dots(x, &mut acc);
+        for ((yo, &a), (b, m, s)) in y.iter_mut().zip(acc.iter()).zip(self.params()) {
+            *yo = requantize_i32(b.saturating_add(a), m, s);
+        }
+    }
+}
+
+/// An int8 multilayer perceptron: integer-only hidden layers (ReLU as a clamp), i32
+/// Q-values on one common scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct MlpI8View<'a> {
+    layers: [LayerI8View<'a>; MAX_LAYERS],
+    n_layers: usize,
+    input_scale: f32,
+    input_inv_scale: f32,
+    output_scale: f32,
+}
+
+impl<'a> MlpI8View<'a> {
+    /// Checks the layer count (1..=[`MAX_LAYERS`]), that the widths chain, and that both
+    /// scales are finite and positive. `input_scale`: real value of one observation step
+    /// (`x ≈ input_scale * x_q`); `output_scale`: real value of one step of the i32
+    /// Q-values (diagnostics only, the decision never uses it).
+    pub fn new(
+        layers: &[LayerI8View<'a>],
+        input_scale: f32,
+        output_scale: f32,
+    ) -> Result<Self, NnError> {
+        check_chain(layers.len(), layers.iter().map(|l| (l.in_dim, l.out_dim)))?;
+        let ok = |s: f32| s.is_finite() && s > 0.0;
+        let input_inv_scale = 1.0 / input_scale;
+        if !ok(input_scale) || !ok(output_scale) || !input_inv_scale.is_finite() {
+            return Err(NnError::BadQuantParam);
+        }
+        let mut slots = [LayerI8View::EMPTY; MAX_LAYERS];
+        for (s, l) in slots.iter_mut().zip(layers) {
+            *s = *l;
+        }
+        Ok(MlpI8View {
+            layers: slots,
+            n_layers: layers.len(),
+            input_scale,
+            input_inv_scale,
+            output_scale,
+        })
+    }
+
+    /// The layers, input first.
+    pub fn layers(&self) -> &[LayerI8View<'a>] {
+        self.layers.get(..self.n_layers).unwrap_or(&[])
+    }
+
+    /// Observation width.
+    pub fn input_dim(&self) -> usize {
+        self.layers().first().map_or(0, |l| l.in_dim)
+    }
+
+    /// Number of Q-values.
+    pub fn output_dim(&self) -> usize {
+        self.layers().last().map_or(0, |l| l.out_dim)
+    }
+
+    /// Real value of one observation step.
+    pub fn input_scale(&self) -> f32 {
+        self.input_scale
+    }
+
+    /// Real value of one step of the i32 Q-values.
+    pub fn output_scale(&self) -> f32 {
+        self.output_scale
+    }
+
+    /// The quantised observation (`obs.len()` = `x.len()` = `input_dim`).
+    pub fn quantize_obs(&self, obs: &[f32], x: &mut [i8]) -> Result<(), NnError> {
+        if obs.len() != self.input_dim() {
+            return Err(NnError::InputLength);
+        }
+        if x.len() != obs.len() {
+            return Err(NnError::OutputLength);
+        }
+        for (d, &o) in x.iter_mut().zip(obs) {
+            *d = quantize_input(o, self.input_inv_scale);
+        }
+        Ok(())
+    }
+
+    /// Integer Q-values of `obs` into `q_out` (`input_dim` and `output_dim` long).
+    pub fn forward(&self, obs: &[f32], q_out: &mut [i32]) -> Result<(), NnError> {
+        if q_out.len() != self.output_dim() {
+            return Err(NnError::OutputLength);
+        }
+        let mut p = [0i8; MAX_WIDTH];
+        let mut q = [0i8; MAX_WIDTH];
+        let x0 = p.get_mut(..obs.len()).ok_or(NnError::InputLength)?;
+        self.quantize_obs(obs, x0)?;
+        let last = self.n_layers.saturating_sub(1);
+        for (i, layer) in self.layers().iter().enumerate() {
+            // Layer i reads p and writes q when i is even, the converse when odd.
+            let (src, dst) = if i % 2 == 0 {
+                (&p, &mut q)
+            } else {
+                (&q, &mut p)
+            };
+            let x = src.get(..layer.in_dim).ok_or(NnError::ShapeMismatch)?;
+            if i == last {
+                layer.run_output(x, q_out);
+            } else {
+                let y = dst.get_mut(..layer.out_dim).ok_or(NnError::ShapeMismatch)?;
+                layer.run_hidden(x, y);
+            }
+        }
+        Ok(())
+    }
+
+    /// Approximate f32 Q-values (`q_i32 * output_scale`), for diagnostics and comparison with
+    /// the f32 network; decisions use [`MlpI8View::decide`].
+    pub fn q_values_f32(&self, obs: &[f32], q_out: &mut [f32]) -> Result<(), NnError> {
+        let mut q = [0i32; MAX_WIDTH];
+        let qi = q.get_mut(..q_out.len()).ok_or(NnError::OutputLength)?;
+        self.forward(obs, qi)?;
+        for (d, &v) in q_out.iter_mut().zip(qi.iter()) {
+            *d = v as f32 * self.output_scale;
+        }
+        Ok(())
+    }
+
+    /// The highest-Q legal action on the integer Q-values (see [`masked_argmax_i32`]).
+    pub fn decide(
+        &self,
+        obs: &[f32],
+        legal: impl Fn(usize) -> bool,
+    ) -> Result<Option<usize>, NnError> {
+        let mut q = [0i32; MAX_WIDTH];
+        let q = q
+            .get_mut(..self.output_dim())
+            .ok_or(NnError::CapacityExceeded)?;
+        self.forward(obs, q)?;
+        Ok(masked_argmax_i32(q, legal))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::vec::Vec;
+
+    fn le(v: &[i32]) -> Vec<u8> {
+        v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    fn i8b(v: &[i8]) -> Vec<u8> {
+        v.iter().flat_map(|x| x.to_le_bytes()).collect()
+    }
+
+    #[test]
+    fn test_dot_i8_small() {
+        assert_eq!(dot_i8::<i8>(&[], &[]), 0);
+        assert_eq!(dot_i8(&[1i8, -2, 3], &[4i8, 5, -6]), 4 - 10 - 18);
+        // Mismatched lengths: the shorter wins.
+        assert_eq!(dot_i8(&[1i8, 1, 1], &[2i8]), 2);
+        // u8 bytes read as two's complement.
+        assert_eq!(dot_i8(&[0xffu8, 0x80], &[3i8, 1]), -3 - 128);
+    }
+
+    #[test]
+    fn test_dot_i8_blocks_and_extremes() {
+        // 512 terms of (-128) * (-128): the worst case of a MAX_WIDTH layer.
+        let w = [-128i8; MAX_WIDTH];
+        assert_eq!(dot_i8(&w, &w), 512 * 16384);
+        let x = [127i8; MAX_WIDTH];
+        assert_eq!(dot_i8(&w, &x), -512 * 16256);
+        // Lengths around the block size agree with a naive sum.
+        for n in [1usize, 15, 16, 17, 31, 32, 33, 63, 64, 65, 100] {
+            let w: Vec<i8> = (0..n).map(|i| (i as i32 * 37 % 255 - 127) as i8).collect();
+            let x: Vec<i8> = (0..n).map(|i| (i as i32 * 91 % 256 - 128) as i8).collect();
+            let naive: i32 = w.iter().zip(&x).map(|(&a, &b)| a as i32 * b as i32).sum();
+            assert_eq!(dot_i8(&w, &x), naive, "n = {n}");
+        }
+    }
+
+    #[test]
+    fn test_requantize_rounding() {
+        let half = 1 << 30; // 0.5 in Q31
+                            // shift 0: real multiplier 0.5.
+        assert_eq!(requantize(4, half, 0), 2);
+        assert_eq!(requantize(5, half, 0), 3); // 2.5 -> 3 (half toward +inf)
+        assert_eq!(requantize(-5, half, 0), -2); // -2.5 -> -2
+        assert_eq!(requantize(-7, half, 0), -3); // -3.5 -> -3
+                                                 // shift 1: 0.25.
+        assert_eq!(requantize(7, half, 1), 2); // 1.75
+        assert_eq!(requantize(-7, half, 1), -2); // -1.75
+        assert_eq!(requantize(6, half, 1), 2); // 1.5 -> 2
+        assert_eq!(requantize(-6, half, 1), -1); // -1.5 -> -1
+                                                 // shift -1: 1.0; shift -11: 1024.
+        assert_eq!(requantize(1000, half, -1), 1000);
+        assert_eq!(requantize(-3, half, -11), -3072);
+        // Non-power-of-two mantissa: round(0.70710678 * 2^31) = 1518500250.
+        assert_eq!(requantize(100, 1_518_500_250, 0), 71); // 70.71
+        assert_eq!(requantize(-100, 1_518_500_250, 0), -71);
+        assert_eq!(requantize(99, 1_518_500_250, 2), 18); // 17.5009 -> 18
+        assert_eq!(requantize(0, i32::MAX, SHIFT_MIN), 0);
+    }
+
+    #[test]
+    fn test_requantize_extremes() {
+        // No overflow at the i32 extremes, for every shift, in or out of range.
+        for s in i8::MIN..=i8::MAX {
+            for &a in &[i32::MIN, -1, 0, 1, i32::MAX] {
+                for &m in &[0, 1, 1 << 30, i32::MAX, i32::MIN] {
+                    let _ = requantize(a, m, s);
+                    let _ = requantize_i32(a, m, s);
+                    let _ = requantize_relu_i8(a, m, s);
+                }
+            }
+        }
+        // Out-of-range shifts are clamped to the valid range.
+        assert_eq!(
+            requantize(1 << 20, 1 << 30, 100),
+            requantize(1 << 20, 1 << 30, 31)
+        );
+        assert_eq!(requantize(3, 1 << 30, -100), requantize(3, 1 << 30, -30));
+        // Saturation.
+        assert_eq!(requantize_i32(i32::MAX, i32::MAX, SHIFT_MIN), i32::MAX);
+        assert_eq!(requantize_i32(i32::MIN, i32::MAX, SHIFT_MIN), i32::MIN);
+        assert_eq!(requantize_relu_i8(1000, 1 << 30, -1), 127);
+        assert_eq!(requantize_relu_i8(-1000, 1 << 30, -1), 0);
+        assert_eq!(requantize_relu_i8(254, 1 << 30, 0), 127);
+        assert_eq!(requantize_relu_i8(253, 1 << 30, 0), 127); // 126.5 -> 127
+        assert_eq!(requantize_relu_i8(252, 1 << 30, 0), 126);
+        assert_eq!(requantize_relu_i8(-1, 1 << 30, 0), 0); // -0.5 -> 0
+    }
+
+    #[test]
+    fn test_quantize_input() {
+        assert_eq!(quantize_input(1.0, 127.0), 127);
+        assert_eq!(quantize_input(0.0, 127.0), 0);
+        assert_eq!(quantize_input(0.25, 127.0), 32); // 31.75
+        assert_eq!(quantize_input(2.0, 127.0), 127); // clamp
+        assert_eq!(quantize_input(-1.0, 127.0), -127);
+        assert_eq!(quantize_input(-5.0, 127.0), -127);
+        assert_eq!(quantize_input(f32::NAN, 127.0), 0);
+        assert_eq!(quantize_input(f32::INFINITY, 127.0), 127);
+        assert_eq!(quantize_input(f32::NEG_INFINITY, 127.0), -127);
+        // Ties to even.
+        assert_eq!(quantize_input(0.25, 2.0), 0); // 0.5
+        assert_eq!(quantize_input(0.75, 2.0), 2); // 1.5
+        assert_eq!(quantize_input(1.25, 2.0), 2); // 2.5
+        assert_eq!(quantize_input(-0.75, 2.0), -2); // -1.5
+                                                    // Just below a half rounds down (the naive +0.5 trick would give 1 here).
+        assert_eq!(quantize_input(0.499_999_97, 1.0), 0);
+    }
+
+    /// The 3x4 fixture: W, x, b and the parameters chosen so that the three channels show
+    /// a half rounded up, a negative accumulator, and saturation.
+    struct Fixture {
+        w: Vec<u8>,
+        b: Vec<u8>,
+        m: Vec<u8>,
+        s: Vec<u8>,
+    }
+
+    fn fixture() -> Fixture {
+        Fixture {
+            w: i8b(&[1, -2, 3, 127, -127, 0, 5, -1, 10, 20, 30, 40]),
+            b: le(&[3, 100, 1000]),
+            m: le(&[1 << 30, 1 << 30, 1 << 30]),
+            s: i8b(&[2, -1, -1]),
+        }
+    }
+
+    const X: [i8; 4] = [10, 20, -5, 2];
+
+    #[test]
+    fn test_layer_3x4() {
+        let f = fixture();
+        let l = LayerI8View::new(4, 3, &f.w, &f.b, &f.m, &f.s).unwrap();
+        // dots: 10 - 40 - 15 + 254 = 209; -1270 - 25 - 2 = -1297; 100 + 400 - 150 + 80 = 430
+        // acc = dots + b = [212, -1197, 1430]
+        assert_eq!(l.accumulator(&X, 0), Some(212));
+        assert_eq!(l.accumulator(&X, 1), Some(-1197));
+        assert_eq!(l.accumulator(&X, 2), Some(1430));
+        assert_eq!(l.accumulator(&X, 3), None);
+        // Hidden: 212 * 0.125 = 26.5 -> 27; -1197 -> ReLU 0; 1430 * 1.0 -> saturates 127.
+        let mut h = [0i8; 3];
+        l.forward_hidden(&X, &mut h).unwrap();
+        assert_eq!(h, [27, 0, 127]);
+        // Output: no clamp beyond i32.
+        let mut q = [0i32; 3];
+        l.forward_output(&X, &mut q).unwrap();
+        assert_eq!(q, [27, -1197, 1430]);
+        // Length errors.
+        assert_eq!(l.forward_hidden(&X[..3], &mut h), Err(NnError::InputLength));
+        assert_eq!(
+            l.forward_output(&X, &mut [0i32; 2]),
+            Err(NnError::OutputLength)
+        );
+    }
+
+    #[test]
+    fn test_layer_bias_saturates() {
+        let w = i8b(&[127; 4]);
+        let b = le(&[i32::MAX]);
+        let m = le(&[1 << 30]);
+        let s = i8b(&[-1]);
+        let l = LayerI8View::new(4, 1, &w, &b, &m, &s).unwrap();
+        assert_eq!(l.accumulator(&[127; 4], 0), Some(i32::MAX));
+        let mut q = [0i32; 1];
+        l.forward_output(&[127; 4], &mut q).unwrap();
+        assert_eq!(q, [i32::MAX]);
+    }
+
+    #[test]
+    fn test_layer_new_checks() {
+        let f = fixture();
+        let new =
+            |w: &[u8], b: &[u8], m: &[u8], s: &[u8]| LayerI8View::new(4, 3, w, b, m, s).map(|_| ());
+        assert_eq!(new(&f.w, &f.b, &f.m, &f.s), Ok(()));
+        assert_eq!(
+            new(&f.w[..11], &f.b, &f.m, &f.s),
+            Err(NnError::ShapeMismatch)
+        );
+        assert_eq!(
+            new(&f.w, &f.b[..11], &f.m, &f.s),
+            Err(NnError::ShapeMismatch)
+        );
+        assert_eq!(
+            new(&f.w, &f.b, &f.m[..8], &f.s),
+            Err(NnError::ShapeMismatch)
+        );
+        assert_eq!(
+            new(&f.w, &f.b, &f.m, &f.s[..2]),
+            Err(NnError::ShapeMismatch)
+        );
+        let neg = le(&[1, -1, 1]);
+        assert_eq!(new(&f.w, &f.b, &neg, &f.s), Err(NnError::BadQuantParam));
+        assert_eq!(
+            new(&f.w, &f.b, &f.m, &i8b(&[0, 32, 0])),
+            Err(NnError::BadQuantParam)
+        );
+        assert_eq!(
+            new(&f.w, &f.b, &f.m, &i8b(&[-31, 0, 0])),
+            Err(NnError::BadQuantParam)
+        );
+        assert_eq!(new(&f.w, &f.b, &f.m, &i8b(&[-30, 31, 0])), Ok(()));
+        assert_eq!(
+            LayerI8View::new(MAX_WIDTH + 1, 1, &[], &[], &[], &[]),
+            Err(NnError::CapacityExceeded)
+        );
+    }
+
+    /// 4 -> 3 (the fixture, hidden) -> 2, run end to end from an f32 observation.
+    #[test]
+    fn test_mlp_tiny() {
+        let f = fixture();
+        let l1 = LayerI8View::new(4, 3, &f.w, &f.b, &f.m, &f.s).unwrap();
+        // Output: W2 = [[1, 1, 1], [2, 0, -1]], b2 = [0, 5], multipliers 1.0 and 0.5.
+        let w2 = i8b(&[1, 1, 1, 2, 0, -1]);
+        let b2 = le(&[0, 5]);
+        let m2 = le(&[1 << 30, 1 << 30]);
+        let s2 = i8b(&[-1, 0]);
+        let l2 = LayerI8View::new(3, 2, &w2, &b2, &m2, &s2).unwrap();
+        // input_scale 0.5: obs [5, 10, -2.5, 1] quantises to X = [10, 20, -5, 2].
+        let net = MlpI8View::new(&[l1, l2], 0.5, 0.25).unwrap();
+        let obs = [5.0, 10.0, -2.5, 1.0];
+        let mut x = [0i8; 4];
+        net.quantize_obs(&obs, &mut x).unwrap();
+        assert_eq!(x, X);
+        // h = [27, 0, 127]; acc2 = [154, 54 - 127 + 5 = -68]; q = [154, -34]
+        let mut q = [0i32; 2];
+        net.forward(&obs, &mut q).unwrap();
+        assert_eq!(q, [154, -34]);
+        let mut qf = [0.0f32; 2];
+        net.q_values_f32(&obs, &mut qf).unwrap();
+        assert_eq!(qf, [38.5, -8.5]);
+        assert_eq!(net.decide(&obs, |_| true), Ok(Some(0)));
+        assert_eq!(net.decide(&obs, |a| a == 1), Ok(Some(1)));
+        assert_eq!(net.decide(&obs, |_| false), Ok(None));
+        assert_eq!(net.forward(&obs[..3], &mut q), Err(NnError::InputLength));
+        assert_eq!(net.forward(&obs, &mut [0; 3]), Err(NnError::OutputLength));
+        // Bad scales.
+        for s in [0.0, -1.0, f32::NAN, f32::INFINITY, 1e-45] {
+            assert_eq!(
+                MlpI8View::new(&[l1, l2], s, 1.0),
+                Err(NnError::BadQuantParam)
+            );
+            if s != 1e-45 {
+                assert_eq!(
+                    MlpI8View::new(&[l1, l2], 1.0, s),
+                    Err(NnError::BadQuantParam)
+                );
+            }
+        }
+        assert_eq!(
+            MlpI8View::new(&[l1, l1], 1.0, 1.0),
+            Err(NnError::ShapeMismatch)
+        );
+    }
+}
