@@ -23,6 +23,8 @@ pub enum PolicySpec {
     Tour,
     /// A trained DQN from a run folder or checkpoint.
     Dqn(PathBuf),
+    /// A model blob (int8 or f32) as the flight controller runs it.
+    Blob(PathBuf),
 }
 
 impl PolicySpec {
@@ -34,6 +36,7 @@ impl PolicySpec {
             PolicySpec::Nn => "nn".into(),
             PolicySpec::Tour => "tour".into(),
             PolicySpec::Dqn(p) => format!("dqn:{}", p.display()),
+            PolicySpec::Blob(p) => format!("blob:{}", p.display()),
         }
     }
 }
@@ -48,7 +51,10 @@ pub fn parse_policies(s: &str) -> Result<Vec<PolicySpec>> {
             "nn" => PolicySpec::Nn,
             "tour" => PolicySpec::Tour,
             p if p.starts_with("dqn:") => PolicySpec::Dqn(PathBuf::from(&p[4..])),
-            other => bail!("unknown policy `{other}` (expected rw, ga, nn, tour or dqn:PATH)"),
+            p if p.starts_with("blob:") => PolicySpec::Blob(PathBuf::from(&p[5..])),
+            other => {
+                bail!("unknown policy `{other}` (expected rw, ga, nn, tour, dqn:RUN or blob:FILE)")
+            }
         };
         out.push(spec);
     }
@@ -71,7 +77,19 @@ pub fn make_policy(
         PolicySpec::Nn => Box::new(NearestNeighbour::new(seed)),
         PolicySpec::Tour => Box::new(Tour::new(lambda)),
         PolicySpec::Dqn(path) => crate::dqn_policy::load_policy(path, dep)?,
+        PolicySpec::Blob(path) => load_blob_policy(path, dep)?,
     })
+}
+
+/// Loads a model blob as a policy. The bytes are kept for the life of the process (the
+/// policy borrows them, zero copy, as on the MCU).
+pub fn load_blob_policy(path: &std::path::Path, dep: &Deployment) -> Result<Box<dyn Policy>> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| anyhow::anyhow!("cannot read model blob {}: {e}", path.display()))?;
+    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    let p = policy_core::policy::QNetPolicy::from_blob(bytes, dep)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(Box::new(p))
 }
 
 /// Evaluation settings.

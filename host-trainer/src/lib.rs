@@ -13,6 +13,7 @@ pub mod cluster;
 pub mod dqn;
 pub mod dqn_policy;
 pub mod eval;
+pub mod export;
 pub mod quant;
 pub mod scenario;
 pub mod sweep;

@@ -25,6 +25,37 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Quantise a trained checkpoint into a flashable int8 model blob (post-training
+    /// quantisation calibrated on rollouts), with an int8-vs-float agreement check.
+    Export {
+        /// Checkpoint file or run folder (its best.ckpt, else latest.ckpt).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Scenario file the checkpoint was trained on (default: the run's `scenario_file`).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Output int8 blob; the f32 reference blob goes beside it as `*.f32.bin`.
+        #[arg(long)]
+        out: PathBuf,
+        /// Paper-mode episodes of greedy rollouts whose observations calibrate activations.
+        #[arg(long, default_value_t = 50)]
+        calib_episodes: u32,
+        /// Episodes of the int8-vs-float agreement check.
+        #[arg(long, default_value_t = 200)]
+        eval_episodes: u32,
+        /// Reward weight used in the check's rollouts.
+        #[arg(long, default_value_t = 25.0)]
+        lambda: f32,
+        /// Base seed of the rollouts.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// `bin` (default), or `rust` to also write a `.rs` file with a `static` byte array.
+        #[arg(long, default_value = "bin")]
+        format: String,
+        /// Also write the export report (scales, agreement, seeds) as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
     /// Generate a scenario: devices on random cells, size-constrained k-means clusters.
     Scenario {
         /// Preset: `paper` (Table I) or `reference-code` (the authors' public code sizes).
@@ -167,7 +198,10 @@ struct BudgetArgs {
 
 impl BudgetArgs {
     fn to_budget(&self) -> Result<RunBudget> {
-        if self.budget_minutes.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
+        if self
+            .budget_minutes
+            .is_some_and(|m| !(m.is_finite() && m > 0.0))
+        {
             anyhow::bail!("--budget-minutes must be a positive number");
         }
         if self.episodes == Some(0) || self.slots == Some(0) {
@@ -227,8 +261,16 @@ impl NetArgs {
             out,
             budget,
             seed,
-            hidden: self.hidden.as_deref().map(training::parse_hidden).transpose()?,
-            engine: self.engine.as_deref().map(training::parse_engine).transpose()?,
+            hidden: self
+                .hidden
+                .as_deref()
+                .map(training::parse_hidden)
+                .transpose()?,
+            engine: self
+                .engine
+                .as_deref()
+                .map(training::parse_engine)
+                .transpose()?,
             dqn_config: self.dqn_config.clone(),
             resume,
             mission_slots,
@@ -277,6 +319,53 @@ fn run(cli: Cli) -> Result<()> {
             file.save(&out)?;
             println!("{}", file.summary());
             println!("wrote {}", out.display());
+        }
+        Command::Export {
+            checkpoint,
+            scenario,
+            out,
+            calib_episodes,
+            eval_episodes,
+            lambda,
+            seed,
+            format,
+            json,
+        } => {
+            let rust = match format.as_str() {
+                "bin" => false,
+                "rust" => true,
+                other => anyhow::bail!("--format must be `bin` or `rust`, got `{other}`"),
+            };
+            let scenario = match scenario {
+                Some(s) => s,
+                None => run_scenario_file(&checkpoint)?,
+            };
+            let file = ScenarioFile::load(&scenario)?;
+            let settings = host_trainer::export::ExportSettings {
+                calib_episodes,
+                eval_episodes,
+                lambda,
+                seed,
+                rust,
+            };
+            let outcome =
+                host_trainer::export::export(&checkpoint, &file.deployment, &out, &settings)?;
+            print!("{}", host_trainer::export::summary(&outcome));
+            if let Some(path) = json {
+                let doc = json!({
+                    "command": "export",
+                    "checkpoint": checkpoint.display().to_string(),
+                    "scenario_file": scenario.display().to_string(),
+                    "scenario_hash": format!("{:08x}", file.scenario_hash),
+                    "calib_episodes": calib_episodes,
+                    "eval_episodes": eval_episodes,
+                    "lambda": lambda,
+                    "seed": seed,
+                    "outcome": outcome,
+                });
+                util::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+                println!("wrote {}", path.display());
+            }
         }
         Command::Eval {
             scenario,
@@ -416,7 +505,10 @@ fn run(cli: Cli) -> Result<()> {
                     .as_deref()
                     .map(|s| sweep::parse_list(s, "--uavs"))
                     .transpose()?,
-                devices: k.as_deref().map(|s| sweep::parse_list(s, "--k")).transpose()?,
+                devices: k
+                    .as_deref()
+                    .map(|s| sweep::parse_list(s, "--k"))
+                    .transpose()?,
                 out: out.clone(),
                 budget,
                 seed,
@@ -459,4 +551,27 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The scenario file a run folder (or a checkpoint inside one) was trained on, from its
+/// config.json.
+fn run_scenario_file(checkpoint: &std::path::Path) -> Result<PathBuf> {
+    let dir = if checkpoint.is_dir() {
+        checkpoint.to_path_buf()
+    } else {
+        checkpoint.parent().map(PathBuf::from).unwrap_or_default()
+    };
+    let cfg = dir.join("config.json");
+    let text = std::fs::read_to_string(&cfg).with_context(|| {
+        format!(
+            "no --scenario given and cannot read {} to find the run's scenario",
+            cfg.display()
+        )
+    })?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not valid JSON", cfg.display()))?;
+    match v.get("scenario_file").and_then(|s| s.as_str()) {
+        Some(s) => Ok(PathBuf::from(s)),
+        None => anyhow::bail!("{} names no scenario_file; pass --scenario", cfg.display()),
+    }
 }

@@ -124,7 +124,7 @@ pub struct OwnedLayer {
 }
 
 /// What quantisation chose for one layer.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct LayerReport {
     /// Input width.
     pub in_dim: usize,
@@ -146,7 +146,7 @@ pub struct LayerReport {
 }
 
 /// What [`quantise`] did.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct QuantReport {
     /// Observation scale.
     pub input_scale: f32,

@@ -1,0 +1,328 @@
+//! `host-trainer export`: post-training int8 quantisation of a trained checkpoint into a
+//! flashable model blob, calibrated on rollouts of the scenario, with an agreement check.
+//!
+//! Seeds: calibration rollouts use `derive_seed(seed ^ CALIBRATION_STREAM, i)`, the
+//! agreement rollouts `derive_seed(seed, i)` (the evaluation's seeds), so the two never share
+//! an episode.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use policy_core::blob::Blob;
+use policy_core::nn::Network;
+use policy_core::policy::{Policy, QNetPolicy};
+use policy_core::rng::derive_seed;
+use policy_core::{Deployment, EpisodeMode, Metrics, World, MAX_OBS};
+use serde::Serialize;
+
+use crate::dqn_policy::load_network;
+use crate::quant::{self, QuantConfig, QuantReport};
+use crate::util::write_atomic;
+
+/// Stream tag separating calibration episodes from evaluation episodes.
+pub const CALIBRATION_STREAM: u64 = 0xCA11_B000;
+
+/// What `export` does.
+#[derive(Clone, Debug)]
+pub struct ExportSettings {
+    /// Paper-mode episodes of greedy float rollouts whose observations calibrate activations.
+    pub calib_episodes: u32,
+    /// Episodes of the agreement check (int8 vs float).
+    pub eval_episodes: u32,
+    /// Reward weight (only for the reward column of the check).
+    pub lambda: f32,
+    /// Base seed.
+    pub seed: u64,
+    /// Also write a `.rs` file with a `static` byte array.
+    pub rust: bool,
+}
+
+/// Agreement of the int8 network with the float one.
+#[derive(Clone, Debug, Serialize)]
+pub struct AgreementSummary {
+    /// Decisions compared (along the float policy's trajectories).
+    pub decisions: u64,
+    /// Decisions where int8 picked the same action.
+    pub agreed: u64,
+    /// `agreed / decisions`.
+    pub agreement: f64,
+    /// Ergodic age of the float policy (own trajectories).
+    pub float_age: f64,
+    /// Ergodic age of the int8 policy (own trajectories).
+    pub int8_age: f64,
+    /// Ergodic power of the float policy (mW).
+    pub float_power_mw: f64,
+    /// Ergodic power of the int8 policy (mW).
+    pub int8_power_mw: f64,
+    /// `(int8 - float) / float` of the ergodic age.
+    pub rel_delta_age: f64,
+    /// `(int8 - float) / float` of the ergodic power.
+    pub rel_delta_power: f64,
+}
+
+/// The outcome of an export.
+#[derive(Clone, Debug, Serialize)]
+pub struct ExportOutcome {
+    /// The int8 blob written.
+    pub blob_path: PathBuf,
+    /// The f32 reference blob written beside it.
+    pub f32_blob_path: PathBuf,
+    /// Bytes of the int8 blob.
+    pub blob_len: usize,
+    /// Parameters of the network.
+    pub params: usize,
+    /// Quantisation details.
+    pub report: QuantReport,
+    /// int8 vs float.
+    pub agreement: AgreementSummary,
+}
+
+/// Records the observation of every decision of a greedy rollout.
+struct Recorder<'a> {
+    inner: QNetPolicy<'a>,
+    obs: &'a mut Vec<Vec<f32>>,
+}
+
+impl Policy for Recorder<'_> {
+    fn name(&self) -> &'static str {
+        "recorder"
+    }
+    fn decide(&mut self, w: &World, u: usize, m: &policy_core::ActionMask) -> policy_core::Action {
+        let mut o = [0.0f32; MAX_OBS];
+        let n = w.observe(u, &mut o);
+        self.obs.push(o[..n].to_vec());
+        self.inner.decide(w, u, m)
+    }
+}
+
+/// Compares int8 with float on the float policy's decisions.
+struct Comparator<'a> {
+    float: QNetPolicy<'a>,
+    int8: QNetPolicy<'a>,
+    decisions: u64,
+    agreed: u64,
+}
+
+impl Policy for Comparator<'_> {
+    fn name(&self) -> &'static str {
+        "compare"
+    }
+    fn decide(&mut self, w: &World, u: usize, m: &policy_core::ActionMask) -> policy_core::Action {
+        let a = self.float.decide(w, u, m);
+        let b = self.int8.decide(w, u, m);
+        self.decisions += 1;
+        self.agreed += u64::from(a == b);
+        a
+    }
+}
+
+fn rollouts(
+    dep: &Deployment,
+    p: &mut dyn Policy,
+    episodes: u32,
+    seed: impl Fn(u32) -> u64,
+    lambda: f32,
+) -> Result<Metrics> {
+    let mut w = World::new(dep, EpisodeMode::Paper)?;
+    w.set_lambda(lambda);
+    let mut m = Metrics::new();
+    for i in 0..episodes {
+        policy_core::policy::run_episode(&mut w, p, seed(i), &mut m);
+    }
+    Ok(m)
+}
+
+/// Blobs and checks of one quantisation, before anything is written.
+#[derive(Clone, Debug)]
+pub struct Quantisation {
+    /// The int8 blob.
+    pub int8_blob: Vec<u8>,
+    /// The f32 reference blob.
+    pub f32_blob: Vec<u8>,
+    /// Scales and sizes.
+    pub report: QuantReport,
+    /// int8 vs float on rollouts.
+    pub agreement: AgreementSummary,
+}
+
+/// Quantises trained f32 `layers` for `dep`: calibration on greedy float rollouts, int8
+/// blob, and the agreement check over `eval_episodes` rollouts. Deterministic.
+pub fn quantise_layers(
+    layers: &[quant::FloatLayer],
+    dep: &Deployment,
+    s: &ExportSettings,
+) -> Result<Quantisation> {
+    if s.calib_episodes == 0 {
+        bail!("--calib-episodes must be at least 1");
+    }
+    let fp = dep.fingerprint();
+    let f32_blob = quant::write_f32_blob(&fp, layers)
+        .map_err(|e| anyhow::anyhow!("writing the f32 blob: {e}"))?;
+    let f32_parsed = Blob::parse(&f32_blob).context("re-reading the f32 blob")?;
+    let float = QNetPolicy::new(*f32_parsed.network());
+
+    let mut calib = Vec::new();
+    {
+        let mut rec = Recorder {
+            inner: float,
+            obs: &mut calib,
+        };
+        rollouts(
+            dep,
+            &mut rec,
+            s.calib_episodes,
+            |i| derive_seed(s.seed ^ CALIBRATION_STREAM, u64::from(i)),
+            s.lambda,
+        )?;
+    }
+    let q = quant::quantise(&fp, layers, &calib, &QuantConfig::default())
+        .map_err(|e| anyhow::anyhow!("quantisation failed: {e}"))?;
+    let int8_parsed = Blob::parse(&q.blob).context("re-reading the int8 blob")?;
+    let int8 = QNetPolicy::new(*int8_parsed.network());
+    if !matches!(int8.network(), Network::Int8(_)) {
+        bail!("the quantiser did not produce an int8 network");
+    }
+
+    let eval_seed = |i: u32| derive_seed(s.seed, u64::from(i));
+    let mut cmp = Comparator {
+        float,
+        int8,
+        decisions: 0,
+        agreed: 0,
+    };
+    let mf = rollouts(dep, &mut cmp, s.eval_episodes, eval_seed, s.lambda)?;
+    let mut int8_only = int8;
+    let mi = rollouts(dep, &mut int8_only, s.eval_episodes, eval_seed, s.lambda)?;
+    let rel = |a: f64, b: f64| if b == 0.0 { 0.0 } else { (a - b) / b };
+    let agreement = AgreementSummary {
+        decisions: cmp.decisions,
+        agreed: cmp.agreed,
+        agreement: if cmp.decisions == 0 {
+            1.0
+        } else {
+            cmp.agreed as f64 / cmp.decisions as f64
+        },
+        float_age: mf.ergodic_age(),
+        int8_age: mi.ergodic_age(),
+        float_power_mw: mf.ergodic_power_mw(),
+        int8_power_mw: mi.ergodic_power_mw(),
+        rel_delta_age: rel(mi.ergodic_age(), mf.ergodic_age()),
+        rel_delta_power: rel(mi.ergodic_power_mw(), mf.ergodic_power_mw()),
+    };
+    Ok(Quantisation {
+        int8_blob: q.blob,
+        f32_blob,
+        report: q.report,
+        agreement,
+    })
+}
+
+/// The f32 layers stored in an f32 model blob.
+pub fn layers_of_f32_blob(bytes: &[u8]) -> Result<Vec<quant::FloatLayer>> {
+    let blob = Blob::parse(bytes)?;
+    let Network::F32(net) = blob.network() else {
+        bail!("not an f32 blob (the int8 one cannot be re-quantised)");
+    };
+    let floats = |b: &[u8]| -> Vec<f32> {
+        b.chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
+    };
+    Ok(net
+        .layers()
+        .iter()
+        .map(|l| (floats(l.weights()), floats(l.bias())))
+        .collect())
+}
+
+/// Quantises the checkpoint at `checkpoint` (a file or run folder) for `dep` and writes the
+/// int8 blob to `out` (plus `out` with extension `f32.bin`, and `.rs` with `rust`).
+pub fn export(
+    checkpoint: &Path,
+    dep: &Deployment,
+    out: &Path,
+    s: &ExportSettings,
+) -> Result<ExportOutcome> {
+    let (mlp, _meta) = load_network(checkpoint, dep)?;
+    let q = quantise_layers(&mlp.to_layers(), dep, s)?;
+    write_atomic(out, &q.int8_blob)?;
+    let f32_path = out.with_extension("f32.bin");
+    write_atomic(&f32_path, &q.f32_blob)?;
+    if s.rust {
+        write_atomic(
+            &out.with_extension("rs"),
+            rust_source(&q.int8_blob, out).as_bytes(),
+        )?;
+    }
+    Ok(ExportOutcome {
+        blob_path: out.to_path_buf(),
+        f32_blob_path: f32_path,
+        blob_len: q.int8_blob.len(),
+        params: q.report.n_params,
+        report: q.report,
+        agreement: q.agreement,
+    })
+}
+
+/// A Rust source file holding the blob as a `static` byte array.
+pub fn rust_source(blob: &[u8], from: &Path) -> String {
+    let mut s = format!(
+        "// Model blob exported by `host-trainer export` ({}); {} bytes.\n// Parse with `policy_core::blob::Blob::parse(&POLICY_BLOB)`.\npub static POLICY_BLOB: [u8; {}] = [\n",
+        from.display(),
+        blob.len(),
+        blob.len()
+    );
+    for chunk in blob.chunks(16) {
+        s.push_str("   ");
+        for b in chunk {
+            s.push_str(&format!(" 0x{b:02x},"));
+        }
+        s.push('\n');
+    }
+    s.push_str("];\n");
+    s
+}
+
+/// Human-readable summary of an export.
+pub fn summary(o: &ExportOutcome) -> String {
+    let mut s = format!(
+        "wrote {} ({} bytes, {:.3} bytes/parameter, {} parameters) and {}\n",
+        o.blob_path.display(),
+        o.blob_len,
+        o.blob_len as f64 / o.params.max(1) as f64,
+        o.params,
+        o.f32_blob_path.display()
+    );
+    s.push_str(&format!(
+        "input scale {:.6e}, output scale {:.6e}, calibrated on {} observations\n",
+        o.report.input_scale, o.report.output_scale, o.report.calibration_len
+    ));
+    s.push_str("layer   in  out   in scale    w scale (min..max)        out scale   shifts\n");
+    for (i, l) in o.report.layers.iter().enumerate() {
+        s.push_str(&format!(
+            "{:>5} {:>4} {:>4}  {:.3e}   {:.3e}..{:.3e}   {:.3e}   {}..{}\n",
+            i,
+            l.in_dim,
+            l.out_dim,
+            l.in_scale,
+            l.weight_scale_min,
+            l.weight_scale_max,
+            l.out_scale,
+            l.shift_range.0,
+            l.shift_range.1
+        ));
+    }
+    let a = &o.agreement;
+    s.push_str(&format!(
+        "int8 vs float: {:.2}% of {} decisions agree; ergodic age {:.4} vs {:.4} ({:+.2}%), power {:.5} vs {:.5} mW ({:+.2}%)\n",
+        100.0 * a.agreement,
+        a.decisions,
+        a.int8_age,
+        a.float_age,
+        100.0 * a.rel_delta_age,
+        a.int8_power_mw,
+        a.float_power_mw,
+        100.0 * a.rel_delta_power
+    ));
+    s
+}
