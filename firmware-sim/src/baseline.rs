@@ -4,7 +4,7 @@
 
 use core::fmt;
 
-use policy_core::policy::{Greedy, NearestNeighbour, Policy, RandomWalk, Tour};
+use policy_core::policy::{Greedy, NearestNeighbour, Policy, QNetPolicy, RandomWalk, Tour};
 use policy_core::shield::{Action, ActionMask};
 use policy_core::world::World;
 
@@ -68,6 +68,9 @@ pub enum Baseline {
     Nn(NearestNeighbour),
     /// Tour.
     Tour(Tour),
+    /// A trained Q-network from a model blob (int8 or f32), borrowed from flash or a buffer
+    /// that lives for the whole mission.
+    Qnet(QNetPolicy<'static>),
 }
 
 impl Baseline {
@@ -88,6 +91,7 @@ impl Baseline {
             Baseline::Ga(p) => p,
             Baseline::Nn(p) => p,
             Baseline::Tour(p) => p,
+            Baseline::Qnet(p) => p,
         }
     }
 }
@@ -99,6 +103,7 @@ impl Policy for Baseline {
             Baseline::Ga(p) => p.name(),
             Baseline::Nn(p) => p.name(),
             Baseline::Tour(p) => p.name(),
+            Baseline::Qnet(p) => p.name(),
         }
     }
 

@@ -34,6 +34,9 @@ enum Command {
         /// Baseline policy: rw, ga, nn or tour.
         #[arg(long, default_value = "tour")]
         policy: String,
+        /// Fly a model blob from `host-trainer export` (int8 or f32) instead of a baseline.
+        #[arg(long)]
+        model: Option<PathBuf>,
         /// Mission length T in slots.
         #[arg(long, default_value_t = 2000)]
         mission_slots: u32,
@@ -96,6 +99,7 @@ fn run(cli: Cli) -> Result<bool> {
         Command::Run {
             scenario,
             policy,
+            model,
             mission_slots,
             out,
             udp,
@@ -106,6 +110,15 @@ fn run(cli: Cli) -> Result<bool> {
         } => {
             let Some(kind) = BaselineKind::from_name(policy.trim()) else {
                 bail!("unknown policy `{policy}` (expected rw, ga, nn or tour)");
+            };
+            let blob: Option<&'static [u8]> = match &model {
+                Some(p) => {
+                    let bytes = std::fs::read(p)
+                        .with_context(|| format!("cannot read model blob {}", p.display()))?;
+                    // Borrowed for the whole mission, as from flash on the MCU.
+                    Some(Box::leak(bytes.into_boxed_slice()))
+                }
+                None => None,
             };
             let spec = MissionSpec {
                 policy: kind,
@@ -120,14 +133,21 @@ fn run(cli: Cli) -> Result<bool> {
                 file: out.as_deref().map(FrameFile::create).transpose()?,
                 udp: udp.map(|a| UdpLink::open(a, udp_any)).transpose()?,
             };
-            let summary = mission::simulate(dep, &spec, &mut sink)?;
+            let label = match &model {
+                Some(p) => format!("model {}", p.display()),
+                None => kind.to_string(),
+            };
+            let summary = match blob {
+                Some(b) => mission::simulate_model(dep, &spec, b, &mut sink)?,
+                None => mission::simulate(dep, &spec, &mut sink)?,
+            };
             println!(
                 "scenario {:08x} ({} UAVs, {} clusters), mission T = {} slots, policy {}, lambda = {}, seed {} (episode seed {:#018x})",
                 file.scenario_hash,
                 dep.config.uavs,
                 dep.config.clusters,
                 mission_slots,
-                kind,
+                label,
                 lambda,
                 seed,
                 spec.episode_seed()
@@ -155,6 +175,9 @@ fn run(cli: Cli) -> Result<bool> {
                     "udp".into(),
                     json!({"target": u.target().to_string(), "sent": u.sent, "send_errors": u.errors}),
                 );
+            }
+            if let Some(m) = &model {
+                extra.insert("model".into(), json!(m.display().to_string()));
             }
             if let Some(path) = json {
                 let doc = mission::summary_json(

@@ -20,7 +20,7 @@ use crate::fc::{self, FrameCounts, FrameKind, FrameSink, MissionLog, MissionSumm
 /// What to fly.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MissionSpec {
-    /// The baseline policy.
+    /// The baseline policy (see [`simulate_model`] for a trained network).
     pub policy: BaselineKind,
     /// Mission length `T` (slots).
     pub mission_slots: u32,
@@ -72,6 +72,19 @@ pub fn simulate<S: FrameSink + ?Sized>(
     simulate_logged(dep, spec, sink, &mut ())
 }
 
+/// Flies the mission with the Q-network of a model blob (int8 or f32) instead of the baseline
+/// named in `spec`; the blob must have been exported for `dep`.
+pub fn simulate_model<S: FrameSink + ?Sized>(
+    dep: &Deployment,
+    spec: &MissionSpec,
+    blob: &'static [u8],
+    sink: &mut S,
+) -> Result<MissionSummary> {
+    let qnet = policy_core::policy::QNetPolicy::from_blob(blob, dep)
+        .map_err(|e| anyhow::anyhow!("model blob: {e}"))?;
+    fly(dep, spec, Baseline::Qnet(qnet), sink, &mut ())
+}
+
 /// [`simulate`] with a [`MissionLog`].
 pub fn simulate_logged<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     dep: &Deployment,
@@ -79,9 +92,19 @@ pub fn simulate_logged<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     sink: &mut S,
     log: &mut L,
 ) -> Result<MissionSummary> {
-    let mut world = mission_world(dep, spec)?;
     // As host_trainer::eval::make_policy builds it: the base seed, re-derived at reset.
-    let mut policy = Baseline::new(spec.policy, spec.lambda, spec.seed);
+    let policy = Baseline::new(spec.policy, spec.lambda, spec.seed);
+    fly(dep, spec, policy, sink, log)
+}
+
+fn fly<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
+    dep: &Deployment,
+    spec: &MissionSpec,
+    mut policy: Baseline,
+    sink: &mut S,
+    log: &mut L,
+) -> Result<MissionSummary> {
+    let mut world = mission_world(dep, spec)?;
     fc::start_mission(&mut world, &mut policy, spec.episode_seed());
     Ok(fc::run_mission_logged(&mut world, &mut policy, sink, log))
 }
