@@ -1,13 +1,31 @@
 #!/usr/bin/env bash
 # Footprint of the MCU image (firmware-sim/mcu, release, panic-never) on the STM32F405 under
 # QEMU netduinoplus2: flash and RAM (.text/.data/.bss from arm-none-eabi-size), the stack
-# high-water mark (stack painted at reset, scanned at the end of the mission), and guest
-# instructions per decision and per fleet slot for each baseline (QEMU TCG plugin
-# tools/qemu-insn-plugin/insn_count.c between the image's marker functions).
+# high-water mark (stack painted at reset, scanned at the end of the mission), RAM =
+# .data + .bss + stack, and guest instructions per decision and per fleet slot (QEMU TCG
+# plugin tools/qemu-insn-plugin/insn_count.c between the image's marker functions), for
 #
-# Writes target/mcu-footprint.json and target/mcu-footprint.md (the table, also printed).
+#   default        the image as the suite builds it (baselines + the committed int8 fixture,
+#                  hidden 32,32): every policy;
+#   paper          + the paper-size int8 network (57-64-128-256-128-128-130), policy=dqn;
+#   compact        + a compact int8 network (hidden 128,128), policy=dqn;
+#   *-dqn-only     the same without the baselines (--no-default-features): the flight image.
+#
+# The two network blobs are `host-trainer export` files for the image's scenario
+# (firmware-sim/mcu/scenarios/paper-seed1.json = host-trainer/tests/fixtures/paper-seed1.json);
+# their weights' quality does not matter for size and instruction counts. Missing ones are
+# made (about a minute each on 2 cores) with
+#   cargo run --release -p host-trainer -- train --scenario host-trainer/tests/fixtures/paper-seed1.json \
+#       --lambda 25 --out runs/mcu-paper --slots 20000 --seed 1 --no-replay-checkpoint
+#   cargo run --release -p host-trainer -- export --checkpoint runs/mcu-paper --out runs/mcu-paper.bin \
+#       --calib-episodes 5 --eval-episodes 5
+# and the same with `--hidden 128,128` into runs/mcu-compact(.bin).
+#
+# Writes target/mcu-footprint.json and target/mcu-footprint.md (the tables, also printed).
 #
 #   tools/mcu-footprint.sh                      # default mission: 2000 slots, seed 1, lambda 25
+#   PAPER_BLOB=x.bin COMPACT_BLOB=y.bin tools/mcu-footprint.sh
+#   NETWORKS=none tools/mcu-footprint.sh        # the default image only (no blobs needed)
 #   MCU_FEATURES=panic-report tools/mcu-footprint.sh   # measure the reporting-panic build
 #   SLOTS=500 SEED=3 tools/mcu-footprint.sh
 #
@@ -26,46 +44,75 @@ features="${MCU_FEATURES:-}"
 slots="${SLOTS:-2000}"
 seed="${SEED:-1}"
 lambda="${LAMBDA:-25}"
-policies="tour ga nn rw"
+networks="${NETWORKS:-paper compact}"
+[ "$networks" = none ] && networks=""
+paper_blob="${PAPER_BLOB:-runs/mcu-paper.bin}"
+compact_blob="${COMPACT_BLOB:-runs/mcu-compact.bin}"
+baselines="tour ga nn rw"
 work="$mcu/target/footprint"
 json=target/mcu-footprint.json
 md=target/mcu-footprint.md
 
-for tool in qemu-system-arm arm-none-eabi-size arm-none-eabi-nm gcc python3; do
+for tool in qemu-system-arm arm-none-eabi-size arm-none-eabi-nm arm-none-eabi-objdump gcc python3; do
     command -v "$tool" >/dev/null || {
         echo "error: $tool not found (apt-get install qemu-system-arm binutils-arm-none-eabi gcc python3)" >&2
         exit 1
     }
 done
 mkdir -p "$work" target
+rm -f "$work"/*.json "$work"/*.txt "$work"/images.list
 
-echo "==> building the image (release${features:+, features $features})" >&2
-if ! (cd "$mcu" && env -u RUSTFLAGS -u CARGO_ENCODED_RUSTFLAGS -u UAV_MCU_SCENARIO \
-    CARGO_TARGET_DIR="$root/$mcu/target" \
-    cargo build --release --quiet ${features:+--features "$features"}) 2>"$work/build.log"; then
-    if grep -q mcu_panic_is_reachable "$work/build.log"; then
-        echo "error: the panic-never image does not link: a panic is reachable. The call sites:" >&2
-        (cd "$mcu" && env -u RUSTFLAGS -u CARGO_ENCODED_RUSTFLAGS -u UAV_MCU_SCENARIO \
-            CARGO_TARGET_DIR="$root/$mcu/target" cargo build --release --quiet \
-            --features "${features:+$features,}panic-report") >&2
-        python3 tools/mcu-panic-sites.py "$mcu/target/thumbv7em-none-eabihf/release/uav-fc-mcu" >&2 || true
-    else
-        cat "$work/build.log" >&2
-        echo "error: the image did not build" >&2
+# make_blob NAME HIDDEN OUT: trains and exports a blob for the image's scenario.
+make_blob() {
+    local name="$1" hidden="$2" out="$3"
+    echo "==> $out missing: training and exporting it (hidden ${hidden:-paper size})" >&2
+    cargo run --release --quiet -p host-trainer -- train \
+        --scenario host-trainer/tests/fixtures/paper-seed1.json --lambda 25 \
+        --out "runs/mcu-$name" --slots 20000 --seed 1 --no-replay-checkpoint \
+        ${hidden:+--hidden "$hidden"} >&2
+    cargo run --release --quiet -p host-trainer -- export --checkpoint "runs/mcu-$name" \
+        --out "$out" --calib-episodes 5 --eval-episodes 5 >&2
+}
+
+# build NAME BLOB FEATURES...: the release image with BLOB embedded, copied to $work/NAME.elf.
+build() {
+    local name="$1" blob="$2"
+    shift 2
+    local feats="$*"
+    feats="${feats:+$feats${features:+,}}$features"
+    echo "==> building image $name (blob $blob${feats:+, features $feats})" >&2
+    local log="$work/build-$name.log"
+    local args=(build --release --quiet)
+    [ -n "$feats" ] && args+=(--features "$feats")
+    [ "${NO_DEFAULT:-0}" = 1 ] && args+=(--no-default-features)
+    if ! (cd "$mcu" && env -u RUSTFLAGS -u CARGO_ENCODED_RUSTFLAGS -u UAV_MCU_SCENARIO \
+        MCU_MODEL_BLOB="$root/$blob" CARGO_TARGET_DIR="$root/$mcu/target" \
+        cargo "${args[@]}") 2>"$log"; then
+        if grep -q mcu_panic_is_reachable "$log"; then
+            echo "error: the panic-never image $name does not link: a panic is reachable. The call sites:" >&2
+            local rep=(build --release --quiet --features "${feats:+$feats,}panic-report")
+            [ "${NO_DEFAULT:-0}" = 1 ] && rep+=(--no-default-features)
+            (cd "$mcu" && env -u RUSTFLAGS -u CARGO_ENCODED_RUSTFLAGS -u UAV_MCU_SCENARIO \
+                MCU_MODEL_BLOB="$root/$blob" CARGO_TARGET_DIR="$root/$mcu/target" \
+                cargo "${rep[@]}") >&2
+            python3 tools/mcu-panic-sites.py "$mcu/target/thumbv7em-none-eabihf/release/uav-fc-mcu" >&2 || true
+        else
+            cat "$log" >&2
+            echo "error: the image $name did not build" >&2
+        fi
+        exit 1
     fi
-    exit 1
-fi
-elf="$mcu/target/thumbv7em-none-eabihf/release/uav-fc-mcu"
-
-echo "==> building the instruction-count plugin" >&2
-gcc -shared -fPIC -O2 -Wall -Wextra -Werror -o "$work/libinsn_count.so" \
-    tools/qemu-insn-plugin/insn_count.c
+    cp "$mcu/target/thumbv7em-none-eabihf/release/uav-fc-mcu" "$work/$name.elf"
+    arm-none-eabi-size "$work/$name.elf" >"$work/size-$name.txt"
+    arm-none-eabi-size -A "$work/$name.elf" >"$work/size-A-$name.txt"
+    arm-none-eabi-objdump -d --no-show-raw-insn -C "$work/$name.elf" >"$work/disasm-$name.txt"
+}
 
 qemu() {
-    # qemu ARGS... -- runs the image with the mission's command line and extra QEMU args.
-    local append="$1"
-    shift
-    timeout 120 qemu-system-arm -machine netduinoplus2 -cpu cortex-m4 \
+    # qemu ELF APPEND [QEMU ARGS...]: runs the image with the mission's command line.
+    local elf="$1" append="$2"
+    shift 2
+    timeout 300 qemu-system-arm -machine netduinoplus2 -cpu cortex-m4 \
         -display none -monitor none -serial null \
         -semihosting-config enable=on,target=native \
         -kernel "$elf" -append "$append" "$@"
@@ -73,108 +120,208 @@ qemu() {
 
 addr() {
     local a
-    a=$(arm-none-eabi-nm "$elf" | awk -v n="$1" '$3 == n { print $1 }')
-    [ -n "$a" ] || { echo "error: no symbol $1 in $elf" >&2; exit 1; }
+    a=$(arm-none-eabi-nm "$1" | awk -v n="$2" '$3 == n { print $1 }')
+    [ -n "$a" ] || { echo "error: no symbol $2 in $1" >&2; exit 1; }
     echo "0x$a"
 }
 
-echo "==> stack high-water mark (policy=tour slots=$slots)" >&2
-qemu "policy=tour slots=$slots seed=$seed lambda=$lambda trace=0" >"$work/run-tour.txt"
-grep -qx "END ok" "$work/run-tour.txt" || { cat "$work/run-tour.txt" >&2; exit 1; }
-
-for p in $policies; do
-    for pair in decision slot; do
-        echo "==> instructions per $pair: $p" >&2
-        qemu "policy=$p slots=$slots seed=$seed lambda=$lambda trace=0" \
-            -plugin "$work/libinsn_count.so,begin=$(addr ${pair}_begin),end=$(addr ${pair}_end),out=$work/insn-$p-$pair.json,label=$p-$pair" \
-            >"$work/run-$p-$pair.txt"
-        grep -qx "END ok" "$work/run-$p-$pair.txt" || { cat "$work/run-$p-$pair.txt" >&2; exit 1; }
+# measure NAME POLICIES...: per policy, one run counting instructions per decision (its
+# report gives the stack high-water mark and the sizes) and one per fleet slot.
+measure() {
+    local name="$1"
+    shift
+    local elf="$work/$name.elf"
+    echo "$name $*" >>"$work/images.list"
+    for p in "$@"; do
+        for pair in decision slot; do
+            echo "==> $name: instructions per $pair, policy=$p" >&2
+            qemu "$elf" "policy=$p slots=$slots seed=$seed lambda=$lambda trace=0" \
+                -plugin "$work/libinsn_count.so,begin=$(addr "$elf" ${pair}_begin),end=$(addr "$elf" ${pair}_end),out=$work/insn-$name-$p-$pair.json,label=$p-$pair" \
+                >"$work/run-$name-$p-$pair.txt"
+            grep -qx "END ok" "$work/run-$name-$p-$pair.txt" || {
+                cat "$work/run-$name-$p-$pair.txt" >&2
+                exit 1
+            }
+        done
     done
-done
+}
+
+echo "==> building the instruction-count plugin" >&2
+gcc -shared -fPIC -O2 -Wall -Wextra -Werror -o "$work/libinsn_count.so" \
+    tools/qemu-insn-plugin/insn_count.c
+
+build default host-trainer/tests/fixtures/fixture-h32.bin
+measure default $baselines dqn
 # QEMU translates deterministically: a second run must count exactly the same.
-qemu "policy=tour slots=$slots seed=$seed lambda=$lambda trace=0" \
-    -plugin "$work/libinsn_count.so,begin=$(addr decision_begin),end=$(addr decision_end),out=$work/insn-repeat.json,label=tour-decision" \
+qemu "$work/default.elf" "policy=tour slots=$slots seed=$seed lambda=$lambda trace=0" \
+    -plugin "$work/libinsn_count.so,begin=$(addr "$work/default.elf" decision_begin),end=$(addr "$work/default.elf" decision_end),out=$work/insn-repeat.json,label=tour-decision" \
     >/dev/null
 
-arm-none-eabi-size "$elf" >"$work/size.txt"
-arm-none-eabi-size -A "$elf" >"$work/size-A.txt"
+for net in $networks; do
+    case "$net" in
+        paper) blob="$paper_blob" hidden="" ;;
+        compact) blob="$compact_blob" hidden="128,128" ;;
+        *) echo "error: unknown network $net (paper, compact)" >&2; exit 1 ;;
+    esac
+    [ -f "$blob" ] || make_blob "$net" "$hidden" "$blob"
+    build "$net" "$blob"
+    measure "$net" dqn
+    NO_DEFAULT=1 build "$net-dqn-only" "$blob"
+    measure "$net-dqn-only" dqn
+done
 
-python3 - "$work" "$elf" "$json" "$md" "$features" "$slots" "$seed" "$lambda" "$policies" <<'EOF'
-import json, sys
-work, elf, out_json, out_md, features, slots, seed, lam, policies = sys.argv[1:]
-policies = policies.split()
+python3 - "$work" "$json" "$md" "$features" "$slots" "$seed" "$lambda" <<'EOF'
+import json, re, sys
+work, out_json, out_md, features, slots, seed, lam = sys.argv[1:]
 
-text, data, bss = (int(v) for v in open(f"{work}/size.txt").read().splitlines()[1].split()[:3])
-sections = {}
-for line in open(f"{work}/size-A.txt").read().splitlines():
-    parts = line.split()
-    if len(parts) == 3 and parts[0].startswith(".") and not parts[0].startswith(".debug"):
-        sections[parts[0]] = int(parts[1])
+KIB = 1024
+# The issue's targets: flash and RAM (.data + .bss + stack) per network.
+TARGETS = {"paper": (192 * KIB, 24 * KIB), "compact": (64 * KIB, 8 * KIB)}
 
 def fields(line):
-    return dict(kv.split("=", 1) for kv in line.split()[1:])
+    return dict(kv.split("=", 1) for kv in line.split()[1:] if "=" in kv)
 
-run = open(f"{work}/run-tour.txt").read().splitlines()
-stack = fields(next(l for l in run if l.startswith("STACK ")))
-state = fields(next(l for l in run if l.startswith("SIZES ")))
-decisions = fields(next(l for l in run if l.startswith("DECISIONS ")))
+def line(run, tag):
+    return next((fields(l) for l in run if l.startswith(tag + " ")), None)
 
-insn = {}
-for p in policies:
-    insn[p] = {}
-    for pair in ("decision", "slot"):
-        r = json.load(open(f"{work}/insn-{p}-{pair}.json"))
-        r.pop("label")
-        insn[p][pair] = r
+def frames(name, top=12):
+    """Static stack frames from the prologues (push, vpush, sub sp), largest first."""
+    size, fn = {}, None
+    for l in open(f"{work}/disasm-{name}.txt"):
+        m = re.match(r"^[0-9a-f]+ <(.*)>:$", l)
+        if m:
+            fn = m.group(1)
+            continue
+        if fn is None:
+            continue
+        m = re.search(r"\tsub(?:\.w|w)?\s+sp, (?:sp, )?#(\d+)", l)
+        if m:
+            size[fn] = size.get(fn, 0) + int(m.group(1))
+        m = re.search(r"\t(?:push(?:\.w)?|stmdb(?:\.w)?\s+sp!,)\s*\{([^}]*)\}", l)
+        if m:
+            size[fn] = size.get(fn, 0) + 4 * len(m.group(1).split(","))
+        m = re.search(r"\tvpush\s+\{([^}]*)\}", l)
+        if m:
+            n = 0
+            for r in m.group(1).split(","):
+                r = r.strip()
+                a, _, b = r.partition("-")
+                n += (int(b[1:]) - int(a[1:]) + 1) if b else 1
+            size[fn] = size.get(fn, 0) + (8 if m.group(1).strip().startswith("d") else 4) * n
+    big = sorted(size.items(), key=lambda kv: -kv[1])[:top]
+    return [{"function": f, "bytes": b} for f, b in big]
+
+images = {}
+for entry in open(f"{work}/images.list").read().splitlines():
+    name, *policies = entry.split()
+    text, data, bss = (int(v) for v in open(f"{work}/size-{name}.txt").read().splitlines()[1].split()[:3])
+    sections = {}
+    for l in open(f"{work}/size-A-{name}.txt").read().splitlines():
+        parts = l.split()
+        if len(parts) == 3 and parts[0].startswith(".") and not parts[0].startswith(".debug"):
+            sections[parts[0]] = int(parts[1])
+    img = {
+        "size": {"text": text, "data": data, "bss": bss, "sections": sections},
+        "flash_bytes": text + data,
+        "static_ram_bytes": data + bss,
+        "policies": {},
+        "largest_stack_frames": frames(name),
+    }
+    for p in policies:
+        run = open(f"{work}/run-{name}-{p}-decision.txt").read().splitlines()
+        st, sizes, dec = line(run, "STACK"), line(run, "SIZES"), line(run, "DECISIONS")
+        model = line(run, "MODEL")
+        layers = [fields(l) for l in run if l.startswith("LAYER ")]
+        r = {"stack": {"high_water_bytes": int(st["used"]), "region_bytes": int(st["size"])},
+             "ram_bytes": data + bss + int(st["used"]), "decisions": int(dec["count"])}
+        for pair in ("decision", "slot"):
+            j = json.load(open(f"{work}/insn-{name}-{p}-{pair}.json"))
+            j.pop("label")
+            r[f"instructions_per_{pair}"] = j
+        if int(dec["count"]) != r["instructions_per_decision"]["windows"]:
+            sys.exit(f"error: {name}/{p}: the plugin counted another number of decisions than the image made")
+        if model:
+            macs = int(model["macs"])
+            r["model"] = {"kind": model["kind"], "blob_bytes": int(model["bytes"]),
+                          "crc": model["crc"], "macs_per_decision": macs,
+                          "layers": [[int(l["in"]), int(l["out"])] for l in layers]}
+            d = r["instructions_per_decision"]
+            r["instructions_per_mac"] = {k: d[k] / macs for k in ("mean", "min", "max")}
+        img["policies"][p] = r
+        img["state_bytes"] = {k: int(v) for k, v in sizes.items()}
+    images[name] = img
+
 repeat = json.load(open(f"{work}/insn-repeat.json"))
-repeatable = all(repeat[k] == insn["tour"]["decision"][k] for k in ("windows", "total", "min", "max"))
-if int(decisions["count"]) != insn["tour"]["decision"]["windows"]:
-    sys.exit("error: the plugin counted a different number of decisions than the image made")
+base = images["default"]["policies"]["tour"]["instructions_per_decision"]
+repeatable = all(repeat[k] == base[k] for k in ("windows", "total", "min", "max"))
+
+networks = {}
+for net, (flash_t, ram_t) in TARGETS.items():
+    if net not in images:
+        continue
+    networks[net] = {}
+    for variant in (net, f"{net}-dqn-only"):
+        img = images[variant]
+        d = img["policies"]["dqn"]
+        networks[net][variant] = {
+            "flash_bytes": img["flash_bytes"], "ram_bytes": d["ram_bytes"],
+            "flash_target_bytes": flash_t, "ram_target_bytes": ram_t,
+            "flash_ok": img["flash_bytes"] <= flash_t, "ram_ok": d["ram_bytes"] <= ram_t,
+        }
 
 doc = {
-    "image": elf,
     "target": "thumbv7em-none-eabihf",
     "machine": "qemu-system-arm -machine netduinoplus2 (STM32F405, Cortex-M4F)",
     "features": features,
     "mission": {"slots": int(slots), "seed": int(seed), "lambda": int(lam)},
-    "size": {"text": text, "data": data, "bss": bss, "sections": sections},
-    "flash_bytes": text + data,
-    "static_ram_bytes": data + bss,
-    "stack": {
-        "high_water_bytes": int(stack["used"]),
-        "region_bytes": int(stack["size"]),
-        "deepest": "0x" + stack["deepest"],
-        "top": "0x" + stack["top"],
-    },
-    "state_bytes": {k: int(v) for k, v in state.items()},
-    "instructions": insn,
+    "images": images,
+    "targets": networks,
     "instructions_repeatable": repeatable,
 }
 json.dump(doc, open(out_json, "w"), indent=2)
 
 md = []
-md.append(f"MCU image footprint (release{', ' + features if features else ', panic-never'}; "
-          f"QEMU netduinoplus2; mission {slots} slots, seed {seed}, lambda {lam})\n")
-md.append("| section | bytes |")
-md.append("|---|---:|")
-md.append(f"| .text (code + rodata + vectors) | {text} |")
-md.append(f"| .data | {data} |")
-md.append(f"| .bss | {bss} |")
-md.append(f"| flash (text + data) | {text + data} |")
-md.append(f"| stack high-water mark | {stack['used']} (of {stack['size']}) |")
+md.append(f"MCU image footprint (release, {features or 'panic-never'}; QEMU netduinoplus2; "
+          f"mission {slots} slots, seed {seed}, lambda {lam}). RAM = .data + .bss + stack "
+          "high-water mark (painted stack).\n")
+md.append("| image | .text | .data | .bss | flash | blob | stack | RAM | flash target | RAM target |")
+md.append("|---|---:|---:|---:|---:|---:|---:|---:|---|---|")
+for name, img in images.items():
+    s = img["size"]
+    dqn = img["policies"].get("dqn")
+    stack = max(p["stack"]["high_water_bytes"] for p in img["policies"].values())
+    ram = s["data"] + s["bss"] + stack
+    blob = dqn["model"]["blob_bytes"] if dqn else 0
+    net = name.split("-")[0]
+    tf = tr = ""
+    if net in TARGETS:
+        ft, rt = TARGETS[net]
+        tf = f"{'ok' if img['flash_bytes'] <= ft else 'MISSED'} (<= {ft // KIB} KiB)"
+        tr = f"{'ok' if ram <= rt else 'MISSED'} (<= {rt // KIB} KiB)"
+    md.append(f"| {name} | {s['text']} | {s['data']} | {s['bss']} | {img['flash_bytes']} | "
+              f"{blob} | {stack} | {ram} | {tf} | {tr} |")
 md.append("")
-md.append("| policy | instructions / decision: mean | min | max | instructions / fleet slot: mean | min | max |")
-md.append("|---|---:|---:|---:|---:|---:|---:|")
-for p in policies:
-    d, s = insn[p]["decision"], insn[p]["slot"]
-    md.append(f"| {p} | {d['mean']:.0f} | {d['min']} | {d['max']} | {s['mean']:.0f} | {s['min']} | {s['max']} |")
+md.append("| image | policy | instructions / decision: mean | min | max | MACs | instructions / MAC | "
+          "instructions / fleet slot: mean | min | max |")
+md.append("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+for name, img in images.items():
+    for p, r in img["policies"].items():
+        d, s = r["instructions_per_decision"], r["instructions_per_slot"]
+        macs = r.get("model", {}).get("macs_per_decision")
+        ipm = f"{r['instructions_per_mac']['mean']:.2f}" if macs else ""
+        md.append(f"| {name} | {p} | {d['mean']:.0f} | {d['min']} | {d['max']} | {macs or ''} | {ipm} | "
+                  f"{s['mean']:.0f} | {s['min']} | {s['max']} |")
 md.append("")
-flash_state = {"deployment_postcard"}
-md.append(f"Decisions counted: {insn['tour']['decision']['windows']} (tour); "
-          f"repeatable run to run: {'yes' if repeatable else 'NO'}. State on the stack "
-          "(included in the high-water mark): "
-          + ", ".join(f"{k} {v} B" for k, v in state.items() if k not in flash_state)
-          + f"; embedded deployment (flash): {state.get('deployment_postcard', '?')} B postcard.")
+st = images["default"]["state_bytes"]
+md.append(f"Decisions counted: {images['default']['policies']['tour']['decisions']} (tour); repeatable "
+          f"run to run: {'yes' if repeatable else 'NO'}. State (bytes): "
+          + ", ".join(f"{k} {v}" for k, v in st.items()) + ".")
+md.append("")
+for name in images:
+    if name.endswith("dqn-only"):
+        continue
+    fr = ", ".join(f"{f['function']} {f['bytes']}" for f in images[name]["largest_stack_frames"][:8])
+    md.append(f"Largest stack frames ({name}, bytes): {fr}.")
 open(out_md, "w").write("\n".join(md) + "\n")
 print("\n".join(md))
 EOF

@@ -6,11 +6,21 @@
 //! `policy_core::Deployment` with serde_json, validated, and postcard-encoded into
 //! `$OUT_DIR/deployment.postcard`, which the image `include_bytes!`s and decodes with
 //! `postcard::from_bytes`. The BS does the clustering; the device only receives the result.
+//!
+//! The model blob (a `host-trainer export` file, int8 or f32) is the file named by
+//! `MCU_MODEL_BLOB` (absolute, or relative to this folder), default the committed fixture
+//! `../../host-trainer/tests/fixtures/fixture-h32.bin` (int8, hidden 32,32, trained on
+//! `scenarios/paper-seed1.json`). It is copied verbatim to `$OUT_DIR/model.bin`, which the
+//! image `include_bytes!`s and parses at start (`Blob::parse`, CRC included) and checks
+//! against the deployment's fingerprint. Here it is only parsed to warn early: a blob that
+//! does not fit the deployment still builds (the image then refuses it at run time, with
+//! exit status 1), so that refusal can be tested.
 
 use std::env;
 use std::fs;
 use std::path::PathBuf;
 
+use policy_core::blob::Blob;
 use policy_core::Deployment;
 
 fn main() {
@@ -65,4 +75,29 @@ fn main() {
         ),
     )
     .expect("write scenario.rs");
+
+    // The model blob.
+    println!("cargo:rerun-if-env-changed=MCU_MODEL_BLOB");
+    let model = match env::var_os("MCU_MODEL_BLOB") {
+        Some(p) => manifest.join(PathBuf::from(p)),
+        None => manifest.join("../../host-trainer/tests/fixtures/fixture-h32.bin"),
+    };
+    println!("cargo:rerun-if-changed={}", model.display());
+    let blob = fs::read(&model)
+        .unwrap_or_else(|e| panic!("cannot read model blob {}: {e}", model.display()));
+    match Blob::parse(&blob) {
+        Ok(b) if b.check_fingerprint(&dep.fingerprint()).is_err() => println!(
+            "cargo:warning=model blob {} was made for another scenario than {}; \
+             the image will refuse it (policy=dqn exits with status 1)",
+            model.display(),
+            scenario.display()
+        ),
+        Ok(_) => {}
+        Err(e) => println!(
+            "cargo:warning=model blob {} does not parse ({e}); \
+             the image will refuse it (policy=dqn exits with status 1)",
+            model.display()
+        ),
+    }
+    fs::write(out.join("model.bin"), &blob).expect("write model.bin");
 }

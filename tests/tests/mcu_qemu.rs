@@ -1,8 +1,14 @@
 //! Host vs MCU: the Cortex-M4F image (`firmware-sim/mcu`, release, panic-never) flies the
-//! same recharge mission under `qemu-system-arm -machine netduinoplus2` as the host
-//! simulator (`firmware_sim::mission::simulate`, policy-core on x86-64), and both must agree
-//! exactly: every decision `(slot, uav, action index)`, the FNV-1a digest, count and size of
-//! all MAVLink frame bytes, the frame counts per kind, and the mission metrics to the bit.
+//! same recharge mission under `qemu-system-arm -machine netduinoplus2` as the host (the
+//! same `firmware_sim::fc` loop on policy-core, on x86-64), and both must agree exactly:
+//! every decision `(slot, uav, action index)`, the FNV-1a digest, count and size of all
+//! MAVLink frame bytes, the frame counts per kind, and the mission metrics to the bit.
+//!
+//! Policies: the baselines, and the int8 Q-network of the model blob the image embeds
+//! (`policy=dqn`; the default blob is the committed fixture
+//! `host-trainer/tests/fixtures/fixture-h32.bin`, which the host reads from the same file
+//! and flies with `QNetPolicy::from_blob`). A blob made for another scenario is refused by
+//! the image with exit status 1.
 //!
 //! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/test.sh`
 //! installs both). Without them the tests print why and pass, unless
@@ -19,12 +25,15 @@ use std::process::{Command, Stdio};
 use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-use firmware_sim::baseline::BaselineKind;
-use firmware_sim::fc::{FrameKind, FrameSink, MissionLog, MissionSummary};
-use firmware_sim::mission::{simulate_logged, MissionSpec};
+use firmware_sim::baseline::{Baseline, BaselineKind};
+use firmware_sim::fc::{self, FrameKind, FrameSink, MissionLog, MissionSummary};
+use policy_core::blob::{Blob, BlobRepr, Fingerprint, LayerRecord, ModelKind};
+use policy_core::nn::Network;
+use policy_core::policy::{Policy, QNetPolicy};
+use policy_core::rng::derive_seed;
 use policy_core::shield::Action;
 use policy_core::wire::FrameRepr;
-use policy_core::Deployment;
+use policy_core::{Deployment, EpisodeMode, World};
 
 const TARGET: &str = "thumbv7em-none-eabihf";
 /// QEMU's wall-clock limit per mission (a 2000-slot Tour mission takes about half a second).
@@ -82,10 +91,29 @@ fn tools_present() -> bool {
     }
 }
 
+/// How to build an image variant: cargo features, whether the default ones (`baselines`)
+/// stay on, and the model blob to embed (`None`: the committed fixture).
+#[derive(Clone, Copy)]
+struct Variant<'a> {
+    features: &'a [&'a str],
+    default_features: bool,
+    blob: Option<&'a Path>,
+}
+
+impl Variant<'_> {
+    /// The suite's image: default features, the fixture blob.
+    const TEXT: Variant<'static> = Variant {
+        features: &[],
+        default_features: true,
+        blob: None,
+    };
+}
+
 /// `cargo build --release` of the MCU crate, in its own folder (its `.cargo/config.toml`
 /// sets the target) and into its own `target/`, with the environment that could change
-/// the image (RUSTFLAGS, another scenario) removed.
-fn cargo_mcu(features: &[&str]) -> Result<(), String> {
+/// the image (RUSTFLAGS, another scenario, another model blob) removed; `extra` features
+/// are added to the variant's.
+fn cargo_mcu(v: &Variant<'_>, extra: &[&str]) -> Result<(), String> {
     let dir = mcu_dir();
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut cmd = Command::new(cargo);
@@ -95,7 +123,15 @@ fn cargo_mcu(features: &[&str]) -> Result<(), String> {
         .env_remove("RUSTFLAGS")
         .env_remove("CARGO_ENCODED_RUSTFLAGS")
         .env_remove("CARGO_BUILD_RUSTFLAGS")
-        .env_remove("UAV_MCU_SCENARIO");
+        .env_remove("UAV_MCU_SCENARIO")
+        .env_remove("MCU_MODEL_BLOB");
+    if let Some(b) = v.blob {
+        cmd.env("MCU_MODEL_BLOB", b);
+    }
+    if !v.default_features {
+        cmd.arg("--no-default-features");
+    }
+    let features: Vec<&str> = v.features.iter().chain(extra).copied().collect();
     if !features.is_empty() {
         cmd.args(["--features", &features.join(",")]);
     }
@@ -111,42 +147,40 @@ fn elf() -> PathBuf {
     mcu_dir().join(format!("target/{TARGET}/release/uav-fc-mcu"))
 }
 
-/// Builds the release image with `features` and copies it to `uav-fc-mcu-<variant>` beside
-/// the cargo output, so the variants' tests can run at the same time. Builds are serialised
-/// (they share the crate's target folder).
-fn build_variant(variant: &str, features: &[&str]) -> Result<PathBuf, String> {
+/// Builds the release image `v` and copies it to `uav-fc-mcu-<name>` beside the cargo
+/// output, so the variants' tests can run at the same time. Builds are serialised (they
+/// share the crate's target folder).
+fn build_variant(name: &str, v: &Variant<'_>) -> Result<PathBuf, String> {
     static BUILD: Mutex<()> = Mutex::new(());
     let _guard = BUILD.lock().unwrap_or_else(|e| e.into_inner());
-    match cargo_mcu(features) {
+    match cargo_mcu(v, &[]) {
         Ok(()) => {
-            let copy = elf().with_file_name(format!("uav-fc-mcu-{variant}"));
+            let copy = elf().with_file_name(format!("uav-fc-mcu-{name}"));
             std::fs::copy(elf(), &copy).map_err(|e| format!("copy the image: {e}"))?;
             Ok(copy)
         }
-        Err(log) if log.contains("mcu_panic_is_reachable") => Err(panic_diagnosis(features)),
-        Err(log) => Err(format!("building the MCU image ({variant}) failed:\n{log}")),
+        Err(log) if log.contains("mcu_panic_is_reachable") => Err(panic_diagnosis(v)),
+        Err(log) => Err(format!("building the MCU image ({name}) failed:\n{log}")),
     }
 }
 
 /// The panic-never release image with text reports, built once for all tests of this file.
 fn image() -> &'static Path {
     static IMAGE: OnceLock<Result<PathBuf, String>> = OnceLock::new();
-    match IMAGE.get_or_init(|| build_variant("text", &[])) {
+    match IMAGE.get_or_init(|| build_variant("text", &Variant::TEXT)) {
         Ok(p) => p,
         Err(e) => panic!("{e}"),
     }
 }
 
-/// Which calls keep a panic reachable: the image rebuilt with `features` and the reporting
-/// handler, and the branches to panic functions listed by `tools/mcu-panic-sites.py`.
-fn panic_diagnosis(features: &[&str]) -> String {
+/// Which calls keep a panic reachable: the image `v` rebuilt with the reporting handler,
+/// and the branches to panic functions listed by `tools/mcu-panic-sites.py`.
+fn panic_diagnosis(v: &Variant<'_>) -> String {
     let mut msg = String::from(
         "the panic-never release image does not link: a panic is reachable \
          (undefined symbol mcu_panic_is_reachable)\n",
     );
-    let mut with_report = features.to_vec();
-    with_report.push("panic-report");
-    if let Err(log) = cargo_mcu(&with_report) {
+    if let Err(log) = cargo_mcu(v, &["panic-report"]) {
         let _ = write!(msg, "(the panic-report build failed too:\n{log})");
         return msg;
     }
@@ -274,20 +308,83 @@ fn fixed(v: f64, scale: f64) -> i64 {
     (if x < 0.0 { x - 0.5 } else { x + 0.5 }) as i64
 }
 
+/// What a mission flies: a baseline, or the Q-network of a model blob (`policy=dqn`).
+#[derive(Clone, Copy)]
+enum Fly<'a> {
+    Baseline(BaselineKind),
+    Dqn(&'a [u8]),
+}
+
+impl Fly<'_> {
+    fn name(&self) -> &'static str {
+        match self {
+            Fly::Baseline(kind) => kind.name(),
+            Fly::Dqn(_) => "dqn",
+        }
+    }
+}
+
+/// The committed model blob the image embeds by default (int8, hidden 32,32, trained on
+/// the image's scenario).
+fn fixture_blob() -> Vec<u8> {
+    let path = repo().join("host-trainer/tests/fixtures/fixture-h32.bin");
+    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The `MODEL` and `LAYER` lines the image prints for `bytes`.
+fn model_lines(bytes: &[u8]) -> Vec<String> {
+    let blob = Blob::parse(bytes).expect("model blob parses");
+    let dims: Vec<(usize, usize)> = match blob.network() {
+        Network::Int8(n) => n
+            .layers()
+            .iter()
+            .map(|l| (l.in_dim(), l.out_dim()))
+            .collect(),
+        Network::F32(n) => n
+            .layers()
+            .iter()
+            .map(|l| (l.in_dim(), l.out_dim()))
+            .collect(),
+    };
+    let crc = u32::from_le_bytes(bytes[bytes.len() - 4..].try_into().unwrap());
+    let kind = match blob.kind() {
+        ModelKind::Int8 => "int8",
+        ModelKind::F32 => "f32",
+    };
+    let macs: usize = dims.iter().map(|(i, o)| i * o).sum();
+    let mut lines = vec![format!(
+        "MODEL kind={kind} bytes={} crc={crc:x} layers={} macs={macs}",
+        bytes.len(),
+        dims.len()
+    )];
+    for (i, (n_in, n_out)) in dims.iter().enumerate() {
+        lines.push(format!("LAYER {i} in={n_in} out={n_out}"));
+    }
+    lines
+}
+
+/// Flies a mission with `policy` as `firmware_sim::mission::simulate_logged` (and the
+/// image) fly it: world in mission mode with `lambda`, `fc::start_mission` with the episode
+/// seed `derive_seed(seed, 0)`, then the flight-controller loop to the end.
+fn fly<P: Policy>(
+    world: &mut World,
+    policy: &mut P,
+    seed: u64,
+    frames: &mut FrameDigest,
+    trace: &mut Trace,
+) -> MissionSummary {
+    fc::start_mission(world, policy, derive_seed(seed, 0));
+    fc::run_mission_logged(world, policy, frames, trace)
+}
+
 /// The report lines the image must print for this mission, computed on the host.
 fn host_report(
     dep: &Deployment,
-    policy: BaselineKind,
+    policy: Fly<'_>,
     slots: u32,
     seed: u64,
     lambda: u32,
 ) -> Vec<String> {
-    let spec = MissionSpec {
-        policy,
-        mission_slots: slots,
-        lambda: lambda as f32,
-        seed,
-    };
     let mut frames = FrameDigest {
         hash: Fnv::new(),
         count: 0,
@@ -299,8 +396,8 @@ fn host_report(
         clusters: usize::from(dep.config.clusters),
         lines: Vec::new(),
     };
-    let summary: MissionSummary =
-        simulate_logged(dep, &spec, &mut frames, &mut trace).expect("host mission");
+    let mut world = World::new(dep, EpisodeMode::Mission { slots }).expect("world");
+    world.set_lambda(lambda as f32);
 
     let uavs = usize::from(dep.config.uavs);
     let mut lines = vec![format!(
@@ -309,6 +406,20 @@ fn host_report(
         dep.scenario_hash(),
         dep.config.clusters
     )];
+    let mut footer = Vec::new();
+    let summary = match policy {
+        Fly::Baseline(kind) => {
+            let mut p = Baseline::new(kind, lambda as f32, seed);
+            fly(&mut world, &mut p, seed, &mut frames, &mut trace)
+        }
+        Fly::Dqn(bytes) => {
+            let mut p = QNetPolicy::from_blob(bytes, dep).expect("the blob fits the deployment");
+            lines.extend(model_lines(bytes));
+            let summary = fly(&mut world, &mut p, seed, &mut frames, &mut trace);
+            footer.push(format!("QNET failures={}", p.failures));
+            summary
+        }
+    };
     lines.append(&mut trace.lines);
     lines.push(format!(
         "FRAMES count={} bytes={} fnv1a={:x}",
@@ -352,11 +463,12 @@ fn host_report(
         fixed(m.reward_per_episode(), 1.0),
         fixed(m.energy_per_update_j(), 1.0)
     ));
+    lines.append(&mut footer);
     lines
 }
 
 /// Flies one mission on both sides and compares every line.
-fn compare(policy: BaselineKind, slots: u32, seed: u64, lambda: u32) {
+fn compare(policy: Fly<'_>, slots: u32, seed: u64, lambda: u32) {
     if !tools_present() {
         return;
     }
@@ -405,12 +517,28 @@ fn compare(policy: BaselineKind, slots: u32, seed: u64, lambda: u32) {
 
 #[test]
 fn mcu_tour_mission_matches_host() {
-    compare(BaselineKind::Tour, 2000, 1, 25);
+    compare(Fly::Baseline(BaselineKind::Tour), 2000, 1, 25);
 }
 
 #[test]
 fn mcu_ga_mission_matches_host() {
-    compare(BaselineKind::Ga, 1000, 7, 25);
+    compare(Fly::Baseline(BaselineKind::Ga), 1000, 7, 25);
+}
+
+/// The int8 Q-network (`QNetPolicy` over the embedded fixture blob) decides and frames
+/// exactly as on the host, which reads the same file.
+#[test]
+fn mcu_int8_qnet_mission_matches_host() {
+    let blob = fixture_blob();
+    let mcu_scenario = std::fs::read(mcu_dir().join("scenarios/paper-seed1.json")).unwrap();
+    let blob_scenario =
+        std::fs::read(repo().join("host-trainer/tests/fixtures/paper-seed1.json")).unwrap();
+    assert!(
+        mcu_scenario == blob_scenario,
+        "the image's scenario must be the one the fixture blob was trained on"
+    );
+    compare(Fly::Dqn(&blob), 2000, 1, 25);
+    compare(Fly::Dqn(&blob), 500, 9, 40);
 }
 
 #[test]
@@ -418,9 +546,89 @@ fn mcu_rejects_a_bad_command_line_with_status_1() {
     if !tools_present() {
         return;
     }
-    let (status, out) = qemu(image(), "policy=dqn");
+    let (status, out) = qemu(image(), "policy=sac");
     assert_eq!(status, Some(1), "{out}");
     assert!(out.contains("ERROR arguments: unknown policy"), "{out}");
+}
+
+/// The fixture blob re-emitted (valid layout and CRC) with the fingerprint of another
+/// scenario: `Blob::parse` accepts it, the fingerprint check refuses it.
+fn blob_for_another_scenario(dep: &Deployment) -> Vec<u8> {
+    let bytes = fixture_blob();
+    let blob = Blob::parse(&bytes).unwrap();
+    let Network::Int8(net) = blob.network() else {
+        panic!("the fixture is int8")
+    };
+    let layers: Vec<LayerRecord<'_>> = net
+        .layers()
+        .iter()
+        .map(|l| LayerRecord {
+            in_dim: l.in_dim() as u16,
+            out_dim: l.out_dim() as u16,
+            weights: l.weights(),
+            bias: l.bias(),
+            multiplier: l.multiplier(),
+            shift: l.shift(),
+        })
+        .collect();
+    let fingerprint = Fingerprint {
+        preset_hash: blob.fingerprint().preset_hash ^ 1,
+        ..*blob.fingerprint()
+    };
+    let repr = BlobRepr {
+        fingerprint,
+        kind: ModelKind::Int8,
+        input_scale: net.input_scale(),
+        output_scale: net.output_scale(),
+        layers: &layers,
+    };
+    let mut out = vec![0u8; repr.buffer_len().unwrap()];
+    let n = repr.emit(&mut out).unwrap();
+    out.truncate(n);
+    let parsed = Blob::parse(&out).expect("valid blob");
+    assert!(parsed.check_fingerprint(&dep.fingerprint()).is_err());
+    assert!(QNetPolicy::from_blob(&out, dep).is_err());
+    out
+}
+
+/// An image built with a blob for another scenario refuses it at start: exit status 1 and
+/// the reason. The variant is the flight image without the baselines
+/// (`--no-default-features`), so that build is checked too: it links panic-never, and
+/// knows no baseline.
+#[test]
+fn mcu_refuses_a_blob_for_another_scenario_with_status_1() {
+    if !tools_present() {
+        return;
+    }
+    let dep = deployment();
+    let blob = blob_for_another_scenario(&dep);
+    let path = mcu_dir().join("target/blob-other-scenario.bin");
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    std::fs::write(&path, &blob).unwrap();
+    let variant = Variant {
+        features: &[],
+        default_features: false,
+        blob: Some(&path),
+    };
+    let elf = match build_variant("dqn-only-other-blob", &variant) {
+        Ok(p) => p,
+        Err(e) => panic!("{e}"),
+    };
+    for append in ["policy=dqn slots=10", "slots=10"] {
+        let (status, out) = qemu(&elf, append);
+        assert_eq!(status, Some(1), "{append}: {out}");
+        assert!(
+            out.contains("ERROR model: blob was trained for another scenario"),
+            "{append}: {out}"
+        );
+        assert!(!out.contains("END ok"), "{out}");
+    }
+    let (status, out) = qemu(&elf, "policy=tour slots=10");
+    assert_eq!(status, Some(1), "{out}");
+    assert!(
+        out.contains("ERROR arguments: unknown policy (this image flies dqn only)"),
+        "{out}"
+    );
 }
 
 /// The `defmt` variant (feature `defmt`: binary frames over semihosting) decodes, with
@@ -442,7 +650,11 @@ fn mcu_defmt_variant_decodes_to_the_text_report() {
         return;
     }
     let text_elf = image();
-    let defmt_elf = match build_variant("defmt", &["defmt"]) {
+    let defmt = Variant {
+        features: &["defmt"],
+        ..Variant::TEXT
+    };
+    let defmt_elf = match build_variant("defmt", &defmt) {
         Ok(p) => p,
         Err(e) => panic!("{e}"),
     };

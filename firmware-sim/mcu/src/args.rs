@@ -3,19 +3,53 @@
 //!
 //! | key | values | default |
 //! |---|---|---|
-//! | `policy` | `tour`, `ga`, `nn`, `rw` | `tour` |
+//! | `policy` | `tour`, `ga`, `nn`, `rw`, `dqn` (the embedded model blob) | `tour` (`dqn` without the `baselines` feature) |
 //! | `slots` | mission length `T`, >= 1 | 2000 |
 //! | `seed` | base seed (the mission uses `derive_seed(seed, 0)`) | 1 |
 //! | `lambda` | power weight, a whole number | 25 |
 //! | `trace` | `1`: one line per decision, `0`: digest only | 1 |
 
+#[cfg(feature = "baselines")]
 use firmware_sim::baseline::BaselineKind;
+
+/// Which policy flies the mission.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PolicyChoice {
+    /// A baseline of `firmware_sim::baseline`.
+    #[cfg(feature = "baselines")]
+    Baseline(BaselineKind),
+    /// The Q-network of the embedded model blob (`policy_core::policy::QNetPolicy`).
+    Dqn,
+}
+
+impl PolicyChoice {
+    /// The choice named `name` (`tour`, `ga`, `nn`, `rw`, `dqn`).
+    pub fn from_name(name: &str) -> Option<PolicyChoice> {
+        if name == "dqn" {
+            return Some(PolicyChoice::Dqn);
+        }
+        #[cfg(feature = "baselines")]
+        if let Some(kind) = BaselineKind::from_name(name) {
+            return Some(PolicyChoice::Baseline(kind));
+        }
+        None
+    }
+
+    /// The name `from_name` takes.
+    pub const fn name(self) -> &'static str {
+        match self {
+            #[cfg(feature = "baselines")]
+            PolicyChoice::Baseline(kind) => kind.name(),
+            PolicyChoice::Dqn => "dqn",
+        }
+    }
+}
 
 /// What to fly.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Settings {
-    /// The baseline.
-    pub policy: BaselineKind,
+    /// The policy.
+    pub policy: PolicyChoice,
     /// Mission length in slots.
     pub slots: u32,
     /// Base seed.
@@ -44,7 +78,10 @@ impl ArgError {
     pub const fn as_str(self) -> &'static str {
         match self {
             ArgError::UnknownKey => "unknown argument (use policy= slots= seed= lambda= trace=)",
-            ArgError::UnknownPolicy => "unknown policy (use tour, ga, nn or rw)",
+            #[cfg(feature = "baselines")]
+            ArgError::UnknownPolicy => "unknown policy (use tour, ga, nn, rw or dqn)",
+            #[cfg(not(feature = "baselines"))]
+            ArgError::UnknownPolicy => "unknown policy (this image flies dqn only)",
             ArgError::BadNumber => "bad number (slots >= 1, lambda <= 1000000, trace 0 or 1)",
             ArgError::NotText => "command line is not UTF-8",
         }
@@ -52,9 +89,13 @@ impl ArgError {
 }
 
 impl Settings {
-    /// The defaults: Tour, 2000 slots, seed 1, lambda 25, trace on.
+    /// The defaults: Tour (the Q-network without the `baselines` feature), 2000 slots,
+    /// seed 1, lambda 25, trace on.
     pub const DEFAULT: Settings = Settings {
-        policy: BaselineKind::Tour,
+        #[cfg(feature = "baselines")]
+        policy: PolicyChoice::Baseline(BaselineKind::Tour),
+        #[cfg(not(feature = "baselines"))]
+        policy: PolicyChoice::Dqn,
         slots: 2000,
         seed: 1,
         lambda: 25,
@@ -69,7 +110,7 @@ impl Settings {
             let (key, value) = word.split_once('=').ok_or(ArgError::UnknownKey)?;
             match key {
                 "policy" => {
-                    s.policy = BaselineKind::from_name(value).ok_or(ArgError::UnknownPolicy)?
+                    s.policy = PolicyChoice::from_name(value).ok_or(ArgError::UnknownPolicy)?
                 }
                 "slots" => {
                     s.slots = number(value)

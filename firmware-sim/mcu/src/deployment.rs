@@ -8,11 +8,20 @@ include!(concat!(env!("OUT_DIR"), "/scenario.rs"));
 /// The postcard-encoded `policy_core::Deployment`.
 static DEPLOYMENT: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/deployment.postcard"));
 
-/// Decodes and checks the embedded deployment.
-pub fn decode() -> Result<Deployment, &'static str> {
-    let dep: Deployment = postcard::from_bytes(DEPLOYMENT).map_err(|_| "postcard decode failed")?;
-    if dep.scenario_hash() != SCENARIO_HASH {
-        return Err("scenario hash differs from the host's");
+/// Decodes the embedded deployment; check it with [`check`].
+///
+/// Its own frame, returning postcard's result as it is (no conversion, so no further copy
+/// of the 2.6 KiB value): postcard's working copies are dead once it returns.
+#[inline(never)]
+pub fn decode() -> Result<Deployment, postcard::Error> {
+    postcard::from_bytes(DEPLOYMENT)
+}
+
+/// The decoded deployment, checked against the scenario hash `build.rs` computed.
+pub fn check(decoded: &Result<Deployment, postcard::Error>) -> Result<&Deployment, &'static str> {
+    match decoded {
+        Ok(dep) if dep.scenario_hash() == SCENARIO_HASH => Ok(dep),
+        Ok(_) => Err("scenario hash differs from the host's"),
+        Err(_) => Err("postcard decode failed"),
     }
-    Ok(dep)
 }

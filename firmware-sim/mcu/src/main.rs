@@ -11,8 +11,10 @@
 //!   the host by `build.rs` from a `host-trainer scenario` JSON), decoded with
 //!   `postcard::from_bytes`;
 //! - [`args`]: the mission settings from the semihosting command line;
-//! - [`policy`]: the policy (baselines today; the seam for the int8 Q-network), with the
-//!   decision markers;
+//! - [`model`]: the model blob in flash (`include_bytes!`, chosen at build time by
+//!   `MCU_MODEL_BLOB`), parsed and checked against the deployment's fingerprint at start;
+//! - [`policy`]: the policy (the baselines, or `policy_core::policy::QNetPolicy` over the
+//!   blob with `policy=dqn`), with the decision markers;
 //! - [`report`]: the frame digest and the decision trace;
 //! - [`stack`], [`markers`]: stack high-water mark by painting, instruction-count markers;
 //! - [`fmt`], [`host`]: the logging shim (text or `defmt`, with the image's own panic-free
@@ -34,9 +36,12 @@
 //!
 //! ```text
 //! MISSION policy=tour slots=2000 seed=1 lambda=25 scenario=29da4577 uavs=2 clusters=25
+//! MODEL kind=int8 bytes=.. crc=.. layers=3 macs=7008   policy=dqn only, then one
+//! LAYER <i> in=<n> out=<n>               line per layer
 //! D <slot> <uav> <action index>          one per decision (trace=1, the default)
 //! FRAMES count=<n> bytes=<n> fnv1a=<hex>  FNV-1a 32 over all frame bytes in send order
 //! ...
+//! QNET failures=0                          policy=dqn only
 //! END ok
 //! ```
 //!
@@ -55,6 +60,7 @@ mod defmt_logger;
 mod deployment;
 mod host;
 mod markers;
+mod model;
 mod panic;
 mod policy;
 mod report;
@@ -62,11 +68,13 @@ mod stack;
 
 use cortex_m_rt::entry;
 use firmware_sim::fc::{self, FlightController};
+use policy_core::config::ConfigError;
 use policy_core::rng::derive_seed;
 use policy_core::{EpisodeMode, World};
 
-use crate::args::Settings;
+use crate::args::{PolicyChoice, Settings};
 use crate::fmt::report;
+use crate::model::ModelInfo;
 use crate::policy::FleetPolicy;
 use crate::report::{FrameDigest, Trace};
 
@@ -76,38 +84,24 @@ fn main() -> ! {
     host::exit(ok)
 }
 
+/// Everything the mission flies with, built once at start by [`setup`].
+struct Setup {
+    world: World,
+    policy: FleetPolicy,
+    /// The model blob, when the policy is the Q-network.
+    model: Option<ModelInfo>,
+}
+
 /// The whole mission and its report; false on any error.
 fn run() -> bool {
-    let mut line = [0u8; 256];
-    let settings = match host::cmdline(&mut line) {
-        Some(cmd) => Settings::parse(cmd),
-        None => Ok(Settings::DEFAULT),
+    let Some(s) = settings() else {
+        return false;
     };
-    let s = match settings {
-        Ok(s) => s,
-        Err(e) => {
-            report!("ERROR arguments: {}", e.as_str());
-            return false;
-        }
+    // Borrowed in place: moving the setup out of its `Option` would copy it (over 2 KiB).
+    let mut built = setup(&s);
+    let Some(st) = built.as_mut() else {
+        return false;
     };
-
-    let dep = match deployment::decode() {
-        Ok(d) => d,
-        Err(e) => {
-            report!("ERROR deployment: {}", e);
-            return false;
-        }
-    };
-    let mut world = match World::new(&dep, EpisodeMode::Mission { slots: s.slots }) {
-        Ok(w) => w,
-        Err(_) => {
-            report!("ERROR deployment: invalid configuration");
-            return false;
-        }
-    };
-    let lambda = s.lambda as f32;
-    world.set_lambda(lambda);
-    let mut policy = FleetPolicy::baseline(s.policy, lambda, s.seed);
     report!(
         "MISSION policy={} slots={} seed={} lambda={} scenario={:x} uavs={} clusters={}",
         s.policy.name(),
@@ -115,49 +109,156 @@ fn run() -> bool {
         s.seed,
         s.lambda,
         deployment::SCENARIO_HASH,
-        world.n_uavs(),
-        world.n_clusters()
+        st.world.n_uavs(),
+        st.world.n_clusters()
     );
+    if let (Some(m), FleetPolicy::QNet(q)) = (&st.model, &st.policy) {
+        report!(
+            "MODEL kind={} bytes={} crc={:x} layers={} macs={}",
+            m.kind,
+            m.bytes,
+            m.crc,
+            m.layers,
+            m.macs
+        );
+        for i in 0..m.layers {
+            if let Some((n_in, n_out)) = model::layer_dims(q, i) {
+                report!("LAYER {} in={} out={}", i, n_in, n_out);
+            }
+        }
+    }
 
-    fc::start_mission(&mut world, &mut policy, derive_seed(s.seed, 0));
-    let mut fc = FlightController::new(&world);
+    let world = &mut st.world;
+    let policy = &mut st.policy;
+    fc::start_mission(world, policy, derive_seed(s.seed, 0));
+    let mut fc = FlightController::new(world);
     let mut sink = FrameDigest::new();
     let mut trace = Trace::new(world.n_clusters(), s.trace);
     while !world.is_done() {
         markers::slot_begin();
-        fc.slot_logged(&mut world, &mut policy, &mut sink, &mut trace);
+        fc.slot_logged(world, policy, &mut sink, &mut trace);
         markers::slot_end();
         trace.flush();
     }
     let summary = fc.summary();
 
     report::mission_report(&summary, &sink, &trace, world.n_uavs());
-    let st = stack::high_water();
+    let failures = policy.failures();
+    if st.model.is_some() {
+        report!("QNET failures={}", failures);
+    }
+    let st_use = stack::high_water();
     report!(
         "STACK used={} size={} deepest={:x} top={:x}",
-        st.used(),
-        st.size(),
-        st.deepest,
-        st.top
+        st_use.used(),
+        st_use.size(),
+        st_use.deepest,
+        st_use.top
     );
     report!(
-        "SIZES world={} deployment={} controller={} policy={} deployment_postcard={}",
+        "SIZES world={} deployment={} controller={} policy={} deployment_postcard={} model_blob={}",
         core::mem::size_of::<World>(),
         core::mem::size_of::<policy_core::Deployment>(),
         core::mem::size_of::<FlightController>(),
         core::mem::size_of::<FleetPolicy>(),
-        deployment::DEPLOYMENT_LEN
+        deployment::DEPLOYMENT_LEN,
+        model::MODEL_LEN
     );
-    let ok = summary.faults == 0 && sink.count() == summary.frames.total();
+    let ok = summary.faults == 0 && sink.count() == summary.frames.total() && failures == 0;
     if ok {
         report!("END ok");
     } else {
         report!(
-            "END error faults={} frames={} counted={}",
+            "END error faults={} frames={} counted={} qnet_failures={}",
             summary.faults,
             sink.count(),
-            summary.frames.total()
+            summary.frames.total(),
+            failures
         );
     }
     ok
+}
+
+/// The settings from the semihosting command line (the defaults without one); `None` after
+/// reporting a bad one. Its own frame, so the line buffer is off the mission's stack.
+#[inline(never)]
+fn settings() -> Option<Settings> {
+    let mut line = [0u8; 256];
+    let settings = match host::cmdline(&mut line) {
+        Some(cmd) => Settings::parse(cmd),
+        None => Ok(Settings::DEFAULT),
+    };
+    match settings {
+        Ok(s) => Some(s),
+        Err(e) => {
+            report!("ERROR arguments: {}", e.as_str());
+            None
+        }
+    }
+}
+
+/// Decodes the deployment, builds the world (mission mode, `lambda` set) and the policy,
+/// parsing and checking the model blob for `policy=dqn`; `None` after reporting an error.
+///
+/// Its own frame (`inline(never)`): the decoded deployment and `World::new`'s temporaries
+/// are dead once the mission starts, and the mission's deeper calls reuse their stack.
+#[inline(never)]
+fn setup(s: &Settings) -> Option<Setup> {
+    // Both results are borrowed or moved once, never copied into further locals: a
+    // `Deployment` and a `World` are each over 2 KiB (capacities MAX_DEVICES, MAX_CLUSTERS).
+    let decoded = deployment::decode();
+    let dep = match deployment::check(&decoded) {
+        Ok(d) => d,
+        Err(e) => {
+            report!("ERROR deployment: {}", e);
+            return None;
+        }
+    };
+    let (policy, model) = new_policy(s, dep)?;
+    match new_world(dep, s.slots) {
+        Ok(world) => {
+            let mut st = Setup {
+                world,
+                policy,
+                model,
+            };
+            st.world.set_lambda(s.lambda as f32);
+            Some(st)
+        }
+        Err(_) => {
+            report!("ERROR deployment: invalid configuration");
+            None
+        }
+    }
+}
+
+/// `World::new` in mission mode, in its own frame (not inlined into [`setup`], whose frame
+/// would otherwise keep `World::new`'s working copies for the whole setup).
+#[inline(never)]
+fn new_world(dep: &policy_core::Deployment, slots: u32) -> Result<World, ConfigError> {
+    World::new(dep, EpisodeMode::Mission { slots })
+}
+
+/// The policy `s` names, built as `firmware_sim::mission::simulate` builds it; for
+/// `policy=dqn` the model blob parsed and checked against `dep` (`None` after reporting a
+/// refused blob). Its own frame, like [`new_world`]: the blob parser's working copies are
+/// transient.
+#[inline(never)]
+fn new_policy(
+    s: &Settings,
+    dep: &policy_core::Deployment,
+) -> Option<(FleetPolicy, Option<ModelInfo>)> {
+    match s.policy {
+        #[cfg(feature = "baselines")]
+        PolicyChoice::Baseline(kind) => {
+            Some((FleetPolicy::baseline(kind, s.lambda as f32, s.seed), None))
+        }
+        PolicyChoice::Dqn => match model::load(dep) {
+            Ok((q, info)) => Some((FleetPolicy::QNet(q), Some(info))),
+            Err(e) => {
+                report!("ERROR model: {}", model::error_str(e));
+                None
+            }
+        },
+    }
 }
