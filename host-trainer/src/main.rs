@@ -179,6 +179,33 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Reproduce the paper's results in one command on the `paper` preset: scenario, baselines,
+    /// one DQN per lambda, int8 export, a recharge mission of the int8 policy, figures
+    /// (trajectories, metrics vs lambda, achievable region, learning curves), results.md and
+    /// results.json. Default run about 17 minutes on 2 cores; --quick about 3.
+    Reproduce {
+        /// Report folder.
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+        /// A first look in about 3 minutes: 4 lambda values, short training, fewer episodes.
+        #[arg(long, conflicts_with = "full")]
+        quick: bool,
+        /// Also the U in {1,2,3} and K in {50,100} variants of Fig. 4 (prints its expected time).
+        #[arg(long)]
+        full: bool,
+        /// Seed of the scenario, the training runs and the evaluation episodes.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Training runs at a time (default: the available cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Keep finished training runs already in the report folder instead of retraining.
+        #[arg(long)]
+        reuse: bool,
+        /// The smallest run that produces every output (for tests).
+        #[arg(long, hide = true)]
+        test_size: bool,
+    },
 }
 
 /// Training budget; the first limit reached stops (checked between episodes). Without any,
@@ -548,6 +575,46 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             println!("{n} point(s); wrote {}", out.join("sweep.json").display());
+        }
+        Command::Reproduce {
+            out,
+            quick,
+            full,
+            seed,
+            jobs,
+            reuse,
+            test_size,
+        } => {
+            use host_trainer::reproduce::{self, Fidelity, ReproduceOptions};
+            if jobs == Some(0) {
+                anyhow::bail!("--jobs must be at least 1");
+            }
+            let fidelity = match (test_size, quick, full) {
+                (true, _, _) => Fidelity::Test,
+                (_, true, _) => Fidelity::Quick,
+                (_, _, true) => Fidelity::Full,
+                _ => Fidelity::Default,
+            };
+            let opts = ReproduceOptions {
+                out: out.clone(),
+                fidelity,
+                seed,
+                jobs,
+                reuse,
+                command_line: std::env::args().collect(),
+            };
+            let doc = reproduce::run(&opts)?;
+            println!(
+                "reproduce: done in {:.1} min; report in {}",
+                doc["timings_s"]["total_s"].as_f64().unwrap_or(0.0) / 60.0,
+                out.display()
+            );
+            for f in ["results.md", "results.json"]
+                .iter()
+                .chain(reproduce::FIGURES.iter())
+            {
+                println!("  {}", out.join(f).display());
+            }
         }
     }
     Ok(())
