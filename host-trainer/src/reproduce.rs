@@ -957,17 +957,17 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     let traj = fig2(&ctx, base, &export_run)?;
     fig3(&ctx, &base_points)?;
     fig4(&ctx, &points)?;
-    learning_curves(&ctx, &jobs)?;
+    let dqn_config = training::build_config(&TrainOptions {
+        scenario: scenarios[0].2.clone(),
+        ..template.clone()
+    })?;
+    learning_curves(&ctx, &jobs, &dqn_config)?;
 
     // 8. Report.
     ctx.step("results.md, results.json");
     let claims = claims(&plan, &points);
     times.report_s = t.elapsed().as_secs_f64();
     times.total_s = t_all.elapsed().as_secs_f64();
-    let dqn_config = training::build_config(&TrainOptions {
-        scenario: scenarios[0].2.clone(),
-        ..template.clone()
-    })?;
     let doc = json!({
         "command": "reproduce",
         "command_line": o.command_line,
@@ -1125,7 +1125,7 @@ fn fig3(ctx: &Ctx<'_>, points: &[&PointResult]) -> Result<()> {
         .enumerate()
         .map(|(m, (title, y))| ChartPanel {
             title: title.to_string(),
-            x_desc: "λ (weight of power in the reward, 1/mW)".into(),
+            x_desc: "λ (weight of power in the reward, slots/mW)".into(),
             y_desc: y.to_string(),
             series: POLICIES
                 .iter()
@@ -1343,7 +1343,7 @@ fn fig4(ctx: &Ctx<'_>, points: &[PointResult]) -> Result<()> {
     plot::draw_charts(&ctx.o.out.join(FIGURES[2]), &fig)
 }
 
-fn learning_curves(ctx: &Ctx<'_>, jobs: &[Job]) -> Result<()> {
+fn learning_curves(ctx: &Ctx<'_>, jobs: &[Job], cfg: &crate::dqn::DqnConfig) -> Result<()> {
     let (u0, k0) = ctx.plan.variants[0];
     let base_jobs: Vec<&Job> = jobs
         .iter()
@@ -1371,7 +1371,7 @@ fn learning_curves(ctx: &Ctx<'_>, jobs: &[Job]) -> Result<()> {
         .enumerate()
         .map(|(m, (title, y))| ChartPanel {
             title: title.to_string(),
-            x_desc: "training episode (ε-greedy, exploring)".into(),
+            x_desc: "training episode (ε-greedy actions)".into(),
             y_desc: y.to_string(),
             series: data
                 .iter()
@@ -1424,8 +1424,13 @@ fn learning_curves(ctx: &Ctx<'_>, jobs: &[Job]) -> Result<()> {
             })
             .collect(),
         footnote: Some(format!(
-            "from each run's metrics.csv; {} slots per run, seed {}; exploration falls linearly over the first part of the run",
-            ctx.plan.train_slots, ctx.o.seed
+            "from each run's metrics.csv; {} slots per run, seed {}; ε falls linearly from {} to {} over the first {} slots, learning starts at slot {}",
+            ctx.plan.train_slots,
+            ctx.o.seed,
+            cfg.start_e,
+            cfg.end_e,
+            cfg.exploration_slots,
+            cfg.learning_starts
         )),
     };
     plot::draw_charts(&ctx.o.out.join(FIGURES[3]), &fig)
@@ -1784,8 +1789,8 @@ fn results_md(
 
     // Training.
     s.push_str(&format!(
-        "## Training\n\nOne DQN per λ: `host-trainer train` defaults (the paper's network {:?} unless noted, native engine, Double DQN, Adam), budget {} slots per run (safety cap {} min), held-out greedy evaluation every {} slots over {} episodes selects `best.ckpt` (score age + λ·power); the DQN rows above evaluate `best.ckpt`.{}\n\n| run | slots | episodes | learn steps | wall (min) | best held-out score | at slot |\n|---|---|---|---|---|---|---|\n",
-        doc["dqn_config"]["hidden"].as_array().map(|a| a.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(", ")).unwrap_or_default(),
+        "## Training\n\nOne DQN per λ with the `host-trainer train` defaults (native engine, Double DQN, Adam; hidden widths {}, the paper's are [64,128,256,128,128]), budget {} slots per run (safety cap {} min), held-out greedy evaluation every {} slots over {} episodes selects `best.ckpt` (score age + λ·power); the DQN rows above evaluate `best.ckpt`.{}\n\n| run | slots | episodes | learn steps | wall (min) | best held-out score | at slot |\n|---|---|---|---|---|---|---|\n",
+        doc["dqn_config"]["hidden"],
         plan.train_slots,
         plan.train_minutes_cap,
         plan.heldout_every,

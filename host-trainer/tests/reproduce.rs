@@ -1,0 +1,182 @@
+//! `host-trainer reproduce --quick` at test size: every promised file is produced and is
+//! non-trivial (figures decode to real pictures, tables hold every policy, the JSON parses and
+//! holds every result).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_host-trainer"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ht-repro-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// Decodes a PNG; returns width, height and the fraction of pixels that are not white.
+fn decode_png(path: &Path) -> (u32, u32, f64) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let decoder = png::Decoder::new(std::io::BufReader::new(file));
+    let mut reader = decoder
+        .read_info()
+        .unwrap_or_else(|e| panic!("{} is not a PNG: {e}", path.display()));
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader
+        .next_frame(&mut buf)
+        .unwrap_or_else(|e| panic!("{}: cannot decode: {e}", path.display()));
+    let channels = info.color_type.samples();
+    assert_eq!(info.bit_depth, png::BitDepth::Eight, "{}", path.display());
+    let data = &buf[..info.buffer_size()];
+    let px = data.chunks_exact(channels);
+    let n = px.len();
+    let inked = px.filter(|p| p.iter().take(3).any(|&c| c < 240)).count();
+    (info.width, info.height, inked as f64 / n as f64)
+}
+
+fn run_reproduce(out: &Path, extra: &[&str]) -> String {
+    let o = bin()
+        .args([
+            "reproduce",
+            "--quick",
+            "--test-size",
+            "--jobs",
+            "2",
+            "--out",
+        ])
+        .arg(out)
+        .args(extra)
+        .output()
+        .expect("run host-trainer reproduce");
+    let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+    let stderr = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert!(stderr.contains("expect about"), "{stderr}");
+    stdout
+}
+
+#[test]
+fn quick_reproduction_writes_every_promised_file() {
+    let out = tmp("quick");
+    let stdout = run_reproduce(&out, &[]);
+    assert!(stdout.contains("results.md"), "{stdout}");
+
+    // Figures: decodable, of a sensible size, with ink on them.
+    for (name, min_w, min_h) in [
+        ("fig2_trajectories.png", 2000, 800),
+        ("fig3_vs_lambda.png", 1500, 500),
+        ("fig4_region.png", 800, 600),
+        ("learning_curves.png", 1500, 500),
+    ] {
+        let p = out.join(name);
+        let (w, h, ink) = decode_png(&p);
+        assert!(
+            w >= min_w && h >= min_h && w <= 6000 && h <= 4000,
+            "{name}: {w}x{h}"
+        );
+        assert!(
+            ink > 0.02 && ink < 0.9,
+            "{name}: {:.1}% of pixels not white",
+            100.0 * ink
+        );
+    }
+
+    // Other artefacts.
+    for f in [
+        "scenario.json",
+        "policy_l25.bin",
+        "policy_l25.f32.bin",
+        "runs/u2_k100_l0/metrics.csv",
+        "runs/u2_k100_l25/best.ckpt",
+    ] {
+        let len = std::fs::metadata(out.join(f))
+            .unwrap_or_else(|e| panic!("{f}: {e}"))
+            .len();
+        assert!(len > 100, "{f}: {len} bytes");
+    }
+
+    // results.md: a row for every policy in every table.
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    for row in [
+        "| RW |",
+        "| GA |",
+        "| NN |",
+        "| Tour |",
+        "| DQN |",
+        "| DQN float |",
+        "| DQN int8 |",
+        "| DQN int8 (flight controller) |",
+        "| DQN f32 blob |",
+        "| 0 |",
+        "| 25 |",
+        "| `runs/u2_k100_l0` |",
+        "| `runs/u2_k100_l25` |",
+        "| **total** |",
+    ] {
+        assert!(md.contains(row), "results.md has no `{row}` row:\n{md}");
+    }
+    for section in [
+        "## Scenario",
+        "## The paper's claims, checked",
+        "## Wall times",
+        "## Configurations",
+        "![fig2_trajectories.png](fig2_trajectories.png)",
+    ] {
+        assert!(md.contains(section), "results.md lacks `{section}`");
+    }
+
+    // results.json: parses and holds every result.
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap())
+            .expect("results.json parses");
+    assert_eq!(doc["seed"], 1);
+    assert_eq!(doc["scenarios"][0]["config"]["devices"], 100);
+    let points = doc["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2);
+    for p in points {
+        assert!(p["dqn"]["ergodic_age"].as_f64().unwrap() > 0.0, "{p}");
+        let names: Vec<&str> = p["baselines"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| b["policy"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["rw", "ga", "nn", "tour"]);
+    }
+    let agree = doc["export"]["agreement"]["agreement"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&agree));
+    let mission = doc["mission"]["results"].as_array().unwrap();
+    assert_eq!(mission[0]["policy"], "dqn-int8");
+    assert_eq!(mission.len(), 6);
+    assert!(doc["claims"].as_array().unwrap().len() >= 4);
+    assert!(doc["timings_s"]["total_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(doc["training"].as_array().unwrap().len(), 2);
+
+    // Again with --reuse: the runs are kept, the report rewritten with the same numbers.
+    let first = doc["points"].clone();
+    run_reproduce(&out, &["--reuse"]);
+    let again: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(again["training"][0]["reused"], true);
+    assert_eq!(again["points"], first);
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn reproduce_rejects_bad_flags() {
+    let o = bin()
+        .args(["reproduce", "--quick", "--full", "--out"])
+        .arg(tmp("bad"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let o = bin()
+        .args(["reproduce", "--jobs", "0", "--out"])
+        .arg(tmp("bad2"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--jobs"), "{err}");
+}
