@@ -68,6 +68,7 @@ mod stack;
 
 use cortex_m_rt::entry;
 use firmware_sim::fc::{self, FlightController};
+use policy_core::blob::Fingerprint;
 use policy_core::config::ConfigError;
 use policy_core::rng::derive_seed;
 use policy_core::{EpisodeMode, World};
@@ -84,12 +85,11 @@ fn main() -> ! {
     host::exit(ok)
 }
 
-/// Everything the mission flies with, built once at start by [`setup`].
+/// The world, built once at start by [`setup`], and the fingerprint a model blob must carry.
 struct Setup {
     world: World,
-    policy: FleetPolicy,
-    /// The model blob, when the policy is the Q-network.
-    model: Option<ModelInfo>,
+    /// `Deployment::fingerprint()` of the embedded deployment.
+    fingerprint: Fingerprint,
 }
 
 /// The whole mission and its report; false on any error.
@@ -97,9 +97,15 @@ fn run() -> bool {
     let Some(s) = settings() else {
         return false;
     };
-    // Borrowed in place: moving the setup out of its `Option` would copy it (over 2 KiB).
+    // Both borrowed in place: moving a value out of its `Option` would copy it (the world is
+    // over 2 KiB). The policy is built after `setup` returned, so the blob parser's frame
+    // does not sit on top of the decoded deployment.
     let mut built = setup(&s);
     let Some(st) = built.as_mut() else {
+        return false;
+    };
+    let mut chosen = new_policy(&s, &st.fingerprint);
+    let Some((policy, model)) = chosen.as_mut() else {
         return false;
     };
     report!(
@@ -112,7 +118,7 @@ fn run() -> bool {
         st.world.n_uavs(),
         st.world.n_clusters()
     );
-    if let (Some(m), FleetPolicy::QNet(q)) = (&st.model, &st.policy) {
+    if let (Some(m), FleetPolicy::QNet(q)) = (&model, &policy) {
         report!(
             "MODEL kind={} bytes={} crc={:x} layers={} macs={}",
             m.kind,
@@ -129,7 +135,6 @@ fn run() -> bool {
     }
 
     let world = &mut st.world;
-    let policy = &mut st.policy;
     fc::start_mission(world, policy, derive_seed(s.seed, 0));
     let mut fc = FlightController::new(world);
     let mut sink = FrameDigest::new();
@@ -144,7 +149,7 @@ fn run() -> bool {
 
     report::mission_report(&summary, &sink, &trace, world.n_uavs());
     let failures = policy.failures();
-    if st.model.is_some() {
+    if model.is_some() {
         report!("QNET failures={}", failures);
     }
     let st_use = stack::high_water();
@@ -197,14 +202,14 @@ fn settings() -> Option<Settings> {
     }
 }
 
-/// Decodes the deployment, builds the world (mission mode, `lambda` set) and the policy,
-/// parsing and checking the model blob for `policy=dqn`; `None` after reporting an error.
+/// Decodes the deployment and builds the world (mission mode, `lambda` set); `None` after
+/// reporting an error.
 ///
 /// Its own frame (`inline(never)`): the decoded deployment and `World::new`'s temporaries
 /// are dead once the mission starts, and the mission's deeper calls reuse their stack.
 #[inline(never)]
 fn setup(s: &Settings) -> Option<Setup> {
-    // Both results are borrowed or moved once, never copied into further locals: a
+    // The results are borrowed or moved once, never copied into further locals: a
     // `Deployment` and a `World` are each over 2 KiB (capacities MAX_DEVICES, MAX_CLUSTERS).
     let decoded = deployment::decode();
     let dep = match deployment::check(&decoded) {
@@ -214,13 +219,11 @@ fn setup(s: &Settings) -> Option<Setup> {
             return None;
         }
     };
-    let (policy, model) = new_policy(s, dep)?;
     match new_world(dep, s.slots) {
         Ok(world) => {
             let mut st = Setup {
                 world,
-                policy,
-                model,
+                fingerprint: dep.fingerprint(),
             };
             st.world.set_lambda(s.lambda as f32);
             Some(st)
@@ -240,20 +243,17 @@ fn new_world(dep: &policy_core::Deployment, slots: u32) -> Result<World, ConfigE
 }
 
 /// The policy `s` names, built as `firmware_sim::mission::simulate` builds it; for
-/// `policy=dqn` the model blob parsed and checked against `dep` (`None` after reporting a
-/// refused blob). Its own frame, like [`new_world`]: the blob parser's working copies are
-/// transient.
+/// `policy=dqn` the model blob parsed and checked against the deployment's `fingerprint`
+/// (`None` after reporting a refused blob). Its own frame, like [`new_world`]: the blob
+/// parser's working copies are transient.
 #[inline(never)]
-fn new_policy(
-    s: &Settings,
-    dep: &policy_core::Deployment,
-) -> Option<(FleetPolicy, Option<ModelInfo>)> {
+fn new_policy(s: &Settings, fingerprint: &Fingerprint) -> Option<(FleetPolicy, Option<ModelInfo>)> {
     match s.policy {
         #[cfg(feature = "baselines")]
         PolicyChoice::Baseline(kind) => {
             Some((FleetPolicy::baseline(kind, s.lambda as f32, s.seed), None))
         }
-        PolicyChoice::Dqn => match model::load(dep) {
+        PolicyChoice::Dqn => match model::load(fingerprint) {
             Ok((q, info)) => Some((FleetPolicy::QNet(q), Some(info))),
             Err(e) => {
                 report!("ERROR model: {}", model::error_str(e));

@@ -5,14 +5,14 @@
 //! [`load`] runs once at start and does what `QNetPolicy::from_blob` does, keeping the
 //! parsed header for the report: `Blob::parse` (magic, version, CRC-32, layout, shapes,
 //! quantisation parameters), `Blob::check_fingerprint` against the embedded deployment's
-//! `Deployment::fingerprint`, then `QNetPolicy::new` on the blob's network. A blob made for
+//! `Deployment::fingerprint()` (computed while the deployment is decoded, so the decoded
+//! deployment need not be alive here), then `QNetPolicy::new` on the blob's network. A blob made for
 //! another scenario, or a damaged one, is refused with the reason, and the image exits with
 //! status 1.
 
-use policy_core::blob::{Blob, BlobError, ModelKind};
+use policy_core::blob::{Blob, BlobError, Fingerprint, ModelKind};
 use policy_core::nn::Network;
 use policy_core::policy::QNetPolicy;
-use policy_core::Deployment;
 
 /// The model blob (`$OUT_DIR/model.bin`, written by `build.rs`).
 static MODEL: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/model.bin"));
@@ -54,10 +54,11 @@ pub struct ModelInfo {
     pub macs: usize,
 }
 
-/// Parses the blob and checks it against `dep`: the policy and what to report about it.
-pub fn load(dep: &Deployment) -> Result<(QNetPolicy<'static>, ModelInfo), BlobError> {
+/// Parses the blob and checks it against the deployment's `fingerprint`: the policy and
+/// what to report about it.
+pub fn load(fingerprint: &Fingerprint) -> Result<(QNetPolicy<'static>, ModelInfo), BlobError> {
     let blob = Blob::parse(MODEL)?;
-    blob.check_fingerprint(&dep.fingerprint())?;
+    blob.check_fingerprint(fingerprint)?;
     let policy = QNetPolicy::new(*blob.network());
     let (layers, macs) = match policy.network() {
         Network::Int8(n) => (
