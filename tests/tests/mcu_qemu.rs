@@ -1,14 +1,14 @@
 //! Host vs MCU: the Cortex-M4F image (`firmware-sim/mcu`, release, panic-never) flies the
-//! same recharge mission under `qemu-system-arm -machine netduinoplus2` as the host (the
-//! same `firmware_sim::fc` loop on policy-core, on x86-64), and both must agree exactly:
+//! same recharge mission under `qemu-system-arm -machine netduinoplus2` as the host
+//! simulator (`firmware_sim::mission`, policy-core on x86-64), and both must agree exactly:
 //! every decision `(slot, uav, action index)`, the FNV-1a digest, count and size of all
 //! MAVLink frame bytes, the frame counts per kind, and the mission metrics to the bit.
 //!
-//! Policies: the baselines, and the int8 Q-network of the model blob the image embeds
-//! (`policy=dqn`; the default blob is the committed fixture
+//! Policies: the baselines (`simulate_logged`), and the int8 Q-network of the model blob the
+//! image embeds (`policy=dqn`; the default blob is the committed fixture
 //! `host-trainer/tests/fixtures/fixture-h32.bin`, which the host reads from the same file
-//! and flies with `QNetPolicy::from_blob`). A blob made for another scenario is refused by
-//! the image with exit status 1.
+//! and flies with `QNetPolicy::from_blob`, as `simulate_model` does). A blob made for
+//! another scenario is refused by the image with exit status 1.
 //!
 //! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/test.sh`
 //! installs both). Without them the tests print why and pass, unless
@@ -27,13 +27,13 @@ use std::time::{Duration, Instant};
 
 use firmware_sim::baseline::{Baseline, BaselineKind};
 use firmware_sim::fc::{self, FrameKind, FrameSink, MissionLog, MissionSummary};
+use firmware_sim::mission::{mission_world, simulate_logged, simulate_model, MissionSpec};
 use policy_core::blob::{Blob, BlobRepr, Fingerprint, LayerRecord, ModelKind};
 use policy_core::nn::Network;
-use policy_core::policy::{Policy, QNetPolicy};
-use policy_core::rng::derive_seed;
+use policy_core::policy::QNetPolicy;
 use policy_core::shield::Action;
 use policy_core::wire::FrameRepr;
-use policy_core::{Deployment, EpisodeMode, World};
+use policy_core::Deployment;
 
 const TARGET: &str = "thumbv7em-none-eabihf";
 /// QEMU's wall-clock limit per mission (a 2000-slot Tour mission takes about half a second).
@@ -363,21 +363,20 @@ fn model_lines(bytes: &[u8]) -> Vec<String> {
     lines
 }
 
-/// Flies a mission with `policy` as `firmware_sim::mission::simulate_logged` (and the
-/// image) fly it: world in mission mode with `lambda`, `fc::start_mission` with the episode
-/// seed `derive_seed(seed, 0)`, then the flight-controller loop to the end.
-fn fly<P: Policy>(
-    world: &mut World,
-    policy: &mut P,
-    seed: u64,
-    frames: &mut FrameDigest,
-    trace: &mut Trace,
-) -> MissionSummary {
-    fc::start_mission(world, policy, derive_seed(seed, 0));
-    fc::run_mission_logged(world, policy, frames, trace)
+fn new_digest() -> FrameDigest {
+    FrameDigest {
+        hash: Fnv::new(),
+        count: 0,
+        bytes: 0,
+    }
 }
 
-/// The report lines the image must print for this mission, computed on the host.
+/// The report lines the image must print for this mission, computed on the host: a
+/// baseline through `firmware_sim::mission::simulate_logged`; the Q-network as
+/// `firmware_sim::mission::simulate_model` flies it (world of `mission_world`, policy
+/// `Baseline::Qnet(QNetPolicy::from_blob(..))`, `fc::start_mission` with the episode seed,
+/// the flight-controller loop), here with a decision log, and checked against
+/// `simulate_model` itself (frames and metrics).
 fn host_report(
     dep: &Deployment,
     policy: Fly<'_>,
@@ -385,19 +384,19 @@ fn host_report(
     seed: u64,
     lambda: u32,
 ) -> Vec<String> {
-    let mut frames = FrameDigest {
-        hash: Fnv::new(),
-        count: 0,
-        bytes: 0,
+    let spec = MissionSpec {
+        policy: BaselineKind::Tour,
+        mission_slots: slots,
+        lambda: lambda as f32,
+        seed,
     };
+    let mut frames = new_digest();
     let mut trace = Trace {
         hash: Fnv::new(),
         count: 0,
         clusters: usize::from(dep.config.clusters),
         lines: Vec::new(),
     };
-    let mut world = World::new(dep, EpisodeMode::Mission { slots }).expect("world");
-    world.set_lambda(lambda as f32);
 
     let uavs = usize::from(dep.config.uavs);
     let mut lines = vec![format!(
@@ -407,16 +406,36 @@ fn host_report(
         dep.config.clusters
     )];
     let mut footer = Vec::new();
-    let summary = match policy {
+    let summary: MissionSummary = match policy {
         Fly::Baseline(kind) => {
-            let mut p = Baseline::new(kind, lambda as f32, seed);
-            fly(&mut world, &mut p, seed, &mut frames, &mut trace)
+            let spec = MissionSpec {
+                policy: kind,
+                ..spec
+            };
+            simulate_logged(dep, &spec, &mut frames, &mut trace).expect("host mission")
         }
         Fly::Dqn(bytes) => {
-            let mut p = QNetPolicy::from_blob(bytes, dep).expect("the blob fits the deployment");
             lines.extend(model_lines(bytes));
-            let summary = fly(&mut world, &mut p, seed, &mut frames, &mut trace);
-            footer.push(format!("QNET failures={}", p.failures));
+            // `Baseline::Qnet` borrows its blob for 'static, as from flash.
+            let blob: &'static [u8] = Box::leak(bytes.to_vec().into_boxed_slice());
+            let qnet = QNetPolicy::from_blob(blob, dep).expect("the blob fits the deployment");
+            let mut policy = Baseline::Qnet(qnet);
+            let mut world = mission_world(dep, &spec).expect("mission world");
+            fc::start_mission(&mut world, &mut policy, spec.episode_seed());
+            let summary = fc::run_mission_logged(&mut world, &mut policy, &mut frames, &mut trace);
+            let Baseline::Qnet(qnet) = &policy else {
+                unreachable!("the policy is the Q-network")
+            };
+            footer.push(format!("QNET failures={}", qnet.failures));
+            // The simulator's own entry point flies the same mission.
+            let mut sim_frames = new_digest();
+            let sim = simulate_model(dep, &spec, blob, &mut sim_frames).expect("simulate_model");
+            assert_eq!(
+                (sim_frames.hash.0, sim_frames.count, sim_frames.bytes),
+                (frames.hash.0, frames.count, frames.bytes),
+                "simulate_model's frames"
+            );
+            assert_eq!(sim, summary, "simulate_model's summary");
             summary
         }
     };
