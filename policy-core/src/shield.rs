@@ -85,7 +85,9 @@ impl Action {
 
     /// The action with flat index `a`, or `None` if `a >= 5 (L + 1)`.
     pub fn from_index(a: usize, clusters: usize) -> Option<Action> {
-        let per = clusters + 1;
+        // `checked_add`: `per` is provably non-zero, so no division-by-zero panic is linked
+        // (the MCU image's panic-never build) whatever the caller's `clusters`.
+        let per = clusters.checked_add(1)?;
         let mv = Move::from_index(a / per)?;
         let s = a % per;
         Some(Action {

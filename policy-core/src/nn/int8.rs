@@ -55,9 +55,26 @@ impl Int8 for u8 {
 ///
 /// The one inner kernel of the int8 network. Each product of two int8 values fits an i16;
 /// blocks of 32 are summed in i32, which x86-64 vectorises (`pmaddwd`-style widening
-/// multiply-add). A target-specific version (Cortex-M4 `SMLAD`) can replace this body.
+/// multiply-add). On ARMv7E-M (`cfg(policy_core_dsp)`, set by `build.rs` for
+/// `thumbv7em-*`) the body is the DSP kernel `dsp::dot_i8` (`SXTB16` + `SMLAD`, two
+/// multiply-accumulates per instruction). Integer sums are exact, so every body gives the
+/// same result for every input.
 #[inline]
 pub fn dot_i8<W: Int8>(w: &[W], x: &[i8]) -> i32 {
+    #[cfg(policy_core_dsp)]
+    {
+        dsp::dot_i8(w, x)
+    }
+    #[cfg(not(policy_core_dsp))]
+    {
+        dot_i8_portable(w, x)
+    }
+}
+
+/// The portable body of [`dot_i8`].
+#[inline]
+#[cfg_attr(policy_core_dsp, allow(dead_code))]
+fn dot_i8_portable<W: Int8>(w: &[W], x: &[i8]) -> i32 {
     const BLOCK: usize = 32;
     let (mut w, mut x) = (w, x);
     let mut acc = 0i32;
@@ -78,6 +95,262 @@ pub fn dot_i8<W: Int8>(w: &[W], x: &[i8]) -> i32 {
     acc
 }
 
+/// The Cortex-M4/M7 DSP kernel: four int8 pairs per 32-bit word, `SXTB16` to split each
+/// word into two pairs of sign-extended halfwords (bytes 0, 2 and, rotated by 8, bytes
+/// 1, 3), `SMLAD` to multiply both halfword pairs and add them to an accumulator.
+#[cfg(policy_core_dsp)]
+#[allow(unsafe_code)]
+mod dsp {
+    use super::Int8;
+    use core::arch::asm;
+
+    /// The dot products of two consecutive weight rows, `pair[..n]` and `pair[n..2n]`, with
+    /// `x`, in one pass over `x` (each word of `x` is loaded and split once for both rows):
+    /// 16 terms of both rows per loop iteration, 54 instructions, then 4, then the last
+    /// 0..=3 terms in Rust. Rows or `x` shorter than `n` give the dot products over the
+    /// common length, as [`super::dot_i8`] does.
+    #[inline(always)]
+    pub fn dot2_i8(pair: &[u8], n: usize, x: &[i8]) -> (i32, i32) {
+        let (r0, r1) = pair.split_at_checked(n).unwrap_or((pair, &[]));
+        let len = n.min(r1.len()).min(x.len());
+        if len < n {
+            // Only for inconsistent slices (never from a validated layer).
+            return (super::dot_i8(r0, x), super::dot_i8(r1, x));
+        }
+        let mut a0: i32 = 0;
+        let mut a1: i32 = 0;
+        let mut wp = r0.as_ptr();
+        let mut xp = x.as_ptr().cast::<u8>();
+        let blocks16 = n / 16;
+        let blocks4 = (n % 16) / 4;
+        if blocks16 > 0 {
+            // SAFETY: reads `16 * blocks16 <= n` bytes from `x` and from each row: from
+            // `wp` (row 0) and `wp + n` (row 1, the next `n` bytes of `pair`, which holds
+            // `2n`: `len == n` above). Writes only registers. Unaligned LDR is allowed
+            // (ARMv7E-M, CCR.UNALIGN_TRP 0).
+            unsafe {
+                asm!(
+                    "2:",
+                    "ldr {x}, [{xp}], #4",
+                    "sxtb16 {xe}, {x}",
+                    "sxtb16 {xo}, {x}, ror #8",
+                    "ldr {w}, [{wp}, {n}]",
+                    "sxtb16 {x}, {w}",
+                    "smlad {a1}, {x}, {xe}, {a1}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "smlad {a1}, {w}, {xo}, {a1}",
+                    "ldr {w}, [{wp}], #4",
+                    "sxtb16 {x}, {w}",
+                    "smlad {a0}, {x}, {xe}, {a0}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "smlad {a0}, {w}, {xo}, {a0}",
+                    "ldr {x}, [{xp}], #4",
+                    "sxtb16 {xe}, {x}",
+                    "sxtb16 {xo}, {x}, ror #8",
+                    "ldr {w}, [{wp}, {n}]",
+                    "sxtb16 {x}, {w}",
+                    "smlad {a1}, {x}, {xe}, {a1}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "smlad {a1}, {w}, {xo}, {a1}",
+                    "ldr {w}, [{wp}], #4",
+                    "sxtb16 {x}, {w}",
+                    "smlad {a0}, {x}, {xe}, {a0}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "smlad {a0}, {w}, {xo}, {a0}",
+                    "ldr {x}, [{xp}], #4",
+                    "sxtb16 {xe}, {x}",
+                    "sxtb16 {xo}, {x}, ror #8",
+                    "ldr {w}, [{wp}, {n}]",
+                    "sxtb16 {x}, {w}",
+                    "smlad {a1}, {x}, {xe}, {a1}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "smlad {a1}, {w}, {xo}, {a1}",
+                    "ldr {w}, [{wp}], #4",
+                    "sxtb16 {x}, {w}",
+                    "smlad {a0}, {x}, {xe}, {a0}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "smlad {a0}, {w}, {xo}, {a0}",
+                    "ldr {x}, [{xp}], #4",
+                    "sxtb16 {xe}, {x}",
+                    "sxtb16 {xo}, {x}, ror #8",
+                    "ldr {w}, [{wp}, {n}]",
+                    "sxtb16 {x}, {w}",
+                    "smlad {a1}, {x}, {xe}, {a1}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "smlad {a1}, {w}, {xo}, {a1}",
+                    "ldr {w}, [{wp}], #4",
+                    "sxtb16 {x}, {w}",
+                    "smlad {a0}, {x}, {xe}, {a0}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "smlad {a0}, {w}, {xo}, {a0}",
+                    "subs {k}, {k}, #1",
+                    "bne 2b",
+                    wp = inout(reg) wp,
+                    xp = inout(reg) xp,
+                    n = in(reg) n,
+                    k = inout(reg) blocks16 => _,
+                    a0 = inout(reg) a0,
+                    a1 = inout(reg) a1,
+                    x = out(reg) _,
+                    xe = out(reg) _,
+                    xo = out(reg) _,
+                    w = out(reg) _,
+                    options(readonly, nostack),
+                );
+            }
+        }
+        if blocks4 > 0 {
+            // SAFETY: as above, `4 * blocks4` more bytes of each, still within `n`.
+            unsafe {
+                asm!(
+                    "2:",
+                    "ldr {x}, [{xp}], #4",
+                    "sxtb16 {xe}, {x}",
+                    "sxtb16 {xo}, {x}, ror #8",
+                    "ldr {w}, [{wp}, {n}]",
+                    "sxtb16 {x}, {w}",
+                    "smlad {a1}, {x}, {xe}, {a1}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "smlad {a1}, {w}, {xo}, {a1}",
+                    "ldr {w}, [{wp}], #4",
+                    "sxtb16 {x}, {w}",
+                    "smlad {a0}, {x}, {xe}, {a0}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "smlad {a0}, {w}, {xo}, {a0}",
+                    "subs {k}, {k}, #1",
+                    "bne 2b",
+                    wp = inout(reg) wp,
+                    xp = inout(reg) xp,
+                    n = in(reg) n,
+                    k = inout(reg) blocks4 => _,
+                    a0 = inout(reg) a0,
+                    a1 = inout(reg) a1,
+                    x = out(reg) _,
+                    xe = out(reg) _,
+                    xo = out(reg) _,
+                    w = out(reg) _,
+                    options(readonly, nostack),
+                );
+            }
+        }
+        let _ = (wp, xp);
+        let done = n - n % 4;
+        let xt = x.get(done..n).unwrap_or(&[]);
+        let t0 = r0.get(done..).unwrap_or(&[]);
+        let t1 = r1.get(done..).unwrap_or(&[]);
+        for ((&w0, &w1), &xv) in t0.iter().zip(t1).zip(xt) {
+            let xv = i16::from(xv);
+            a0 = a0.wrapping_add(i32::from(i16::from(w0.to_i8()) * xv));
+            a1 = a1.wrapping_add(i32::from(i16::from(w1.to_i8()) * xv));
+        }
+        (a0, a1)
+    }
+
+    /// [`super::dot_i8`] with SMLAD: 16 terms per loop iteration (4 words of each operand,
+    /// 34 instructions), then 4 per iteration, then the last 0..=3 terms in Rust.
+    #[inline]
+    pub fn dot_i8<W: Int8>(w: &[W], x: &[i8]) -> i32 {
+        let n = w.len().min(x.len());
+        let mut a0: i32 = 0;
+        let mut a1: i32 = 0;
+        let mut wp = w.as_ptr().cast::<u8>();
+        let mut xp = x.as_ptr().cast::<u8>();
+        let blocks16 = n / 16;
+        let blocks4 = (n % 16) / 4;
+        if blocks16 > 0 {
+            // SAFETY: reads `16 * blocks16 <= n` bytes from each of `w` and `x` (an `Int8`
+            // is one byte), through the pointers it advances; writes only registers. The
+            // word loads may be unaligned, which ARMv7E-M allows for LDR (CCR.UNALIGN_TRP
+            // is 0 out of reset and nothing here sets it).
+            unsafe {
+                asm!(
+                    "2:",
+                    "ldr {w}, [{wp}], #4",
+                    "ldr {x}, [{xp}], #4",
+                    "sxtb16 {t}, {w}",
+                    "sxtb16 {u}, {x}",
+                    "smlad {a0}, {t}, {u}, {a0}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "sxtb16 {x}, {x}, ror #8",
+                    "smlad {a1}, {w}, {x}, {a1}",
+                    "ldr {w}, [{wp}], #4",
+                    "ldr {x}, [{xp}], #4",
+                    "sxtb16 {t}, {w}",
+                    "sxtb16 {u}, {x}",
+                    "smlad {a0}, {t}, {u}, {a0}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "sxtb16 {x}, {x}, ror #8",
+                    "smlad {a1}, {w}, {x}, {a1}",
+                    "ldr {w}, [{wp}], #4",
+                    "ldr {x}, [{xp}], #4",
+                    "sxtb16 {t}, {w}",
+                    "sxtb16 {u}, {x}",
+                    "smlad {a0}, {t}, {u}, {a0}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "sxtb16 {x}, {x}, ror #8",
+                    "smlad {a1}, {w}, {x}, {a1}",
+                    "ldr {w}, [{wp}], #4",
+                    "ldr {x}, [{xp}], #4",
+                    "sxtb16 {t}, {w}",
+                    "sxtb16 {u}, {x}",
+                    "smlad {a0}, {t}, {u}, {a0}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "sxtb16 {x}, {x}, ror #8",
+                    "smlad {a1}, {w}, {x}, {a1}",
+                    "subs {n}, {n}, #1",
+                    "bne 2b",
+                    wp = inout(reg) wp,
+                    xp = inout(reg) xp,
+                    n = inout(reg) blocks16 => _,
+                    a0 = inout(reg) a0,
+                    a1 = inout(reg) a1,
+                    w = out(reg) _,
+                    x = out(reg) _,
+                    t = out(reg) _,
+                    u = out(reg) _,
+                    options(readonly, nostack),
+                );
+            }
+        }
+        if blocks4 > 0 {
+            // SAFETY: as above, `4 * blocks4` more bytes, still within `n`.
+            unsafe {
+                asm!(
+                    "2:",
+                    "ldr {w}, [{wp}], #4",
+                    "ldr {x}, [{xp}], #4",
+                    "sxtb16 {t}, {w}",
+                    "sxtb16 {u}, {x}",
+                    "smlad {a0}, {t}, {u}, {a0}",
+                    "sxtb16 {w}, {w}, ror #8",
+                    "sxtb16 {x}, {x}, ror #8",
+                    "smlad {a1}, {w}, {x}, {a1}",
+                    "subs {n}, {n}, #1",
+                    "bne 2b",
+                    wp = inout(reg) wp,
+                    xp = inout(reg) xp,
+                    n = inout(reg) blocks4 => _,
+                    a0 = inout(reg) a0,
+                    a1 = inout(reg) a1,
+                    w = out(reg) _,
+                    x = out(reg) _,
+                    t = out(reg) _,
+                    u = out(reg) _,
+                    options(readonly, nostack),
+                );
+            }
+        }
+        let _ = (wp, xp);
+        let done = n - n % 4;
+        let mut s = a0.wrapping_add(a1);
+        let (wt, xt) = (w.get(done..).unwrap_or(&[]), x.get(done..).unwrap_or(&[]));
+        for (&a, &b) in wt.iter().zip(xt) {
+            s = s.wrapping_add(i32::from(i16::from(a.to_i8()) * i16::from(b)));
+        }
+        s
+    }
+}
+
 /// `round(acc * multiplier * 2^-(31 + shift))`, rounding half toward +inf, exact in i64.
 ///
 /// `multiplier` is a Q31 mantissa (normally in `[2^30, 2^31)`), `shift` a right shift
@@ -88,20 +361,44 @@ pub fn dot_i8<W: Int8>(w: &[W], x: &[i8]) -> i32 {
 pub fn requantize(acc: i32, multiplier: i32, shift: i8) -> i64 {
     let total = (31 + i32::from(shift)).clamp(1, 62).unsigned_abs();
     let prod = i64::from(acc) * i64::from(multiplier);
-    (prod + (1i64 << (total - 1))) >> total
+    // `(prod + 2^(total-1)) >> total`, as `((prod >> (total-1)) + 1) >> 1`: the same value
+    // (floor((floor(y) + 1) / 2) = floor((y + 1) / 2) for y = prod / 2^(total-1)), with one
+    // variable 64-bit shift instead of two and no 64-bit constant.
+    ((prod >> (total - 1)) + 1) >> 1
 }
 
 /// [`requantize`] clamped to `[0, 127]`: a hidden layer's int8 activation after its ReLU.
 #[inline(always)]
 pub fn requantize_relu_i8(acc: i32, multiplier: i32, shift: i8) -> i8 {
-    let v = requantize(acc, multiplier, shift).clamp(0, 127);
+    // A product <= 0 requantises to <= 0, which the ReLU clamps to 0 (about half the
+    // channels of a hidden layer).
+    if acc == 0 || (acc < 0) != (multiplier < 0) {
+        return 0;
+    }
+    let v = requantize_fast(acc, multiplier, shift).clamp(0, 127);
     i8::try_from(v).unwrap_or(i8::MAX)
+}
+
+/// [`requantize`] with the usual case in 32-bit arithmetic: for a total shift of 33 or more
+/// (`shift >= 2`, all hidden layers in practice), `prod >> (total - 1)` is the high word of
+/// `prod` shifted by `total - 33`. The same value for every input.
+#[inline(always)]
+fn requantize_fast(acc: i32, multiplier: i32, shift: i8) -> i64 {
+    let total = (31 + i32::from(shift)).clamp(1, 62).unsigned_abs();
+    let prod = i64::from(acc) * i64::from(multiplier);
+    if total >= 33 {
+        // |prod| <= 2^62, so the high word is within +-2^30 and `+ 1` cannot overflow.
+        let hi = (prod >> 32) as i32;
+        i64::from(((hi >> (total - 33)) + 1) >> 1)
+    } else {
+        ((prod >> (total - 1)) + 1) >> 1
+    }
 }
 
 /// [`requantize`] saturated to i32: an output Q-value on the common output scale.
 #[inline(always)]
 pub fn requantize_i32(acc: i32, multiplier: i32, shift: i8) -> i32 {
-    let v = requantize(acc, multiplier, shift).clamp(i64::from(i32::MIN), i64::from(i32::MAX));
+    let v = requantize_fast(acc, multiplier, shift).clamp(i64::from(i32::MIN), i64::from(i32::MAX));
     i32::try_from(v).unwrap_or(0)
 }
 
@@ -249,7 +546,9 @@ impl<'a> LayerI8View<'a> {
     }
 
     /// `acc[o] = dot_i8(w_q[o], x)` for every output channel (bias not yet added). One
-    /// tight loop of kernel calls, then one of requantisation: faster than interleaving.
+    /// tight loop of kernel calls, then one of requantisation: faster than interleaving
+    /// (on x86-64; the DSP build interleaves, two channels at a time).
+    #[cfg(not(policy_core_dsp))]
     #[inline(always)]
     fn dots(&self, x: &[i8], acc: &mut [i32; MAX_WIDTH]) {
         for (a, row) in acc.iter_mut().zip(rows(self.weights, self.in_dim)) {
@@ -273,6 +572,7 @@ impl<'a> LayerI8View<'a> {
             })
     }
 
+    #[cfg(not(policy_core_dsp))]
     #[inline]
     fn run_hidden(&self, x: &[i8], y: &mut [i8]) {
         let mut acc = [0i32; MAX_WIDTH];
@@ -282,12 +582,53 @@ impl<'a> LayerI8View<'a> {
         }
     }
 
+    #[cfg(not(policy_core_dsp))]
     #[inline]
     fn run_output(&self, x: &[i8], y: &mut [i32]) {
         let mut acc = [0i32; MAX_WIDTH];
         self.dots(x, &mut acc);
         for ((yo, &a), (b, m, s)) in y.iter_mut().zip(acc.iter()).zip(self.params()) {
             *yo = requantize_i32(b.saturating_add(a), m, s);
+        }
+    }
+
+    /// The MCU form: each channel's dot product requantised at once, no accumulator array
+    /// (2 KiB less stack, no clearing it per layer). Same values as the two-pass form.
+    #[cfg(policy_core_dsp)]
+    #[inline]
+    fn run_hidden(&self, x: &[i8], y: &mut [i8]) {
+        self.each_acc(x, y, requantize_relu_i8);
+    }
+
+    /// See the `policy_core_dsp` [`LayerI8View::run_hidden`].
+    #[cfg(policy_core_dsp)]
+    #[inline]
+    fn run_output(&self, x: &[i8], y: &mut [i32]) {
+        self.each_acc(x, y, requantize_i32);
+    }
+
+    /// `y[o] = f(b[o] + dot(w[o], x), m[o], shift[o])`, two channels per pass over `x`
+    /// ([`dsp::dot2_i8`]), then a last odd channel.
+    #[cfg(policy_core_dsp)]
+    #[inline(always)]
+    fn each_acc<T>(&self, x: &[i8], y: &mut [T], f: impl Fn(i32, i32, i8) -> T) {
+        let n = self.in_dim;
+        let mut params = self.params();
+        let mut ys = y.iter_mut();
+        let mut put = |acc: i32| {
+            if let (Some(yo), Some((b, m, s))) = (ys.next(), params.next()) {
+                *yo = f(b.saturating_add(acc), m, s);
+            }
+        };
+        let pairs = self.out_dim / 2;
+        for pair in rows(self.weights, 2 * n).take(pairs) {
+            let (d0, d1) = dsp::dot2_i8(pair, n, x);
+            put(d0);
+            put(d1);
+        }
+        if self.out_dim % 2 == 1 {
+            let last = self.weights.get(2 * pairs * n..).unwrap_or(&[]);
+            put(dot_i8(last, x));
         }
     }
 }
