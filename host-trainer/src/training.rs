@@ -32,7 +32,7 @@ use serde_json::json;
 use crate::dqn::train::Callbacks;
 use crate::dqn::{
     load_checkpoint_with_meta, save_checkpoint_with_meta, Budget, Control, DqnConfig, Engine,
-    EpisodeMetrics, TargetUpdate, Trainer, WorldEnv,
+    EpisodeMetrics, TargetUpdate, Trainer, WeightInit, WorldEnv,
 };
 use crate::dqn_policy::{hash_hex, CheckpointMeta, DqnPolicy, META_FORMAT};
 use crate::eval::{self, EvalSettings, PolicyResult};
@@ -61,28 +61,36 @@ pub const HELD_OUT: u64 = 0x48_45_4C_44;
 /// machine with the paper preset and network; see the README for measured times).
 pub const DEFAULT_SLOTS: u64 = 600_000;
 
-/// The trainer's defaults: the paper's network, Adam (lr 1e-4), gamma 0.99, Double DQN, Huber
-/// loss, clipping; the exploration schedule, warm-up, target period and reward scale are tuned
-/// on the paper preset for [`DEFAULT_SLOTS`].
+/// The trainer's defaults: the paper's network (He-initialised, see
+/// [`crate::dqn::Mlp::init_he`]), Adam with the paper's lr 1e-4, gamma 0.99, Double DQN, Huber
+/// loss, gradient clipping at norm 10, batch 64, one learn step per slot. Tuned on the paper
+/// preset for [`DEFAULT_SLOTS`]: 3-step returns; epsilon from 1 to 0.05 over the first half of
+/// the budget (with a short schedule the greedy policy locks onto a few clusters before the
+/// network has learned which clusters are old, and its own data then cannot teach it); 5 000
+/// slots of warm-up; hard target copies every 1 000 learn steps; rewards scaled by 0.2 (per-slot
+/// rewards of about -1, TD errors in Huber's quadratic range once learned); no shaping.
 pub fn default_config(seed: u64) -> DqnConfig {
     DqnConfig {
         seed,
         engine: Engine::Native,
         hidden: vec![64, 128, 256, 128, 128],
+        init: WeightInit::He,
         buffer_size: 100_000,
         batch_size: 64,
         gamma: 0.99,
+        n_step: 3,
         learning_rate: 1e-4,
         max_grad_norm: Some(10.0),
         double_dqn: true,
         target_update: TargetUpdate::Hard { period: 1_000 },
         start_e: 1.0,
-        end_e: 0.02,
-        exploration_slots: 150_000,
+        end_e: 0.05,
+        exploration_slots: DEFAULT_SLOTS / 2,
         learning_starts: 5_000,
         train_frequency: 1,
         gradient_steps: 1,
-        reward_scale: 0.1,
+        reward_scale: 0.2,
+        age_potential: 0.0,
         ..DqnConfig::default()
     }
 }
@@ -273,16 +281,21 @@ fn mode_of(mission_slots: Option<u32>) -> EpisodeMode {
     }
 }
 
-/// The DQN configuration of a fresh run: defaults, then `--dqn-config`, then the flags.
+/// The DQN configuration of a fresh run: [`default_config`] (with `exploration_slots` half of a
+/// `--slots` budget), then the fields of `--dqn-config`, then `--hidden` / `--engine`.
 pub fn build_config(o: &TrainOptions) -> Result<DqnConfig> {
     let seed = o.seed.unwrap_or(1);
     let mut cfg = default_config(seed);
+    if let Some(slots) = o.budget.slots {
+        // Explore over the first half of a slot budget (unless --dqn-config says otherwise).
+        cfg.exploration_slots = slots / 2;
+    }
     if let Some(p) = &o.dqn_config {
         let text =
             std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
         let mut v = serde_json::to_value(&cfg)?;
-        let patch: serde_json::Value = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not JSON", p.display()))?;
+        let patch: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("{} is not JSON", p.display()))?;
         let Some(obj) = patch.as_object() else {
             bail!("{}: expected a JSON object of DQN settings", p.display());
         };
@@ -330,7 +343,7 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     }
     let hash = hash_hex(dep.scenario_hash());
     let latest = o.out.join("latest.ckpt");
-    let mut env = WorldEnv::new(dep, mode_of(o.mission_slots), o.lambda)?;
+    let env = WorldEnv::new(dep, mode_of(o.mission_slots), o.lambda)?;
     let sizes = {
         use crate::dqn::MultiAgentEnv;
         [env.obs_dim(), env.n_actions(), env.n_agents()]
@@ -366,8 +379,7 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok());
         let cfg = trainer.config();
-        if o.seed.is_some() || o.hidden.is_some() || o.engine.is_some() || o.dqn_config.is_some()
-        {
+        if o.seed.is_some() || o.hidden.is_some() || o.engine.is_some() || o.dqn_config.is_some() {
             let asked = build_config(&TrainOptions {
                 seed: Some(o.seed.unwrap_or(cfg.seed)),
                 ..o.clone()
@@ -392,8 +404,8 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
             );
         }
         let cfg = build_config(o)?;
-        let trainer = Trainer::new(cfg, sizes[0], sizes[1], sizes[2])
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let trainer =
+            Trainer::new(cfg, sizes[0], sizes[1], sizes[2]).map_err(|e| anyhow::anyhow!("{e}"))?;
         let meta = CheckpointMeta {
             format: META_FORMAT.to_string(),
             scenario_hash: hash.clone(),
@@ -411,6 +423,7 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
         (trainer, meta, budget)
     };
     let cfg = trainer.config().clone();
+    let mut env = env.with_age_shaping(cfg.age_potential, cfg.gamma);
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create run folder {}", o.out.display()))?;
     let eval_seed = derive_seed(cfg.seed, HELD_OUT);

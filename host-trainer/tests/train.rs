@@ -81,11 +81,22 @@ fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenar
     let scen = scenario(&d, "scenario.json", "1");
     let settings = small_settings(&d);
     let run = d.join("run");
-    let text = ok(train(&scen, &run, &settings, &["--slots", "300", "--seed", "3"]));
+    let text = ok(train(
+        &scen,
+        &run,
+        &settings,
+        &["--slots", "300", "--seed", "3"],
+    ));
     assert!(text.contains("trained"), "{text}");
 
     // The run folder.
-    for f in ["config.json", "metrics.csv", "eval.csv", "latest.ckpt", "best.ckpt"] {
+    for f in [
+        "config.json",
+        "metrics.csv",
+        "eval.csv",
+        "latest.ckpt",
+        "best.ckpt",
+    ] {
         assert!(run.join(f).is_file(), "{f} missing");
     }
     let cfg: serde_json::Value =
@@ -107,7 +118,10 @@ fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenar
     let last: Vec<&str> = rows.last().unwrap().split(',').collect();
     assert_eq!(last.len(), 11);
     assert!(last[1].parse::<u64>().unwrap() >= 300);
-    assert!(last[8].parse::<f64>().unwrap().is_finite(), "loss after learning starts");
+    assert!(
+        last[8].parse::<f64>().unwrap().is_finite(),
+        "loss after learning starts"
+    );
     let evals = csv_rows(&run.join("eval.csv"));
     assert_eq!(
         evals[0],
@@ -131,7 +145,12 @@ fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenar
     assert_eq!(out.matches("dqn:").count(), 2, "{out}");
 
     // Resume to 500 slots: counters go on, the CSV continues.
-    ok(train(&scen, &run, &settings, &["--slots", "500", "--resume"]));
+    ok(train(
+        &scen,
+        &run,
+        &settings,
+        &["--slots", "500", "--resume"],
+    ));
     let rows = csv_rows(&run.join("metrics.csv"));
     assert!(rows.len() - 1 > episodes_before);
     let episodes: Vec<u64> = rows[1..]
@@ -149,7 +168,12 @@ fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenar
     let e = fails(train(&scen, &run, &settings, &["--slots", "100"]));
     assert!(e.contains("--resume"), "{e}");
     let other = scenario(&d, "other.json", "2");
-    let e = fails(train(&other, &run, &settings, &["--resume", "--slots", "900"]));
+    let e = fails(train(
+        &other,
+        &run,
+        &settings,
+        &["--resume", "--slots", "900"],
+    ));
     assert!(e.contains("trained on scenario"), "{e}");
 
     // Evaluation on another scenario is refused with a clear error.
@@ -163,7 +187,10 @@ fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenar
                 .output()
                 .unwrap(),
         );
-        assert!(e.starts_with("error: ") && e.contains("trained on scenario"), "{e}");
+        assert!(
+            e.starts_with("error: ") && e.contains("trained on scenario"),
+            "{e}"
+        );
     }
 }
 
@@ -181,7 +208,10 @@ fn bad_train_flags_are_one_line_errors() {
         (&["--resume"][..], "nothing to resume"),
     ] {
         let e = fails(train(&scen, &run, &settings, extra));
-        assert!(e.starts_with("error: ") && e.contains(needle), "{extra:?}: {e}");
+        assert!(
+            e.starts_with("error: ") && e.contains(needle),
+            "{extra:?}: {e}"
+        );
     }
     let e = fails(
         bin()
@@ -203,7 +233,14 @@ fn a_tiny_sweep_reports_dqn_and_baseline_points() {
     let out = d.join("sweep");
     let text = ok(bin()
         .args(["sweep", "--quiet", "--lambdas", "0,50", "--slots", "150"])
-        .args(["--eval-episodes", "3", "--eval-every", "100", "--heldout-episodes", "1"])
+        .args([
+            "--eval-episodes",
+            "3",
+            "--eval-every",
+            "100",
+            "--heldout-episodes",
+            "1",
+        ])
         .arg("--scenario")
         .arg(&scen)
         .arg("--out")

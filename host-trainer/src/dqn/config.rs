@@ -16,6 +16,16 @@ pub enum Engine {
     Burn,
 }
 
+/// Initial weights of the Q-network.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WeightInit {
+    /// He (Kaiming) uniform for the ReLU layers, zero biases ([`super::Mlp::init_he`]).
+    He,
+    /// PyTorch's `nn.Linear` default, as the authors' code has it ([`super::Mlp::init`]).
+    Torch,
+}
+
 /// How the target network follows the online network.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", tag = "kind")]
@@ -46,12 +56,17 @@ pub struct DqnConfig {
     pub engine: Engine,
     /// Hidden layer widths of the Q-network, ReLU after each (paper: 64, 128, 256, 128, 128).
     pub hidden: Vec<usize>,
+    /// Initial weights.
+    pub init: WeightInit,
     /// Replay buffer capacity in transitions (one transition per agent decision).
     pub buffer_size: usize,
     /// Transitions sampled (uniformly, with replacement) per learn step.
     pub batch_size: usize,
     /// Discount factor per slot.
     pub gamma: f32,
+    /// Steps of the return before bootstrapping (1 = one-step Q-learning; n counts the agent's
+    /// own decisions, the discount is `gamma` per slot).
+    pub n_step: u32,
     /// Adam learning rate.
     pub learning_rate: f32,
     /// Adam first-moment decay.
@@ -82,6 +97,10 @@ pub struct DqnConfig {
     pub gradient_steps: u32,
     /// Rewards are multiplied by this before they enter the replay buffer (metrics stay unscaled).
     pub reward_scale: f32,
+    /// Coefficient `c` of the potential-based age shaping `Phi(s) = -c sum delta_k A_k` that
+    /// [`super::WorldEnv`] applies to the learner's reward (0 = none; the optimal policy does not
+    /// depend on it, see [`super::world_env`]).
+    pub age_potential: f32,
 }
 
 impl Default for DqnConfig {
@@ -90,9 +109,11 @@ impl Default for DqnConfig {
             seed: 1,
             engine: Engine::Native,
             hidden: vec![64, 128, 256, 128, 128],
+            init: WeightInit::He,
             buffer_size: 100_000,
             batch_size: 64,
             gamma: 0.99,
+            n_step: 1,
             learning_rate: 1e-4,
             adam_beta1: 0.9,
             adam_beta2: 0.999,
@@ -108,6 +129,7 @@ impl Default for DqnConfig {
             train_frequency: 1,
             gradient_steps: 1,
             reward_scale: 1.0,
+            age_potential: 0.0,
         }
     }
 }
@@ -127,7 +149,7 @@ pub enum ConfigError {
     BadEpsilon,
     /// Hard period zero or soft tau outside (0, 1].
     BadTargetUpdate,
-    /// `train_frequency` is zero.
+    /// `train_frequency` or `n_step` is zero.
     BadFrequency,
 }
 
@@ -142,7 +164,7 @@ impl fmt::Display for ConfigError {
             }
             Self::BadEpsilon => "start_e and end_e must be in [0, 1]",
             Self::BadTargetUpdate => "target update needs period >= 1 or tau in (0, 1]",
-            Self::BadFrequency => "train_frequency must be >= 1",
+            Self::BadFrequency => "train_frequency and n_step must be >= 1",
         })
     }
 }
@@ -198,6 +220,7 @@ impl DqnConfig {
             || !pos(self.huber_delta)
             || self.max_grad_norm.is_some_and(|m| !pos(m))
             || !self.reward_scale.is_finite()
+            || !self.age_potential.is_finite()
         {
             return Err(ConfigError::BadOptimizer);
         }
@@ -211,7 +234,7 @@ impl DqnConfig {
             }
             _ => {}
         }
-        if self.train_frequency == 0 {
+        if self.train_frequency == 0 || self.n_step == 0 {
             return Err(ConfigError::BadFrequency);
         }
         Ok(())

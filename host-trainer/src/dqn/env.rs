@@ -28,4 +28,11 @@ pub trait MultiAgentEnv {
     /// Closes the slot after every active agent acted. The trainer uses the shared `reward` and
     /// `done`, and averages `age` and `power_mw` over the episode for its metrics.
     fn end_slot(&mut self) -> SlotReport;
+    /// The reward the learner stores for the slot [`end_slot`](Self::end_slot) just closed
+    /// (before [`super::DqnConfig::reward_scale`]); by default the report's own reward. An
+    /// environment may shape it here (e.g. potential-based shaping, which leaves the optimal
+    /// policy unchanged); the metrics always use the report's reward.
+    fn train_reward(&self, report: &SlotReport) -> f32 {
+        report.reward
+    }
 }

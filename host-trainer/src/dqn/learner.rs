@@ -3,7 +3,7 @@
 use burn::tensor::Tensor;
 
 use super::burn_learner::{BurnLearner, BurnLearnerState, BurnRecordError};
-use super::config::{DqnConfig, Engine};
+use super::config::{DqnConfig, Engine, WeightInit};
 use super::mlp::{bit, masked_argmax, Mlp, PlainLayers};
 use super::native::{AdamState, NativeLearner, StepParams, StepTimes};
 use super::replay::Batch;
@@ -84,8 +84,12 @@ impl Learner {
     /// same initial weights for both engines.
     pub fn new(cfg: &DqnConfig, obs_dim: usize, n_actions: usize) -> Self {
         let dims = cfg.layer_dims(obs_dim, n_actions);
-        let online =
-            Mlp::init(&dims, &mut Rng::new(cfg.seed, stream::INIT)).expect("validated widths");
+        let mut rng = Rng::new(cfg.seed, stream::INIT);
+        let online = match cfg.init {
+            WeightInit::He => Mlp::init_he(&dims, &mut rng),
+            WeightInit::Torch => Mlp::init(&dims, &mut rng),
+        }
+        .expect("validated widths");
         Self::from_online(cfg, online)
     }
 

@@ -82,6 +82,38 @@ impl Mlp {
         Self::from_layers(&layers)
     }
 
+    /// He (Kaiming) uniform initialisation for ReLU layers: hidden `W` uniform in
+    /// `+-sqrt(6 / in)` (variance `2 / in`, which keeps the activation scale through ReLU
+    /// layers), the output layer's `W` in `+-1/sqrt(in)`, every bias 0; drawn in the same order as
+    /// [`Mlp::init`].
+    ///
+    /// PyTorch's `nn.Linear` default ([`Mlp::init`]) has variance `1 / (3 in)`: each ReLU layer
+    /// shrinks the input-dependent part of the activations by about 2.4 while the biases stay, so
+    /// with the paper's five hidden layers the initial Q-values hardly depend on the observation
+    /// and learning which cluster is old stalls (measured on the paper preset: after 20 000 learn
+    /// steps of a pure regression on replayed transitions the Q-values still ignored the cluster
+    /// ages with the default, and had learned a third of the dependence with this one).
+    pub fn init_he(dims: &[usize], rng: &mut Rng) -> Result<Self, ShapeError> {
+        if dims.len() < 2 || dims.contains(&0) {
+            return Err(ShapeError::Empty);
+        }
+        let mut layers = PlainLayers::new();
+        let last = dims.len() - 2;
+        for (l, w) in dims.windows(2).enumerate() {
+            let (n_in, n_out) = (w[0], w[1]);
+            let bound = if l == last {
+                1.0 / (n_in as f32).sqrt()
+            } else {
+                (6.0 / n_in as f32).sqrt()
+            };
+            let wt = (0..n_in * n_out)
+                .map(|_| rng.uniform(-bound, bound))
+                .collect();
+            layers.push((wt, vec![0.0; n_out]));
+        }
+        Self::from_layers(&layers)
+    }
+
     /// Builds the network from exported weights (`w` row-major `[out][in]`).
     pub fn from_layers(layers: &[(Vec<f32>, Vec<f32>)]) -> Result<Self, ShapeError> {
         if layers.is_empty() {
@@ -276,6 +308,35 @@ mod tests {
         // w[o][i] of the export is W[i][o] of the storage.
         let (w, _) = net.layer(0);
         assert_eq!(layers[0].0[2 * 3 + 1], w[4 + 2]);
+    }
+
+    #[test]
+    fn he_init_keeps_the_activation_scale_through_deep_relu_layers() {
+        let dims = [57, 64, 128, 256, 128, 128, 130];
+        let mut rng = Rng::new(4, 1);
+        let x: Vec<f32> = (0..57 * 64).map(|_| rng.unit_f32()).collect();
+        // Spread of the outputs across inputs (how much Q depends on the observation).
+        let spread = |net: &Mlp| {
+            let mut ws = Workspace::default();
+            let y = net.forward(&x, 64, &mut ws).to_vec();
+            let mean: Vec<f32> = (0..130)
+                .map(|a| (0..64).map(|r| y[r * 130 + a]).sum::<f32>() / 64.0)
+                .collect();
+            let var: f32 = (0..64 * 130)
+                .map(|k| (y[k] - mean[k % 130]).powi(2))
+                .sum::<f32>()
+                / (64.0 * 130.0);
+            var.sqrt()
+        };
+        let he = Mlp::init_he(&dims, &mut Rng::new(1, 1)).unwrap();
+        let torch = Mlp::init(&dims, &mut Rng::new(1, 1)).unwrap();
+        assert!(he.layer(0).1.iter().all(|&b| b == 0.0));
+        assert!(
+            spread(&he) > 10.0 * spread(&torch),
+            "{} vs {}",
+            spread(&he),
+            spread(&torch)
+        );
     }
 
     #[test]

@@ -258,23 +258,36 @@ struct Open {
     weight: f32,
 }
 
-/// Each agent's transition that waits for its next observation (see the module docs).
+/// Each agent's transitions that wait for a later observation (see the module docs).
+///
+/// With `n_step = n`, agent `u`'s transition from decision `d` is completed at `u`'s decision
+/// `d + n` (n-step return): `R = sum over the slots in between of gamma^i r`, bootstrap factor
+/// `gamma^span` with `span` the slots from `d` to `d + n`. `n = 1` is one-step Q-learning.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PendingTransitions {
-    open: Vec<Option<Open>>,
+    n_step: usize,
+    open: Vec<std::collections::VecDeque<Open>>,
+    spare: Vec<Vec<f32>>,
 }
 
 impl PendingTransitions {
-    /// No transition open, for `n_agents` agents.
+    /// No transition open, for `n_agents` agents, one-step returns.
     pub fn new(n_agents: usize) -> Self {
+        Self::with_n_step(n_agents, 1)
+    }
+
+    /// No transition open, for `n_agents` agents, `n_step`-step returns (`n_step >= 1`).
+    pub fn with_n_step(n_agents: usize, n_step: usize) -> Self {
         Self {
-            open: vec![None; n_agents],
+            n_step: n_step.max(1),
+            open: vec![std::collections::VecDeque::new(); n_agents],
+            spare: Vec::new(),
         }
     }
 
     /// Agent `u` is at a decision point with observation `obs` and packed legal mask `legal`,
-    /// and takes `action`: closes `u`'s open transition (if any) into `buf` with this
-    /// observation as its next one, then opens a new one.
+    /// and takes `action`: completes `u`'s oldest open transition into `buf` once `n_step`
+    /// are open (with this observation as its next one), then opens a new one.
     pub fn decide(
         &mut self,
         u: usize,
@@ -283,24 +296,25 @@ impl PendingTransitions {
         action: usize,
         buf: &mut ReplayBuffer,
     ) {
-        let slot = &mut self.open[u];
-        let mut reuse = None;
-        if let Some(prev) = slot.take() {
-            buf.push(&Transition {
-                obs: &prev.obs,
-                action: prev.action,
-                reward: prev.reward,
-                span: prev.span,
-                next_obs: obs,
-                next_legal: legal,
-                done: false,
-            });
-            reuse = Some(prev.obs);
+        let queue = &mut self.open[u];
+        if queue.len() >= self.n_step {
+            if let Some(prev) = queue.pop_front() {
+                buf.push(&Transition {
+                    obs: &prev.obs,
+                    action: prev.action,
+                    reward: prev.reward,
+                    span: prev.span,
+                    next_obs: obs,
+                    next_legal: legal,
+                    done: false,
+                });
+                self.spare.push(prev.obs);
+            }
         }
-        let mut o = reuse.unwrap_or_default();
+        let mut o = self.spare.pop().unwrap_or_default();
         o.clear();
         o.extend_from_slice(obs);
-        *slot = Some(Open {
+        queue.push_back(Open {
             obs: o,
             action,
             reward: 0.0,
@@ -321,22 +335,27 @@ impl PendingTransitions {
 
     /// The episode ended: stores every open transition with `done = true`.
     pub fn finish(&mut self, buf: &mut ReplayBuffer) {
-        for o in self.open.iter_mut().filter_map(Option::take) {
-            buf.push(&Transition {
-                obs: &o.obs,
-                action: o.action,
-                reward: o.reward,
-                span: o.span,
-                next_obs: &[],
-                next_legal: &[],
-                done: true,
-            });
+        for queue in self.open.iter_mut() {
+            for o in queue.drain(..) {
+                buf.push(&Transition {
+                    obs: &o.obs,
+                    action: o.action,
+                    reward: o.reward,
+                    span: o.span,
+                    next_obs: &[],
+                    next_legal: &[],
+                    done: true,
+                });
+                self.spare.push(o.obs);
+            }
         }
     }
 
     /// Drops every open transition (without storing it).
     pub fn clear(&mut self) {
-        self.open.iter_mut().for_each(|o| *o = None);
+        for queue in self.open.iter_mut() {
+            self.spare.extend(queue.drain(..).map(|o| o.obs));
+        }
     }
 }
 
@@ -442,6 +461,28 @@ mod tests {
                 assert_eq!(b.discounts[r], 0.25);
             }
         }
+    }
+
+    #[test]
+    fn n_step_transitions_sum_discounted_rewards_and_bootstrap_n_decisions_later() {
+        let mut buf = ReplayBuffer::new(10, 1, 2);
+        let mut p = PendingTransitions::with_n_step(1, 3);
+        let all = [0b11u64];
+        for (t, r) in [-1.0f32, -2.0, -4.0, -8.0].iter().enumerate() {
+            p.decide(0, &[t as f32], &all, t % 2, &mut buf);
+            p.reward(*r, 0.5);
+        }
+        // Decision 3 completed decision 0: R = -1 + 0.5 * -2 + 0.25 * -4, span 3.
+        assert_eq!(buf.len(), 1);
+        assert_eq!(
+            (buf.obs(0), buf.next_obs(0), buf.meta(0)),
+            (&[0.0][..], &[3.0][..], (0, -3.0, 3, false))
+        );
+        p.finish(&mut buf);
+        // Decisions 1, 2, 3 end with the episode: spans 3, 2, 1, no bootstrap.
+        assert_eq!(buf.meta(1), (1, -2.0 + 0.5 * -4.0 + 0.25 * -8.0, 3, true));
+        assert_eq!(buf.meta(2), (0, -4.0 + 0.5 * -8.0, 2, true));
+        assert_eq!(buf.meta(3), (1, -8.0, 1, true));
     }
 
     #[test]

@@ -259,6 +259,7 @@ impl Trainer {
     ) -> Self {
         Self {
             batch: Batch::new(cfg.batch_size, obs_dim, n_actions),
+            pending: PendingTransitions::with_n_step(n_agents, cfg.n_step as usize),
             cfg,
             obs_dim,
             n_actions,
@@ -268,7 +269,6 @@ impl Trainer {
             rng_act,
             rng_replay,
             counters,
-            pending: PendingTransitions::new(n_agents),
             obs: vec![0.0; obs_dim],
             legal: vec![false; n_actions],
             legal_bits: vec![0; mask_words(n_actions)],
@@ -394,13 +394,15 @@ impl Trainer {
                     env.act(u, action);
                 }
 
-                // 2. The slot closes: shared reward to every open transition.
+                // 2. The slot closes: shared (possibly shaped) reward to every open transition.
                 let report = env.end_slot();
                 let (r, done) = (report.reward, report.done);
                 age_sum += f64::from(report.age);
                 power_sum += f64::from(report.power_mw);
-                self.pending
-                    .reward(r * self.cfg.reward_scale, self.cfg.gamma);
+                self.pending.reward(
+                    env.train_reward(&report) * self.cfg.reward_scale,
+                    self.cfg.gamma,
+                );
                 if done {
                     self.pending.finish(&mut self.replay);
                 }

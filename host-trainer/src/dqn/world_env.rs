@@ -9,7 +9,16 @@
 //! | `legal(u)` | [`World::mask`] then [`ActionMask::write_flags`] (the safety shield) |
 //! | `act(u, a)` | [`Action::from_index`] then [`World::act`] |
 //! | `end_slot()` | [`World::end_slot`]'s [`SlotReport`] (reward eq. 12, age, power, done) |
-
+//!
+//! Optional potential-based reward shaping (Ng, Harada & Russell 1999) for the learner, with
+//! potential `Phi(s) = -c sum_k delta_k A_k` (the age term of the state, times `c`): the learner
+//! stores `r + gamma Phi(s') - Phi(s)` per slot, with `Phi = 0` after the episode's last slot.
+//! The discounted return from any state changes only by `-Phi(s)`, a function of the state, so
+//! the optimal policy is the same as for eq. (12) alone; the shaped reward credits scheduling
+//! an old cluster in the slot it happens (with `c = 1 / (1 - gamma)` it is exactly
+//! `(A(t) - A(t+1)) / (1 - gamma) - lambda P(t)`) instead of through many bootstrapped slots.
+//! Per-agent spans (a landed UAV) accumulate the per-slot terms with `gamma^i`, which
+//! telescopes to the same shaping over the span.
 use policy_core::{Action, ActionMask, ConfigError, Deployment, EpisodeMode, World};
 
 use super::env::{MultiAgentEnv, SlotReport};
@@ -18,6 +27,9 @@ use super::env::{MultiAgentEnv, SlotReport};
 #[derive(Clone, Debug)]
 pub struct WorldEnv {
     world: World,
+    /// Shaping: `(c, gamma)`; `None` trains on eq. (12) as is.
+    shaping: Option<(f32, f32)>,
+    shaped: f32,
     /// Decisions the world refused and the shield replaced (stays 0 when the trainer only
     /// picks legal actions, as it does).
     shielded: u64,
@@ -28,7 +40,19 @@ impl WorldEnv {
     pub fn new(dep: &Deployment, mode: EpisodeMode, lambda: f32) -> Result<Self, ConfigError> {
         let mut world = World::new(dep, mode)?;
         world.set_lambda(lambda);
-        Ok(Self { world, shielded: 0 })
+        Ok(Self {
+            world,
+            shaping: None,
+            shaped: 0.0,
+            shielded: 0,
+        })
+    }
+
+    /// Turns on the age-potential shaping of the learner's reward with coefficient `c` (see the
+    /// module docs); `gamma` must be the trainer's discount. `c = 0` turns it off.
+    pub fn with_age_shaping(mut self, c: f32, gamma: f32) -> Self {
+        self.shaping = (c != 0.0).then_some((c, gamma));
+        self
     }
 
     /// The world.
@@ -88,7 +112,24 @@ impl MultiAgentEnv for WorldEnv {
     }
 
     fn end_slot(&mut self) -> SlotReport {
-        self.world.end_slot()
+        let before = self.world.weighted_age();
+        let r = self.world.end_slot();
+        self.shaped = match self.shaping {
+            None => r.reward,
+            // Phi(s) = -c A(s); Phi = 0 past the end of the episode.
+            Some((c, gamma)) => {
+                let after = if r.done { 0.0 } else { r.age };
+                r.reward + c * (before - gamma * after)
+            }
+        };
+        r
+    }
+
+    fn train_reward(&self, report: &SlotReport) -> f32 {
+        match self.shaping {
+            None => report.reward,
+            Some(_) => self.shaped,
+        }
     }
 }
 
@@ -106,7 +147,10 @@ mod tests {
     fn sizes_and_masks_come_from_the_world() {
         let d = dep("paper");
         let mut env = WorldEnv::new(&d, EpisodeMode::Paper, 25.0).unwrap();
-        assert_eq!((env.obs_dim(), env.n_actions(), env.n_agents()), (57, 130, 2));
+        assert_eq!(
+            (env.obs_dim(), env.n_actions(), env.n_agents()),
+            (57, 130, 2)
+        );
         env.reset(7);
         let mut legal = vec![false; 130];
         env.legal(0, &mut legal);
@@ -184,10 +228,15 @@ mod tests {
             ..DqnConfig::default()
         };
         let mut eps = Vec::new();
-        let t = train(&mut env, cfg, Budget::slots(200), &mut |m: &EpisodeMetrics| {
-            eps.push(*m);
-            Control::Continue
-        })
+        let t = train(
+            &mut env,
+            cfg,
+            Budget::slots(200),
+            &mut |m: &EpisodeMetrics| {
+                eps.push(*m);
+                Control::Continue
+            },
+        )
         .unwrap();
         assert_eq!(t.counters().global_slot, 200);
         assert_eq!(t.counters().learn_steps, 150);
@@ -200,5 +249,56 @@ mod tests {
         }
         assert_eq!(env.shielded(), 0, "the trainer only picks legal actions");
         assert!(t.learner().online().params().iter().all(|p| p.is_finite()));
+    }
+
+    #[test]
+    fn shaping_telescopes_to_the_return_minus_the_start_potential() {
+        let d = dep("paper");
+        let (c, gamma) = (100.0f32, 0.99f32);
+        let mut env = WorldEnv::new(&d, EpisodeMode::Paper, 25.0)
+            .unwrap()
+            .with_age_shaping(c, gamma);
+        env.reset(3);
+        let phi0 = -c * env.world().weighted_age();
+        let mut legal = vec![false; 130];
+        let (mut ret, mut shaped, mut w) = (0.0f64, 0.0f64, 1.0f64);
+        let mut k = 0usize;
+        loop {
+            for u in 0..2 {
+                if env.is_active(u) {
+                    env.legal(u, &mut legal);
+                    // Some legal action that varies.
+                    let n = legal.iter().filter(|&&l| l).count();
+                    let a = legal
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, &l)| l)
+                        .nth(k % n)
+                        .unwrap()
+                        .0;
+                    env.act(u, a);
+                    k += 7;
+                }
+            }
+            let r = env.end_slot();
+            let rs = env.train_reward(&r);
+            ret += w * f64::from(r.reward);
+            shaped += w * f64::from(rs);
+            w *= f64::from(gamma);
+            if r.done {
+                break;
+            }
+        }
+        // sum gamma^t r'_t = sum gamma^t r_t - Phi(s_0).
+        assert!(
+            (shaped - (ret - f64::from(phi0))).abs() < 1e-2,
+            "{shaped} {ret} {phi0}"
+        );
+        let plain = WorldEnv::new(&d, EpisodeMode::Paper, 25.0).unwrap();
+        let r = SlotReport {
+            reward: -3.0,
+            ..env.end_slot()
+        };
+        assert_eq!(plain.train_reward(&r), -3.0);
     }
 }
