@@ -737,7 +737,13 @@ pub fn draw_charts(path: &Path, fig: &ChartFigure) -> Result<()> {
     } else {
         20 + 32 * legend_rows as u32
     };
-    let foot_h = if fig.footnote.is_some() { 30 } else { 0 };
+    // Footnote wrapped at word boundaries (DejaVu Sans 15 px is under 8 px per character).
+    let foot_lines = fig
+        .footnote
+        .as_deref()
+        .map(|f| wrap(f, ((w.saturating_sub(40)) / 8).max(20) as usize))
+        .unwrap_or_default();
+    let foot_h = 22 * foot_lines.len() as u32 + if foot_lines.is_empty() { 0 } else { 8 };
     let h = title_h + rows as u32 * ph + legend_h + foot_h + 10;
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     root.fill(&WHITE).map_err(err)?;
@@ -767,11 +773,11 @@ pub fn draw_charts(path: &Path, fig: &ChartFigure) -> Result<()> {
             ))
             .map_err(err)?;
     }
-    if let Some(f) = &fig.footnote {
+    for (i, line) in foot_lines.iter().enumerate() {
         bottom
             .draw(&Text::new(
-                f.clone(),
-                (20, legend_h as i32 + 4),
+                line.clone(),
+                (20, legend_h as i32 + 4 + 22 * i as i32),
                 (FONT, 15).into_font().color(&RGBColor(80, 80, 80)),
             ))
             .map_err(err)?;
@@ -780,9 +786,35 @@ pub fn draw_charts(path: &Path, fig: &ChartFigure) -> Result<()> {
     Ok(())
 }
 
+/// Splits `text` into lines of at most `width` characters at spaces (a longer word stays whole).
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines = Vec::new();
+    let mut line = String::new();
+    for word in text.split(' ') {
+        if !line.is_empty() && line.chars().count() + 1 + word.chars().count() > width {
+            lines.push(std::mem::take(&mut line));
+        }
+        if !line.is_empty() {
+            line.push(' ');
+        }
+        line.push_str(word);
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    lines
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wrap_keeps_words_whole() {
+        assert_eq!(wrap("a bb ccc dddd", 6), ["a bb", "ccc", "dddd"]);
+        assert_eq!(wrap("", 6), Vec::<String>::new());
+        assert_eq!(wrap("abcdefgh", 4), ["abcdefgh"]);
+    }
 
     #[test]
     fn ranges_and_decimals() {

@@ -626,7 +626,7 @@ fn train_one(
     };
     if ctx.o.reuse && job.run_dir.join("best.ckpt").is_file() {
         ctx.log(format!("  reusing {}", job.run_dir.display()));
-        return Ok(record(None, true));
+        return Ok(record(outcome_of_run_dir(&job.run_dir), true));
     }
     if job.run_dir.exists() {
         std::fs::remove_dir_all(&job.run_dir)
@@ -660,6 +660,34 @@ fn train_one(
         r.best_score.map_or("-".into(), |b| format!("{b:.3}"))
     ));
     Ok(record(Some(r), false))
+}
+
+/// What a finished run folder says about its training (from `metrics.csv` and `eval.csv`).
+fn outcome_of_run_dir(dir: &Path) -> Option<RunOutcome> {
+    let last = last_metrics_row(&dir.join("metrics.csv"))?;
+    let evals = std::fs::read_to_string(dir.join("eval.csv")).ok()?;
+    let best = evals
+        .lines()
+        .skip(1)
+        .filter(|l| l.ends_with(",1"))
+        .filter_map(|l| {
+            let v: Vec<&str> = l.split(',').collect();
+            Some((
+                v.first()?.parse::<u64>().ok()?,
+                v.get(7)?.parse::<f64>().ok()?,
+            ))
+        })
+        .last();
+    Some(RunOutcome {
+        run_dir: dir.to_path_buf(),
+        episodes: last[0] as u64 + 1,
+        slots: last[1] as u64,
+        learn_steps: last[2] as u64,
+        wall_s: last[10],
+        best_score: best.map(|b| b.1),
+        best_slot: best.map(|b| b.0),
+        last_eval: None,
+    })
 }
 
 /// Runs `host-trainer reproduce`; returns the `results.json` document.
@@ -955,13 +983,14 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     ctx.step("figures");
     let t = Instant::now();
     let traj = fig2(&ctx, base, &export_run)?;
-    fig3(&ctx, &base_points)?;
-    fig4(&ctx, &points)?;
+    let slots_note = training_note(&plan, &training);
+    fig3(&ctx, &base_points, &slots_note)?;
+    fig4(&ctx, &points, &slots_note)?;
     let dqn_config = training::build_config(&TrainOptions {
         scenario: scenarios[0].2.clone(),
         ..template.clone()
     })?;
-    learning_curves(&ctx, &jobs, &dqn_config)?;
+    learning_curves(&ctx, &jobs, &dqn_config, &slots_note)?;
 
     // 8. Report.
     ctx.step("results.md, results.json");
@@ -1111,7 +1140,30 @@ fn metric(r: &PolicyResult, m: usize) -> f64 {
     }
 }
 
-fn fig3(ctx: &Ctx<'_>, points: &[&PointResult]) -> Result<()> {
+/// "N training slots" per run, or the range reached when the wall-clock cap stopped runs.
+fn training_note(plan: &Plan, training: &[TrainRecord]) -> String {
+    let slots: Vec<u64> = training
+        .iter()
+        .filter_map(|r| r.outcome.as_ref().map(|o| o.slots))
+        .collect();
+    let (lo, hi) = (
+        slots.iter().copied().min().unwrap_or(0),
+        slots.iter().copied().max().unwrap_or(0),
+    );
+    if slots.is_empty() || training.iter().all(|r| !r.stopped_by_cap) {
+        format!("{} training slots", plan.train_slots)
+    } else {
+        format!(
+            "{lo}..{hi} training slots (budget {}; the {}-min wall-clock cap stopped {} of {} runs)",
+            plan.train_slots,
+            plan.train_minutes_cap,
+            training.iter().filter(|r| r.stopped_by_cap).count(),
+            training.len()
+        )
+    }
+}
+
+fn fig3(ctx: &Ctx<'_>, points: &[&PointResult], slots_note: &str) -> Result<()> {
     let titles = [
         (
             "(a) Accumulated reward per episode",
@@ -1188,10 +1240,10 @@ fn fig3(ctx: &Ctx<'_>, points: &[&PointResult]) -> Result<()> {
             })
             .collect(),
         footnote: Some(format!(
-            "{} evaluation episodes per policy and λ, seed {}, common random numbers; DQN: {} training slots per λ ({} run)",
+            "{} evaluation episodes per policy and λ, seed {}, common random numbers; DQN: one run per λ, {} each ({} run)",
             plan.eval_episodes,
             ctx.o.seed,
-            plan.train_slots,
+            slots_note,
             plan.fidelity.name()
         )),
     };
@@ -1267,7 +1319,7 @@ fn region_panel(
     }
 }
 
-fn fig4(ctx: &Ctx<'_>, points: &[PointResult]) -> Result<()> {
+fn fig4(ctx: &Ctx<'_>, points: &[PointResult], slots_note: &str) -> Result<()> {
     let plan = ctx.plan;
     let (u0, k0) = plan.variants[0];
     let mut panels = vec![region_panel(
@@ -1333,9 +1385,9 @@ fn fig4(ctx: &Ctx<'_>, points: &[PointResult]) -> Result<()> {
         panel_size: if n == 1 { (1100, 800) } else { (900, 760) },
         legend,
         footnote: Some(format!(
-            "DQN: one run per λ ∈ {{{}}}, {} training slots each; GA, NN, RW do not depend on λ (one point each); Tour uses λ; {} evaluation episodes, seed {}",
+            "DQN: one run per λ ∈ {{{}}}, {} each; GA, NN, RW do not depend on λ (one point each); Tour uses λ; {} evaluation episodes, seed {}",
             plan.lambdas.iter().map(|l| l.to_string()).collect::<Vec<_>>().join(", "),
-            plan.train_slots,
+            slots_note,
             plan.eval_episodes,
             ctx.o.seed
         )),
@@ -1343,7 +1395,12 @@ fn fig4(ctx: &Ctx<'_>, points: &[PointResult]) -> Result<()> {
     plot::draw_charts(&ctx.o.out.join(FIGURES[2]), &fig)
 }
 
-fn learning_curves(ctx: &Ctx<'_>, jobs: &[Job], cfg: &crate::dqn::DqnConfig) -> Result<()> {
+fn learning_curves(
+    ctx: &Ctx<'_>,
+    jobs: &[Job],
+    cfg: &crate::dqn::DqnConfig,
+    slots_note: &str,
+) -> Result<()> {
     let (u0, k0) = ctx.plan.variants[0];
     let base_jobs: Vec<&Job> = jobs
         .iter()
@@ -1424,8 +1481,7 @@ fn learning_curves(ctx: &Ctx<'_>, jobs: &[Job], cfg: &crate::dqn::DqnConfig) -> 
             })
             .collect(),
         footnote: Some(format!(
-            "from each run's metrics.csv; {} slots per run, seed {}; ε falls linearly from {} to {} over the first {} slots, learning starts at slot {}",
-            ctx.plan.train_slots,
+            "from each run's metrics.csv; {slots_note}, seed {}; ε falls linearly from {} to {} over the first {} slots, learning starts at slot {}",
             ctx.o.seed,
             cfg.start_e,
             cfg.end_e,
@@ -1468,21 +1524,33 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
             .collect()
     };
 
-    // 1. DRL beats RW on reward at every lambda.
+    // 1. DRL beats RW on reward at every lambda. The accumulated reward of an episode also
+    // depends on its length (every slot adds a negative reward), so the per-slot reward is
+    // reported beside it.
     let mut wins = 0;
+    let mut wins_slot = 0;
     let mut ev = Vec::new();
+    let per_slot = |r: &PolicyResult| r.reward_per_episode / r.episode_len.max(1.0);
     for p in &base {
         if let (Some(d), Some(r)) = (p.get("dqn"), p.get("rw")) {
             wins += usize::from(d.reward_per_episode > r.reward_per_episode);
+            wins_slot += usize::from(per_slot(d) > per_slot(r));
             ev.push(format!(
                 "λ={}: {:.1} vs {:.1}",
                 p.lambda, d.reward_per_episode, r.reward_per_episode
             ));
         }
     }
+    let mean_len = |pol: &str| {
+        let v: Vec<f64> = base
+            .iter()
+            .filter_map(|p| p.get(pol).map(|r| r.episode_len))
+            .collect();
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
     out.push(Claim {
         claim: "DRL has a higher accumulated reward than RW for every λ (Fig. 3a)".into(),
-        verdict: if wins == base.len() {
+        verdict: if wins == base.len() && wins_slot == base.len() {
             "agrees".into()
         } else if wins > 0 {
             "partly".into()
@@ -1490,9 +1558,12 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
             "differs".into()
         },
         evidence: format!(
-            "DQN above RW at {wins} of {} λ (DQN vs RW reward per episode: {})",
+            "per episode, DQN above RW at {wins} of {} λ (DQN vs RW: {}); per slot, DQN above RW at {wins_slot} of {} λ (episodes: DQN {:.1} slots, RW {:.1} slots on average; a shorter episode accumulates less negative reward)",
             base.len(),
-            ev.join("; ")
+            ev.join("; "),
+            base.len(),
+            mean_len("dqn"),
+            mean_len("rw")
         ),
     });
 
@@ -1511,6 +1582,8 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
         dqn_a.last().copied().unwrap_or(f64::NAN),
     );
     let dqn_moves = dqn.0 > 0.05 || dqn.1 > 0.05;
+    let steps_down = dqn_p.windows(2).filter(|w| w[1] < w[0]).count();
+    let steps_up = dqn_a.windows(2).filter(|w| w[1] > w[0]).count();
     let trade = p_last < p_first && a_last >= a_first;
     out.push(Claim {
         claim: "Age and power of GA, NN and RW do not depend on λ; those of DRL do, trading age for power as λ grows (Fig. 3b, 3c)".into(),
@@ -1522,12 +1595,13 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
             "differs".into()
         },
         evidence: format!(
-            "spread (max - min) / mean over λ of age / power: GA {:.1}% / {:.1}%, NN {:.1}% / {:.1}%, RW {:.1}% / {:.1}% (same behaviour, common random numbers); DQN {:.1}% / {:.1}%; DQN from λ={} to λ={}: age {:.3} → {:.3}, power {:.4} → {:.4} mW; Tour (uses λ, beyond the paper) {:.1}% / {:.1}%",
+            "spread (max - min) / mean over λ of age / power: GA {:.1}% / {:.1}%, NN {:.1}% / {:.1}%, RW {:.1}% / {:.1}% (same behaviour, common random numbers); DQN {:.1}% / {:.1}%; DQN from λ={} to λ={}: age {:.3} → {:.3}, power {:.4} → {:.4} mW (power falls at {steps_down} and age rises at {steps_up} of the {} steps between neighbouring λ); Tour (uses λ, beyond the paper) {:.1}% / {:.1}%",
             100.0 * ga.0, 100.0 * ga.1, 100.0 * nn.0, 100.0 * nn.1, 100.0 * rw.0, 100.0 * rw.1,
             100.0 * dqn.0, 100.0 * dqn.1,
             plan.lambdas.first().copied().unwrap_or(0.0),
             plan.lambdas.last().copied().unwrap_or(0.0),
             a_first, a_last, p_first, p_last,
+            dqn_p.len().saturating_sub(1),
             100.0 * tour.0, 100.0 * tour.1
         ),
     });
@@ -1805,16 +1879,17 @@ fn results_md(
         let name = run_name(r.uavs, r.devices, r.lambda);
         match &r.outcome {
             Some(x) => s.push_str(&format!(
-                "| `runs/{name}` | {}{} | {} | {} | {:.2} | {} | {} |\n",
+                "| `runs/{name}` | {}{}{} | {} | {} | {:.2} | {} | {} |\n",
                 x.slots,
                 if r.stopped_by_cap { " (cap)" } else { "" },
+                if r.reused { " (reused)" } else { "" },
                 x.episodes,
                 x.learn_steps,
                 x.wall_s / 60.0,
                 x.best_score.map_or("-".into(), |b| format!("{b:.4}")),
                 x.best_slot.map_or("-".into(), |b| b.to_string())
             )),
-            None => s.push_str(&format!("| `runs/{name}` | reused | | | | | |\n")),
+            None => s.push_str(&format!("| `runs/{name}` | ? | | | | | |\n")),
         }
     }
     s.push('\n');
