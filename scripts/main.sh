@@ -6,7 +6,7 @@
 # (paper and mission mode, 200 episodes) in out/.
 #
 # REPRODUCE_FLAGS picks the reproduction: unset = --quick; empty (REPRODUCE_FLAGS=) = the
-# default run (about 17 minutes); --full adds the U and K variants of Fig. 4.
+# default run (16-19 minutes); --full adds the U and K variants of Fig. 4.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release -p host-trainer

@@ -4,8 +4,9 @@
 //! ([`cluster`], [`scenario`]), evaluation of policies against the paper's baselines
 //! ([`eval`]), DQN training ([`dqn`]: the engine — replay, Double-DQN learner, checkpoints —
 //! and [`dqn::WorldEnv`], the world behind it; [`training`]: run folders, metrics, held-out
-//! evaluation, resume), loading of trained policies ([`dqn_policy`]) and λ/U/K sweeps
-//! ([`sweep`]). The `host-trainer` binary is the command-line front end; every physical
+//! evaluation, resume), loading of trained policies ([`dqn_policy`]), λ/U/K sweeps
+//! ([`sweep`]), the figures ([`plot`]) and the one-command reproduction of the paper
+//! ([`reproduce`]). The `host-trainer` binary is the command-line front end; every physical
 //! quantity comes from `policy-core`.
 #![deny(unsafe_code)]
 

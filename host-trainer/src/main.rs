@@ -182,7 +182,7 @@ enum Command {
     /// Reproduce the paper's results in one command on the `paper` preset: scenario, baselines,
     /// one DQN per lambda, int8 export, a recharge mission of the int8 policy, figures
     /// (trajectories, metrics vs lambda, achievable region, learning curves), results.md and
-    /// results.json. Default run about 17 minutes on 2 cores; --quick about 3.
+    /// results.json. Default run 16-19 minutes on 2 cores; --quick under 3.
     Reproduce {
         /// Report folder.
         #[arg(long, default_value = "report")]

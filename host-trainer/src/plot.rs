@@ -633,7 +633,8 @@ fn draw_panel(area: &Area<'_>, p: &ChartPanel) -> Result<()> {
         .map_err(err)?;
     chart
         .configure_mesh()
-        .light_line_style(RGBColor(235, 235, 235))
+        .max_light_lines(1)
+        .light_line_style(RGBColor(240, 240, 240))
         .bold_line_style(RGBColor(215, 215, 215))
         .x_labels(8)
         .y_labels(8)
