@@ -82,8 +82,13 @@ fn main() {
     let p = *trainer.profile().expect("profile");
     let per = |x: f64| x / p.slots as f64;
     println!(
-        "full slot: {ms:.3} ms/slot wall, {cpu:.3} ms/slot on-CPU over {slots} slots ({:.0} slots/s); target <= 0.75 ms/slot (5x the authors' 3.77)",
-        1e3 / ms
+        "full slot: {ms:.3} ms/slot wall, {cpu:.3} ms/slot on-CPU over {slots} slots ({:.0} slots/s){}",
+        1e3 / ms,
+        if preset_name == "reference-code" {
+            "; target <= 0.75 ms/slot (5x the authors' 3.77)"
+        } else {
+            ""
+        }
     );
     println!(
         "  act {:.3} | world + replay add {:.3} | sample {:.3} | learn {:.3} (forward+target {:.3}, backward {:.3}, clip+adam {:.3}) ms/slot",
