@@ -601,6 +601,7 @@ fn run(cli: Cli) -> Result<()> {
                 seed,
                 jobs,
                 reuse,
+                variants: full,
                 command_line: std::env::args().collect(),
             };
             let doc = reproduce::run(&opts)?;

@@ -87,6 +87,9 @@ pub struct ReproduceOptions {
     pub jobs: Option<usize>,
     /// Keep finished training runs already in the report folder instead of retraining.
     pub reuse: bool,
+    /// Add the U and K scenario variants of Fig. 4 (always with [`Fidelity::Full`]; with
+    /// [`Fidelity::Test`] it tests that path).
+    pub variants: bool,
     /// The command line, for the report.
     pub command_line: Vec<String>,
 }
@@ -128,7 +131,9 @@ pub struct Plan {
 
 impl Plan {
     /// The plan of a fidelity for the base scenario `(U, K)`.
-    pub fn new(f: Fidelity, base: (u8, u16), jobs: Option<usize>) -> Plan {
+    /// With `variants` (implied by [`Fidelity::Full`]) also the U ∈ {1, 2, 3} and K ∈ {50, 100}
+    /// scenario variants.
+    pub fn new(f: Fidelity, base: (u8, u16), jobs: Option<usize>, with_variants: bool) -> Plan {
         let paper_lambdas = vec![0.0, 5.0, 10.0, 25.0, 50.0, 100.0];
         let (lambdas, slots, cap, eval_eps, every, heldout, mission, calib, agree, hidden) = match f
         {
@@ -182,7 +187,7 @@ impl Plan {
             over.insert("buffer_size".into(), json!(5_000));
         }
         let mut variants = vec![base];
-        if f == Fidelity::Full {
+        if f == Fidelity::Full || with_variants {
             for v in [(1, base.1), (3, base.1), (base.0, 50)] {
                 if !variants.contains(&v) {
                     variants.push(v);
@@ -696,7 +701,12 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     let mut times = Timings::default();
     let preset = "paper";
     let base_cfg = scenario::configure(preset, &Overrides::default())?;
-    let plan = Plan::new(o.fidelity, (base_cfg.uavs, base_cfg.devices), o.jobs);
+    let plan = Plan::new(
+        o.fidelity,
+        (base_cfg.uavs, base_cfg.devices),
+        o.jobs,
+        o.variants,
+    );
     if !plan.lambdas.contains(&plan.export_lambda) {
         bail!("the plan has no lambda = {} run", plan.export_lambda);
     }
@@ -1250,24 +1260,27 @@ fn fig3(ctx: &Ctx<'_>, points: &[&PointResult], slots_note: &str) -> Result<()> 
     plot::draw_charts(&ctx.o.out.join(FIGURES[1]), &fig)
 }
 
+/// The colour of scenario variant `v` in Fig. 4 (by its place in the plan).
+fn variant_colour(plan: &Plan, v: (u8, u16)) -> plotters::style::RGBColor {
+    let i = plan.variants.iter().position(|&x| x == v).unwrap_or(0);
+    [PALETTE[0], PALETTE[1], PALETTE[2], PALETTE[3], PALETTE[4]][i % 5]
+}
+
+/// One region panel. `colour`: `None` colours by policy (one scenario), `Some` by scenario
+/// variant (policies then differ by marker only).
 fn region_panel(
     title: String,
     points: &[PointResult],
     variants: &[(u8, u16)],
-    colours_by_variant: bool,
+    colour: Option<&dyn Fn((u8, u16)) -> plotters::style::RGBColor>,
 ) -> ChartPanel {
     let mut series = Vec::new();
-    for (vi, &(u, k)) in variants.iter().enumerate() {
+    for &(u, k) in variants {
         let pts: Vec<&PointResult> = points
             .iter()
             .filter(|p| (p.uavs, p.devices) == (u, k))
             .collect();
-        let tag = if colours_by_variant {
-            format!(" U={u} K={k}")
-        } else {
-            String::new()
-        };
-        let vc = PALETTE[[0, 1, 2, 3, 4][vi % 5]];
+        let pick = |pol: &str| colour.map_or_else(|| policy_style(pol).0, |f| f((u, k)));
         let dqn: Vec<(f64, f64, String)> = pts
             .iter()
             .filter_map(|p| {
@@ -1276,32 +1289,28 @@ fn region_panel(
                     .map(|r| (r.ergodic_power_mw, r.ergodic_age, format!("λ={}", p.lambda)))
             })
             .collect();
-        let (c, _) = policy_style("dqn");
-        let c = if colours_by_variant { vc } else { c };
         series.push(Series {
-            label: format!("DQN over λ{tag}"),
-            style: SeriesStyle::line(c, Marker::Circle),
+            label: "DQN over λ".into(),
+            style: SeriesStyle::line(pick("dqn"), Marker::Circle),
             points: dqn.iter().map(|d| (d.0, d.1)).collect(),
             annotations: dqn.iter().map(|d| d.2.clone()).collect(),
         });
         for pol in ["ga", "nn", "rw"] {
-            let (pc, mk) = policy_style(pol);
             // lambda does not change these baselines' behaviour: one point.
             if let Some(r) = pts.first().and_then(|p| p.get(pol)) {
                 series.push(Series::new(
-                    format!("{}{tag}", display_name(pol)),
-                    SeriesStyle::points(if colours_by_variant { vc } else { pc }, mk),
+                    display_name(pol),
+                    SeriesStyle::points(pick(pol), policy_style(pol).1),
                     vec![(r.ergodic_power_mw, r.ergodic_age)],
                 ));
             }
         }
-        let (tc, _) = policy_style("tour");
         series.push(Series::new(
-            format!("Tour over λ{tag}"),
+            "Tour over λ",
             SeriesStyle {
                 line: Line::Dashed,
                 width: 2,
-                ..SeriesStyle::line(if colours_by_variant { vc } else { tc }, Marker::Ring)
+                ..SeriesStyle::line(pick("tour"), Marker::Ring)
             },
             pts.iter()
                 .filter_map(|p| p.get("tour").map(|r| (r.ergodic_power_mw, r.ergodic_age)))
@@ -1322,11 +1331,18 @@ fn region_panel(
 fn fig4(ctx: &Ctx<'_>, points: &[PointResult], slots_note: &str) -> Result<()> {
     let plan = ctx.plan;
     let (u0, k0) = plan.variants[0];
+    let by_variant = |v: (u8, u16)| variant_colour(plan, v);
+    let colour: Option<&dyn Fn((u8, u16)) -> plotters::style::RGBColor> = if plan.variants.len() > 1
+    {
+        Some(&by_variant)
+    } else {
+        None
+    };
     let mut panels = vec![region_panel(
         format!("(a) U = {u0}, K = {k0}: DQN over λ, baselines"),
         points,
         &plan.variants[..1],
-        false,
+        colour,
     )];
     if plan.variants.len() > 1 {
         let mut by_u: Vec<(u8, u16)> = plan
@@ -1353,7 +1369,7 @@ fn fig4(ctx: &Ctx<'_>, points: &[PointResult], slots_note: &str) -> Result<()> {
             ),
             points,
             &by_u,
-            true,
+            colour,
         ));
         panels.push(region_panel(
             format!(
@@ -1365,7 +1381,7 @@ fn fig4(ctx: &Ctx<'_>, points: &[PointResult], slots_note: &str) -> Result<()> {
             ),
             points,
             &by_k,
-            true,
+            colour,
         ));
     }
     let n = panels.len();
@@ -1373,8 +1389,26 @@ fn fig4(ctx: &Ctx<'_>, points: &[PointResult], slots_note: &str) -> Result<()> {
     for p in &panels {
         for s in &p.series {
             if !s.label.is_empty() && !legend.iter().any(|l| l.0 == s.label) {
-                legend.push((s.label.clone(), s.style));
+                let mut st = s.style;
+                if colour.is_some() {
+                    // Marker and line tell the policy; the colour tells the scenario.
+                    st.colour = plotters::style::RGBColor(70, 70, 70);
+                }
+                legend.push((s.label.clone(), st));
             }
+        }
+    }
+    if colour.is_some() {
+        for &v in &plan.variants {
+            legend.push((
+                format!("U = {}, K = {}", v.0, v.1),
+                SeriesStyle {
+                    colour: variant_colour(plan, v),
+                    marker: Marker::None,
+                    line: Line::Solid,
+                    width: 8,
+                },
+            ));
         }
     }
     let fig = ChartFigure {
@@ -1693,13 +1727,29 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
                 _ => "partly".into(),
             },
             evidence: format!(
-                "DQN best age / best power over λ: {}; {}",
+                "DQN best age / best power over λ: {}; {}. GA for reference (power is per device and slot, so more updates per device cost more of it): {}",
                 su.iter()
                     .map(|(u, s)| format!("U={u}: {:.3} / {:.4} mW", s.0, s.1))
                     .collect::<Vec<_>>()
                     .join(", "),
                 sk.iter()
                     .map(|(k, s)| format!("K={k}: {:.3} / {:.4} mW", s.0, s.1))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                plan.variants
+                    .iter()
+                    .filter_map(|&(u, k)| {
+                        points
+                            .iter()
+                            .find(|p| (p.uavs, p.devices) == (u, k))
+                            .and_then(|p| p.get("ga"))
+                            .map(|r| {
+                                format!(
+                                    "U={u} K={k}: {:.3} / {:.4} mW",
+                                    r.ergodic_age, r.ergodic_power_mw
+                                )
+                            })
+                    })
                     .collect::<Vec<_>>()
                     .join(", ")
             ),

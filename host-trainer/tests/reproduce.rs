@@ -180,3 +180,40 @@ fn reproduce_rejects_bad_flags() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("--jobs"), "{err}");
 }
+
+/// `--full` at test size: the U and K variants are trained and evaluated, Fig. 4 gets its
+/// per-U and per-K panels, and the claim about them is checked instead of skipped.
+#[test]
+fn full_variants_at_test_size() {
+    let out = tmp("full");
+    let o = bin()
+        .args(["reproduce", "--full", "--test-size", "--jobs", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "scenarios/scenario_u1_k100.json",
+        "scenarios/scenario_u3_k100.json",
+        "scenarios/scenario_u2_k50.json",
+        "runs/u3_k100_l25/best.ckpt",
+        "runs/u2_k50_l0/metrics.csv",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let (w, h, ink) = decode_png(&out.join("fig4_region.png"));
+    assert!(w >= 2400 && h >= 700 && ink > 0.02, "{w}x{h}, {ink}");
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(doc["points"].as_array().unwrap().len(), 8);
+    let claims = doc["claims"].as_array().unwrap();
+    let region = claims
+        .iter()
+        .find(|c| c["claim"].as_str().unwrap().contains("More UAVs"))
+        .unwrap();
+    assert_ne!(region["verdict"], "not run", "{region}");
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains("### Variants (Fig. 4)"), "{md}");
+    assert!(md.contains("| 3 | 100 | 25 |"), "{md}");
+    std::fs::remove_dir_all(&out).ok();
+}
