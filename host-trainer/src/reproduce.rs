@@ -745,8 +745,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     };
 
     // 1. Scenarios.
-    ctx.steps
-        .set_message("scenario: devices, size-constrained k-means");
+    ctx.step("scenario: devices, size-constrained k-means");
     let t = Instant::now();
     let mut scenarios: Vec<(u8, u16, PathBuf, ScenarioFile)> = Vec::new();
     for &(u, k) in &plan.variants {
