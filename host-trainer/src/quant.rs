@@ -611,18 +611,20 @@ fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
-/// SplitMix64: a tiny seeded generator for tests, benches and synthetic calibration data.
+/// A tiny seeded generator for tests, benches and synthetic calibration data: policy-core's
+/// SplitMix64 with a float helper.
 #[derive(Clone, Debug)]
-pub struct SplitMix64(pub u64);
+pub struct SplitMix64(policy_core::rng::SplitMix64);
 
 impl SplitMix64 {
+    /// A generator seeded with `seed`.
+    pub fn new(seed: u64) -> Self {
+        Self(policy_core::rng::SplitMix64::new(seed))
+    }
+
     /// Next 64 random bits.
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     /// Uniform in [0, 1).
@@ -634,7 +636,7 @@ impl SplitMix64 {
 /// A randomly initialised MLP with widths `dims` (input first): He-uniform weights
 /// `U(-sqrt(6 / in), sqrt(6 / in))`, biases `U(-0.1, 0.1)`.
 pub fn random_mlp(dims: &[usize], seed: u64) -> Vec<FloatLayer> {
-    let mut rng = SplitMix64(seed);
+    let mut rng = SplitMix64::new(seed);
     dims.windows(2)
         .map(|d| {
             let (i, o) = (d[0], d[1]);
@@ -666,7 +668,7 @@ mod tests {
     };
 
     fn observations(n: usize, dim: usize, seed: u64) -> Vec<Vec<f32>> {
-        let mut rng = SplitMix64(seed);
+        let mut rng = SplitMix64::new(seed);
         (0..n)
             .map(|_| (0..dim).map(|_| rng.next_f32()).collect())
             .collect()
@@ -810,7 +812,7 @@ mod tests {
         let fb = Blob::parse(&f).unwrap();
         let ib = Blob::parse(&q.blob).unwrap();
         let obs = observations(5000, 57, 11);
-        let mut rng = SplitMix64(13);
+        let mut rng = SplitMix64::new(13);
         let masks: Vec<Vec<bool>> = (0..obs.len())
             .map(|_| (0..130).map(|_| rng.next_u64() & 1 == 0).collect())
             .collect();
