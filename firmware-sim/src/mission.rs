@@ -109,7 +109,7 @@ fn fly<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     Ok(fc::run_mission_logged(&mut world, &mut policy, sink, log))
 }
 
-/// The metrics in `host-trainer eval`'s terms (same formulas as its `PolicyResult`).
+/// The metrics in `host-trainer eval`'s terms (computed by its `PolicyResult`).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Results {
     /// Ergodic age `sum delta_k A_k` (slots).
@@ -133,15 +133,17 @@ pub struct Results {
 impl Results {
     /// From the metrics of a fleet of `uavs` UAVs.
     pub fn from_metrics(m: &Metrics, uavs: usize) -> Results {
+        // One set of formulas: host-trainer eval's.
+        let r = host_trainer::eval::PolicyResult::from_metrics(String::new(), m, uavs);
         Results {
-            ergodic_age: m.ergodic_age(),
-            ergodic_power_mw: m.ergodic_power_mw(),
-            reward_per_episode: m.reward_per_episode(),
-            episode_len: m.mean_episode_len(),
-            energy_per_update_kj: m.energy_per_update_j() / 1000.0,
-            slots: m.slots,
-            episodes: m.episodes,
-            recharges: m.recharges.iter().take(uavs).copied().collect(),
+            ergodic_age: r.ergodic_age,
+            ergodic_power_mw: r.ergodic_power_mw,
+            reward_per_episode: r.reward_per_episode,
+            episode_len: r.episode_len,
+            energy_per_update_kj: r.energy_per_update_kj,
+            slots: r.slots,
+            episodes: r.episodes,
+            recharges: r.recharges,
         }
     }
 }

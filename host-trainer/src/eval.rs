@@ -129,7 +129,8 @@ pub struct PolicyResult {
 }
 
 impl PolicyResult {
-    fn from_metrics(policy: String, m: &Metrics, uavs: usize) -> Self {
+    /// The figures of `m`, for a fleet of `uavs` UAVs.
+    pub fn from_metrics(policy: String, m: &Metrics, uavs: usize) -> Self {
         Self {
             policy,
             ergodic_age: m.ergodic_age(),
@@ -139,7 +140,7 @@ impl PolicyResult {
             energy_per_update_kj: m.energy_per_update_j() / 1000.0,
             slots: m.slots,
             episodes: m.episodes,
-            recharges: m.recharges[..uavs].to_vec(),
+            recharges: m.recharges.iter().take(uavs).copied().collect(),
         }
     }
 }
