@@ -53,6 +53,35 @@ fn main() {
     let dep_json = json
         .get("deployment")
         .unwrap_or_else(|| panic!("{}: no `deployment` field", scenario.display()));
+    // The image's capacities (`.cargo/config.toml` [env]) must hold the deployment.
+    let count = |field: &str| {
+        dep_json
+            .get(field)
+            .and_then(|v| v.as_array())
+            .map_or(0, |a| a.len())
+    };
+    for (field, n, cap, var) in [
+        (
+            "devices",
+            count("devices"),
+            policy_core::MAX_DEVICES,
+            "POLICY_CORE_MAX_DEVICES",
+        ),
+        (
+            "centroids",
+            count("centroids"),
+            policy_core::MAX_CLUSTERS,
+            "POLICY_CORE_MAX_CLUSTERS",
+        ),
+    ] {
+        if n > cap {
+            panic!(
+                "{}: {n} {field}, but the image is built for at most {cap}: raise {var} in \
+                 .cargo/config.toml [env] (more RAM)",
+                scenario.display()
+            );
+        }
+    }
     let dep: Deployment = serde_json::from_value(dep_json.clone())
         .unwrap_or_else(|e| panic!("{}: bad deployment: {e}", scenario.display()));
     if let Err(e) = dep.validate() {

@@ -91,6 +91,7 @@ pub fn default_config(seed: u64) -> DqnConfig {
         gradient_steps: 1,
         reward_scale: 0.2,
         age_potential: 0.0,
+        bootstrap_at_end: true,
         ..DqnConfig::default()
     }
 }
@@ -423,7 +424,9 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
         (trainer, meta, budget)
     };
     let cfg = trainer.config().clone();
-    let mut env = env.with_age_shaping(cfg.age_potential, cfg.gamma);
+    let mut env = env
+        .with_age_shaping(cfg.age_potential, cfg.gamma)
+        .with_truncation(cfg.bootstrap_at_end);
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create run folder {}", o.out.display()))?;
     let eval_seed = derive_seed(cfg.seed, HELD_OUT);

@@ -23,10 +23,15 @@
 //! - [`metrics`]: ergodic age and power, reward, energy per update.
 //!
 //! Capacities are compile-time constants: [`MAX_UAVS`], [`MAX_CLUSTERS`], [`MAX_DEVICES`],
-//! [`MAX_GRID`]. MSRV: see `rust-version` in `Cargo.toml`.
+//! [`MAX_GRID`], [`nn::MAX_WIDTH`]; a firmware lowers `MAX_CLUSTERS`, `MAX_DEVICES` and
+//! `MAX_WIDTH` (less RAM) through environment variables read by `build.rs`. MSRV: see `rust-version` in `Cargo.toml`.
 #![cfg_attr(not(test), no_std)]
 #![deny(unsafe_code)]
 #![deny(missing_docs)]
+
+// Only for run-time CPU feature detection (the AVX2 int8 kernel); nothing else uses std.
+#[cfg(all(feature = "std", not(test)))]
+extern crate std;
 
 pub mod blob;
 pub mod config;
@@ -41,12 +46,18 @@ pub mod shield;
 pub mod wire;
 pub mod world;
 
+/// Compile-time capacities from the build environment (see `build.rs`).
+mod capacity {
+    include!(concat!(env!("OUT_DIR"), "/capacity.rs"));
+}
+
 /// Most UAVs in a scenario.
 pub const MAX_UAVS: usize = 8;
-/// Most clusters `L` (cluster claims are a 64-bit set).
-pub const MAX_CLUSTERS: usize = 64;
-/// Most IoT devices `K`.
-pub const MAX_DEVICES: usize = 256;
+/// Most clusters `L`: 64 unless the build sets `POLICY_CORE_MAX_CLUSTERS` (1..=64; cluster
+/// claims are a 64-bit set).
+pub const MAX_CLUSTERS: usize = capacity::CLUSTERS;
+/// Most IoT devices `K`: 256 unless the build sets `POLICY_CORE_MAX_DEVICES`.
+pub const MAX_DEVICES: usize = capacity::DEVICES;
 /// Largest grid side `N` in cells.
 pub const MAX_GRID: u8 = 64;
 /// Most actions per UAV, `5 (MAX_CLUSTERS + 1)`.

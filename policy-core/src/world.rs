@@ -406,13 +406,32 @@ impl World {
     /// The safety shield's mask for UAV `u` now. A UAV that does not decide gets
     /// [`ActionMask::idle`]. Never empty for a deciding UAV with `beta >= 0`.
     pub fn mask(&self, u: usize) -> ActionMask {
+        if !self.needs_decision(u) {
+            return ActionMask::idle(self.clusters.len() as u8);
+        }
+        self.mask_of(u)
+    }
+
+    /// The mask UAV `u` would have at the start of the next slot if the episode went on:
+    /// [`World::mask`] without the end of the episode (a charging UAV or one that already acted
+    /// this slot still gets [`ActionMask::idle`]). A learner that treats the end of an episode
+    /// as a time limit bootstraps from the state it ends in, with this mask in the target's max.
+    pub fn mask_continuing(&self, u: usize) -> ActionMask {
+        let deciding = self
+            .uavs
+            .get(u)
+            .is_some_and(|s| !s.acted && !matches!(s.status, UavStatus::Charging { .. }));
+        if !deciding {
+            return ActionMask::idle(self.clusters.len() as u8);
+        }
+        self.mask_of(u)
+    }
+
+    fn mask_of(&self, u: usize) -> ActionMask {
         let l = self.clusters.len() as u8;
         let Some(s) = self.uavs.get(u) else {
             return ActionMask::idle(l);
         };
-        if !self.needs_decision(u) {
-            return ActionMask::idle(l);
-        }
         let n = self.cfg.grid_n;
         let homing = s.status == UavStatus::Homing;
         let here = if homing {

@@ -101,6 +101,9 @@ pub struct DqnConfig {
     /// [`super::WorldEnv`] applies to the learner's reward (0 = none; the optimal policy does not
     /// depend on it, see [`super::world_env`]).
     pub age_potential: f32,
+    /// Treat the end of an episode as a time limit and bootstrap from the state it ends in
+    /// ([`super::WorldEnv::with_truncation`]); false makes it terminal (no bootstrap).
+    pub bootstrap_at_end: bool,
 }
 
 impl Default for DqnConfig {
@@ -130,6 +133,7 @@ impl Default for DqnConfig {
             gradient_steps: 1,
             reward_scale: 1.0,
             age_potential: 0.0,
+            bootstrap_at_end: false,
         }
     }
 }

@@ -28,6 +28,14 @@ pub trait MultiAgentEnv {
     /// Closes the slot after every active agent acted. The trainer uses the shared `reward` and
     /// `done`, and averages `age` and `power_mw` over the episode for its metrics.
     fn end_slot(&mut self) -> SlotReport;
+    /// After the episode ended ([`SlotReport::done`]): if the end is a time limit rather
+    /// than a terminal state, writes agent `u`'s observation and legal actions in the state the
+    /// episode stopped in and returns true, and the learner bootstraps its open transitions
+    /// from there; false (the default) makes the end terminal (no bootstrap).
+    fn bootstrap_at_end(&self, u: usize, obs: &mut [f32], legal: &mut [bool]) -> bool {
+        let _ = (u, obs, legal);
+        false
+    }
     /// The reward the learner stores for the slot [`end_slot`](Self::end_slot) just closed
     /// (before [`super::DqnConfig::reward_scale`]); by default the report's own reward. An
     /// environment may shape it here (e.g. potential-based shaping, which leaves the optimal

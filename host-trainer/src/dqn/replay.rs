@@ -351,6 +351,26 @@ impl PendingTransitions {
         }
     }
 
+    /// The episode stopped at a time limit: stores agent `u`'s open transitions with the
+    /// state it stopped in as their next one (`done = false`, so they bootstrap from it).
+    pub fn truncate(&mut self, u: usize, obs: &[f32], legal: &[u64], buf: &mut ReplayBuffer) {
+        let Some(queue) = self.open.get_mut(u) else {
+            return;
+        };
+        for o in queue.drain(..) {
+            buf.push(&Transition {
+                obs: &o.obs,
+                action: o.action,
+                reward: o.reward,
+                span: o.span,
+                next_obs: obs,
+                next_legal: legal,
+                done: false,
+            });
+            self.spare.push(o.obs);
+        }
+    }
+
     /// Drops every open transition (without storing it).
     pub fn clear(&mut self) {
         for queue in self.open.iter_mut() {
@@ -461,6 +481,45 @@ mod tests {
                 assert_eq!(b.discounts[r], 0.25);
             }
         }
+    }
+
+    #[test]
+    fn truncation_bootstraps_every_open_transition_from_the_last_state() {
+        let mut buf = ReplayBuffer::new(10, 1, 2);
+        let mut p = PendingTransitions::with_n_step(2, 2);
+        let all = [0b11u64];
+        p.decide(0, &[0.0], &all, 1, &mut buf);
+        p.decide(1, &[10.0], &all, 0, &mut buf);
+        p.reward(-1.0, 0.5);
+        p.decide(0, &[1.0], &all, 0, &mut buf);
+        p.reward(-2.0, 0.5);
+        // The episode stops at a time limit: agent 0 truncates, agent 1 (charging) does not.
+        p.truncate(0, &[7.0], &[0b10], &mut buf);
+        p.finish(&mut buf);
+        assert_eq!(buf.len(), 3);
+        // Agent 0's two open transitions bootstrap from [7]: spans 2 and 1, not done.
+        assert_eq!(
+            (buf.obs(0), buf.next_obs(0), buf.meta(0)),
+            (&[0.0][..], &[7.0][..], (1, -2.0, 2, false))
+        );
+        assert_eq!(
+            (buf.obs(1), buf.next_obs(1), buf.meta(1)),
+            (&[1.0][..], &[7.0][..], (0, -2.0, 1, false))
+        );
+        // Agent 1's is terminal.
+        assert_eq!(buf.meta(2), (0, -2.0, 2, true));
+        let mut b = Batch::new(64, 1, 2);
+        buf.sample(&mut Rng::new(1, 1), 0.5, &mut b);
+        for r in 0..64 {
+            let d = b.discounts[r];
+            match b.states[r] {
+                0.0 => assert_eq!(d, 0.25),
+                1.0 => assert_eq!(d, 0.5),
+                _ => assert_eq!(d, 0.0),
+            }
+        }
+        // Nothing stays open.
+        assert!(p.open.iter().all(|q| q.is_empty()));
     }
 
     #[test]

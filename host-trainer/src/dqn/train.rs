@@ -404,6 +404,14 @@ impl Trainer {
                     self.cfg.gamma,
                 );
                 if done {
+                    // A time limit bootstraps from the last state; a terminal does not.
+                    for u in 0..self.n_agents {
+                        if env.bootstrap_at_end(u, &mut self.obs, &mut self.legal) {
+                            pack_mask(&self.legal, &mut self.legal_bits);
+                            self.pending
+                                .truncate(u, &self.obs, &self.legal_bits, &mut self.replay);
+                        }
+                    }
                     self.pending.finish(&mut self.replay);
                 }
                 self.counters.global_slot += 1;

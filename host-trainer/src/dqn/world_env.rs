@@ -30,6 +30,8 @@ pub struct WorldEnv {
     /// Shaping: `(c, gamma)`; `None` trains on eq. (12) as is.
     shaping: Option<(f32, f32)>,
     shaped: f32,
+    /// The end of an episode is a time limit (see [`WorldEnv::with_truncation`]).
+    truncate: bool,
     /// Decisions the world refused and the shield replaced (stays 0 when the trainer only
     /// picks legal actions, as it does).
     shielded: u64,
@@ -44,6 +46,7 @@ impl WorldEnv {
             world,
             shaping: None,
             shaped: 0.0,
+            truncate: false,
             shielded: 0,
         })
     }
@@ -52,6 +55,18 @@ impl WorldEnv {
     /// module docs); `gamma` must be the trainer's discount. `c = 0` turns it off.
     pub fn with_age_shaping(mut self, c: f32, gamma: f32) -> Self {
         self.shaping = (c != 0.0).then_some((c, gamma));
+        self
+    }
+
+    /// Treats the end of every episode as a time limit: the learner bootstraps from the state
+    /// the episode ends in ([`World::mask_continuing`] for the target's max) instead of
+    /// taking it as terminal. None of this world's ends is a terminal state: a paper episode
+    /// stops because a UAV must recharge, a mission after `T` slots, a reference-code episode
+    /// after 100; the fleet itself would go on. As terminal states, they pay a policy for
+    /// ending the episode early (every reward is negative), which is what a paper-mode learner
+    /// then learns: hover, drain the battery, end the episode.
+    pub fn with_truncation(mut self, on: bool) -> Self {
+        self.truncate = on;
         self
     }
 
@@ -123,6 +138,16 @@ impl MultiAgentEnv for WorldEnv {
             }
         };
         r
+    }
+
+    fn bootstrap_at_end(&self, u: usize, obs: &mut [f32], legal: &mut [bool]) -> bool {
+        if !self.truncate {
+            return false;
+        }
+        self.observe(u, obs);
+        let n = self.world.mask_continuing(u).write_flags(legal);
+        legal[n..].fill(false);
+        true
     }
 
     fn train_reward(&self, report: &SlotReport) -> f32 {
@@ -207,6 +232,44 @@ mod tests {
             if let EpisodeMode::Mission { slots } = mode {
                 assert_eq!(len, slots);
                 assert!(inactive > 0, "a UAV landed to recharge");
+            }
+        }
+    }
+
+    #[test]
+    fn a_paper_episode_ends_in_a_state_to_bootstrap_from_only_with_truncation() {
+        let d = dep("paper");
+        for truncate in [false, true] {
+            let mut env = WorldEnv::new(&d, EpisodeMode::Paper, 25.0)
+                .unwrap()
+                .with_truncation(truncate);
+            env.reset(2);
+            let mut legal = vec![false; 130];
+            while !{
+                for u in 0..2 {
+                    if env.is_active(u) {
+                        env.act(u, 0);
+                    }
+                }
+                env.end_slot().done
+            } {}
+            let mut obs = vec![9.0; 57];
+            for u in 0..2 {
+                legal.fill(false);
+                let boot = env.bootstrap_at_end(u, &mut obs, &mut legal);
+                assert_eq!(boot, truncate);
+                if truncate {
+                    // The world stopped, yet the mask is the one it would go on with: the
+                    // shield's, never empty, not just idle.
+                    assert!(!env.world().mask(u).is_legal_index(1));
+                    assert!(legal.iter().filter(|&&l| l).count() > 1, "uav {u}");
+                    for (a, &l) in legal.iter().enumerate() {
+                        assert_eq!(l, env.world().mask_continuing(u).is_legal_index(a));
+                    }
+                    let mut now = vec![0.0; 57];
+                    env.world().observe(u, &mut now);
+                    assert_eq!(obs, now);
+                }
             }
         }
     }

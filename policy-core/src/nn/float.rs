@@ -207,6 +207,9 @@ impl<'a> MlpF32View<'a> {
     }
 
     /// The highest-Q legal action (see [`masked_argmax_f32`]).
+    // Not inlined: the f32 and int8 paths' buffers then never share one frame (the stack
+    // high-water mark is the larger of the two, not their sum).
+    #[inline(never)]
     pub fn decide(
         &self,
         obs: &[f32],

@@ -95,6 +95,54 @@ fn dot_i8_portable<W: Int8>(w: &[W], x: &[i8]) -> i32 {
     acc
 }
 
+/// The layer kernel on x86-64 CPUs with AVX2, chosen at run time (feature `std`, which the
+/// host crates enable; `std` is only needed for the CPU feature detection). The input is
+/// widened to i16 once per layer, then every row is a plain Rust dot product that LLVM
+/// compiles, inside `#[target_feature(enable = "avx2")]`, to `vpmovsxbw` + `vpmaddwd`
+/// (16 multiply-accumulates per instruction pair). Integer sums are exact: the results equal
+/// [`dot_i8`]'s bit for bit (tested).
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[allow(unsafe_code)]
+mod x86 {
+    use super::{rows, MAX_WIDTH};
+
+    /// `acc[o] = dot(w[o], x)` for the rows of `w` (`n` long) when the CPU has AVX2; false
+    /// (nothing written) when it does not.
+    #[inline]
+    pub fn dots(w: &[u8], n: usize, x: &[i8], acc: &mut [i32; MAX_WIDTH]) -> bool {
+        if !std::is_x86_feature_detected!("avx2") {
+            return false;
+        }
+        // SAFETY: the CPU supports AVX2 (checked just above); the function is otherwise safe
+        // Rust (every access bounds-checked or through iterators).
+        unsafe { dots_avx2(w, n, x, acc) };
+        true
+    }
+
+    #[target_feature(enable = "avx2")]
+    fn dots_avx2(w: &[u8], n: usize, x: &[i8], acc: &mut [i32; MAX_WIDTH]) {
+        let mut wide = [0i16; MAX_WIDTH];
+        let n = n.min(x.len()).min(MAX_WIDTH);
+        for (d, &v) in wide.iter_mut().zip(x) {
+            *d = i16::from(v);
+        }
+        let xs = &wide[..n];
+        for (a, row) in acc.iter_mut().zip(rows(w, n)) {
+            *a = dot(row, xs);
+        }
+    }
+
+    /// One sum over the whole row (vector accumulators, one horizontal add at the end); it
+    /// cannot overflow: `|w x| <= 2^14` and rows are at most `MAX_WIDTH <= 4096` long.
+    #[inline(always)]
+    fn dot(row: &[u8], xs: &[i16]) -> i32 {
+        row.iter()
+            .zip(xs)
+            .map(|(&a, &b)| i32::from(i8::from_ne_bytes([a])) * i32::from(b))
+            .sum()
+    }
+}
+
 /// The Cortex-M4/M7 DSP kernel: four int8 pairs per 32-bit word, `SXTB16` to split each
 /// word into two pairs of sign-extended halfwords (bytes 0, 2 and, rotated by 8, bytes
 /// 1, 3), `SMLAD` to multiply both halfword pairs and add them to an accumulator.
@@ -551,6 +599,10 @@ impl<'a> LayerI8View<'a> {
     #[cfg(not(policy_core_dsp))]
     #[inline(always)]
     fn dots(&self, x: &[i8], acc: &mut [i32; MAX_WIDTH]) {
+        #[cfg(all(feature = "std", target_arch = "x86_64"))]
+        if x86::dots(self.weights, self.in_dim, x, acc) {
+            return;
+        }
         for (a, row) in acc.iter_mut().zip(rows(self.weights, self.in_dim)) {
             *a = dot_i8(row, x);
         }
@@ -754,6 +806,9 @@ impl<'a> MlpI8View<'a> {
     }
 
     /// The highest-Q legal action on the integer Q-values (see [`masked_argmax_i32`]).
+    // Not inlined: the f32 and int8 paths' buffers then never share one frame (the stack
+    // high-water mark is the larger of the two, not their sum).
+    #[inline(never)]
     pub fn decide(
         &self,
         obs: &[f32],
@@ -791,13 +846,45 @@ mod tests {
         assert_eq!(dot_i8(&[0xffu8, 0x80], &[3i8, 1]), -3 - 128);
     }
 
+    /// The run-time-selected AVX2 layer kernel equals the portable one on every row, for
+    /// widths around its block size and extreme values.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[test]
+    fn test_avx2_layer_kernel_equals_portable() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 24) as u8
+        };
+        for n in [1usize, 15, 16, 17, 31, 32, 33, 57, 64, 130, MAX_WIDTH] {
+            let out = 9;
+            let mut w: Vec<u8> = (0..n * out).map(|_| next()).collect();
+            let mut x: Vec<i8> = (0..n).map(|_| next() as i8).collect();
+            if n == MAX_WIDTH {
+                // Worst case: every product (-128) * (-128).
+                w.fill(0x80);
+                x.fill(-128);
+            }
+            let mut acc = [0i32; MAX_WIDTH];
+            if !x86::dots(&w, n, &x, &mut acc) {
+                return; // No AVX2 on this CPU: the portable kernel is the only one.
+            }
+            for (o, row) in w.chunks(n).enumerate() {
+                assert_eq!(acc[o], dot_i8_portable(row, &x), "n {n} row {o}");
+            }
+        }
+    }
+
     #[test]
     fn test_dot_i8_blocks_and_extremes() {
-        // 512 terms of (-128) * (-128): the worst case of a MAX_WIDTH layer.
+        // MAX_WIDTH terms of (-128) * (-128): the worst case of the widest layer.
+        let n = MAX_WIDTH as i32;
         let w = [-128i8; MAX_WIDTH];
-        assert_eq!(dot_i8(&w, &w), 512 * 16384);
+        assert_eq!(dot_i8(&w, &w), n * 16384);
         let x = [127i8; MAX_WIDTH];
-        assert_eq!(dot_i8(&w, &x), -512 * 16256);
+        assert_eq!(dot_i8(&w, &x), -n * 16256);
         // Lengths around the block size agree with a naive sum.
         for n in [1usize, 15, 16, 17, 31, 32, 33, 63, 64, 65, 100] {
             let w: Vec<i8> = (0..n).map(|i| (i as i32 * 37 % 255 - 127) as i8).collect();

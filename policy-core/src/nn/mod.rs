@@ -30,8 +30,9 @@ use core::fmt;
 /// Most layers a network may have (hidden layers plus the output layer).
 pub const MAX_LAYERS: usize = 8;
 
-/// Widest layer (input, hidden or output) a network may have.
-pub const MAX_WIDTH: usize = 512;
+/// Widest layer (input, hidden or output) a network may have: 512 unless the build sets
+/// `POLICY_CORE_MAX_WIDTH` (see policy-core's `build.rs`).
+pub const MAX_WIDTH: usize = crate::capacity::WIDTH;
 
 /// What follows a layer's affine map.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
