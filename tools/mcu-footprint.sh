@@ -9,6 +9,8 @@
 #                  hidden 32,32): every policy;
 #   paper          + the paper-size int8 network (57-64-128-256-128-128-130), policy=dqn;
 #   compact        + a compact int8 network (hidden 128,128), policy=dqn;
+#   small          + a small int8 network (hidden 64,64), policy=dqn (against the compact
+#                  targets: the network that fits a 64 KiB flash part);
 #   *-dqn-only     the same without the baselines (--no-default-features): the flight image.
 #
 # The two network blobs are `host-trainer export` files for the image's scenario
@@ -19,12 +21,13 @@
 #       --lambda 25 --out runs/mcu-paper --slots 20000 --seed 1 --no-replay-checkpoint
 #   cargo run --release -p host-trainer -- export --checkpoint runs/mcu-paper --out runs/mcu-paper.bin \
 #       --calib-episodes 5 --eval-episodes 5
-# and the same with `--hidden 128,128` into runs/mcu-compact(.bin).
+# and the same with `--hidden 128,128` into runs/mcu-compact(.bin), `--hidden 64,64` into
+# runs/mcu-small(.bin).
 #
 # Writes target/mcu-footprint.json and target/mcu-footprint.md (the tables, also printed).
 #
 #   tools/mcu-footprint.sh                      # default mission: 2000 slots, seed 1, lambda 25
-#   PAPER_BLOB=x.bin COMPACT_BLOB=y.bin tools/mcu-footprint.sh
+#   PAPER_BLOB=x.bin COMPACT_BLOB=y.bin SMALL_BLOB=z.bin tools/mcu-footprint.sh
 #   NETWORKS=none tools/mcu-footprint.sh        # the default image only (no blobs needed)
 #   MCU_FEATURES=panic-report tools/mcu-footprint.sh   # measure the reporting-panic build
 #   SLOTS=500 SEED=3 tools/mcu-footprint.sh
@@ -44,10 +47,11 @@ features="${MCU_FEATURES:-}"
 slots="${SLOTS:-2000}"
 seed="${SEED:-1}"
 lambda="${LAMBDA:-25}"
-networks="${NETWORKS:-paper compact}"
+networks="${NETWORKS:-paper compact small}"
 [ "$networks" = none ] && networks=""
 paper_blob="${PAPER_BLOB:-runs/mcu-paper.bin}"
 compact_blob="${COMPACT_BLOB:-runs/mcu-compact.bin}"
+small_blob="${SMALL_BLOB:-runs/mcu-small.bin}"
 baselines="tour ga nn rw"
 work="$mcu/target/footprint"
 json=target/mcu-footprint.json
@@ -161,7 +165,8 @@ for net in $networks; do
     case "$net" in
         paper) blob="$paper_blob" hidden="" ;;
         compact) blob="$compact_blob" hidden="128,128" ;;
-        *) echo "error: unknown network $net (paper, compact)" >&2; exit 1 ;;
+        small) blob="$small_blob" hidden="64,64" ;;
+        *) echo "error: unknown network $net (paper, compact, small)" >&2; exit 1 ;;
     esac
     [ -f "$blob" ] || make_blob "$net" "$hidden" "$blob"
     build "$net" "$blob"
@@ -176,7 +181,9 @@ work, out_json, out_md, features, slots, seed, lam = sys.argv[1:]
 
 KIB = 1024
 # The targets: flash and RAM (.data + .bss + stack) per network.
-TARGETS = {"paper": (192 * KIB, 24 * KIB), "compact": (64 * KIB, 8 * KIB)}
+# "small" (hidden 64,64) is measured against the compact targets: what fits a 64 KiB part.
+TARGETS = {"paper": (192 * KIB, 24 * KIB), "compact": (64 * KIB, 8 * KIB),
+           "small": (64 * KIB, 8 * KIB)}
 
 def fields(line):
     return dict(kv.split("=", 1) for kv in line.split()[1:] if "=" in kv)

@@ -426,7 +426,8 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     let cfg = trainer.config().clone();
     let mut env = env
         .with_age_shaping(cfg.age_potential, cfg.gamma)
-        .with_truncation(cfg.bootstrap_at_end);
+        .with_truncation(cfg.bootstrap_at_end)
+        .with_guide((cfg.guide_fraction > 0.0).then_some(o.lambda as f32));
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create run folder {}", o.out.display()))?;
     let eval_seed = derive_seed(cfg.seed, HELD_OUT);

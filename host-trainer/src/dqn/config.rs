@@ -104,6 +104,12 @@ pub struct DqnConfig {
     /// Treat the end of an episode as a time limit and bootstrap from the state it ends in
     /// ([`super::WorldEnv::with_truncation`]); false makes it terminal (no bootstrap).
     pub bootstrap_at_end: bool,
+    /// Of the exploratory decisions (probability epsilon), the fraction that take the
+    /// environment's guide action ([`super::MultiAgentEnv::guide_action`]; for
+    /// [`super::WorldEnv`] the Tour baseline) instead of a uniformly random legal one. 0 = plain
+    /// epsilon-greedy. Q-learning is off-policy: the guide only changes which transitions the
+    /// buffer holds, not what the network learns to estimate.
+    pub guide_fraction: f32,
 }
 
 impl Default for DqnConfig {
@@ -134,6 +140,7 @@ impl Default for DqnConfig {
             reward_scale: 1.0,
             age_potential: 0.0,
             bootstrap_at_end: false,
+            guide_fraction: 0.0,
         }
     }
 }
@@ -149,7 +156,7 @@ pub enum ConfigError {
     BadGamma,
     /// A learning-rate, Adam, Huber or clipping parameter is not positive and finite.
     BadOptimizer,
-    /// Epsilon outside [0, 1].
+    /// Epsilon or the guide fraction outside [0, 1].
     BadEpsilon,
     /// Hard period zero or soft tau outside (0, 1].
     BadTargetUpdate,
@@ -166,7 +173,7 @@ impl fmt::Display for ConfigError {
             Self::BadOptimizer => {
                 "learning rate, Adam, Huber and clipping parameters must be positive"
             }
-            Self::BadEpsilon => "start_e and end_e must be in [0, 1]",
+            Self::BadEpsilon => "start_e, end_e and guide_fraction must be in [0, 1]",
             Self::BadTargetUpdate => "target update needs period >= 1 or tau in (0, 1]",
             Self::BadFrequency => "train_frequency and n_step must be >= 1",
         })
@@ -228,7 +235,10 @@ impl DqnConfig {
         {
             return Err(ConfigError::BadOptimizer);
         }
-        if !(0.0..=1.0).contains(&self.start_e) || !(0.0..=1.0).contains(&self.end_e) {
+        if !(0.0..=1.0).contains(&self.start_e)
+            || !(0.0..=1.0).contains(&self.end_e)
+            || !(0.0..=1.0).contains(&self.guide_fraction)
+        {
             return Err(ConfigError::BadEpsilon);
         }
         match self.target_update {

@@ -28,6 +28,13 @@ pub trait MultiAgentEnv {
     /// Closes the slot after every active agent acted. The trainer uses the shared `reward` and
     /// `done`, and averages `age` and `power_mw` over the episode for its metrics.
     fn end_slot(&mut self) -> SlotReport;
+    /// A guide's action for agent `u` now (legal), for exploration (see
+    /// [`super::DqnConfig::guide_fraction`]); `None` (the default) when the environment has no
+    /// guide.
+    fn guide_action(&mut self, u: usize) -> Option<usize> {
+        let _ = u;
+        None
+    }
     /// After the episode ended ([`SlotReport::done`]): if the end is a time limit rather
     /// than a terminal state, writes agent `u`'s observation and legal actions in the state the
     /// episode stopped in and returns true, and the learner bootstraps its open transitions

@@ -315,8 +315,16 @@ impl Trainer {
     /// Epsilon-greedy over the legal actions in `self.legal` for the observation in `self.obs`:
     /// with probability `eps` a uniformly random legal action, else the masked argmax of the
     /// online Q-values. One uniform draw per decision either way (reproducible streams).
-    fn select_action(&mut self, eps: f32) -> usize {
+    fn select_action(&mut self, eps: f32, guide: impl FnOnce() -> Option<usize>) -> usize {
         let explore = self.rng_act.unit_f32() < eps;
+        if explore && self.cfg.guide_fraction > 0.0 {
+            // A second draw only when a guide is configured (unguided runs keep their streams).
+            if self.rng_act.unit_f32() < self.cfg.guide_fraction {
+                if let Some(a) = guide().filter(|&a| self.legal.get(a) == Some(&true)) {
+                    return a;
+                }
+            }
+        }
         if explore {
             let n_legal = self.legal.iter().filter(|&&l| l).count();
             let k = self.rng_act.below(n_legal.max(1));
@@ -385,7 +393,7 @@ impl Trainer {
                     env.observe(u, &mut self.obs);
                     env.legal(u, &mut self.legal);
                     pack_mask(&self.legal, &mut self.legal_bits);
-                    let action = self.select_action(eps);
+                    let action = self.select_action(eps, || env.guide_action(u));
                     if let Some(ta) = ta {
                         t_act += ta.elapsed();
                     }
@@ -568,6 +576,82 @@ mod tests {
                 .params()
                 .iter()
                 .all(|p| p.is_finite()));
+        }
+    }
+
+    /// The toy world with a guide that always suggests its highest legal action, recording
+    /// what was suggested and what was taken.
+    struct Guided {
+        inner: ToyEnv,
+        suggested: Vec<usize>,
+        taken: Vec<usize>,
+    }
+
+    impl MultiAgentEnv for Guided {
+        fn n_agents(&self) -> usize {
+            self.inner.n_agents()
+        }
+        fn obs_dim(&self) -> usize {
+            self.inner.obs_dim()
+        }
+        fn n_actions(&self) -> usize {
+            self.inner.n_actions()
+        }
+        fn reset(&mut self, seed: u64) {
+            self.inner.reset(seed)
+        }
+        fn is_active(&self, u: usize) -> bool {
+            self.inner.is_active(u)
+        }
+        fn observe(&self, u: usize, out: &mut [f32]) {
+            self.inner.observe(u, out)
+        }
+        fn legal(&self, u: usize, out: &mut [bool]) {
+            self.inner.legal(u, out)
+        }
+        fn act(&mut self, u: usize, a: usize) {
+            self.taken.push(a);
+            self.inner.act(u, a)
+        }
+        fn end_slot(&mut self) -> crate::dqn::env::SlotReport {
+            self.inner.end_slot()
+        }
+        fn guide_action(&mut self, u: usize) -> Option<usize> {
+            let mut legal = vec![false; self.n_actions()];
+            self.inner.legal(u, &mut legal);
+            let a = legal.iter().rposition(|&l| l)?;
+            self.suggested.push(a);
+            Some(a)
+        }
+    }
+
+    #[test]
+    fn exploration_follows_the_guide_for_its_fraction_of_random_decisions() {
+        for (fraction, eps) in [(1.0f32, 1.0f32), (0.0, 1.0), (1.0, 0.0), (0.5, 1.0)] {
+            let mut env = Guided {
+                inner: ToyEnv::new(ToySpec::reference_code()),
+                suggested: Vec::new(),
+                taken: Vec::new(),
+            };
+            let cfg = DqnConfig {
+                guide_fraction: fraction,
+                start_e: eps,
+                end_e: eps,
+                learning_starts: 10_000,
+                ..small_config(2)
+            };
+            train(&mut env, cfg, Budget::slots(300), &mut NoCallbacks).unwrap();
+            let n = env.taken.len();
+            assert!(n >= 300);
+            match (fraction, eps) {
+                (1.0, 1.0) => assert_eq!(env.suggested, env.taken, "every decision guided"),
+                (0.0, _) | (_, 0.0) => assert!(env.suggested.is_empty(), "guide never asked"),
+                _ => {
+                    // About half of the decisions asked the guide, and took its action.
+                    let asked = env.suggested.len() as f64 / n as f64;
+                    assert!((0.4..0.6).contains(&asked), "{asked}");
+                }
+            }
         }
     }
 

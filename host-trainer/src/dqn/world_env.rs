@@ -19,6 +19,7 @@
 //! `(A(t) - A(t+1)) / (1 - gamma) - lambda P(t)`) instead of through many bootstrapped slots.
 //! Per-agent spans (a landed UAV) accumulate the per-slot terms with `gamma^i`, which
 //! telescopes to the same shaping over the span.
+use policy_core::policy::{Policy, Tour};
 use policy_core::{Action, ActionMask, ConfigError, Deployment, EpisodeMode, World};
 
 use super::env::{MultiAgentEnv, SlotReport};
@@ -32,6 +33,8 @@ pub struct WorldEnv {
     shaped: f32,
     /// The end of an episode is a time limit (see [`WorldEnv::with_truncation`]).
     truncate: bool,
+    /// The exploration guide (see [`WorldEnv::with_guide`]).
+    guide: Option<Tour>,
     /// Decisions the world refused and the shield replaced (stays 0 when the trainer only
     /// picks legal actions, as it does).
     shielded: u64,
@@ -47,6 +50,7 @@ impl WorldEnv {
             shaping: None,
             shaped: 0.0,
             truncate: false,
+            guide: None,
             shielded: 0,
         })
     }
@@ -67,6 +71,13 @@ impl WorldEnv {
     /// then learns: hover, drain the battery, end the episode.
     pub fn with_truncation(mut self, on: bool) -> Self {
         self.truncate = on;
+        self
+    }
+
+    /// Gives the learner the Tour baseline (weighing power with `lambda`) as its exploration
+    /// guide ([`MultiAgentEnv::guide_action`]); `None` removes it.
+    pub fn with_guide(mut self, lambda: Option<f32>) -> Self {
+        self.guide = lambda.map(Tour::new);
         self
     }
 
@@ -100,6 +111,19 @@ impl MultiAgentEnv for WorldEnv {
 
     fn reset(&mut self, seed: u64) {
         self.world.reset(seed);
+        if let Some(g) = self.guide.as_mut() {
+            g.reset(&self.world, seed);
+        }
+    }
+
+    fn guide_action(&mut self, u: usize) -> Option<usize> {
+        let g = self.guide.as_mut()?;
+        if !self.world.needs_decision(u) {
+            return None;
+        }
+        let mask = self.world.mask(u);
+        let a = mask.shield(g.decide(&self.world, u, &mask));
+        Some(a.index(self.world.n_clusters()))
     }
 
     fn is_active(&self, u: usize) -> bool {
@@ -270,6 +294,38 @@ mod tests {
                     env.world().observe(u, &mut now);
                     assert_eq!(obs, now);
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn the_guide_is_tour_and_suggests_legal_actions() {
+        let d = dep("paper");
+        let mut env = WorldEnv::new(&d, EpisodeMode::Paper, 25.0)
+            .unwrap()
+            .with_guide(Some(25.0));
+        let mut plain = WorldEnv::new(&d, EpisodeMode::Paper, 25.0).unwrap();
+        assert_eq!(plain.guide_action(0), None);
+        env.reset(4);
+        let mut tour = Tour::new(25.0);
+        tour.reset(env.world(), 4);
+        let mut legal = vec![false; 130];
+        for _ in 0..40 {
+            for u in 0..2 {
+                if !env.is_active(u) {
+                    assert_eq!(env.guide_action(u), None);
+                    continue;
+                }
+                let a = env.guide_action(u).unwrap();
+                env.legal(u, &mut legal);
+                assert!(legal[a]);
+                let mask = env.world().mask(u);
+                let want = mask.shield(tour.decide(env.world(), u, &mask));
+                assert_eq!(a, want.index(25));
+                env.act(u, a);
+            }
+            if env.end_slot().done {
+                break;
             }
         }
     }
