@@ -8,15 +8,19 @@
 //! 1. Input scale `s_0 = input_max / 127` (observations are in [0, 1] by contract, so the
 //!    default `input_max` is 1.0 and no calibration is needed for it).
 //! 2. Activation maxima: the f32 network runs over the calibration set; each hidden layer's
-//!    maximum post-ReLU output (or a percentile, [`QuantConfig::act_percentile`]) gives its
-//!    scale `s_l = max_l / 127`, zero point 0. The default is the maximum: nothing seen in
-//!    calibration is clipped, which matters more for the argmax than resolution near 0.
-//! 3. Weights: per output channel `s_w[o] = max_i |w[o][i]| / 127`,
-//!    `w_q = round(w / s_w[o])` in [-127, 127].
-//! 4. Biases in accumulator scale: `b_q[o] = round(b'[o] / (s_in * s_w[o]))`, where `b'` is
+//!    maximum post-ReLU output `A_l` (or a percentile, [`QuantConfig::act_percentile`]) and
+//!    each channel's own maximum `a_l[o]` give the channel's scale
+//!    `s_l[o] = A_l^(1 - alpha) a_l[o]^alpha / 127` (zero point 0; `alpha` =
+//!    [`QuantConfig::act_channel_alpha`], 0.5 by default). The default `A_l` is the maximum:
+//!    nothing seen in calibration is clipped, which matters more for the argmax than
+//!    resolution near 0.
+//! 3. Weights: each row as it multiplies the integer inputs, `w~[o][i] = w[o][i] s_in[i]`
+//!    (the input scales folded in), per output channel `s_acc[o] = max_i |w~[o][i]| / 127`,
+//!    `w_q = round(w~ / s_acc[o])` in [-127, 127]; `s_acc[o]` is the accumulator's scale.
+//! 4. Biases in accumulator scale: `b_q[o] = round(b'[o] / s_acc[o])`, where `b'` is
 //!    the bias less the mean output shift that rounding the row causes on the calibration
 //!    inputs, `sum_i (w_hat - w)[o][i] * E[x_i]` (bias correction; optional, default on).
-//! 5. Hidden multipliers: `M[o] = s_in * s_w[o] / s_out`, as a Q31 mantissa and shift
+//! 5. Hidden multipliers: `M[o] = s_acc[o] / s_out[o]`, as a Q31 mantissa and shift
 //!    ([`quantize_multiplier`]).
 //! 6. Output: one scale `s_q` common to all actions, chosen so that the largest possible
 //!    accumulator of any channel (`|b_q| + 127 * sum |w_q|`) maps to 2^24: the integer
@@ -94,6 +98,16 @@ pub struct QuantConfig {
     /// Bias correction (Nagel et al. 2019): subtract from each bias the mean output shift
     /// that rounding its weight row causes on the calibration inputs. Default on.
     pub bias_correction: bool,
+    /// Per-channel activation scales, folded into the next layer's weights: hidden channel
+    /// `o` of layer `l` gets `s_l[o] = A_l^(1 - alpha) * a_l[o]^alpha / 127`, with `A_l` the
+    /// layer's calibration maximum (or percentile) and `a_l[o]` the channel's own maximum.
+    /// The next layer reads `x_q[i] = x[i] / s_l[i]`, so its weight row is quantised as
+    /// `w[o][i] * s_l[i]` (per output channel, as always); the device kernels do not change,
+    /// only the folded integers. 0 = one scale per layer; 1 = every channel uses its full
+    /// 7-bit range (a channel that never exceeds a tenth of the layer's maximum is no longer
+    /// resolved in 13 steps, but the next layer's folded rows then span larger ranges);
+    /// 0.5 (default, the geometric mean) measured best (`test_agreement_paper_net`).
+    pub act_channel_alpha: f64,
 }
 
 impl Default for QuantConfig {
@@ -102,6 +116,7 @@ impl Default for QuantConfig {
             input_max: 1.0,
             act_percentile: 1.0,
             bias_correction: true,
+            act_channel_alpha: 0.5,
         }
     }
 }
@@ -130,7 +145,7 @@ pub struct LayerReport {
     pub in_dim: usize,
     /// Output width.
     pub out_dim: usize,
-    /// Scale of the layer's int8 input.
+    /// Scale of the layer's int8 input (the largest, with per-channel activation scales).
     pub in_scale: f64,
     /// Smallest per-channel weight scale.
     pub weight_scale_min: f64,
@@ -139,7 +154,8 @@ pub struct LayerReport {
     /// Hidden layers: the calibrated activation maximum (after the percentile); `None` for
     /// the output layer.
     pub act_max: Option<f64>,
-    /// Scale of the layer's output (int8 activation, or the common i32 Q scale).
+    /// Scale of the layer's output (the largest channel's int8 activation scale, or the
+    /// common i32 Q scale).
     pub out_scale: f64,
     /// Smallest and largest shift used.
     pub shift_range: (i8, i8),
@@ -307,6 +323,8 @@ pub struct CalibrationStats {
     /// Per hidden layer: the `percentile` quantile of all its post-ReLU outputs
     /// (1.0 = the maximum).
     pub act_max: Vec<f64>,
+    /// Per hidden layer, per channel: the maximum post-ReLU output.
+    pub channel_max: Vec<Vec<f64>>,
     /// Per layer (input first): the mean of each of its input features.
     pub input_mean: Vec<Vec<f64>>,
 }
@@ -334,6 +352,8 @@ pub fn calibrate(
     let hidden = views.len().saturating_sub(1);
     let keep_all = percentile < 1.0;
     let mut act_max = vec![0.0f64; hidden];
+    let mut channel_max: Vec<Vec<f64>> =
+        dims[..hidden].iter().map(|&(_, o)| vec![0.0; o]).collect();
     let mut sums: Vec<Vec<f64>> = dims.iter().map(|&(i, _)| vec![0.0; i]).collect();
     let mut values: Vec<Vec<f32>> = vec![Vec::new(); if keep_all { hidden } else { 0 }];
     for obs in calibration {
@@ -355,6 +375,9 @@ pub fn calibrate(
             view.forward(&x, &mut y, Activation::Relu)?;
             let m = y.iter().fold(0.0f32, |a, &v| a.max(v));
             act_max[l] = act_max[l].max(f64::from(m));
+            for (c, &v) in channel_max[l].iter_mut().zip(&y) {
+                *c = c.max(f64::from(v));
+            }
             if keep_all {
                 values[l].extend_from_slice(&y);
             }
@@ -375,6 +398,7 @@ pub fn calibrate(
         .collect();
     Ok(CalibrationStats {
         act_max,
+        channel_max,
         input_mean,
     })
 }
@@ -427,10 +451,14 @@ pub fn quantise(
     if !(cfg.input_max.is_finite() && cfg.input_max > 0.0) {
         return Err(QuantError::NonFinite);
     }
+    if !(cfg.act_channel_alpha.is_finite() && (0.0..=1.0).contains(&cfg.act_channel_alpha)) {
+        return Err(QuantError::NonFinite);
+    }
     let stats = calibrate(fingerprint, layers, calibration, cfg.act_percentile)?;
     let input_scale = f64::from(cfg.input_max) / 127.0;
     let last = layers.len() - 1;
-    let mut s_in = input_scale;
+    // Scale of each input feature of the current layer.
+    let mut s_in = vec![input_scale; dims[0].0];
     let mut owned = Vec::with_capacity(layers.len());
     let mut reports = Vec::with_capacity(layers.len());
     let mut output_scale = 1.0f64;
@@ -440,16 +468,25 @@ pub fn quantise(
         let mut b_q = Vec::with_capacity(out_dim);
         let mut bound = Vec::with_capacity(out_dim);
         let mean = &stats.input_mean[l];
+        let s_ref = s_in.iter().copied().fold(0.0f64, f64::max);
         for (row, &bias) in w.chunks_exact(in_dim).zip(b) {
-            let wmax = row.iter().fold(0.0f64, |a, &v| a.max(f64::from(v).abs()));
+            // The row as it multiplies the integer inputs, w[o][i] * s_in[i], in units of the
+            // largest input scale (so that one scale per layer gives the row itself, exactly).
+            let folded = row
+                .iter()
+                .zip(&s_in)
+                .map(|(&v, &s)| f64::from(v) * (s / s_ref));
+            let wmax = folded.clone().fold(0.0f64, |a, v| a.max(v.abs()));
             let s_w = if wmax > 0.0 { wmax / 127.0 } else { 1.0 };
+            // Accumulator scale of the channel (real = acc * acc_scale).
+            let acc_scale = s_w * s_ref;
             let mut abs_sum = 0i64;
             // Mean output shift caused by rounding this row: sum_i (w_hat - w) * E[x_i].
             let mut shift_mean = 0.0f64;
-            for (&v, &mu) in row.iter().zip(mean) {
-                let q = (f64::from(v) / s_w).round().clamp(-127.0, 127.0) as i8;
+            for ((f, &s), &mu) in folded.zip(&s_in).zip(mean) {
+                let q = (f / s_w).round().clamp(-127.0, 127.0) as i8;
                 abs_sum += i64::from(q).abs();
-                shift_mean += (f64::from(q) * s_w - f64::from(v)) * mu;
+                shift_mean += (f64::from(q) * s_w - f) * (s_ref / s) * mu;
                 w_q.push(q);
             }
             let corrected = if cfg.bias_correction {
@@ -457,7 +494,6 @@ pub fn quantise(
             } else {
                 f64::from(bias)
             };
-            let acc_scale = s_in * s_w;
             let bq = (corrected / acc_scale)
                 .round()
                 .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
@@ -465,7 +501,8 @@ pub fn quantise(
             s_acc.push(acc_scale);
             b_q.push(bq);
         }
-        let (act_max, s_out) = if l == last {
+        // Output scale of every channel.
+        let (act_max, s_out): (Option<f64>, Vec<f64>) = if l == last {
             let worst = bound
                 .iter()
                 .zip(&s_acc)
@@ -476,32 +513,55 @@ pub fn quantise(
             } else {
                 1.0
             };
-            (None, s_q)
+            (None, vec![s_q; out_dim])
         } else {
-            let m = stats.act_max[l];
-            (Some(m), if m > 0.0 { m / 127.0 } else { 1.0 / 127.0 })
+            let layer_max = stats.act_max[l];
+            let alpha = cfg.act_channel_alpha;
+            let scales = stats.channel_max[l]
+                .iter()
+                .map(|&c| {
+                    // A channel never active in calibration keeps the layer's scale.
+                    let c = if c > 0.0 { c.min(layer_max) } else { layer_max };
+                    let m = layer_max.powf(1.0 - alpha) * c.powf(alpha);
+                    if m > 0.0 {
+                        m / 127.0
+                    } else {
+                        1.0 / 127.0
+                    }
+                })
+                .collect();
+            (Some(layer_max), scales)
         };
         let mut mult = Vec::with_capacity(out_dim);
         let mut shift = Vec::with_capacity(out_dim);
-        for (&sa, &n) in s_acc.iter().zip(&bound) {
+        for ((&sa, &n), &so) in s_acc.iter().zip(&bound).zip(&s_out) {
             // A channel whose accumulator is always 0 needs no multiplier.
             let (m, s) = if n == 0 {
                 (0, 0)
             } else {
-                quantize_multiplier(sa / s_out)?
+                quantize_multiplier(sa / so)?
             };
             mult.push(m);
             shift.push(s);
         }
-        let ws = s_acc.iter().map(|&sa| sa / s_in);
+        // Weight scales in the real domain: acc_scale / s_in of the row's largest term.
+        let ws = w.chunks_exact(in_dim).zip(&s_acc).map(|(row, &sa)| {
+            let wmax = row.iter().fold(0.0f64, |a, &v| a.max(f64::from(v).abs()));
+            if wmax > 0.0 {
+                wmax / 127.0
+            } else {
+                sa
+            }
+        });
+        let fold = |v: &[f64], f: fn(f64, f64) -> f64, init: f64| v.iter().copied().fold(init, f);
         reports.push(LayerReport {
             in_dim,
             out_dim,
-            in_scale: s_in,
+            in_scale: fold(&s_in, f64::max, 0.0),
             weight_scale_min: ws.clone().fold(f64::INFINITY, f64::min),
             weight_scale_max: ws.fold(0.0, f64::max),
             act_max,
-            out_scale: s_out,
+            out_scale: fold(&s_out, f64::max, 0.0),
             shift_range: (
                 shift.iter().copied().min().unwrap_or(0),
                 shift.iter().copied().max().unwrap_or(0),
@@ -516,7 +576,7 @@ pub fn quantise(
             shift: shift.iter().flat_map(|v| v.to_le_bytes()).collect(),
         });
         if l == last {
-            output_scale = s_out;
+            output_scale = s_out[0];
         }
         s_in = s_out;
     }
@@ -770,6 +830,7 @@ mod tests {
         let calib = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
         let cfg = QuantConfig {
             bias_correction: false,
+            act_channel_alpha: 0.0,
             ..QuantConfig::default()
         };
         let q = quantise(&fp, &layers, &calib, &cfg).unwrap();
@@ -790,15 +851,42 @@ mod tests {
         let mut qf = [0.0f32];
         net.q_values_f32(&[1.0, 0.0], &mut qf).unwrap();
         assert!((qf[0] - 1.75).abs() < 0.02, "{}", qf[0]);
+        // One scale per layer: the output row [1, 1] quantises to [127, 127].
+        assert_eq!(net.layers()[1].weights(), &[127, 127]);
+
+        // Per-channel scales (alpha = 1): the hidden channels' maxima are 1.5 and 0.5, so
+        // their scales are 1.5/127 and 0.5/127, and the output row as it multiplies them,
+        // [1.5, 0.5] / 127, quantises to [127, round(127 / 3) = 42].
+        let per_channel = QuantConfig {
+            act_channel_alpha: 1.0,
+            ..cfg
+        };
+        let q = quantise(&fp, &layers, &calib, &per_channel).unwrap();
+        let blob = Blob::parse(&q.blob).unwrap();
+        let Network::Int8(net) = blob.network() else {
+            panic!("kind")
+        };
+        assert_eq!(net.layers()[0].weights(), &[127, (-64i8) as u8, 64, 127]);
+        assert_eq!(net.layers()[1].weights(), &[127, 42]);
+        for (x, want) in [([1.0, 0.0], 1.75), ([0.0, 1.0], 0.5), ([0.5, 0.5], 1.125)] {
+            net.q_values_f32(&x, &mut qf).unwrap();
+            assert!((qf[0] - want).abs() < 0.02, "{x:?}: {}", qf[0]);
+        }
+        let bad = QuantConfig {
+            act_channel_alpha: 1.5,
+            ..cfg
+        };
+        assert!(quantise(&fp, &layers, &calib, &bad).is_err());
     }
 
     /// int8 vs f32 argmax agreement on the paper-size network: He-uniform random weights
     /// (seed 42), 1000 calibration and 5000 test observations uniform in [0, 1], each
     /// action legal with probability 1/2 (and, separately, all legal).
     ///
-    /// Measured: exact agreement 0.9730 masked / 0.9600 all legal; on decisive decisions
-    /// (f32 top-two gap above 1 % of the legal Q range; 87 % / 79 % of them) 0.9988 /
-    /// 0.9995; max regret 1.4 % of the Q range, mean 0.01 %. A random deep ReLU net on
+    /// Measured (default `act_channel_alpha` 0.5; one scale per layer in brackets): exact
+    /// agreement 0.9752 [0.9730] masked / 0.9692 [0.9600] all legal; on decisive decisions
+    /// (f32 top-two gap above 1 % of the legal Q range; 87 % / 79 % of them) 1.0000
+    /// [0.9988] / 1.0000 [0.9995]; max regret 0.9 % [1.4 %] of the Q range, mean 0.006 %. A random deep ReLU net on
     /// uniform inputs picks among a handful of near-tied actions (8 distinct argmaxes over
     /// 2000 inputs), so exact agreement is dominated by ties: quantising only the input
     /// (127 steps) already flips 0.75 % of these decisions, and 8-bit activations cap it
