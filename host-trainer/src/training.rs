@@ -65,9 +65,11 @@ pub const DEFAULT_SLOTS: u64 = 600_000;
 /// [`crate::dqn::Mlp::init_he`]), Adam with the paper's lr 1e-4, Double DQN, Huber loss,
 /// gradient clipping at norm 10, batch 64, one learn step per slot. Tuned on the paper preset
 /// for [`DEFAULT_SLOTS`] (README "Training" has the measurements): episode ends bootstrap as time
-/// limits; gamma 0.9 (a horizon of about 10 slots, what one UAV needs to come back to one of its
-/// ~12 clusters; with 0.99 and the time-limit ends the Q-values are 10 times larger and 600 000
-/// slots are not enough); 3-step returns; epsilon from 1 to 0.05 over the first half of
+/// limits; gamma 0.8 (a horizon of about 5 slots: scheduling a cluster pays off in the slots that
+/// follow, and with 0.99 and time-limit ends the Q-values are 20 times larger and 600 000 slots
+/// are not enough: at lambda = 25, gamma 0.99 / 0.95 / 0.9 / 0.8 / 0.7 reached a score
+/// `age + lambda power` of 8.82 / 7.56 / 7.26 / 7.12 / 7.12); half of the exploratory decisions
+/// follow the Tour baseline (`guide_fraction` 0.5: 7.12 -> 6.99 at gamma 0.8); 3-step returns; epsilon from 1 to 0.05 over the first half of
 /// the budget (with a short schedule the greedy policy locks onto a few clusters before the
 /// network has learned which clusters are old, and its own data then cannot teach it); 5 000
 /// slots of warm-up; hard target copies every 1 000 learn steps; rewards scaled by 0.2 (per-slot
@@ -80,7 +82,7 @@ pub fn default_config(seed: u64) -> DqnConfig {
         init: WeightInit::He,
         buffer_size: 100_000,
         batch_size: 64,
-        gamma: 0.9,
+        gamma: 0.8,
         n_step: 3,
         learning_rate: 1e-4,
         max_grad_norm: Some(10.0),
@@ -95,6 +97,7 @@ pub fn default_config(seed: u64) -> DqnConfig {
         reward_scale: 0.2,
         age_potential: 0.0,
         bootstrap_at_end: true,
+        guide_fraction: 0.5,
         ..DqnConfig::default()
     }
 }

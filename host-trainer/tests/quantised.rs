@@ -85,13 +85,13 @@ fn int8_tracks_float_over_evaluation_rollouts() {
         "fixture int8 vs f32: agreement {:.4} over {} decisions, d_age {:+.4}, d_power {:+.4}",
         a.agreement, a.decisions, a.rel_delta_age, a.rel_delta_power
     );
-    // Measured on this fixture (a weak 32x32 policy with many near-tied Q-values): agreement
-    // 0.718, age +1.0 %, power -6.2 %. The bounds leave a little room, no more.
+    // Measured on this fixture (a small 32x32 policy, held-out age 7.47, power 0.032 mW):
+    // agreement 0.898, age +2.2 %, power -2.8 %. The bounds leave a little room, no more.
     assert!(a.decisions > 10_000);
-    assert!(a.agreement >= 0.70, "agreement {}", a.agreement);
-    assert!(a.rel_delta_age.abs() <= 0.02, "age {}", a.rel_delta_age);
+    assert!(a.agreement >= 0.87, "agreement {}", a.agreement);
+    assert!(a.rel_delta_age.abs() <= 0.03, "age {}", a.rel_delta_age);
     assert!(
-        a.rel_delta_power.abs() <= 0.08,
+        a.rel_delta_power.abs() <= 0.04,
         "power {}",
         a.rel_delta_power
     );
