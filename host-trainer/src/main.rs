@@ -2,6 +2,7 @@
 //!
 //! Run `host-trainer --help` for the commands.
 
+use host_trainer::dqn::ComputeDevice;
 use host_trainer::training::{self, RunBudget, TrainOptions};
 use host_trainer::{eval, scenario, sweep, util};
 
@@ -251,9 +252,10 @@ struct NetArgs {
     /// Learn-step engine: native (hand-written f32, default) or burn (autodiff reference).
     #[arg(long)]
     engine: Option<String>,
-    /// Compute device; only `cpu` in this build (no GPU backend compiled in).
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    /// Where burn's learn step runs (with --engine burn): cpu (default), cuda, cuda:N or wgpu.
+    /// GPU backends are cargo features (`--features cuda` / `--features wgpu`).
+    #[arg(long)]
+    device: Option<String>,
     /// JSON object of DQN settings that replace the defaults (field names of config.json's `dqn`).
     #[arg(long)]
     dqn_config: Option<PathBuf>,
@@ -281,8 +283,14 @@ impl NetArgs {
         mission_slots: Option<u32>,
         quiet: bool,
     ) -> Result<TrainOptions> {
-        training::check_device(&self.device)?;
+        let device = self
+            .device
+            .as_deref()
+            .map(ComputeDevice::parse)
+            .transpose()
+            .map_err(anyhow::Error::msg)?;
         Ok(TrainOptions {
+            device,
             scenario,
             lambda,
             out,

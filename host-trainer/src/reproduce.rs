@@ -839,6 +839,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         seed: Some(o.seed),
         hidden: plan.hidden.clone(),
         engine: None,
+        device: None,
         dqn_config,
         resume: false,
         mission_slots: None,

@@ -31,8 +31,8 @@ use serde_json::json;
 
 use crate::dqn::train::Callbacks;
 use crate::dqn::{
-    load_checkpoint_with_meta, save_checkpoint_with_meta, Budget, Control, DqnConfig, Engine,
-    EpisodeMetrics, TargetUpdate, Trainer, WeightInit, WorldEnv,
+    load_checkpoint_with_meta, save_checkpoint_with_meta, Budget, ComputeDevice, Control,
+    DqnConfig, Engine, EpisodeMetrics, TargetUpdate, Trainer, WeightInit, WorldEnv,
 };
 use crate::dqn_policy::{hash_hex, CheckpointMeta, DqnPolicy, META_FORMAT};
 use crate::eval::{self, EvalSettings, PolicyResult};
@@ -169,6 +169,8 @@ pub struct TrainOptions {
     pub hidden: Option<Vec<usize>>,
     /// Engine; `None` = native.
     pub engine: Option<Engine>,
+    /// Device of the burn engine; `None` = the CPU (or `--dqn-config`'s).
+    pub device: Option<ComputeDevice>,
     /// A JSON file with [`DqnConfig`] fields that replace the defaults.
     pub dqn_config: Option<PathBuf>,
     /// Continue the run in `out` from its `latest.ckpt`.
@@ -233,7 +235,7 @@ pub struct RunConfig {
     pub eval_episodes: u32,
     /// ...with base seed `derive_seed(seed, HELD_OUT)`.
     pub eval_seed: u64,
-    /// Compute device.
+    /// Compute device of the learn step (also in `dqn.device`).
     pub device: String,
     /// The full DQN configuration.
     pub dqn: DqnConfig,
@@ -270,16 +272,6 @@ pub fn parse_engine(s: &str) -> Result<Engine> {
         "native" => Ok(Engine::Native),
         "burn" => Ok(Engine::Burn),
         other => bail!("unknown engine `{other}` (expected native or burn)"),
-    }
-}
-
-/// Checks `--device`: this build trains on the CPU only.
-pub fn check_device(device: &str) -> Result<()> {
-    match device {
-        "cpu" => Ok(()),
-        other => bail!(
-            "device `{other}` is not available: this build has CPU training only (the native engine, and burn's flex backend with --engine burn); burn's GPU backends (wgpu, cuda) are not compiled in"
-        ),
     }
 }
 
@@ -322,6 +314,9 @@ pub fn build_config(o: &TrainOptions) -> Result<DqnConfig> {
     }
     if let Some(e) = o.engine {
         cfg.engine = e;
+    }
+    if let Some(d) = o.device {
+        cfg.device = d;
     }
     cfg.validate().context("invalid DQN configuration")?;
     Ok(cfg)
@@ -388,13 +383,18 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok());
         let cfg = trainer.config();
-        if o.seed.is_some() || o.hidden.is_some() || o.engine.is_some() || o.dqn_config.is_some() {
+        if o.seed.is_some()
+            || o.hidden.is_some()
+            || o.engine.is_some()
+            || o.device.is_some()
+            || o.dqn_config.is_some()
+        {
             let asked = build_config(&TrainOptions {
                 seed: Some(o.seed.unwrap_or(cfg.seed)),
                 ..o.clone()
             })?;
             if asked != *cfg {
-                bail!("--resume continues the run's own configuration, and --seed / --hidden / --engine / --dqn-config ask for another one; drop them (or start a new run)");
+                bail!("--resume continues the run's own configuration, and --seed / --hidden / --engine / --device / --dqn-config ask for another one; drop them (or start a new run)");
             }
         }
         let budget = if o.budget.is_empty() {
@@ -435,7 +435,7 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     let mut env = env
         .with_age_shaping(cfg.age_potential, cfg.gamma)
         .with_truncation(cfg.bootstrap_at_end)
-        .with_guide((cfg.guide_fraction > 0.0).then_some(o.lambda as f32));
+        .with_guide((cfg.guide_fraction > 0.0).then_some(o.lambda));
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create run folder {}", o.out.display()))?;
     let eval_seed = derive_seed(cfg.seed, HELD_OUT);
@@ -456,7 +456,11 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
         eval_every: o.eval_every,
         eval_episodes: o.eval_episodes,
         eval_seed,
-        device: "cpu".into(),
+        device: match (cfg.engine, cfg.device) {
+            (_, ComputeDevice::Cpu) | (Engine::Native, _) => "cpu".into(),
+            (Engine::Burn, ComputeDevice::Cuda(i)) => format!("cuda:{i}"),
+            (Engine::Burn, ComputeDevice::Wgpu) => "wgpu".into(),
+        },
         dqn: cfg.clone(),
         sizes,
         scenario_config: serde_json::to_value(dep.config)?,

@@ -201,7 +201,20 @@ fn bad_train_flags_are_one_line_errors() {
     let settings = small_settings(&d);
     let run = d.join("run");
     for (extra, needle) in [
-        (&["--device", "cuda"][..], "device `cuda`"),
+        // (Built without the GPU features, as the suite builds it.)
+        (
+            &["--device", "cuda", "--engine", "burn"][..],
+            "--features cuda",
+        ),
+        (
+            &["--device", "wgpu", "--engine", "burn"][..],
+            "--features wgpu",
+        ),
+        (&["--device", "tpu"][..], "unknown device `tpu`"),
+        (
+            &["--device", "cpu", "--engine", "gpu"][..],
+            "unknown engine",
+        ),
         (&["--hidden", "64,x"][..], "hidden width"),
         (&["--engine", "torch"][..], "unknown engine"),
         (&["--slots", "0"][..], "at least 1"),

@@ -15,6 +15,7 @@ use super::mlp::{bit, Mlp, PlainLayers, ShapeError};
 use super::native::StepParams;
 use super::qnet::QNet;
 use super::replay::Batch;
+use super::ComputeDevice;
 
 /// Online network (autodiff), target network (plain device), burn Adam, and an `f32` mirror of
 /// the online weights for acting.
@@ -59,10 +60,22 @@ fn adam(p: &StepParams) -> ModuleOptimizer {
         .init()
 }
 
+/// burn's device for `d`. A GPU device this build lacks the feature for cannot get here
+/// ([`ComputeDevice::parse`] refuses it); should one arrive anyway, the CPU runs the step.
+pub fn burn_device(d: ComputeDevice) -> Device {
+    match d {
+        #[cfg(feature = "cuda")]
+        ComputeDevice::Cuda(i) => Device::cuda(i),
+        #[cfg(feature = "wgpu")]
+        ComputeDevice::Wgpu => Device::wgpu(burn::tensor::DeviceKind::DefaultDevice),
+        _ => Device::flex(),
+    }
+}
+
 impl BurnLearner {
-    /// A learner starting from `online` (the target a copy), on `Device::flex()`.
+    /// A learner starting from `online` (the target a copy), on `p.device`.
     pub fn new(online: &Mlp, p: StepParams) -> Self {
-        let device = Device::flex().autodiff();
+        let device = burn_device(p.device).autodiff();
         let layers = online.to_layers();
         let online_net = QNet::from_layers(&layers, &device).expect("valid network");
         let target = QNet::from_layers(&layers, &device.clone().inner()).expect("valid network");
@@ -164,7 +177,7 @@ impl BurnLearner {
         p: StepParams,
     ) -> Result<Self, BurnRecordError> {
         let err = |e: burn::store::RecordError| BurnRecordError(e.to_string());
-        let device = Device::flex().autodiff();
+        let device = burn_device(p.device).autodiff();
         let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(state.online_burnpack.clone()))
             .map_err(err)?;
         let online = QNet::new(dims, &device)

@@ -16,6 +16,57 @@ pub enum Engine {
     Burn,
 }
 
+/// Where burn's learn step runs (`--engine burn`; the native engine always runs on the CPU).
+///
+/// GPU backends are cargo features of host-trainer, off by default (each pulls in a large
+/// build): `cuda` (burn's CubeCL CUDA backend; needs the NVIDIA driver and CUDA runtime at run
+/// time) and `wgpu` (Vulkan / Metal / DX12 through wgpu). Acting, replay and evaluation stay on
+/// the CPU in every case; only the batch's forward, backward and Adam step move.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "kind", content = "index")]
+pub enum ComputeDevice {
+    /// burn's pure-Rust flex CPU backend.
+    #[default]
+    Cpu,
+    /// CUDA device `index` (feature `cuda`).
+    Cuda(usize),
+    /// The default wgpu adapter (feature `wgpu`).
+    Wgpu,
+}
+
+impl ComputeDevice {
+    /// Parses `cpu`, `cuda`, `cuda:N` or `wgpu`; says which feature a GPU device needs when this
+    /// build lacks it.
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let d = match s {
+            "cpu" => Self::Cpu,
+            "cuda" => Self::Cuda(0),
+            "wgpu" => Self::Wgpu,
+            other => match other.strip_prefix("cuda:").map(str::parse::<usize>) {
+                Some(Ok(i)) => Self::Cuda(i),
+                _ => {
+                    return Err(format!(
+                        "unknown device `{other}` (expected cpu, cuda, cuda:N or wgpu)"
+                    ))
+                }
+            },
+        };
+        let missing = match d {
+            Self::Cpu => None,
+            Self::Cuda(_) if !cfg!(feature = "cuda") => Some("cuda"),
+            Self::Wgpu if !cfg!(feature = "wgpu") => Some("wgpu"),
+            _ => None,
+        };
+        match missing {
+            Some(f) => Err(format!(
+                "device `{s}` needs burn's {f} backend, which this build does not include: rebuild \
+                 with `cargo build --release -p host-trainer --features {f}`"
+            )),
+            None => Ok(d),
+        }
+    }
+}
+
 /// Initial weights of the Q-network.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -54,6 +105,8 @@ pub struct DqnConfig {
     pub seed: u64,
     /// Implementation of the learn step.
     pub engine: Engine,
+    /// Where the burn engine's learn step runs (the native engine needs [`ComputeDevice::Cpu`]).
+    pub device: ComputeDevice,
     /// Hidden layer widths of the Q-network, ReLU after each (paper: 64, 128, 256, 128, 128).
     pub hidden: Vec<usize>,
     /// Initial weights.
@@ -117,6 +170,7 @@ impl Default for DqnConfig {
         Self {
             seed: 1,
             engine: Engine::Native,
+            device: ComputeDevice::Cpu,
             hidden: vec![64, 128, 256, 128, 128],
             init: WeightInit::He,
             buffer_size: 100_000,
@@ -162,6 +216,8 @@ pub enum ConfigError {
     BadTargetUpdate,
     /// `train_frequency` or `n_step` is zero.
     BadFrequency,
+    /// A GPU device with the native engine (it runs on the CPU only).
+    DeviceNeedsBurn,
 }
 
 impl fmt::Display for ConfigError {
@@ -176,6 +232,9 @@ impl fmt::Display for ConfigError {
             Self::BadEpsilon => "start_e, end_e and guide_fraction must be in [0, 1]",
             Self::BadTargetUpdate => "target update needs period >= 1 or tau in (0, 1]",
             Self::BadFrequency => "train_frequency and n_step must be >= 1",
+            Self::DeviceNeedsBurn => {
+                "the native engine runs on the CPU only: use --engine burn for a GPU device"
+            }
         })
     }
 }
@@ -251,6 +310,9 @@ impl DqnConfig {
         if self.train_frequency == 0 || self.n_step == 0 {
             return Err(ConfigError::BadFrequency);
         }
+        if self.engine == Engine::Native && self.device != ComputeDevice::Cpu {
+            return Err(ConfigError::DeviceNeedsBurn);
+        }
         Ok(())
     }
 }
@@ -258,6 +320,33 @@ impl DqnConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn devices_parse_and_name_the_missing_feature() {
+        assert_eq!(ComputeDevice::parse("cpu"), Ok(ComputeDevice::Cpu));
+        assert!(ComputeDevice::parse("tpu")
+            .unwrap_err()
+            .contains("unknown device"));
+        assert!(ComputeDevice::parse("cuda:x").is_err());
+        for (s, want, feature) in [
+            ("cuda", ComputeDevice::Cuda(0), "cuda"),
+            ("cuda:3", ComputeDevice::Cuda(3), "cuda"),
+            ("wgpu", ComputeDevice::Wgpu, "wgpu"),
+        ] {
+            match ComputeDevice::parse(s) {
+                Ok(d) => assert_eq!(d, want),
+                Err(e) => assert!(e.contains(&format!("--features {feature}")), "{e}"),
+            }
+        }
+        // A config written before the field existed reads as the CPU.
+        let c: DqnConfig = serde_json::from_str("{}").unwrap();
+        assert_eq!(c.device, ComputeDevice::Cpu);
+        let j = serde_json::to_string(&ComputeDevice::Cuda(1)).unwrap();
+        assert_eq!(
+            serde_json::from_str::<ComputeDevice>(&j).unwrap(),
+            ComputeDevice::Cuda(1)
+        );
+    }
 
     #[test]
     fn epsilon_schedule_values() {
@@ -312,5 +401,9 @@ mod tests {
             ConfigError::BadTargetUpdate
         );
         assert_eq!(bad(|c| c.train_frequency = 0), ConfigError::BadFrequency);
+        assert_eq!(
+            bad(|c| c.device = ComputeDevice::Cuda(0)),
+            ConfigError::DeviceNeedsBurn
+        );
     }
 }

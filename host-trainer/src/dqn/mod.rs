@@ -35,7 +35,7 @@ pub use checkpoint::{
     load_checkpoint, load_checkpoint_with_meta, save_checkpoint, save_checkpoint_with_meta,
     CheckpointError,
 };
-pub use config::{ConfigError, DqnConfig, Engine, TargetUpdate, WeightInit};
+pub use config::{ComputeDevice, ConfigError, DqnConfig, Engine, TargetUpdate, WeightInit};
 pub use env::MultiAgentEnv;
 pub use mlp::{Mlp, PlainLayers};
 pub use qnet::QNet;

@@ -30,6 +30,8 @@ pub struct StepParams {
     pub max_grad_norm: Option<f32>,
     /// Double DQN target.
     pub double_dqn: bool,
+    /// Where the burn engine runs (ignored by the native engine).
+    pub device: super::ComputeDevice,
 }
 
 impl StepParams {
@@ -43,6 +45,7 @@ impl StepParams {
             huber_delta: cfg.huber_delta,
             max_grad_norm: cfg.max_grad_norm,
             double_dqn: cfg.double_dqn,
+            device: cfg.device,
         }
     }
 }
@@ -385,6 +388,7 @@ mod tests {
             huber_delta: 1.0,
             max_grad_norm,
             double_dqn,
+            device: crate::dqn::ComputeDevice::Cpu,
         }
     }
 
