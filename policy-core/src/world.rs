@@ -396,11 +396,15 @@ impl World {
 
     /// Whether UAV `u` still has to decide in this slot (not landed, not yet acted).
     pub fn needs_decision(&self, u: usize) -> bool {
-        !self.done
-            && self
-                .uavs
-                .get(u)
-                .is_some_and(|s| !s.acted && !matches!(s.status, UavStatus::Charging { .. }))
+        !self.done && self.would_decide(u)
+    }
+
+    /// Whether UAV `u` would decide in this slot if the episode went on: not landed, not yet
+    /// acted (the episode's end aside).
+    fn would_decide(&self, u: usize) -> bool {
+        self.uavs
+            .get(u)
+            .is_some_and(|s| !s.acted && !matches!(s.status, UavStatus::Charging { .. }))
     }
 
     /// The safety shield's mask for UAV `u` now. A UAV that does not decide gets
@@ -417,11 +421,7 @@ impl World {
     /// this slot still gets [`ActionMask::idle`]). A learner that treats the end of an episode
     /// as a time limit bootstraps from the state it ends in, with this mask in the target's max.
     pub fn mask_continuing(&self, u: usize) -> ActionMask {
-        let deciding = self
-            .uavs
-            .get(u)
-            .is_some_and(|s| !s.acted && !matches!(s.status, UavStatus::Charging { .. }));
-        if !deciding {
+        if !self.would_decide(u) {
             return ActionMask::idle(self.clusters.len() as u8);
         }
         self.mask_of(u)

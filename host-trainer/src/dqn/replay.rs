@@ -336,38 +336,15 @@ impl PendingTransitions {
     /// The episode ended: stores every open transition with `done = true`.
     pub fn finish(&mut self, buf: &mut ReplayBuffer) {
         for queue in self.open.iter_mut() {
-            for o in queue.drain(..) {
-                buf.push(&Transition {
-                    obs: &o.obs,
-                    action: o.action,
-                    reward: o.reward,
-                    span: o.span,
-                    next_obs: &[],
-                    next_legal: &[],
-                    done: true,
-                });
-                self.spare.push(o.obs);
-            }
+            store_all(queue, &mut self.spare, buf, &[], &[], true);
         }
     }
 
     /// The episode stopped at a time limit: stores agent `u`'s open transitions with the
     /// state it stopped in as their next one (`done = false`, so they bootstrap from it).
     pub fn truncate(&mut self, u: usize, obs: &[f32], legal: &[u64], buf: &mut ReplayBuffer) {
-        let Some(queue) = self.open.get_mut(u) else {
-            return;
-        };
-        for o in queue.drain(..) {
-            buf.push(&Transition {
-                obs: &o.obs,
-                action: o.action,
-                reward: o.reward,
-                span: o.span,
-                next_obs: obs,
-                next_legal: legal,
-                done: false,
-            });
-            self.spare.push(o.obs);
+        if let Some(queue) = self.open.get_mut(u) {
+            store_all(queue, &mut self.spare, buf, obs, legal, false);
         }
     }
 
@@ -376,6 +353,30 @@ impl PendingTransitions {
         for queue in self.open.iter_mut() {
             self.spare.extend(queue.drain(..).map(|o| o.obs));
         }
+    }
+}
+
+/// Stores every transition of `queue` with the given next state (ignored when `done`) and
+/// keeps their observation buffers in `spare`.
+fn store_all(
+    queue: &mut std::collections::VecDeque<Open>,
+    spare: &mut Vec<Vec<f32>>,
+    buf: &mut ReplayBuffer,
+    next_obs: &[f32],
+    next_legal: &[u64],
+    done: bool,
+) {
+    for o in queue.drain(..) {
+        buf.push(&Transition {
+            obs: &o.obs,
+            action: o.action,
+            reward: o.reward,
+            span: o.span,
+            next_obs,
+            next_legal,
+            done,
+        });
+        spare.push(o.obs);
     }
 }
 
