@@ -54,7 +54,8 @@ fn main() {
             }
         }
     }
-    let int8 = quantise(&fp, &layers, &calib, &QuantConfig::default())
+    let steps = host_trainer::export::input_steps(dep).expect("input steps");
+    let int8 = quantise(&fp, &layers, &calib, &steps, &QuantConfig::default())
         .expect("quantise")
         .blob;
     let f32b = write_f32_blob(&fp, &layers).expect("f32 blob");

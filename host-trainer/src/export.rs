@@ -2,8 +2,14 @@
 //! flashable model blob, calibrated on rollouts of the scenario, with an agreement check.
 //!
 //! Seeds: calibration rollouts use `derive_seed(seed ^ CALIBRATION_STREAM, i)`, the
-//! agreement rollouts `derive_seed(seed, i)` (the evaluation's seeds), so the two never share
-//! an episode.
+//! agreement rollouts `derive_seed(seed, i)` (the evaluation's seeds) and the perturbed
+//! agreement rollouts `derive_seed(seed ^ PERTURBED_STREAM, i)`, so no two share an episode.
+//!
+//! Paper episodes start every UAV at its depot, so greedy rollouts of a deterministic policy
+//! repeat one trajectory. Calibration therefore follows the float policy but takes a random
+//! legal action with probability `calib_epsilon` (it covers the states around the greedy
+//! trajectory), and the check reports agreement twice: on the greedy trajectories (the
+//! policy as it flies) and on held-out perturbed ones (states it has not calibrated on).
 
 use std::path::{Path, PathBuf};
 
@@ -22,11 +28,22 @@ use crate::util::write_atomic;
 /// Stream tag separating calibration episodes from evaluation episodes.
 pub const CALIBRATION_STREAM: u64 = 0xCA11_B000;
 
+/// Stream tag of the perturbed agreement rollouts.
+pub const PERTURBED_STREAM: u64 = 0x9E27_0B00;
+
+/// Default probability of a random legal action in a calibration rollout.
+pub const DEFAULT_CALIB_EPSILON: f64 = 0.1;
+
+/// Probability of a random legal action in the perturbed agreement rollouts.
+pub const PERTURBED_EPSILON: f64 = 0.1;
+
 /// What `export` does.
 #[derive(Clone, Debug)]
 pub struct ExportSettings {
-    /// Paper-mode episodes of greedy float rollouts whose observations calibrate activations.
+    /// Paper-mode episodes of float rollouts whose observations calibrate activations.
     pub calib_episodes: u32,
+    /// Probability of a random legal action in a calibration rollout (0 = greedy).
+    pub calib_epsilon: f64,
     /// Episodes of the agreement check (int8 vs float).
     pub eval_episodes: u32,
     /// Reward weight (only for the reward column of the check).
@@ -58,6 +75,13 @@ pub struct AgreementSummary {
     pub rel_delta_age: f64,
     /// `(int8 - float) / float` of the ergodic power.
     pub rel_delta_power: f64,
+    /// Decisions compared along held-out perturbed float trajectories (a random legal
+    /// action with probability [`PERTURBED_EPSILON`]).
+    pub perturbed_decisions: u64,
+    /// Of those, decisions where int8 picked the float network's action.
+    pub perturbed_agreed: u64,
+    /// `perturbed_agreed / perturbed_decisions`.
+    pub perturbed_agreement: f64,
 }
 
 /// The outcome of an export.
@@ -77,10 +101,30 @@ pub struct ExportOutcome {
     pub agreement: AgreementSummary,
 }
 
-/// Records the observation of every decision of a greedy rollout.
+/// With probability `epsilon`, a uniformly random legal action of `m`.
+fn explore(
+    rng: &mut quant::SplitMix64,
+    epsilon: f64,
+    w: &World,
+    m: &policy_core::ActionMask,
+) -> Option<policy_core::Action> {
+    if epsilon <= 0.0 || f64::from(rng.next_f32()) >= epsilon {
+        return None;
+    }
+    let legal: Vec<usize> = (0..w.n_actions())
+        .filter(|&a| m.is_legal_index(a))
+        .collect();
+    let pick = *legal.get((rng.next_u64() % legal.len().max(1) as u64) as usize)?;
+    policy_core::Action::from_index(pick, w.n_clusters())
+}
+
+/// Records the observation of every decision of a rollout of `inner`, which takes a
+/// random legal action instead with probability `epsilon`.
 struct Recorder<'a> {
     inner: QNetPolicy<'a>,
     obs: &'a mut Vec<Vec<f32>>,
+    epsilon: f64,
+    rng: quant::SplitMix64,
 }
 
 impl Policy for Recorder<'_> {
@@ -91,16 +135,20 @@ impl Policy for Recorder<'_> {
         let mut o = [0.0f32; MAX_OBS];
         let n = w.observe(u, &mut o);
         self.obs.push(o[..n].to_vec());
-        self.inner.decide(w, u, m)
+        let a = self.inner.decide(w, u, m);
+        explore(&mut self.rng, self.epsilon, w, m).unwrap_or(a)
     }
 }
 
-/// Compares int8 with float on the float policy's decisions.
+/// Compares int8 with float on the float policy's decisions (which take a random legal
+/// action instead with probability `epsilon`).
 struct Comparator<'a> {
     float: QNetPolicy<'a>,
     int8: QNetPolicy<'a>,
     decisions: u64,
     agreed: u64,
+    epsilon: f64,
+    rng: quant::SplitMix64,
 }
 
 impl Policy for Comparator<'_> {
@@ -112,7 +160,7 @@ impl Policy for Comparator<'_> {
         let b = self.int8.decide(w, u, m);
         self.decisions += 1;
         self.agreed += u64::from(a == b);
-        a
+        explore(&mut self.rng, self.epsilon, w, m).unwrap_or(a)
     }
 }
 
@@ -155,6 +203,9 @@ pub fn quantise_layers(
     if s.calib_episodes == 0 {
         bail!("--calib-episodes must be at least 1");
     }
+    if !(0.0..=1.0).contains(&s.calib_epsilon) {
+        bail!("--calib-epsilon must be in [0, 1], got {}", s.calib_epsilon);
+    }
     let fp = dep.fingerprint();
     let f32_blob = quant::write_f32_blob(&fp, layers)
         .map_err(|e| anyhow::anyhow!("writing the f32 blob: {e}"))?;
@@ -166,6 +217,8 @@ pub fn quantise_layers(
         let mut rec = Recorder {
             inner: float,
             obs: &mut calib,
+            epsilon: s.calib_epsilon,
+            rng: quant::SplitMix64::new(s.seed ^ CALIBRATION_STREAM),
         };
         rollouts(
             dep,
@@ -175,7 +228,8 @@ pub fn quantise_layers(
             s.lambda,
         )?;
     }
-    let q = quant::quantise(&fp, layers, &calib, &QuantConfig::default())
+    let steps = input_steps(dep)?;
+    let q = quant::quantise(&fp, layers, &calib, &steps, &QuantConfig::default())
         .map_err(|e| anyhow::anyhow!("quantisation failed: {e}"))?;
     let int8_parsed = Blob::parse(&q.blob).context("re-reading the int8 blob")?;
     let int8 = QNetPolicy::new(*int8_parsed.network());
@@ -189,8 +243,25 @@ pub fn quantise_layers(
         int8,
         decisions: 0,
         agreed: 0,
+        epsilon: 0.0,
+        rng: quant::SplitMix64::new(s.seed),
     };
     let mf = rollouts(dep, &mut cmp, s.eval_episodes, eval_seed, s.lambda)?;
+    let mut perturbed = Comparator {
+        float,
+        int8,
+        decisions: 0,
+        agreed: 0,
+        epsilon: PERTURBED_EPSILON,
+        rng: quant::SplitMix64::new(s.seed ^ PERTURBED_STREAM),
+    };
+    rollouts(
+        dep,
+        &mut perturbed,
+        s.eval_episodes,
+        |i| derive_seed(s.seed ^ PERTURBED_STREAM, u64::from(i)),
+        s.lambda,
+    )?;
     let mut int8_only = int8;
     let mi = rollouts(dep, &mut int8_only, s.eval_episodes, eval_seed, s.lambda)?;
     let rel = |a: f64, b: f64| if b == 0.0 { 0.0 } else { (a - b) / b };
@@ -208,6 +279,13 @@ pub fn quantise_layers(
         int8_power_mw: mi.ergodic_power_mw(),
         rel_delta_age: rel(mi.ergodic_age(), mf.ergodic_age()),
         rel_delta_power: rel(mi.ergodic_power_mw(), mf.ergodic_power_mw()),
+        perturbed_decisions: perturbed.decisions,
+        perturbed_agreed: perturbed.agreed,
+        perturbed_agreement: if perturbed.decisions == 0 {
+            1.0
+        } else {
+            perturbed.agreed as f64 / perturbed.decisions as f64
+        },
     };
     Ok(Quantisation {
         int8_blob: q.blob,
@@ -283,6 +361,41 @@ pub fn rust_source(blob: &[u8], from: &Path) -> String {
     s
 }
 
+/// `steps` as distinct values with their counts in order of first appearance, e.g.
+/// `10 x4, 200 x4, 30 x25, 1 x25` (the observation layout's groups).
+pub fn steps_summary(steps: &[u8]) -> String {
+    let mut groups: Vec<(u8, usize)> = Vec::new();
+    for &k in steps {
+        match groups.iter_mut().find(|(v, _)| *v == k) {
+            Some((_, n)) => *n += 1,
+            None => groups.push((k, 1)),
+        }
+    }
+    groups
+        .iter()
+        .map(|(v, n)| format!("{v} x{n}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Codes per unit of each observation feature of `dep`: the largest multiple of the
+/// feature's denominator (`World::observation_denominators`) up to 255, so the feature is
+/// exact and every feature has nearly the same scale (about 1/255: a feature on a much
+/// coarser scale than the others would make its weights, folded per row with the input
+/// scales, lose their precision instead); 255 for a denominator above 255.
+pub fn input_steps(dep: &Deployment) -> Result<Vec<u8>> {
+    let w = World::new(dep, EpisodeMode::Paper)?;
+    let mut d = [0u16; MAX_OBS];
+    let n = w.observation_denominators(&mut d);
+    Ok(d[..n]
+        .iter()
+        .map(|&v| match v {
+            1..=255 => u8::try_from(255 / v * v).unwrap_or(u8::MAX),
+            _ => u8::MAX,
+        })
+        .collect())
+}
+
 /// Human-readable summary of an export.
 pub fn summary(o: &ExportOutcome) -> String {
     let mut s = format!(
@@ -294,8 +407,10 @@ pub fn summary(o: &ExportOutcome) -> String {
         o.f32_blob_path.display()
     );
     s.push_str(&format!(
-        "input scale {:.6e}, output scale {:.6e}, calibrated on {} observations\n",
-        o.report.input_scale, o.report.output_scale, o.report.calibration_len
+        "input steps per unit {}, output scale {:.6e}, calibrated on {} observations\n",
+        steps_summary(&o.report.input_steps),
+        o.report.output_scale,
+        o.report.calibration_len
     ));
     s.push_str("layer   in  out   in scale    w scale (min..max)        out scale   shifts\n");
     for (i, l) in o.report.layers.iter().enumerate() {
@@ -323,6 +438,11 @@ pub fn summary(o: &ExportOutcome) -> String {
         a.int8_power_mw,
         a.float_power_mw,
         100.0 * a.rel_delta_power
+    ));
+    s.push_str(&format!(
+        "int8 vs float on held-out perturbed trajectories (random action w.p. {PERTURBED_EPSILON}): {:.2}% of {} decisions agree\n",
+        100.0 * a.perturbed_agreement,
+        a.perturbed_decisions
     ));
     s
 }

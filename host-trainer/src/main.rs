@@ -38,9 +38,14 @@ enum Command {
         /// Output int8 blob; the f32 reference blob goes beside it as `*.f32.bin`.
         #[arg(long)]
         out: PathBuf,
-        /// Paper-mode episodes of greedy rollouts whose observations calibrate activations.
+        /// Paper-mode episodes of float-policy rollouts whose observations calibrate the
+        /// quantisation.
         #[arg(long, default_value_t = 50)]
         calib_episodes: u32,
+        /// Probability of a random legal action in a calibration rollout (paper episodes of a
+        /// greedy policy repeat one trajectory; 0 calibrates on exactly that).
+        #[arg(long, default_value_t = host_trainer::export::DEFAULT_CALIB_EPSILON)]
+        calib_epsilon: f64,
         /// Episodes of the int8-vs-float agreement check.
         #[arg(long, default_value_t = 200)]
         eval_episodes: u32,
@@ -360,6 +365,7 @@ fn run(cli: Cli) -> Result<()> {
             scenario,
             out,
             calib_episodes,
+            calib_epsilon,
             eval_episodes,
             lambda,
             seed,
@@ -378,6 +384,7 @@ fn run(cli: Cli) -> Result<()> {
             let file = ScenarioFile::load(&scenario)?;
             let settings = host_trainer::export::ExportSettings {
                 calib_episodes,
+                calib_epsilon,
                 eval_episodes,
                 lambda,
                 seed,
@@ -393,6 +400,7 @@ fn run(cli: Cli) -> Result<()> {
                     "scenario_file": scenario.display().to_string(),
                     "scenario_hash": format!("{:08x}", file.scenario_hash),
                     "calib_episodes": calib_episodes,
+                    "calib_epsilon": calib_epsilon,
                     "eval_episodes": eval_episodes,
                     "lambda": lambda,
                     "seed": seed,

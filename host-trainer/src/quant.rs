@@ -5,33 +5,42 @@
 //! folded here (microflow-rs style), so the device does an i32 dot product and one
 //! fixed-point requantisation per output:
 //!
-//! 1. Input scale `s_0 = input_max / 127` (observations are in [0, 1] by contract, so the
-//!    default `input_max` is 1.0 and no calibration is needed for it).
+//! 1. Input steps: feature `i` is coded as `round(x * k_i) - 128` (zero point -128, codes
+//!    for [0, 1]); `k_i` is given by the caller, normally the largest multiple of the
+//!    feature's denominator up to 255 (`export::input_steps`), which codes every
+//!    observation exactly at a scale near 1/255 for every feature.
 //! 2. Activation maxima: the f32 network runs over the calibration set; each hidden layer's
 //!    maximum post-ReLU output `A_l` (or a percentile, [`QuantConfig::act_percentile`]) and
 //!    each channel's own maximum `a_l[o]` give the channel's scale
-//!    `s_l[o] = A_l^(1 - alpha) a_l[o]^alpha / 127` (zero point 0; `alpha` =
-//!    [`QuantConfig::act_channel_alpha`], 0.5 by default). The default `A_l` is the maximum:
-//!    nothing seen in calibration is clipped, which matters more for the argmax than
-//!    resolution near 0.
+//!    `s_l[o] = A_l^(1 - alpha) a_l[o]^alpha / 255` (zero point -128, so the 256 codes span
+//!    `[0, s_l[o] * 255]`; `alpha` = [`QuantConfig::act_channel_alpha`], 0.5 by default).
+//!    The default `A_l` is the maximum: nothing seen in calibration is clipped, which
+//!    matters more for the argmax than resolution near 0.
 //! 3. Weights: each row as it multiplies the integer inputs, `w~[o][i] = w[o][i] s_in[i]`
 //!    (the input scales folded in), per output channel `s_acc[o] = max_i |w~[o][i]| / 127`,
-//!    `w_q = round(w~ / s_acc[o])` in [-127, 127]; `s_acc[o]` is the accumulator's scale.
-//! 4. Biases in accumulator scale: `b_q[o] = round(b'[o] / s_acc[o])`, where `b'` is
-//!    the bias less the mean output shift that rounding the row causes on the calibration
-//!    inputs, `sum_i (w_hat - w)[o][i] * E[x_i]` (bias correction; optional, default on).
+//!    `w_q` in [-127, 127]. By default the rounding is error feedback (GPTQ): the inputs of
+//!    a row are rounded one at a time and each rounding error is spread over the inputs
+//!    not yet rounded, weighted by how they co-vary on the calibration set as the int8
+//!    network sees it ([`QuantConfig::error_feedback`]); otherwise to nearest.
+//! 4. Biases in accumulator scale: `b_q[o] = round(b'[o] / s_acc[o]) + 128 sum_i w_q[o][i]`
+//!    (the zero point's term), where `b'` is the bias less the mean output shift that
+//!    rounding the row causes on the calibration inputs, `sum_i (w_hat - w)[o][i] * E[x_i]`
+//!    (bias correction; optional, default on).
 //! 5. Hidden multipliers: `M[o] = s_acc[o] / s_out[o]`, as a Q31 mantissa and shift
 //!    ([`quantize_multiplier`]).
 //! 6. Output: one scale `s_q` common to all actions, chosen so that the largest possible
-//!    accumulator of any channel (`|b_q| + 127 * sum |w_q|`) maps to 2^24: the integer
-//!    Q-values can never saturate and keep ~24 bits of resolution. `M[o] = s_in * s_w[o] / s_q`.
+//!    accumulator of any channel (`|b_q| + 128 * sum |w_q|`) maps to 2^24: the integer
+//!    Q-values can never saturate and keep ~24 bits of resolution. `M[o] = s_acc[o] / s_q`.
 //!
 //! All scale arithmetic is f64; the blob stores the folded integers and two f32 scales.
 
 use std::fmt;
 
 use policy_core::blob::{Blob, BlobError, BlobRepr, Fingerprint, LayerRecord, ModelKind};
-use policy_core::nn::{Activation, LayerF32View, Network, NnError, SHIFT_MAX, SHIFT_MIN};
+use policy_core::nn::{
+    quantize_input, Activation, LayerF32View, LayerI8View, Network, NnError, ACT_ZERO_POINT,
+    SHIFT_MAX, SHIFT_MIN,
+};
 
 /// One trained f32 layer: weights row-major `[out][in]`, biases `[out]`.
 pub type FloatLayer = (Vec<f32>, Vec<f32>);
@@ -53,6 +62,8 @@ pub enum QuantError {
     MultiplierOutOfRange,
     /// Observations and legality masks differ in number ([`argmax_agreement`]).
     MaskCount,
+    /// An input step is 0 ([`quantise`]).
+    BadInputSteps,
     /// Building or running a network failed.
     Nn(NnError),
     /// The written blob does not parse back.
@@ -67,6 +78,7 @@ impl fmt::Display for QuantError {
             QuantError::NonFinite => f.write_str("non-finite weight, bias or observation"),
             QuantError::MultiplierOutOfRange => f.write_str("multiplier not representable"),
             QuantError::MaskCount => f.write_str("observation and mask counts differ"),
+            QuantError::BadInputSteps => f.write_str("an input step is 0 (steps are 1..=255)"),
             QuantError::Nn(e) => write!(f, "network: {e}"),
             QuantError::Blob(e) => write!(f, "blob: {e}"),
         }
@@ -90,8 +102,6 @@ impl From<BlobError> for QuantError {
 /// Quantisation choices.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QuantConfig {
-    /// Largest observation feature; `input_scale = input_max / 127`. Default 1.0.
-    pub input_max: f32,
     /// Which quantile of each hidden layer's calibration activations sets its scale:
     /// 1.0 (default) takes the maximum; e.g. 0.9999 clips the top 0.01 %.
     pub act_percentile: f64,
@@ -99,24 +109,31 @@ pub struct QuantConfig {
     /// that rounding its weight row causes on the calibration inputs. Default on.
     pub bias_correction: bool,
     /// Per-channel activation scales, folded into the next layer's weights: hidden channel
-    /// `o` of layer `l` gets `s_l[o] = A_l^(1 - alpha) * a_l[o]^alpha / 127`, with `A_l` the
+    /// `o` of layer `l` gets `s_l[o] = A_l^(1 - alpha) * a_l[o]^alpha / 255`, with `A_l` the
     /// layer's calibration maximum (or percentile) and `a_l[o]` the channel's own maximum.
     /// The next layer reads `x_q[i] = x[i] / s_l[i]`, so its weight row is quantised as
     /// `w[o][i] * s_l[i]` (per output channel, as always); the device kernels do not change,
-    /// only the folded integers. 0 = one scale per layer; 1 = every channel uses its full
-    /// 7-bit range (a channel that never exceeds a tenth of the layer's maximum is no longer
-    /// resolved in 13 steps, but the next layer's folded rows then span larger ranges);
+    /// only the folded integers. 0 = one scale per layer; 1 = every channel uses all 256
+    /// codes (a channel that never exceeds a tenth of the layer's maximum is no longer
+    /// resolved in 26 steps, but the next layer's folded rows then span larger ranges);
     /// 0.5 (default, the geometric mean) measured best (`test_agreement_paper_net`).
     pub act_channel_alpha: f64,
+    /// Error-feedback weight rounding (GPTQ, Frantar et al. 2023; step 3 of the module
+    /// docs) on the int8 inputs each layer really receives in calibration. Default on.
+    pub error_feedback: bool,
+    /// Diagonal damping of the error-feedback rounding, relative to the mean diagonal of
+    /// the inputs' second moments. Default 0.01.
+    pub damping: f64,
 }
 
 impl Default for QuantConfig {
     fn default() -> Self {
         QuantConfig {
-            input_max: 1.0,
             act_percentile: 1.0,
             bias_correction: true,
             act_channel_alpha: 0.5,
+            error_feedback: true,
+            damping: 0.01,
         }
     }
 }
@@ -164,8 +181,8 @@ pub struct LayerReport {
 /// What [`quantise`] did.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct QuantReport {
-    /// Observation scale.
-    pub input_scale: f32,
+    /// Codes per unit of each observation feature.
+    pub input_steps: Vec<u8>,
     /// Scale of the i32 Q-values.
     pub output_scale: f32,
     /// The percentile used for activation maxima.
@@ -239,7 +256,7 @@ fn ratio(a: usize, b: usize) -> f64 {
 pub fn write_blob(
     fingerprint: &Fingerprint,
     kind: ModelKind,
-    input_scale: f32,
+    input_steps: &[u8],
     output_scale: f32,
     layers: &[OwnedLayer],
 ) -> Result<Vec<u8>, QuantError> {
@@ -260,8 +277,8 @@ pub fn write_blob(
     let repr = BlobRepr {
         fingerprint: *fingerprint,
         kind,
-        input_scale,
         output_scale,
+        input_steps,
         layers: &records,
     };
     let mut buf = vec![0u8; repr.buffer_len()?];
@@ -289,7 +306,7 @@ pub fn write_f32_blob(
             shift: Vec::new(),
         })
         .collect();
-    write_blob(fingerprint, ModelKind::F32, 1.0, 1.0, &owned)
+    write_blob(fingerprint, ModelKind::F32, &[], 1.0, &owned)
 }
 
 /// `(in, out)` of each layer, checked: `in` of layer 0 is the fingerprint's `obs_dim`, `out`
@@ -441,24 +458,46 @@ pub fn quantize_multiplier(real: f64) -> Result<(i32, i8), QuantError> {
 }
 
 /// Post-training quantisation of `layers` (see the module docs) into an int8 blob.
+///
+/// `input_steps`: codes per unit of each observation feature (1..=255; the feature's
+/// denominator where it is an integer over one up to 255, e.g. from
+/// `World::observation_denominators`, so that it is represented exactly); empty: 255 for
+/// every feature (features in [0, 1] in 255 steps).
 pub fn quantise(
     fingerprint: &Fingerprint,
     layers: &[FloatLayer],
     calibration: &[Vec<f32>],
+    input_steps: &[u8],
     cfg: &QuantConfig,
 ) -> Result<Quantised, QuantError> {
     let dims = layer_dims(fingerprint, layers)?;
-    if !(cfg.input_max.is_finite() && cfg.input_max > 0.0) {
-        return Err(QuantError::NonFinite);
-    }
+    let input_steps: Vec<u8> = if input_steps.is_empty() {
+        vec![255; dims[0].0]
+    } else if input_steps.len() != dims[0].0 {
+        return Err(QuantError::ShapeMismatch);
+    } else if input_steps.contains(&0) {
+        return Err(QuantError::BadInputSteps);
+    } else {
+        input_steps.to_vec()
+    };
     if !(cfg.act_channel_alpha.is_finite() && (0.0..=1.0).contains(&cfg.act_channel_alpha)) {
         return Err(QuantError::NonFinite);
     }
     let stats = calibrate(fingerprint, layers, calibration, cfg.act_percentile)?;
-    let input_scale = f64::from(cfg.input_max) / 127.0;
     let last = layers.len() - 1;
-    // Scale of each input feature of the current layer.
-    let mut s_in = vec![input_scale; dims[0].0];
+    // Scale of each input feature of the current layer (real value of one code).
+    let mut s_in: Vec<f64> = input_steps.iter().map(|&k| 1.0 / f64::from(k)).collect();
+    // The calibration set as the current layer of the int8 network sees it (the quantised
+    // layers so far run by the device kernels), for the error-feedback rounding.
+    let mut x_q: Vec<Vec<i8>> = calibration
+        .iter()
+        .map(|o| {
+            o.iter()
+                .zip(&input_steps)
+                .map(|(&v, &k)| quantize_input(v, f32::from(k)))
+                .collect()
+        })
+        .collect();
     let mut owned = Vec::with_capacity(layers.len());
     let mut reports = Vec::with_capacity(layers.len());
     let mut output_scale = 1.0f64;
@@ -469,22 +508,47 @@ pub fn quantise(
         let mut bound = Vec::with_capacity(out_dim);
         let mean = &stats.input_mean[l];
         let s_ref = s_in.iter().copied().fold(0.0f64, f64::max);
-        for (row, &bias) in w.chunks_exact(in_dim).zip(b) {
-            // The row as it multiplies the integer inputs, w[o][i] * s_in[i], in units of the
-            // largest input scale (so that one scale per layer gives the row itself, exactly).
-            let folded = row
-                .iter()
-                .zip(&s_in)
-                .map(|(&v, &s)| f64::from(v) * (s / s_ref));
-            let wmax = folded.clone().fold(0.0f64, |a, v| a.max(v.abs()));
-            let s_w = if wmax > 0.0 { wmax / 127.0 } else { 1.0 };
+        // Each row as it multiplies the integer inputs, w[o][i] * s_in[i], in units of the
+        // largest input scale (so that one scale per layer gives the row itself, exactly),
+        // and its per-channel grid step.
+        let folded: Vec<f64> = w
+            .chunks_exact(in_dim)
+            .flat_map(|row| {
+                row.iter()
+                    .zip(&s_in)
+                    .map(|(&v, &s)| f64::from(v) * (s / s_ref))
+            })
+            .collect();
+        let steps: Vec<f64> = folded
+            .chunks_exact(in_dim)
+            .map(|row| {
+                let wmax = row.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                if wmax > 0.0 {
+                    wmax / 127.0
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let rounded: Vec<i8> = if cfg.error_feedback {
+            let h = input_gram(&x_q, in_dim);
+            gptq(&folded, &steps, &h, in_dim, cfg.damping)
+        } else {
+            folded
+                .chunks_exact(in_dim)
+                .zip(&steps)
+                .flat_map(|(row, &s_w)| row.iter().map(move |&f| round_i8(f / s_w)))
+                .collect()
+        };
+        for (o, ((row, &bias), &s_w)) in folded.chunks_exact(in_dim).zip(b).zip(&steps).enumerate()
+        {
+            let q_row = &rounded[o * in_dim..(o + 1) * in_dim];
             // Accumulator scale of the channel (real = acc * acc_scale).
             let acc_scale = s_w * s_ref;
             let mut abs_sum = 0i64;
             // Mean output shift caused by rounding this row: sum_i (w_hat - w) * E[x_i].
             let mut shift_mean = 0.0f64;
-            for ((f, &s), &mu) in folded.zip(&s_in).zip(mean) {
-                let q = (f / s_w).round().clamp(-127.0, 127.0) as i8;
+            for (((&f, &q), &s), &mu) in row.iter().zip(q_row).zip(&s_in).zip(mean) {
                 abs_sum += i64::from(q).abs();
                 shift_mean += (f64::from(q) * s_w - f) * (s_ref / s) * mu;
                 w_q.push(q);
@@ -494,10 +558,15 @@ pub fn quantise(
             } else {
                 f64::from(bias)
             };
-            let bq = (corrected / acc_scale)
+            // The inputs are codes `x_q = x / s - 128`: `sum_i w_q x / s = sum_i w_q x_q +
+            // 128 sum_i w_q`, the zero point's term, folded into the bias.
+            let zero_point_term =
+                -f64::from(ACT_ZERO_POINT) * q_row.iter().map(|&q| f64::from(q)).sum::<f64>();
+            let bq = (corrected / acc_scale + zero_point_term)
                 .round()
                 .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
-            bound.push(i64::from(bq).abs() + 127 * abs_sum);
+            // |x_q| <= 128.
+            bound.push(i64::from(bq).abs() + 128 * abs_sum);
             s_acc.push(acc_scale);
             b_q.push(bq);
         }
@@ -524,9 +593,9 @@ pub fn quantise(
                     let c = if c > 0.0 { c.min(layer_max) } else { layer_max };
                     let m = layer_max.powf(1.0 - alpha) * c.powf(alpha);
                     if m > 0.0 {
-                        m / 127.0
+                        m / 255.0
                     } else {
-                        1.0 / 127.0
+                        1.0 / 255.0
                     }
                 })
                 .collect();
@@ -577,24 +646,39 @@ pub fn quantise(
         });
         if l == last {
             output_scale = s_out[0];
+        } else if cfg.error_feedback {
+            let layer = owned.last().ok_or(QuantError::ShapeMismatch)?;
+            let view = LayerI8View::new(
+                in_dim,
+                out_dim,
+                &layer.weights,
+                &layer.bias,
+                &layer.multiplier,
+                &layer.shift,
+            )?;
+            for xq in x_q.iter_mut() {
+                let mut yq = vec![0i8; out_dim];
+                view.forward_hidden(xq, &mut yq)?;
+                *xq = yq;
+            }
         }
         s_in = s_out;
     }
-    let (input_scale, output_scale) = (input_scale as f32, output_scale as f32);
+    let output_scale = output_scale as f32;
     if !(output_scale.is_finite() && output_scale > 0.0) {
         return Err(QuantError::NonFinite);
     }
     let blob = write_blob(
         fingerprint,
         ModelKind::Int8,
-        input_scale,
+        &input_steps,
         output_scale,
         &owned,
     )?;
     let n_params = dims.iter().map(|&(i, o)| i * o + o).sum();
     Ok(Quantised {
         report: QuantReport {
-            input_scale,
+            input_steps,
             output_scale,
             act_percentile: cfg.act_percentile,
             calibration_len: calibration.len(),
@@ -604,6 +688,130 @@ pub fn quantise(
         },
         blob,
     })
+}
+
+fn round_i8(v: f64) -> i8 {
+    v.round().clamp(-127.0, 127.0) as i8
+}
+
+/// `X^T X / n` of the int8 inputs `x` (n rows of `dim`) as the non-negative values they
+/// stand for (codes less the zero point), row-major `dim x dim`.
+fn input_gram(x: &[Vec<i8>], dim: usize) -> Vec<f64> {
+    let mut h = vec![0.0f64; dim * dim];
+    for row in x {
+        let v: Vec<f64> = row
+            .iter()
+            .map(|&q| f64::from(i32::from(q) - ACT_ZERO_POINT))
+            .collect();
+        for (i, &a) in v.iter().enumerate() {
+            if a == 0.0 {
+                continue;
+            }
+            for (hij, &c) in h[i * dim..(i + 1) * dim].iter_mut().zip(&v) {
+                *hij += a * c;
+            }
+        }
+    }
+    let n = x.len().max(1) as f64;
+    h.iter_mut().for_each(|v| *v /= n);
+    h
+}
+
+/// Lower Cholesky factor of the symmetric positive definite `a` (`n x n`, row-major), or
+/// `None` if a pivot is not positive.
+fn cholesky(a: &[f64], n: usize) -> Option<Vec<f64>> {
+    let mut l = vec![0.0f64; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let dot: f64 = (0..j).map(|k| l[i * n + k] * l[j * n + k]).sum();
+            let v = a[i * n + j] - dot;
+            if i == j {
+                if !(v > 0.0 && v.is_finite()) {
+                    return None;
+                }
+                l[i * n + i] = v.sqrt();
+            } else {
+                l[i * n + j] = v / l[j * n + j];
+            }
+        }
+    }
+    Some(l)
+}
+
+/// Inverse of the symmetric positive definite `a` from its lower Cholesky factor `l`.
+fn spd_inverse(l: &[f64], n: usize) -> Vec<f64> {
+    // L^-1 by forward substitution, then A^-1 = L^-T L^-1.
+    let mut li = vec![0.0f64; n * n];
+    for c in 0..n {
+        for i in c..n {
+            let mut v = if i == c { 1.0 } else { 0.0 };
+            for k in c..i {
+                v -= l[i * n + k] * li[k * n + c];
+            }
+            li[i * n + c] = v / l[i * n + i];
+        }
+    }
+    let mut inv = vec![0.0f64; n * n];
+    for i in 0..n {
+        for j in 0..=i {
+            let v: f64 = (i..n).map(|k| li[k * n + i] * li[k * n + j]).sum();
+            inv[i * n + j] = v;
+            inv[j * n + i] = v;
+        }
+    }
+    inv
+}
+
+/// Error-feedback rounding of the rows of `w` (`out x dim`, row-major) onto the grids
+/// `q * step[o]`, `q` in [-127, 127] (GPTQ, Frantar et al. 2023): the inputs are rounded
+/// one at a time and each rounding error is spread over the inputs not yet rounded, in
+/// proportion to how they co-vary on the calibration set (`h` = `X^T X / n` of the
+/// layer's int8 inputs), which minimises the layer's output error `|(W - W_q) X|` far
+/// better than rounding each weight to nearest. `damping` (times the mean diagonal) is
+/// added to `h`'s diagonal; inputs never non-zero in calibration are rounded to nearest.
+/// Falls back to rounding to nearest if `h` is numerically singular.
+fn gptq(w: &[f64], step: &[f64], h: &[f64], dim: usize, damping: f64) -> Vec<i8> {
+    let nearest = || -> Vec<i8> {
+        w.chunks_exact(dim)
+            .zip(step)
+            .flat_map(|(row, &s)| row.iter().map(move |&f| round_i8(f / s)))
+            .collect()
+    };
+    let mut h = h.to_vec();
+    let mean_diag = (0..dim).map(|i| h[i * dim + i]).sum::<f64>() / dim.max(1) as f64;
+    if !(mean_diag > 0.0 && mean_diag.is_finite()) {
+        return nearest();
+    }
+    for i in 0..dim {
+        if h[i * dim + i] == 0.0 {
+            h[i * dim + i] = mean_diag;
+        }
+        h[i * dim + i] += damping * mean_diag;
+    }
+    let Some(l) = cholesky(&h, dim) else {
+        return nearest();
+    };
+    let hinv = spd_inverse(&l, dim);
+    // Upper factor U of H^-1 = U^T U (the transpose of its lower Cholesky factor).
+    let Some(lu) = cholesky(&hinv, dim) else {
+        return nearest();
+    };
+    let mut out = Vec::with_capacity(w.len());
+    let mut row = vec![0.0f64; dim];
+    for (r, &s) in w.chunks_exact(dim).zip(step) {
+        row.copy_from_slice(r);
+        for i in 0..dim {
+            let q = round_i8(row[i] / s);
+            out.push(q);
+            let d = lu[i * dim + i];
+            let err = (row[i] - f64::from(q) * s) / d;
+            for j in i + 1..dim {
+                // U[i][j] = L[j][i].
+                row[j] -= err * lu[j * dim + i];
+            }
+        }
+    }
+    out
 }
 
 /// How often `candidate` picks the same legal action as `reference`; `legal[k][a]` says
@@ -791,8 +999,19 @@ mod tests {
         bad[2].0[5] = f32::NAN;
         assert_eq!(layer_dims(&FP, &bad), Err(QuantError::NonFinite));
         assert_eq!(
-            quantise(&FP, &net, &[], &QuantConfig::default()).map(|_| ()),
+            quantise(&FP, &net, &[], &[], &QuantConfig::default()).map(|_| ()),
             Err(QuantError::EmptyCalibration)
+        );
+        let calib = observations(10, 57, 1);
+        assert_eq!(
+            quantise(&FP, &net, &calib, &[255; 56], &QuantConfig::default()).map(|_| ()),
+            Err(QuantError::ShapeMismatch)
+        );
+        let mut steps = [255u8; 57];
+        steps[3] = 0;
+        assert_eq!(
+            quantise(&FP, &net, &calib, &steps, &QuantConfig::default()).map(|_| ()),
+            Err(QuantError::BadInputSteps)
         );
     }
 
@@ -813,7 +1032,7 @@ mod tests {
         }
     }
 
-    /// A tiny net quantised by hand: 2 -> 2 -> 1 with exact power-of-two scales.
+    /// A tiny net quantised by hand: 2 -> 2 -> 1, inputs in {0, 1} with one step per unit.
     #[test]
     fn test_quantise_tiny_by_hand() {
         let fp = Fingerprint {
@@ -831,11 +1050,13 @@ mod tests {
         let cfg = QuantConfig {
             bias_correction: false,
             act_channel_alpha: 0.0,
+            error_feedback: false,
             ..QuantConfig::default()
         };
-        let q = quantise(&fp, &layers, &calib, &cfg).unwrap();
+        let q = quantise(&fp, &layers, &calib, &[1, 1], &cfg).unwrap();
         let r = &q.report;
         assert_eq!(r.layers[0].act_max, Some(1.5));
+        assert_eq!(r.input_steps, vec![1, 1]);
         assert_eq!(r.n_params, 9);
         assert!((r.layers[0].weight_scale_max - 1.0 / 127.0).abs() < 1e-12);
         assert!((r.layers[0].weight_scale_min - 0.5 / 127.0).abs() < 1e-12);
@@ -843,11 +1064,17 @@ mod tests {
         let Network::Int8(net) = blob.network() else {
             panic!("kind")
         };
+        assert_eq!(net.input_steps(), &[1, 1]);
         let l0 = net.layers()[0];
-        // w_q = [[127, -64 (-63.5 rounds away)], [64, 127]]; b_q[0] = 0.5 / (1/127 * 1/127).
+        // w_q = [[127, -64 (-63.5 rounds away)], [64, 127]], accumulator scales 1/127 and
+        // 0.5/127; b_q = round(b / acc_scale) + 128 * sum(w_q): 64 + 128 * 63 = 8128 and
+        // 0 + 128 * 191 = 24448.
         assert_eq!(l0.weights(), &[127, (-64i8) as u8, 64, 127]);
-        // 0.5 * 127 * 127 = 8064.5, rounded away from zero.
-        assert_eq!(&l0.bias()[..4], &8065i32.to_le_bytes());
+        assert_eq!(&l0.bias()[..4], &8128i32.to_le_bytes());
+        assert_eq!(&l0.bias()[4..], &24448i32.to_le_bytes());
+        // obs [1, 0] = codes [-127, -128]: acc_0 = 8128 - 127 * 127 + 64 * 128 = 191, i.e.
+        // 191 / 127 = 1.504 (f32: 1.5).
+        assert_eq!(l0.accumulator(&[-127, -128], 0), Some(191));
         let mut qf = [0.0f32];
         net.q_values_f32(&[1.0, 0.0], &mut qf).unwrap();
         assert!((qf[0] - 1.75).abs() < 0.02, "{}", qf[0]);
@@ -855,20 +1082,21 @@ mod tests {
         assert_eq!(net.layers()[1].weights(), &[127, 127]);
 
         // Per-channel scales (alpha = 1): the hidden channels' maxima are 1.5 and 0.5, so
-        // their scales are 1.5/127 and 0.5/127, and the output row as it multiplies them,
-        // [1.5, 0.5] / 127, quantises to [127, round(127 / 3) = 42].
+        // their scales are 1.5/255 and 0.5/255, and the output row as it multiplies them,
+        // [1.5, 0.5] / 255, quantises to [127, round(127 / 3) = 42].
         let per_channel = QuantConfig {
             act_channel_alpha: 1.0,
             ..cfg
         };
-        let q = quantise(&fp, &layers, &calib, &per_channel).unwrap();
+        let q = quantise(&fp, &layers, &calib, &[1, 1], &per_channel).unwrap();
         let blob = Blob::parse(&q.blob).unwrap();
         let Network::Int8(net) = blob.network() else {
             panic!("kind")
         };
         assert_eq!(net.layers()[0].weights(), &[127, (-64i8) as u8, 64, 127]);
         assert_eq!(net.layers()[1].weights(), &[127, 42]);
-        for (x, want) in [([1.0, 0.0], 1.75), ([0.0, 1.0], 0.5), ([0.5, 0.5], 1.125)] {
+        // [1, 1]: h = [1, 0.75] in f32, but channel 1 saturates at its calibrated 0.5.
+        for (x, want) in [([1.0, 0.0], 1.75), ([0.0, 1.0], 0.5), ([1.0, 1.0], 1.5)] {
             net.q_values_f32(&x, &mut qf).unwrap();
             assert!((qf[0] - want).abs() < 0.02, "{x:?}: {}", qf[0]);
         }
@@ -876,26 +1104,59 @@ mod tests {
             act_channel_alpha: 1.5,
             ..cfg
         };
-        assert!(quantise(&fp, &layers, &calib, &bad).is_err());
+        assert!(quantise(&fp, &layers, &calib, &[1, 1], &bad).is_err());
+    }
+
+    /// Error-feedback rounding gives smaller Q errors than rounding to nearest on held-out
+    /// observations (random paper-size net; measured in the test output).
+    #[test]
+    fn test_error_feedback_reduces_q_error() {
+        let net = random_mlp(&PAPER_DIMS, 42);
+        let calib = observations(1000, 57, 7);
+        let test = observations(500, 57, 11);
+        let f = write_f32_blob(&FP, &net).unwrap();
+        let fb = Blob::parse(&f).unwrap();
+        let mse = |error_feedback: bool| {
+            let cfg = QuantConfig {
+                error_feedback,
+                ..QuantConfig::default()
+            };
+            let q = quantise(&FP, &net, &calib, &[], &cfg).unwrap();
+            let ib = Blob::parse(&q.blob).unwrap();
+            let (mut qf, mut qi) = (vec![0.0f32; 130], vec![0.0f32; 130]);
+            let mut sum = 0.0f64;
+            for o in &test {
+                fb.network().q_values(o, &mut qf).unwrap();
+                ib.network().q_values(o, &mut qi).unwrap();
+                sum += qf
+                    .iter()
+                    .zip(&qi)
+                    .map(|(a, b)| f64::from(a - b).powi(2))
+                    .sum::<f64>();
+            }
+            sum / (test.len() * 130) as f64
+        };
+        let (nearest, feedback) = (mse(false), mse(true));
+        println!("Q mean squared error: nearest {nearest:.3e}, error feedback {feedback:.3e}");
+        assert!(feedback < 0.9 * nearest, "{feedback} vs {nearest}");
     }
 
     /// int8 vs f32 argmax agreement on the paper-size network: He-uniform random weights
     /// (seed 42), 1000 calibration and 5000 test observations uniform in [0, 1], each
     /// action legal with probability 1/2 (and, separately, all legal).
     ///
-    /// Measured (default `act_channel_alpha` 0.5; one scale per layer in brackets): exact
-    /// agreement 0.9752 [0.9730] masked / 0.9692 [0.9600] all legal; on decisive decisions
-    /// (f32 top-two gap above 1 % of the legal Q range; 87 % / 79 % of them) 1.0000
-    /// [0.9988] / 1.0000 [0.9995]; max regret 0.9 % [1.4 %] of the Q range, mean 0.006 %. A random deep ReLU net on
-    /// uniform inputs picks among a handful of near-tied actions (8 distinct argmaxes over
-    /// 2000 inputs), so exact agreement is dominated by ties: quantising only the input
-    /// (127 steps) already flips 0.75 % of these decisions, and 8-bit activations cap it
-    /// near 97 %.
+    /// Measured (defaults: 256-code activations, error-feedback rounding, per-channel
+    /// activation scales): exact agreement 0.9900 masked / 0.9834 all legal (format version
+    /// 1, 128-code activations and rounding to nearest: 0.9752 / 0.9692); on decisive
+    /// decisions (f32 top-two gap above 1 % of the legal Q range; 87 % / 79 % of them)
+    /// 1.0000 / 1.0000; max regret 0.5 % of the Q range, mean 0.002 %. A random deep ReLU
+    /// net on uniform inputs picks among a handful of near-tied actions (8 distinct argmaxes
+    /// over 2000 inputs), so exact agreement is dominated by ties.
     #[test]
     fn test_agreement_paper_net() {
         let net = random_mlp(&PAPER_DIMS, 42);
         let calib = observations(1000, 57, 7);
-        let q = quantise(&FP, &net, &calib, &QuantConfig::default()).unwrap();
+        let q = quantise(&FP, &net, &calib, &[], &QuantConfig::default()).unwrap();
         let f = write_f32_blob(&FP, &net).unwrap();
         let fb = Blob::parse(&f).unwrap();
         let ib = Blob::parse(&q.blob).unwrap();
@@ -916,7 +1177,7 @@ mod tests {
                 a.max_rel_regret,
                 a.mean_rel_regret
             );
-            assert!(a.fraction() >= 0.95, "{a:?}");
+            assert!(a.fraction() >= 0.98, "{a:?}");
             assert!(a.decisive_fraction() >= 0.99, "{a:?}");
             assert!(a.max_rel_regret <= 0.05, "{a:?}");
             assert!(a.mean_rel_regret <= 1e-3, "{a:?}");
@@ -967,7 +1228,7 @@ mod tests {
             shift: vec![],
         };
         assert_eq!(
-            write_blob(&fp, ModelKind::F32, 1.0, 1.0, &[bad]),
+            write_blob(&fp, ModelKind::F32, &[], 1.0, &[bad]),
             Err(QuantError::Blob(BlobError::ShapeMismatch))
         );
         let huge = OwnedLayer {
@@ -979,7 +1240,7 @@ mod tests {
             shift: vec![],
         };
         assert_eq!(
-            write_blob(&fp, ModelKind::F32, 1.0, 1.0, &[huge]),
+            write_blob(&fp, ModelKind::F32, &[], 1.0, &[huge]),
             Err(QuantError::Blob(BlobError::CapacityExceeded))
         );
         let obs = vec![vec![0.5; 3]];

@@ -230,7 +230,7 @@ impl Plan {
         // Evaluation: ~55 slots per paper episode, ~12 000 DQN decisions per second, 5 policies.
         let eval = self.runs() as f64 * f64::from(self.eval_episodes) * 55.0 * 2.0 / 12_000.0;
         let export =
-            f64::from(self.calib_episodes + 2 * self.agreement_episodes) * 110.0 / 20_000.0;
+            f64::from(self.calib_episodes + 3 * self.agreement_episodes) * 110.0 / 20_000.0;
         rounds * per_run + eval + export + 10.0
     }
 }
@@ -922,6 +922,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         &blob_path,
         &ExportSettings {
             calib_episodes: plan.calib_episodes,
+            calib_epsilon: export::DEFAULT_CALIB_EPSILON,
             eval_episodes: plan.agreement_episodes,
             lambda: plan.export_lambda,
             seed: o.seed,
@@ -1947,7 +1948,7 @@ fn results_md(
     // int8.
     let a = &ex.agreement;
     s.push_str(&format!(
-        "## int8 vs float (λ = {} policy)\n\n`{}`: {} bytes ({} parameters, {:.3} bytes/parameter), calibrated on {} observations of {} greedy episodes; agreement over {} paper episodes (seeds `derive_seed({}, i)`).\n\n| network | ergodic age (slots) | power (mW) |\n|---|---|---|\n| DQN float | {:.4} | {:.5} |\n| DQN int8 | {:.4} | {:.5} |\n\nint8 picks the float network's action in {:.2}% of {} decisions; age {:+.2}%, power {:+.2}%.\n\n",
+        "## int8 vs float (λ = {} policy)\n\n`{}`: {} bytes ({} parameters, {:.3} bytes/parameter), calibrated on {} observations of {} episodes (float policy, random legal action w.p. {}); agreement over {} paper episodes (seeds `derive_seed({}, i)`).\n\n| network | ergodic age (slots) | power (mW) |\n|---|---|---|\n| DQN float | {:.4} | {:.5} |\n| DQN int8 | {:.4} | {:.5} |\n\nint8 picks the float network's action in {:.2}% of {} decisions; age {:+.2}%, power {:+.2}%. On held-out perturbed trajectories (random legal action w.p. {}): {:.2}% of {} decisions.\n\n",
         plan.export_lambda,
         ex.blob_path.file_name().and_then(|f| f.to_str()).unwrap_or(""),
         ex.blob_len,
@@ -1955,6 +1956,7 @@ fn results_md(
         ex.blob_len as f64 / ex.params.max(1) as f64,
         ex.report.calibration_len,
         plan.calib_episodes,
+        export::DEFAULT_CALIB_EPSILON,
         plan.agreement_episodes,
         o.seed,
         a.float_age,
@@ -1964,7 +1966,10 @@ fn results_md(
         100.0 * a.agreement,
         a.decisions,
         100.0 * a.rel_delta_age,
-        100.0 * a.rel_delta_power
+        100.0 * a.rel_delta_power,
+        export::PERTURBED_EPSILON,
+        100.0 * a.perturbed_agreement,
+        a.perturbed_decisions
     ));
 
     // Mission.

@@ -74,6 +74,7 @@ fn int8_tracks_float_over_evaluation_rollouts() {
     let layers = layers_of_f32_blob(&bytes).unwrap();
     let s = ExportSettings {
         calib_episodes: 50,
+        calib_epsilon: host_trainer::export::DEFAULT_CALIB_EPSILON,
         eval_episodes: 200,
         lambda: 25.0,
         seed: 1,
@@ -86,12 +87,19 @@ fn int8_tracks_float_over_evaluation_rollouts() {
         a.agreement, a.decisions, a.rel_delta_age, a.rel_delta_power
     );
     // Measured on this fixture (a small 32x32 policy, held-out age 7.47, power 0.032 mW):
-    // agreement 0.898, age +2.2 %, power -2.8 %. The bounds leave a little room, no more.
-    assert!(a.decisions > 10_000);
-    assert!(a.agreement >= 0.87, "agreement {}", a.agreement);
-    assert!(a.rel_delta_age.abs() <= 0.03, "age {}", a.rel_delta_age);
+    // agreement 0.941 on the greedy trajectories and 0.927 on held-out perturbed ones, age
+    // +3.1 %, power -0.65 % (format version 1: 0.898, +2.2 %, -2.8 %). The bounds leave a
+    // little room, no more.
+    assert!(a.decisions > 10_000 && a.perturbed_decisions > 10_000);
+    assert!(a.agreement >= 0.92, "agreement {}", a.agreement);
     assert!(
-        a.rel_delta_power.abs() <= 0.04,
+        a.perturbed_agreement >= 0.91,
+        "perturbed agreement {}",
+        a.perturbed_agreement
+    );
+    assert!(a.rel_delta_age.abs() <= 0.04, "age {}", a.rel_delta_age);
+    assert!(
+        a.rel_delta_power.abs() <= 0.02,
         "power {}",
         a.rel_delta_power
     );

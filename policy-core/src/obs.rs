@@ -10,6 +10,9 @@
 //!
 //! One network serves every UAV (parameter sharing) because the layout is relative to the
 //! deciding UAV.
+//!
+//! Every feature is an integer over a fixed denominator ([`World::observation_denominators`]:
+//! `N - 1`, `e_max`, `A_max` or 1), so a quantiser can represent it exactly.
 
 use crate::world::World;
 
@@ -65,6 +68,37 @@ impl World {
             w.push(if (claimed >> l) & 1 == 1 { 1.0 } else { 0.0 });
         }
         w.n
+    }
+}
+
+impl World {
+    /// Writes, for each feature of [`World::observe`], the denominator `d` such that the
+    /// feature is always `k / d` for an integer `k` in `[0, d]`; returns the number written
+    /// (as [`World::observe`]; 0 for a world without UAVs).
+    pub fn observation_denominators(&self, out: &mut [u16]) -> usize {
+        let cfg = self.config();
+        let span = u16::from(cfg.grid_n).saturating_sub(1).max(1);
+        let e_max = if cfg.battery_enabled {
+            cfg.battery_quanta.max(1)
+        } else {
+            1
+        };
+        let a_max = cfg.age_max.max(1);
+        let (u, l) = (self.n_uavs(), self.n_clusters());
+        if u == 0 {
+            return 0;
+        }
+        let layout = [span, span, e_max, e_max]
+            .into_iter()
+            .chain((1..u).flat_map(|_| [span, span, e_max]))
+            .chain((0..l).map(|_| a_max))
+            .chain((0..l).map(|_| 1));
+        let mut n = 0;
+        for (slot, d) in out.iter_mut().zip(layout) {
+            *slot = d;
+            n += 1;
+        }
+        n
     }
 }
 

@@ -924,4 +924,39 @@ mod tests {
         let mut short = [0.0f32; 3];
         assert_eq!(w.observe(0, &mut short), 3);
     }
+
+    /// Along a random-walk episode, every feature of every UAV's observation is `k / d`
+    /// for an integer `k` in `[0, d]`, with `d` from `observation_denominators`.
+    #[test]
+    fn observation_features_are_integers_over_their_denominators() {
+        let (_, mut w) = paper_world();
+        let mut d = [0u16; crate::MAX_OBS];
+        assert_eq!(w.observation_denominators(&mut d), 57);
+        assert_eq!(&d[..8], &[10, 10, 200, 200, 10, 10, 200, 30]);
+        assert_eq!(d[7 + 25], 1);
+        let mut p = RandomWalk::new(3);
+        let mut obs = [0.0f32; crate::MAX_OBS];
+        let mut checked = 0;
+        w.reset(5);
+        for _ in 0..300 {
+            for u in 0..w.n_uavs() {
+                let n = w.observe(u, &mut obs);
+                for (i, (&x, &den)) in obs[..n].iter().zip(&d).enumerate() {
+                    let k = x * f32::from(den);
+                    assert!(
+                        (k - k.round()).abs() < 1e-3 && (0.0..=f32::from(den)).contains(&k.round()),
+                        "feature {i}: {x} is not an integer over {den}"
+                    );
+                    checked += 1;
+                }
+            }
+            if step_slot(&mut w, &mut p).done {
+                w.reset(6);
+                p.reset(&w, 6);
+            }
+        }
+        assert!(checked > 30_000);
+        let mut short = [0u16; 3];
+        assert_eq!(w.observation_denominators(&mut short), 3);
+    }
 }

@@ -597,7 +597,7 @@ fn blob_for_another_scenario(dep: &Deployment) -> Vec<u8> {
     let repr = BlobRepr {
         fingerprint,
         kind: ModelKind::Int8,
-        input_scale: net.input_scale(),
+        input_steps: net.input_steps(),
         output_scale: net.output_scale(),
         layers: &layers,
     };

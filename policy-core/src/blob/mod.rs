@@ -1,11 +1,11 @@
 //! The model blob: the flashable, versioned, zero-copy network artefact (DESIGN §6).
 //!
-//! # Layout (format version 1)
+//! # Layout (format version 2)
 //!
 //! ```text
 //! offset  size  field
 //! 0       4     magic b"UAVQ"
-//! 4       2     format version, u16 little-endian (= 1)
+//! 4       2     format version, u16 little-endian (= 2)
 //! 6       ..    postcard(Header)                     fingerprint, kind, layer count, scales
 //! ..      ..    postcard(LayerRecord) x n_layers     dims, then four borrowed byte slices
 //! len-4   4     CRC-32/IEEE of bytes [0, len-4), u32 little-endian
@@ -20,6 +20,12 @@
 //! |---|---|---|---|---|
 //! | F32 | `out*in` f32 `[out][in]` | `out` f32 | empty | empty |
 //! | Int8 | `out*in` i8 `[out][in]` | `out` i32 (accumulator scale) | `out` i32 Q31 | `out` i8 |
+//!
+//! The header's `input_steps` (Int8: one byte per observation feature, the feature's codes
+//! per unit; F32: empty) is borrowed the same way. Version 2 (this one) has int8
+//! activations with zero point -128 and per-feature input steps; version 1 had zero-point-0
+//! activations in [0, 127] and one input scale, and is refused as
+//! [`BlobError::UnsupportedVersion`] (re-export the checkpoint).
 //!
 //! [`Blob::parse`] checks, in order: magic, version, length, CRC, postcard decoding, layer
 //! count, trailing bytes, each layer's capacity, byte lengths and quantisation parameters,
@@ -40,7 +46,7 @@ use crate::nn::{LayerF32View, LayerI8View, MlpF32View, MlpI8View, Network, NnErr
 pub const MAGIC: [u8; 4] = *b"UAVQ";
 
 /// The format version this crate reads and writes.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 
 /// Bytes before the postcard payload: magic and version.
 const PREFIX_LEN: usize = 6;
@@ -81,17 +87,19 @@ pub enum ModelKind {
 /// The fixed part of the payload, right after magic and version.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Header {
+pub struct Header<'a> {
     /// The scenario the network was trained for.
     pub fingerprint: Fingerprint,
     /// The network kind.
     pub kind: ModelKind,
     /// Number of [`LayerRecord`]s that follow (1..=[`MAX_LAYERS`]).
     pub n_layers: u8,
-    /// Int8: real value of one observation step. F32: unused (written as 1.0).
-    pub input_scale: f32,
     /// Int8: real value of one step of the i32 Q-values. F32: unused (written as 1.0).
     pub output_scale: f32,
+    /// Int8: codes per unit of each observation feature (1..=255, one byte per feature;
+    /// see [`crate::nn::quantize_input`]). F32: empty.
+    #[serde(borrow)]
+    pub input_steps: &'a [u8],
 }
 
 /// One layer as stored: dims and borrowed bytes (see the module table).
@@ -207,7 +215,7 @@ fn from_postcard(e: postcard::Error) -> BlobError {
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Blob<'a> {
-    header: Header,
+    header: Header<'a>,
     network: Network<'a>,
     byte_len: usize,
 }
@@ -243,7 +251,7 @@ impl<'a> Blob<'a> {
             return Err(BlobError::ChecksumMismatch);
         }
         let payload = body.get(PREFIX_LEN..).ok_or(BlobError::Truncated)?;
-        let (header, mut rest): (Header, &'a [u8]) =
+        let (header, mut rest): (Header<'a>, &'a [u8]) =
             postcard::take_from_bytes(payload).map_err(from_postcard)?;
         let n = usize::from(header.n_layers);
         if n == 0 {
@@ -278,7 +286,7 @@ impl<'a> Blob<'a> {
     }
 
     /// The header.
-    pub fn header(&self) -> &Header {
+    pub fn header(&self) -> &Header<'a> {
         &self.header
     }
 
@@ -314,11 +322,14 @@ impl<'a> Blob<'a> {
 
 /// Builds the network views from decoded records; every check lives in the view builders.
 fn build_network<'a>(
-    header: &Header,
+    header: &Header<'a>,
     records: &[LayerRecord<'a>],
 ) -> Result<Network<'a>, BlobError> {
     match header.kind {
         ModelKind::F32 => {
+            if !header.input_steps.is_empty() {
+                return Err(BlobError::ShapeMismatch);
+            }
             let mut layers = [LayerF32View::EMPTY; MAX_LAYERS];
             for (slot, r) in layers.iter_mut().zip(records) {
                 if !r.multiplier.is_empty() || !r.shift.is_empty() {
@@ -348,7 +359,7 @@ fn build_network<'a>(
                 .ok_or(BlobError::CapacityExceeded)?;
             Ok(Network::Int8(MlpI8View::new(
                 layers,
-                header.input_scale,
+                header.input_steps,
                 header.output_scale,
             )?))
         }
@@ -364,22 +375,22 @@ pub struct BlobRepr<'r, 'a> {
     pub fingerprint: Fingerprint,
     /// The network kind.
     pub kind: ModelKind,
-    /// See [`Header::input_scale`].
-    pub input_scale: f32,
     /// See [`Header::output_scale`].
     pub output_scale: f32,
+    /// See [`Header::input_steps`].
+    pub input_steps: &'a [u8],
     /// The layers, input first.
     pub layers: &'r [LayerRecord<'a>],
 }
 
-impl BlobRepr<'_, '_> {
-    fn header(&self) -> Result<Header, BlobError> {
+impl<'a> BlobRepr<'_, 'a> {
+    fn header(&self) -> Result<Header<'a>, BlobError> {
         Ok(Header {
             fingerprint: self.fingerprint,
             kind: self.kind,
             n_layers: u8::try_from(self.layers.len()).map_err(|_| BlobError::CapacityExceeded)?,
-            input_scale: self.input_scale,
             output_scale: self.output_scale,
+            input_steps: self.input_steps,
         })
     }
 
@@ -452,6 +463,11 @@ mod tests {
         preset_hash: 0xDEAD_BEEF,
     };
 
+    /// Input steps of the small int8 network (the nn::int8 tiny-network test's).
+    const STEPS: [u8; 4] = [255, 200, 150, 130];
+    /// An observation that quantises to that test's X = [10, 20, -5, 2].
+    const OBS: [f32; 4] = [138.0 / 255.0, 0.74, 0.82, 1.0];
+
     fn le_i32(v: &[i32]) -> Vec<u8> {
         v.iter().flat_map(|x| x.to_le_bytes()).collect()
     }
@@ -521,8 +537,8 @@ mod tests {
         BlobRepr {
             fingerprint: FP,
             kind: ModelKind::Int8,
-            input_scale: 0.5,
             output_scale: 0.25,
+            input_steps: &STEPS,
             layers,
         }
     }
@@ -558,8 +574,8 @@ mod tests {
         emit(&BlobRepr {
             fingerprint: FP,
             kind: ModelKind::F32,
-            input_scale: 1.0,
             output_scale: 1.0,
+            input_steps: &[],
             layers: &layers,
         })
     }
@@ -569,13 +585,14 @@ mod tests {
     fn test_emit_layout() {
         let b = small_i8_blob();
         assert_eq!(&b[..4], b"UAVQ");
-        assert_eq!(&b[4..6], &[1, 0]);
+        assert_eq!(&b[4..6], &[2, 0]);
         // Fingerprint: grid_n 11, devices 100, uavs 2, clusters 25, obs 4, actions 2,
         // preset_hash 0xDEADBEEF as a 5-byte varint; kind Int8 = variant 1; n_layers 2;
-        // input_scale 0.5 and output_scale 0.25 as f32 LE.
+        // output_scale 0.25 as f32 LE; input_steps: length 4, then the bytes.
         let mut expect = vec![11, 100, 2, 25, 4, 2, 0xEF, 0xFD, 0xB6, 0xF5, 0x0D, 1, 2];
-        expect.extend(0.5f32.to_le_bytes());
         expect.extend(0.25f32.to_le_bytes());
+        expect.push(4);
+        expect.extend(STEPS);
         // Layer 0: in 4, out 3, weights (12 bytes), bias (12), multiplier (12), shift (3).
         expect.extend([4, 3, 12]);
         assert_eq!(&b[6..6 + expect.len()], &expect[..]);
@@ -594,11 +611,11 @@ mod tests {
         assert_eq!(blob.header().n_layers, 2);
         let net = blob.network();
         assert_eq!((net.input_dim(), net.output_dim()), (4, 2));
-        // Same numbers as the nn::int8 tiny-network test: q = [154, -34] * 0.25.
-        let obs = [5.0, 10.0, -2.5, 1.0];
+        // Same numbers as the nn::int8 tiny-network test: q = [-102, -162] * 0.25.
+        let obs = OBS;
         let mut q = [0.0; 2];
         net.q_values(&obs, &mut q).unwrap();
-        assert_eq!(q, [38.5, -8.5]);
+        assert_eq!(q, [-25.5, -40.5]);
         assert_eq!(net.decide(&obs, |_| true), Ok(Some(0)));
         assert_eq!(net.decide(&obs, |a| a == 1), Ok(Some(1)));
         // Zero copy: the weights are the input's bytes.
@@ -632,13 +649,17 @@ mod tests {
         let good = small_i8_blob();
         assert_eq!(Blob::parse(&[]), Err(BlobError::Truncated));
         assert_eq!(Blob::parse(b"UAV"), Err(BlobError::Truncated));
-        assert_eq!(Blob::parse(b"UAVX\x01\x00"), Err(BlobError::BadMagic));
-        assert_eq!(Blob::parse(b"UAVQ\x01"), Err(BlobError::Truncated));
+        assert_eq!(Blob::parse(b"UAVX\x02\x00"), Err(BlobError::BadMagic));
+        assert_eq!(Blob::parse(b"UAVQ\x02"), Err(BlobError::Truncated));
         assert_eq!(
-            Blob::parse(b"UAVQ\x02\x00rest"),
-            Err(BlobError::UnsupportedVersion(2))
+            Blob::parse(b"UAVQ\x03\x00rest"),
+            Err(BlobError::UnsupportedVersion(3))
         );
-        assert_eq!(Blob::parse(b"UAVQ\x01\x00abc"), Err(BlobError::Truncated));
+        // Version 1 (zero-point-0 activations) is refused, not misread.
+        let mut v1 = good.clone();
+        v1[4] = 1;
+        assert_eq!(Blob::parse(&v1), Err(BlobError::UnsupportedVersion(1)));
+        assert_eq!(Blob::parse(b"UAVQ\x02\x00abc"), Err(BlobError::Truncated));
         let mut bad = good.clone();
         bad[0] = b'X';
         assert_eq!(Blob::parse(&bad), Err(BlobError::BadMagic));
@@ -649,7 +670,7 @@ mod tests {
         bad[20] ^= 0x40;
         assert_eq!(Blob::parse(&bad), Err(BlobError::ChecksumMismatch));
         // A valid CRC over an empty payload.
-        let mut empty = b"UAVQ\x01\x00".to_vec();
+        let mut empty = b"UAVQ\x02\x00".to_vec();
         let crc = crc32(&empty);
         empty.extend(crc.to_le_bytes());
         assert_eq!(Blob::parse(&empty), Err(BlobError::Truncated));
@@ -727,10 +748,36 @@ mod tests {
             Err(BlobError::BadQuantParam)
         );
         let repr = BlobRepr {
-            input_scale: 0.0,
+            input_steps: &[255, 0, 1, 1],
             ..i8_repr(&recs)
         };
         assert_eq!(Blob::parse(&emit(&repr)), Err(BlobError::BadQuantParam));
+        // Input steps not one per feature; an f32 blob with input steps.
+        let repr = BlobRepr {
+            input_steps: &STEPS[..3],
+            ..i8_repr(&recs)
+        };
+        assert_eq!(Blob::parse(&emit(&repr)), Err(BlobError::ShapeMismatch));
+        let mut f32_recs = recs;
+        f32_recs[0].weights = &[0u8; 48];
+        f32_recs[0].bias = &[0u8; 12];
+        f32_recs[0].multiplier = &[];
+        f32_recs[0].shift = &[];
+        f32_recs[1].weights = &[0u8; 24];
+        f32_recs[1].bias = &[0u8; 8];
+        f32_recs[1].multiplier = &[];
+        f32_recs[1].shift = &[];
+        let repr = BlobRepr {
+            kind: ModelKind::F32,
+            ..i8_repr(&f32_recs)
+        };
+        assert_eq!(Blob::parse(&emit(&repr)), Err(BlobError::ShapeMismatch));
+        let repr = BlobRepr {
+            kind: ModelKind::F32,
+            input_steps: &[],
+            ..i8_repr(&f32_recs)
+        };
+        assert!(Blob::parse(&emit(&repr)).is_ok());
     }
 
     #[test]
@@ -756,11 +803,13 @@ mod tests {
         let nine = [one; MAX_LAYERS + 1];
         let repr = BlobRepr {
             fingerprint: fp,
+            input_steps: &[255],
             ..i8_repr(&nine)
         };
         assert_eq!(Blob::parse(&emit(&repr)), Err(BlobError::CapacityExceeded));
         let repr = BlobRepr {
             fingerprint: fp,
+            input_steps: &[255],
             ..i8_repr(&nine[..MAX_LAYERS])
         };
         assert!(Blob::parse(&emit(&repr)).is_ok());
@@ -891,7 +940,7 @@ mod tests {
         use std::string::ToString;
         assert_eq!(
             BlobError::UnsupportedVersion(7).to_string(),
-            "unsupported blob format version 7 (expected 1)"
+            "unsupported blob format version 7 (expected 2)"
         );
         let e: &dyn core::error::Error = &BlobError::ScenarioMismatch;
         assert!(e.to_string().contains("scenario"));

@@ -3,14 +3,18 @@
 //! Quantisation scheme (all constants folded on the host, see `quant.rs`):
 //!
 //! - Weights: per-output-channel symmetric int8, `w ≈ s_w[o] * w_q`, row-major `[out][in]`.
-//! - Activations: per-layer scale, zero point 0. The observation (features in [0, 1]) is
-//!   quantised with `input_scale` by [`quantize_input`], the only float operation. Hidden
-//!   activations follow a ReLU, so they are clamped to `[0, 127]` (scale = max / 127).
-//! - Accumulator: `acc[o] = b_q[o] + sum_i w_q[o][i] * x_q[i]` in i32, with the bias already
-//!   in accumulator scale `s_x * s_w[o]`.
+//! - Activations: int8 with zero point [`ACT_ZERO_POINT`] (-128), so the 256 codes cover
+//!   the non-negative range: `x ≈ s * (x_q + 128)`. The observation (features in [0, 1])
+//!   is quantised per feature by [`quantize_input`], the only float operation: feature `i`
+//!   has `steps[i]` (1..=255) codes per unit, `x_q = round(x * steps[i]) - 128`. A feature
+//!   that is an integer over a denominator up to 255 (a cell index, a battery level, an age,
+//!   a flag) is then represented exactly. Hidden activations follow a ReLU, so the
+//!   requantised value is clamped to `[0, 255]` and offset to `[-128, 127]`.
+//! - Accumulator: `acc[o] = b_q[o] + sum_i w_q[o][i] * x_q[i]` in i32, with the bias in
+//!   accumulator scale and the zero point's term `128 * sum_i w_q[o][i]` folded into it.
 //! - Requantisation: `round(acc * m * 2^-(31 + shift))` with a Q31 mantissa `m` and a shift
 //!   per output channel ([`requantize`], TFLite's single-rounding form with an i64 product).
-//!   Hidden layers clamp it to `[0, 127]` (the ReLU); the output layer saturates it to i32 on
+//!   Hidden layers clamp it as above (the ReLU); the output layer saturates it to i32 on
 //!   one scale common to all actions, so the masked argmax compares integers.
 
 use super::{
@@ -22,6 +26,8 @@ use super::{
 pub const SHIFT_MIN: i8 = -30;
 /// Largest per-channel shift (multipliers down to 2^-63).
 pub const SHIFT_MAX: i8 = 31;
+/// Zero point of every int8 activation (observation and hidden layers): code -128 is 0.
+pub const ACT_ZERO_POINT: i32 = -128;
 
 mod sealed {
     pub trait Sealed {}
@@ -415,15 +421,16 @@ pub fn requantize(acc: i32, multiplier: i32, shift: i8) -> i64 {
     ((prod >> (total - 1)) + 1) >> 1
 }
 
-/// [`requantize`] clamped to `[0, 127]`: a hidden layer's int8 activation after its ReLU.
+/// [`requantize`] clamped to `[0, 255]` and offset by [`ACT_ZERO_POINT`]: a hidden
+/// layer's int8 activation after its ReLU.
 #[inline(always)]
 pub fn requantize_relu_i8(acc: i32, multiplier: i32, shift: i8) -> i8 {
     // A product <= 0 requantises to <= 0, which the ReLU clamps to 0 (about half the
     // channels of a hidden layer).
     if acc == 0 || (acc < 0) != (multiplier < 0) {
-        return 0;
+        return i8::MIN;
     }
-    let v = requantize_fast(acc, multiplier, shift).clamp(0, 127);
+    let v = requantize_fast(acc, multiplier, shift).clamp(0, 255) + i64::from(ACT_ZERO_POINT);
     i8::try_from(v).unwrap_or(i8::MAX)
 }
 
@@ -450,25 +457,21 @@ pub fn requantize_i32(acc: i32, multiplier: i32, shift: i8) -> i32 {
     i32::try_from(v).unwrap_or(0)
 }
 
-/// One observation feature to int8: `x * inv_scale`, clamped to `[-127, 127]`, rounded to
-/// nearest (ties to even); NaN gives 0.
+/// One observation feature to int8: `x * steps` rounded to nearest (ties to even),
+/// clamped to `[0, 255]`, offset by [`ACT_ZERO_POINT`]; NaN gives 0 (code -128).
 ///
 /// One f32 multiply, compares, and an add/subtract of `1.5 * 2^23` that rounds to an
 /// integer under IEEE round-to-nearest-even: the same bits on every target, soft-float
 /// included.
 #[inline(always)]
-pub fn quantize_input(x: f32, inv_scale: f32) -> i8 {
+pub fn quantize_input(x: f32, steps: f32) -> i8 {
     const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23
-    let v = x * inv_scale;
+    let v = x * steps;
     // Constant, ordered bounds: `clamp` cannot panic here.
-    let c = if v.is_nan() {
-        0.0
-    } else {
-        v.clamp(-127.0, 127.0)
-    };
+    let c = if v.is_nan() { 0.0 } else { v.clamp(0.0, 255.0) };
     // `as` from f32 saturates and is exact here: (c + ROUND) - ROUND is an integer in
-    // [-127, 127].
-    ((c + ROUND) - ROUND) as i8
+    // [0, 255], so the difference to 128 fits an i8.
+    (((c + ROUND) - ROUND) as i32 + ACT_ZERO_POINT) as i8
 }
 
 /// One fully connected int8 layer over borrowed bytes.
@@ -692,25 +695,26 @@ impl<'a> LayerI8View<'a> {
 pub struct MlpI8View<'a> {
     layers: [LayerI8View<'a>; MAX_LAYERS],
     n_layers: usize,
-    input_scale: f32,
-    input_inv_scale: f32,
+    input_steps: &'a [u8],
     output_scale: f32,
 }
 
 impl<'a> MlpI8View<'a> {
-    /// Checks the layer count (1..=[`MAX_LAYERS`]), that the widths chain, and that both
-    /// scales are finite and positive. `input_scale`: real value of one observation step
-    /// (`x ≈ input_scale * x_q`); `output_scale`: real value of one step of the i32
-    /// Q-values (diagnostics only, the decision never uses it).
+    /// Checks the layer count (1..=[`MAX_LAYERS`]), that the widths chain, that
+    /// `input_steps` has one non-zero byte per input feature (codes per unit of the feature,
+    /// see [`quantize_input`]) and that `output_scale` (the real value of one step of the
+    /// i32 Q-values, for diagnostics: the decision never uses it) is finite and positive.
     pub fn new(
         layers: &[LayerI8View<'a>],
-        input_scale: f32,
+        input_steps: &'a [u8],
         output_scale: f32,
     ) -> Result<Self, NnError> {
         check_chain(layers.len(), layers.iter().map(|l| (l.in_dim, l.out_dim)))?;
-        let ok = |s: f32| s.is_finite() && s > 0.0;
-        let input_inv_scale = 1.0 / input_scale;
-        if !ok(input_scale) || !ok(output_scale) || !input_inv_scale.is_finite() {
+        let in_dim = layers.first().map_or(0, |l| l.in_dim);
+        if input_steps.len() != in_dim {
+            return Err(NnError::ShapeMismatch);
+        }
+        if input_steps.contains(&0) || !(output_scale.is_finite() && output_scale > 0.0) {
             return Err(NnError::BadQuantParam);
         }
         let mut slots = [LayerI8View::EMPTY; MAX_LAYERS];
@@ -720,8 +724,7 @@ impl<'a> MlpI8View<'a> {
         Ok(MlpI8View {
             layers: slots,
             n_layers: layers.len(),
-            input_scale,
-            input_inv_scale,
+            input_steps,
             output_scale,
         })
     }
@@ -741,9 +744,10 @@ impl<'a> MlpI8View<'a> {
         self.layers().last().map_or(0, |l| l.out_dim)
     }
 
-    /// Real value of one observation step.
-    pub fn input_scale(&self) -> f32 {
-        self.input_scale
+    /// Codes per unit of each observation feature (feature `i` has the scale
+    /// `1 / input_steps()[i]`).
+    pub fn input_steps(&self) -> &'a [u8] {
+        self.input_steps
     }
 
     /// Real value of one step of the i32 Q-values.
@@ -759,8 +763,8 @@ impl<'a> MlpI8View<'a> {
         if x.len() != obs.len() {
             return Err(NnError::OutputLength);
         }
-        for (d, &o) in x.iter_mut().zip(obs) {
-            *d = quantize_input(o, self.input_inv_scale);
+        for ((d, &o), &k) in x.iter_mut().zip(obs).zip(self.input_steps) {
+            *d = quantize_input(o, f32::from(k));
         }
         Ok(())
     }
@@ -938,32 +942,42 @@ mod tests {
         // Saturation.
         assert_eq!(requantize_i32(i32::MAX, i32::MAX, SHIFT_MIN), i32::MAX);
         assert_eq!(requantize_i32(i32::MIN, i32::MAX, SHIFT_MIN), i32::MIN);
+        // ReLU: [0, 255] offset by the zero point -128.
         assert_eq!(requantize_relu_i8(1000, 1 << 30, -1), 127);
-        assert_eq!(requantize_relu_i8(-1000, 1 << 30, -1), 0);
-        assert_eq!(requantize_relu_i8(254, 1 << 30, 0), 127);
-        assert_eq!(requantize_relu_i8(253, 1 << 30, 0), 127); // 126.5 -> 127
-        assert_eq!(requantize_relu_i8(252, 1 << 30, 0), 126);
-        assert_eq!(requantize_relu_i8(-1, 1 << 30, 0), 0); // -0.5 -> 0
+        assert_eq!(requantize_relu_i8(-1000, 1 << 30, -1), -128);
+        assert_eq!(requantize_relu_i8(510, 1 << 30, 0), 127); // 255
+        assert_eq!(requantize_relu_i8(509, 1 << 30, 0), 127); // 254.5 -> 255
+        assert_eq!(requantize_relu_i8(508, 1 << 30, 0), 126); // 254
+        assert_eq!(requantize_relu_i8(2, 1 << 30, 0), -127); // 1
+        assert_eq!(requantize_relu_i8(1, 1 << 30, 0), -127); // 0.5 -> 1
+        assert_eq!(requantize_relu_i8(0, 1 << 30, 0), -128);
+        assert_eq!(requantize_relu_i8(-1, 1 << 30, 0), -128); // -0.5 -> 0
     }
 
     #[test]
     fn test_quantize_input() {
-        assert_eq!(quantize_input(1.0, 127.0), 127);
-        assert_eq!(quantize_input(0.0, 127.0), 0);
-        assert_eq!(quantize_input(0.25, 127.0), 32); // 31.75
-        assert_eq!(quantize_input(2.0, 127.0), 127); // clamp
-        assert_eq!(quantize_input(-1.0, 127.0), -127);
-        assert_eq!(quantize_input(-5.0, 127.0), -127);
-        assert_eq!(quantize_input(f32::NAN, 127.0), 0);
-        assert_eq!(quantize_input(f32::INFINITY, 127.0), 127);
-        assert_eq!(quantize_input(f32::NEG_INFINITY, 127.0), -127);
+        assert_eq!(quantize_input(1.0, 255.0), 127);
+        assert_eq!(quantize_input(0.0, 255.0), -128);
+        assert_eq!(quantize_input(0.25, 255.0), -64); // 63.75 -> 64
+        assert_eq!(quantize_input(2.0, 255.0), 127); // clamp
+        assert_eq!(quantize_input(-1.0, 255.0), -128); // clamp at 0
+        assert_eq!(quantize_input(f32::NAN, 255.0), -128);
+        assert_eq!(quantize_input(f32::INFINITY, 255.0), 127);
+        assert_eq!(quantize_input(f32::NEG_INFINITY, 255.0), -128);
         // Ties to even.
-        assert_eq!(quantize_input(0.25, 2.0), 0); // 0.5
-        assert_eq!(quantize_input(0.75, 2.0), 2); // 1.5
-        assert_eq!(quantize_input(1.25, 2.0), 2); // 2.5
-        assert_eq!(quantize_input(-0.75, 2.0), -2); // -1.5
-                                                    // Just below a half rounds down (the naive +0.5 trick would give 1 here).
-        assert_eq!(quantize_input(0.499_999_97, 1.0), 0);
+        assert_eq!(quantize_input(0.25, 2.0), -128); // 0.5 -> 0
+        assert_eq!(quantize_input(0.75, 2.0), -126); // 1.5 -> 2
+        assert_eq!(quantize_input(1.25, 2.0), -126); // 2.5 -> 2
+                                                     // Just below a half rounds down (the naive +0.5 trick would give 1 here).
+        assert_eq!(quantize_input(0.499_999_97, 1.0), -128);
+        // A feature k / d (f32) with d steps comes back as exactly k, for every d <= 255.
+        for d in 1..=255u16 {
+            for k in 0..=d {
+                let x = f32::from(k) / f32::from(d);
+                let q = quantize_input(x, f32::from(d));
+                assert_eq!(i32::from(q) + 128, i32::from(k), "{k} / {d}");
+            }
+        }
     }
 
     /// The 3x4 fixture: W, x, b and the parameters chosen so that the three channels show
@@ -996,10 +1010,11 @@ mod tests {
         assert_eq!(l.accumulator(&X, 1), Some(-1197));
         assert_eq!(l.accumulator(&X, 2), Some(1430));
         assert_eq!(l.accumulator(&X, 3), None);
-        // Hidden: 212 * 0.125 = 26.5 -> 27; -1197 -> ReLU 0; 1430 * 1.0 -> saturates 127.
+        // Hidden: 212 * 0.125 = 26.5 -> 27; -1197 -> ReLU 0; 1430 * 1.0 -> saturates 255;
+        // offset by the zero point -128.
         let mut h = [0i8; 3];
         l.forward_hidden(&X, &mut h).unwrap();
-        assert_eq!(h, [27, 0, 127]);
+        assert_eq!(h, [-101, -128, 127]);
         // Output: no clamp beyond i32.
         let mut q = [0i32; 3];
         l.forward_output(&X, &mut q).unwrap();
@@ -1075,39 +1090,44 @@ mod tests {
         let m2 = le(&[1 << 30, 1 << 30]);
         let s2 = i8b(&[-1, 0]);
         let l2 = LayerI8View::new(3, 2, &w2, &b2, &m2, &s2).unwrap();
-        // input_scale 0.5: obs [5, 10, -2.5, 1] quantises to X = [10, 20, -5, 2].
-        let net = MlpI8View::new(&[l1, l2], 0.5, 0.25).unwrap();
-        let obs = [5.0, 10.0, -2.5, 1.0];
+        // Steps [255, 200, 150, 130]: obs [138/255, 0.74, 0.82, 1] quantises to
+        // [138, 148, 123, 130] - 128 = X = [10, 20, -5, 2].
+        let steps = [255u8, 200, 150, 130];
+        let net = MlpI8View::new(&[l1, l2], &steps, 0.25).unwrap();
+        let obs = [138.0 / 255.0, 0.74, 0.82, 1.0];
         let mut x = [0i8; 4];
         net.quantize_obs(&obs, &mut x).unwrap();
         assert_eq!(x, X);
-        // h = [27, 0, 127]; acc2 = [154, 54 - 127 + 5 = -68]; q = [154, -34]
+        // h = [-101, -128, 127]; acc2 = [-101 - 128 + 127 = -102, -202 - 127 + 5 = -324];
+        // q = [-102 * 1.0, -324 * 0.5] = [-102, -162]
         let mut q = [0i32; 2];
         net.forward(&obs, &mut q).unwrap();
-        assert_eq!(q, [154, -34]);
+        assert_eq!(q, [-102, -162]);
         let mut qf = [0.0f32; 2];
         net.q_values_f32(&obs, &mut qf).unwrap();
-        assert_eq!(qf, [38.5, -8.5]);
+        assert_eq!(qf, [-25.5, -40.5]);
         assert_eq!(net.decide(&obs, |_| true), Ok(Some(0)));
         assert_eq!(net.decide(&obs, |a| a == 1), Ok(Some(1)));
         assert_eq!(net.decide(&obs, |_| false), Ok(None));
         assert_eq!(net.forward(&obs[..3], &mut q), Err(NnError::InputLength));
         assert_eq!(net.forward(&obs, &mut [0; 3]), Err(NnError::OutputLength));
-        // Bad scales.
-        for s in [0.0, -1.0, f32::NAN, f32::INFINITY, 1e-45] {
+        // Bad quantisation parameters: an output scale, a zero step, a step per feature.
+        for s in [0.0, -1.0, f32::NAN, f32::INFINITY] {
             assert_eq!(
-                MlpI8View::new(&[l1, l2], s, 1.0),
+                MlpI8View::new(&[l1, l2], &steps, s),
                 Err(NnError::BadQuantParam)
             );
-            if s != 1e-45 {
-                assert_eq!(
-                    MlpI8View::new(&[l1, l2], 1.0, s),
-                    Err(NnError::BadQuantParam)
-                );
-            }
         }
         assert_eq!(
-            MlpI8View::new(&[l1, l1], 1.0, 1.0),
+            MlpI8View::new(&[l1, l2], &[255, 0, 1, 1], 1.0),
+            Err(NnError::BadQuantParam)
+        );
+        assert_eq!(
+            MlpI8View::new(&[l1, l2], &steps[..3], 1.0),
+            Err(NnError::ShapeMismatch)
+        );
+        assert_eq!(
+            MlpI8View::new(&[l1, l1], &steps, 1.0),
             Err(NnError::ShapeMismatch)
         );
     }

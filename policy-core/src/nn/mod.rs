@@ -22,7 +22,7 @@ pub use argmax::{masked_argmax_f32, masked_argmax_i32};
 pub use float::{dot_f32, LayerF32View, MlpF32View};
 pub use int8::{
     dot_i8, quantize_input, requantize, requantize_i32, requantize_relu_i8, Int8, LayerI8View,
-    MlpI8View, SHIFT_MAX, SHIFT_MIN,
+    MlpI8View, ACT_ZERO_POINT, SHIFT_MAX, SHIFT_MIN,
 };
 
 use core::fmt;

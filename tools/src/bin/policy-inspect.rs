@@ -77,6 +77,19 @@ fn explain(e: BlobError, bytes: &[u8]) -> String {
     }
 }
 
+/// `steps` as `value xcount` groups in order of first appearance.
+fn steps_summary(steps: &[u8]) -> String {
+    let mut groups: Vec<(u8, usize)> = Vec::new();
+    for &k in steps {
+        match groups.iter_mut().find(|(v, _)| *v == k) {
+            Some((_, n)) => *n += 1,
+            None => groups.push((k, 1)),
+        }
+    }
+    let parts: Vec<String> = groups.iter().map(|(v, n)| format!("{v} x{n}")).collect();
+    parts.join(", ")
+}
+
 fn print_blob(blob: &Blob<'_>, bytes: &[u8]) {
     let h = blob.header();
     let fp = blob.fingerprint();
@@ -93,8 +106,12 @@ fn print_blob(blob: &Blob<'_>, bytes: &[u8]) {
     );
     if matches!(blob.kind(), ModelKind::Int8) {
         println!(
-            "scales       input {:.6e}, output {:.6e}",
-            h.input_scale, h.output_scale
+            "input        {} codes per unit of each feature (zero point -128)",
+            steps_summary(h.input_steps)
+        );
+        println!(
+            "output scale {:.6e} per step of the i32 Q-values",
+            h.output_scale
         );
     }
     let mut params = 0usize;
