@@ -168,6 +168,19 @@ for net in $networks; do
         small) blob="$small_blob" hidden="64,64" ;;
         *) echo "error: unknown network $net (paper, compact, small)" >&2; exit 1 ;;
     esac
+    if [ -f "$blob" ] && ! cargo run --release --quiet -p tools --bin policy-inspect -- "$blob" \
+        >/dev/null 2>&1; then
+        # A blob of an older format (or damaged): re-export it from its run if there is one.
+        if [ -d "runs/mcu-$net" ] && [ "$blob" = "runs/mcu-$net.bin" ]; then
+            echo "==> $blob is not readable by this build: re-exporting runs/mcu-$net" >&2
+            cargo run --release --quiet -p host-trainer -- export --checkpoint "runs/mcu-$net" \
+                --out "$blob" --calib-episodes 5 --eval-episodes 5 >&2
+        else
+            echo "error: $blob is not a model blob this build reads:" >&2
+            cargo run --release --quiet -p tools --bin policy-inspect -- "$blob" >&2 || true
+            exit 1
+        fi
+    fi
     [ -f "$blob" ] || make_blob "$net" "$hidden" "$blob"
     build "$net" "$blob"
     measure "$net" dqn
