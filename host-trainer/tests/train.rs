@@ -107,7 +107,7 @@ fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenar
     // The full configuration is recorded, defaults included.
     assert!((cfg["dqn"]["gamma"].as_f64().unwrap() - 0.8).abs() < 1e-6);
     assert_eq!(cfg["dqn"]["bootstrap_at_end"], true);
-    assert!((cfg["dqn"]["guide_fraction"].as_f64().unwrap() - 0.5).abs() < 1e-6);
+    assert!((cfg["dqn"]["guide_fraction"].as_f64().unwrap() - 0.8).abs() < 1e-6);
     assert_eq!(cfg["dqn"]["device"]["kind"], "cpu");
     assert_eq!(cfg["device"], "cpu");
     assert_eq!(cfg["lambda"], 25.0);
