@@ -68,11 +68,10 @@ pub const DEFAULT_SLOTS: u64 = 600_000;
 /// limits; gamma 0.8 (a horizon of about 5 slots: scheduling a cluster pays off in the slots that
 /// follow, and with 0.99 and time-limit ends the Q-values are 20 times larger and 600 000 slots
 /// are not enough: at lambda = 25, gamma 0.99 / 0.95 / 0.9 / 0.8 / 0.7 reached a score
-/// `age + lambda power` of 8.82 / 7.56 / 7.26 / 7.12 / 7.12); half of the exploratory decisions
-/// follow the Tour baseline in 8 of 10 exploratory decisions (`guide_fraction` 0.8; at lambda = 25
-/// 0.5 took the score from 7.12 to 6.99 at gamma 0.8, 7.56 -> 7.45 at 0.95, 7.26 -> 7.27 at 0.9;
-/// at lambda = 3, 0.8 instead of 0.5 took the best held-out age from 6.481 to 6.381 at about
-/// the same power; one run each); 3-step returns; epsilon from 1 to 0.05 over the
+/// `age + lambda power` of 8.82 / 7.56 / 7.26 / 7.12 / 7.12); 8 in 10 exploratory decisions
+/// follow the Tour baseline (`guide_fraction` 0.8; at lambda = 25, 0.5 took the score from 7.12
+/// to 6.99 at gamma 0.8, 7.56 -> 7.45 at 0.95, 7.26 -> 7.27 at 0.9; at lambda = 3, 0.8 instead
+/// of 0.5 took the best held-out age from 6.481 to 6.381 at lower power; one run each); 3-step returns; epsilon from 1 to 0.05 over the
 /// first half of the budget (with a short schedule the greedy policy locks onto a few clusters
 /// before the network has learned which clusters are old, and its own data then cannot teach
 /// it); 5 000
