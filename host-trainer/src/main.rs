@@ -150,8 +150,10 @@ enum Command {
         /// Base scenario file.
         #[arg(long)]
         scenario: PathBuf,
-        /// Comma-separated lambda values.
-        #[arg(long, default_value = "0,5,10,25,50,100")]
+        /// Comma-separated lambda values. The default is the paper's 0,5,10,25,50,100 plus 3
+        /// and 400, the points where the DQN dominates GA and NN at the default budget (README
+        /// "DQN results").
+        #[arg(long, default_value = "0,3,5,10,25,50,100,400")]
         lambdas: String,
         /// Comma-separated UAV counts (default: the scenario's).
         #[arg(long)]
