@@ -103,6 +103,20 @@ fn int8_tracks_float_over_evaluation_rollouts() {
         "power {}",
         a.rel_delta_power
     );
+    // Out-of-range settings are refused with a message, not a panic.
+    for bad in [
+        ExportSettings {
+            calib_epsilon: 1.5,
+            ..s.clone()
+        },
+        ExportSettings {
+            calib_episodes: 0,
+            ..s.clone()
+        },
+    ] {
+        let err = quantise_layers(&layers, &file.deployment, &bad).unwrap_err();
+        assert!(err.to_string().contains("--calib-"), "{err}");
+    }
     // The export is deterministic: it reproduces the shipped int8 blob byte for byte.
     let shipped = std::fs::read(fixture("fixture-h32.bin")).unwrap();
     assert_eq!(
