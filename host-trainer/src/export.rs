@@ -151,6 +151,28 @@ struct Comparator<'a> {
     rng: quant::SplitMix64,
 }
 
+impl<'a> Comparator<'a> {
+    fn new(float: QNetPolicy<'a>, int8: QNetPolicy<'a>, epsilon: f64, seed: u64) -> Self {
+        Comparator {
+            float,
+            int8,
+            decisions: 0,
+            agreed: 0,
+            epsilon,
+            rng: quant::SplitMix64::new(seed),
+        }
+    }
+
+    /// `agreed / decisions` (1.0 when nothing was compared).
+    fn agreement(&self) -> f64 {
+        if self.decisions == 0 {
+            1.0
+        } else {
+            self.agreed as f64 / self.decisions as f64
+        }
+    }
+}
+
 impl Policy for Comparator<'_> {
     fn name(&self) -> &'static str {
         "compare"
@@ -238,23 +260,9 @@ pub fn quantise_layers(
     }
 
     let eval_seed = |i: u32| derive_seed(s.seed, u64::from(i));
-    let mut cmp = Comparator {
-        float,
-        int8,
-        decisions: 0,
-        agreed: 0,
-        epsilon: 0.0,
-        rng: quant::SplitMix64::new(s.seed),
-    };
+    let mut cmp = Comparator::new(float, int8, 0.0, s.seed);
     let mf = rollouts(dep, &mut cmp, s.eval_episodes, eval_seed, s.lambda)?;
-    let mut perturbed = Comparator {
-        float,
-        int8,
-        decisions: 0,
-        agreed: 0,
-        epsilon: PERTURBED_EPSILON,
-        rng: quant::SplitMix64::new(s.seed ^ PERTURBED_STREAM),
-    };
+    let mut perturbed = Comparator::new(float, int8, PERTURBED_EPSILON, s.seed ^ PERTURBED_STREAM);
     rollouts(
         dep,
         &mut perturbed,
@@ -268,11 +276,7 @@ pub fn quantise_layers(
     let agreement = AgreementSummary {
         decisions: cmp.decisions,
         agreed: cmp.agreed,
-        agreement: if cmp.decisions == 0 {
-            1.0
-        } else {
-            cmp.agreed as f64 / cmp.decisions as f64
-        },
+        agreement: cmp.agreement(),
         float_age: mf.ergodic_age(),
         int8_age: mi.ergodic_age(),
         float_power_mw: mf.ergodic_power_mw(),
@@ -281,11 +285,7 @@ pub fn quantise_layers(
         rel_delta_power: rel(mi.ergodic_power_mw(), mf.ergodic_power_mw()),
         perturbed_decisions: perturbed.decisions,
         perturbed_agreed: perturbed.agreed,
-        perturbed_agreement: if perturbed.decisions == 0 {
-            1.0
-        } else {
-            perturbed.agreed as f64 / perturbed.decisions as f64
-        },
+        perturbed_agreement: perturbed.agreement(),
     };
     Ok(Quantisation {
         int8_blob: q.blob,

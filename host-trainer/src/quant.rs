@@ -534,11 +534,7 @@ pub fn quantise(
             let h = input_gram(&x_q, in_dim);
             gptq(&folded, &steps, &h, in_dim, cfg.damping)
         } else {
-            folded
-                .chunks_exact(in_dim)
-                .zip(&steps)
-                .flat_map(|(row, &s_w)| row.iter().map(move |&f| round_i8(f / s_w)))
-                .collect()
+            round_nearest(&folded, &steps, in_dim)
         };
         for (o, ((row, &bias), &s_w)) in folded.chunks_exact(in_dim).zip(b).zip(&steps).enumerate()
         {
@@ -694,6 +690,14 @@ fn round_i8(v: f64) -> i8 {
     v.round().clamp(-127.0, 127.0) as i8
 }
 
+/// The rows of `w` (`out x dim`, row-major) rounded to nearest on the grids `q * step[o]`.
+fn round_nearest(w: &[f64], step: &[f64], dim: usize) -> Vec<i8> {
+    w.chunks_exact(dim)
+        .zip(step)
+        .flat_map(|(row, &s)| row.iter().map(move |&f| round_i8(f / s)))
+        .collect()
+}
+
 /// `X^T X / n` of the int8 inputs `x` (n rows of `dim`) as the non-negative values they
 /// stand for (codes less the zero point), row-major `dim x dim`.
 fn input_gram(x: &[Vec<i8>], dim: usize) -> Vec<f64> {
@@ -771,12 +775,7 @@ fn spd_inverse(l: &[f64], n: usize) -> Vec<f64> {
 /// added to `h`'s diagonal; inputs never non-zero in calibration are rounded to nearest.
 /// Falls back to rounding to nearest if `h` is numerically singular.
 fn gptq(w: &[f64], step: &[f64], h: &[f64], dim: usize, damping: f64) -> Vec<i8> {
-    let nearest = || -> Vec<i8> {
-        w.chunks_exact(dim)
-            .zip(step)
-            .flat_map(|(row, &s)| row.iter().map(move |&f| round_i8(f / s)))
-            .collect()
-    };
+    let nearest = || round_nearest(w, step, dim);
     let mut h = h.to_vec();
     let mean_diag = (0..dim).map(|i| h[i * dim + i]).sum::<f64>() / dim.max(1) as f64;
     if !(mean_diag > 0.0 && mean_diag.is_finite()) {

@@ -69,9 +69,7 @@ impl World {
         }
         w.n
     }
-}
 
-impl World {
     /// Writes, for each feature of [`World::observe`], the denominator `d` such that the
     /// feature is always `k / d` for an integer `k` in `[0, d]`; returns the number written
     /// (as [`World::observe`]; 0 for a world without UAVs).
