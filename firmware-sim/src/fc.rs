@@ -349,7 +349,7 @@ impl FlightController {
             if action != proposed {
                 self.summary.shield_overrides = self.summary.shield_overrides.saturating_add(1);
             }
-            if world.act(u, action).is_err() {
+            if world.act_with_mask(u, action, &mask).is_err() {
                 self.summary.faults = self.summary.faults.saturating_add(1);
                 continue;
             }
@@ -404,7 +404,7 @@ impl FlightController {
         sink: &mut S,
     ) {
         let cfg = world.config();
-        let [gx, gy] = physics::cell_offset_m(cfg, cell);
+        let [gx, gy] = policy_core::grid::cell_offset_m(cfg, cell);
         let moved = action.mv != Move::Hover;
         let scheduled = action.schedule.is_some();
         if let Some(link) = self.links.get_mut(u) {

@@ -58,7 +58,7 @@
 //! | slot 0, and each recharge's end (`took_off`) | `COMMAND_LONG` `MAV_CMD_NAV_TAKEOFF` (22) | `param7` = `h_u` (m), `param4..6` NaN (keep heading and position) |
 //! | a UAV starts homing (`started_homing`) | `COMMAND_LONG` `MAV_CMD_NAV_RETURN_TO_LAUNCH` (20) | all params 0 |
 //! | a UAV lands (`landed`) | `COMMAND_LONG` `MAV_CMD_NAV_LAND` (21) | `param4..6` NaN, `param7` 0 |
-//! | each cell move (not for hovering) | `SET_POSITION_TARGET_LOCAL_NED` (84) | `MAV_FRAME_LOCAL_NED`, origin at the BS; `x` (north) = grid-y metres, `y` (east) = grid-x metres of the new cell's centre (`policy_core::physics::cell_offset_m`), `z` = `-h_u`; `type_mask` position only (3576); `time_boot_ms` = slot × tau |
+//! | each cell move (not for hovering) | `SET_POSITION_TARGET_LOCAL_NED` (84) | `MAV_FRAME_LOCAL_NED`, origin at the BS; `x` (north) = grid-y metres, `y` (east) = grid-x metres of the new cell's centre (`policy_core::grid::cell_offset_m`), `z` = `-h_u`; `type_mask` position only (3576); `time_boot_ms` = slot × tau |
 //! | each uplink grant | `COMMAND_LONG` `MAV_CMD_USER_1` (31010) | `param1` = cluster id (exact in `f32`) |
 //! | every slot, every UAV | `BATTERY_STATUS` (147) | see below |
 //!

@@ -12,8 +12,8 @@ use serde_json::json;
 use firmware_sim::mission::{self, FrameFile, HostSink, MissionSpec, UdpLink};
 use firmware_sim::replay::{self, Replay};
 use firmware_sim::{plot, BaselineKind};
-use host_trainer::scenario::ScenarioFile;
-use host_trainer::util::write_atomic;
+use host_common::fsio::write_atomic;
+use host_common::scenario::ScenarioFile;
 
 /// Flight-controller simulator: UAVs fly a recharge mission on policy-core, deciding with a
 /// baseline through the safety shield, and talk MAVLink v2.

@@ -11,8 +11,9 @@ use policy_core::metrics::Metrics;
 use policy_core::rng::derive_seed;
 use policy_core::wire::FrameRepr;
 use policy_core::{Deployment, EpisodeMode, World};
-use serde::Serialize;
 use serde_json::{json, Value};
+
+use host_common::result::PolicyResult;
 
 use crate::baseline::{Baseline, BaselineKind};
 use crate::fc::{self, FrameCounts, FrameKind, FrameSink, MissionLog, MissionSummary};
@@ -109,43 +110,10 @@ fn fly<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     Ok(fc::run_mission_logged(&mut world, &mut policy, sink, log))
 }
 
-/// The metrics in `host-trainer eval`'s terms (computed by its `PolicyResult`).
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Results {
-    /// Ergodic age `sum delta_k A_k` (slots).
-    pub ergodic_age: f64,
-    /// Ergodic IoT power `(1/K) sum P_k` (mW).
-    pub ergodic_power_mw: f64,
-    /// Accumulated reward of the mission.
-    pub reward_per_episode: f64,
-    /// Slots per mission.
-    pub episode_len: f64,
-    /// UAV propulsion + relay energy per delivered device update (kJ).
-    pub energy_per_update_kj: f64,
-    /// Slots run.
-    pub slots: u64,
-    /// Missions run (1).
-    pub episodes: u64,
-    /// Landings to recharge, per UAV.
-    pub recharges: Vec<u32>,
-}
-
-impl Results {
-    /// From the metrics of a fleet of `uavs` UAVs.
-    pub fn from_metrics(m: &Metrics, uavs: usize) -> Results {
-        // One set of formulas: host-trainer eval's.
-        let r = host_trainer::eval::PolicyResult::from_metrics(String::new(), m, uavs);
-        Results {
-            ergodic_age: r.ergodic_age,
-            ergodic_power_mw: r.ergodic_power_mw,
-            reward_per_episode: r.reward_per_episode,
-            episode_len: r.episode_len,
-            energy_per_update_kj: r.energy_per_update_kj,
-            slots: r.slots,
-            episodes: r.episodes,
-            recharges: r.recharges,
-        }
-    }
+/// The metrics of a mission in `host-trainer eval`'s terms: the one result type of the host
+/// tools (its `policy` name is empty here and left out of the JSON).
+pub fn results(m: &Metrics, uavs: usize) -> PolicyResult {
+    PolicyResult::from_metrics(String::new(), m, uavs)
 }
 
 /// Frame counts as a JSON object keyed by [`FrameKind::key`], plus `total` and `bytes`.
@@ -286,7 +254,7 @@ impl FrameSink for HostSink {
 
 /// The summary table printed by `firmware-sim run`.
 pub fn summary_text(s: &MissionSummary, uavs: usize) -> String {
-    let r = Results::from_metrics(&s.metrics, uavs);
+    let r = results(&s.metrics, uavs);
     let mut out = String::new();
     out.push_str(&format!("  slots                 {}\n", r.slots));
     out.push_str(&format!(
@@ -331,7 +299,7 @@ pub fn frames_text(c: &FrameCounts) -> String {
 pub fn summary_json(
     s: &MissionSummary,
     spec: &MissionSpec,
-    file: &host_trainer::scenario::ScenarioFile,
+    file: &host_common::scenario::ScenarioFile,
     scenario_path: &Path,
     extra: Value,
 ) -> Value {
@@ -352,7 +320,7 @@ pub fn summary_json(
         "scenario_hash": format!("{:08x}", file.scenario_hash),
         "scenario_generator": file.generator,
         "config": dep.config,
-        "results": Results::from_metrics(&s.metrics, uavs),
+        "results": results(&s.metrics, uavs),
         "shield_overrides": s.shield_overrides,
         "faults": s.faults,
         "frames": frames_json(&s.frames),

@@ -1,12 +1,12 @@
 //! The trajectory plot of `firmware-sim replay --plot`: grid, BS, depots, devices coloured by
 //! cluster, centroids as crosses, and each UAV's path, with axes in metres, a title and a
-//! legend. The drawing is [`host_trainer::plot`]'s (the same map as the paper's Fig. 2 in
+//! legend. The drawing is [`host_common::plot`]'s (the same map as the paper's Fig. 2 in
 //! `host-trainer reproduce`); this module feeds it the replayed trajectories.
 
 use std::path::Path;
 
 use anyhow::Result;
-use host_trainer::plot::{draw_trajectories, MapPanel, TrajectoryFigure, UavPath};
+use host_common::plot::{draw_trajectories, MapPanel, TrajectoryFigure, UavPath};
 use policy_core::Deployment;
 
 use crate::replay::Checked;

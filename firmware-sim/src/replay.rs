@@ -9,8 +9,8 @@
 use std::collections::{BTreeMap, HashSet};
 
 use policy_core::config::StartMode;
+use policy_core::grid::{depot_cell, manhattan};
 use policy_core::wire::{consts, Decoder, FrameRepr, Message};
-use policy_core::world::{depot_cell, manhattan};
 use policy_core::Deployment;
 use serde_json::Value;
 

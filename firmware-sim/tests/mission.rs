@@ -294,7 +294,7 @@ fn summary_equals_host_trainer_eval() {
             };
             let theirs =
                 evaluate(dep, policy.as_mut(), pspec.name(), &settings, || {}).expect("eval");
-            let r = mission::Results::from_metrics(&ours.metrics, usize::from(dep.config.uavs));
+            let r = mission::results(&ours.metrics, usize::from(dep.config.uavs));
             let what = format!("{kind}, T = {slots}, seed {seed}, lambda {lambda}");
             assert_eq!(
                 r.ergodic_age.to_bits(),

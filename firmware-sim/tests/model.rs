@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use firmware_sim::mission::{self, MissionSpec, Results};
+use firmware_sim::mission::{self, MissionSpec};
 use firmware_sim::BaselineKind;
 use host_trainer::eval::{evaluate, make_policy, EvalSettings, PolicySpec};
 use host_trainer::scenario::{configure, generate, Overrides, ScenarioFile};
@@ -33,7 +33,7 @@ fn model_mission_equals_eval_of_the_same_blob() {
         let mut sink = |_: &[u8]| frames += 1;
         let summary = mission::simulate_model(dep, &spec, blob, &mut sink).unwrap();
         assert!(frames > 0);
-        let ours = Results::from_metrics(&summary.metrics, 2);
+        let ours = mission::results(&summary.metrics, 2);
         let settings = EvalSettings {
             episodes: 1,
             lambda: 25.0,

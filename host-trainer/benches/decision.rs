@@ -8,7 +8,9 @@
 use std::hint::black_box;
 use std::time::Instant;
 
+#[cfg(feature = "burn")]
 use burn::tensor::{Device, Tensor, TensorData};
+#[cfg(feature = "burn")]
 use host_trainer::dqn::QNet;
 use host_trainer::quant::{quantise, random_mlp, write_f32_blob, QuantConfig};
 use host_trainer::scenario::{configure, generate, Overrides};
@@ -88,17 +90,21 @@ fn main() {
         n,
     );
 
-    let device = Device::flex();
-    let net = QNet::from_layers(&layers, &device).expect("burn net");
-    let o = calib[0].clone();
-    let t_burn = time_per_call(
-        || {
-            let x = Tensor::<2>::from_data(TensorData::new(o.clone(), [1, 57]), &device);
-            let q: Vec<f32> = net.forward(x).into_data().try_into_vec().expect("q");
-            black_box(q);
-        },
-        n / 4,
-    );
+    #[cfg(feature = "burn")]
+    let t_burn = {
+        let device = Device::flex();
+        let net = QNet::from_layers(&layers, &device).expect("burn net");
+        let o = calib[0].clone();
+        let t_burn = time_per_call(
+            || {
+                let x = Tensor::<2>::from_data(TensorData::new(o.clone(), [1, 57]), &device);
+                let q: Vec<f32> = net.forward(x).into_data().try_into_vec().expect("q");
+                black_box(q);
+            },
+            n / 4,
+        );
+        t_burn
+    };
     println!("paper-size network, one UAV decision (best of 5 runs):");
     println!(
         "  observation encoding only         {:>8.2} us",
@@ -112,10 +118,13 @@ fn main() {
         "  f32 decision (obs + net + argmax)  {:>8.2} us",
         t_f32 * 1e6
     );
+    #[cfg(feature = "burn")]
     println!(
         "  burn f32 forward, 1 row (flex)     {:>8.2} us",
         t_burn * 1e6
     );
+    #[cfg(not(feature = "burn"))]
+    println!("  burn f32 forward, 1 row (flex)     not built (--features burn)");
     println!(
         "  int8 blob {} bytes for {} parameters ({:.3} bytes/parameter)",
         int8.len(),

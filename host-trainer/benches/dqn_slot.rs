@@ -1,7 +1,8 @@
 //! Time per training slot on the real world (all UAVs observe, mask and decide, the world
 //! steps, transitions enter the replay buffer, one learn step), and the learn step alone.
 //!
-//! `cargo bench -p host-trainer --bench dqn_slot [-- reference|paper [native|burn] [slots]]`
+//! `cargo bench -p host-trainer --features burn --bench dqn_slot [-- reference|paper [native|burn] [slots]]`
+//! (without `--features burn` the burn columns say so).
 //!
 //! Default: the `reference-code` preset (N=10, K=40, L=10, U=2, 100-slot episodes) with the
 //! authors' network, hidden (256, 256), one batch of 64 per slot (their 2 UAVs x batch 32) and
@@ -13,8 +14,9 @@
 use std::time::Instant;
 
 use host_trainer::dqn::config::{DqnConfig, Engine};
-use host_trainer::dqn::learner::Learner;
-use host_trainer::dqn::native::{NativeLearner, StepParams};
+#[cfg(feature = "burn")]
+use host_trainer::dqn::learn::Learner;
+use host_trainer::dqn::learn::{NativeLearner, StepParams};
 use host_trainer::dqn::replay::Batch;
 use host_trainer::dqn::rng::Rng;
 use host_trainer::dqn::train::{Budget, NoCallbacks, Trainer};
@@ -129,25 +131,32 @@ fn main() {
         }
         let native_ms = t.elapsed().as_secs_f64() * 1e3 / n as f64;
         let native_cpu = (cpu_ms() - c) / n as f64;
-        let mut burn = Learner::from_online(
-            &DqnConfig {
-                engine: Engine::Burn,
-                ..cfg.clone()
-            },
-            init,
-        );
-        for _ in 0..30 {
-            burn.learn(&batch, None);
-        }
-        let n_burn = 300;
-        let (t, c) = (Instant::now(), cpu_ms());
-        for _ in 0..n_burn {
-            burn.learn(&batch, None);
-        }
-        let burn_ms = t.elapsed().as_secs_f64() * 1e3 / n_burn as f64;
-        let burn_cpu = (cpu_ms() - c) / n_burn as f64;
+        #[cfg(feature = "burn")]
+        let burn = {
+            let mut burn = Learner::from_online(
+                &DqnConfig {
+                    engine: Engine::Burn,
+                    ..cfg.clone()
+                },
+                init,
+            )
+            .expect("burn engine");
+            for _ in 0..30 {
+                burn.learn(&batch, None);
+            }
+            let n_burn = 300;
+            let (t, c) = (Instant::now(), cpu_ms());
+            for _ in 0..n_burn {
+                burn.learn(&batch, None);
+            }
+            let burn_ms = t.elapsed().as_secs_f64() * 1e3 / n_burn as f64;
+            let burn_cpu = (cpu_ms() - c) / n_burn as f64;
+            format!("burn flex {burn_ms:.3} / {burn_cpu:.3} (burn's on-CPU is this thread only)")
+        };
+        #[cfg(not(feature = "burn"))]
+        let burn = "burn not built (--features burn)";
         println!(
-            "learn step, batch 64, {name} {dims:?}: native {native_ms:.3} ms wall / {native_cpu:.3} on-CPU; burn flex {burn_ms:.3} / {burn_cpu:.3} (burn's on-CPU is this thread only)"
+            "learn step, batch 64, {name} {dims:?}: native {native_ms:.3} ms wall / {native_cpu:.3} on-CPU; {burn}"
         );
     }
 }

@@ -13,8 +13,9 @@ use policy_core::policy::Policy;
 use policy_core::{Action, ActionMask, Deployment, World};
 use serde::{Deserialize, Serialize};
 
-use crate::dqn::mlp::{masked_argmax, Workspace};
+use crate::dqn::mlp::Workspace;
 use crate::dqn::{load_checkpoint_with_meta, Mlp};
+use policy_core::nn::masked_argmax_f32;
 
 /// `format` of [`CheckpointMeta`].
 pub const META_FORMAT: &str = "host-trainer-dqn";
@@ -137,7 +138,7 @@ impl Policy for DqnPolicy {
         let n = world.observe(u, &mut self.obs);
         self.obs[n..].fill(0.0);
         let q = self.net.forward(&self.obs, 1, &mut self.ws);
-        masked_argmax(q, |a| mask.is_legal_index(a))
+        masked_argmax_f32(q, |a| mask.is_legal_index(a))
             .and_then(|a| Action::from_index(a, world.n_clusters()))
             .unwrap_or_else(|| mask.fallback())
     }

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
+use host_common::result::PolicyResult;
 use indicatif::{ProgressBar, ProgressStyle};
 use policy_core::metrics::round_robin_age_bound;
 use policy_core::policy::{run_episode, Greedy, NearestNeighbour, Policy, RandomWalk, Tour};
@@ -105,46 +106,6 @@ pub struct EvalSettings {
     pub seed: u64,
 }
 
-/// One policy's evaluation.
-#[derive(Clone, Debug, Serialize)]
-pub struct PolicyResult {
-    /// Policy name.
-    pub policy: String,
-    /// Ergodic age `sum delta_k A_k` (slots).
-    pub ergodic_age: f64,
-    /// Ergodic IoT power `(1/K) sum P_k` (mW).
-    pub ergodic_power_mw: f64,
-    /// Accumulated reward per episode.
-    pub reward_per_episode: f64,
-    /// Mean episode length (slots).
-    pub episode_len: f64,
-    /// UAV propulsion + relay energy per delivered device update (kJ).
-    pub energy_per_update_kj: f64,
-    /// Slots evaluated.
-    pub slots: u64,
-    /// Episodes evaluated.
-    pub episodes: u64,
-    /// Landings to recharge per UAV (mission mode).
-    pub recharges: Vec<u32>,
-}
-
-impl PolicyResult {
-    /// The figures of `m`, for a fleet of `uavs` UAVs.
-    pub fn from_metrics(policy: String, m: &Metrics, uavs: usize) -> Self {
-        Self {
-            policy,
-            ergodic_age: m.ergodic_age(),
-            ergodic_power_mw: m.ergodic_power_mw(),
-            reward_per_episode: m.reward_per_episode(),
-            episode_len: m.mean_episode_len(),
-            energy_per_update_kj: m.energy_per_update_j() / 1000.0,
-            slots: m.slots,
-            episodes: m.episodes,
-            recharges: m.recharges.iter().take(uavs).copied().collect(),
-        }
-    }
-}
-
 /// Runs `policy` for the configured episodes; `tick` is called after each.
 pub fn evaluate(
     dep: &Deployment,
@@ -208,31 +169,4 @@ pub fn rr_bound(dep: &Deployment) -> f64 {
         usize::from(dep.config.clusters),
         usize::from(dep.config.uavs),
     )
-}
-
-/// Renders the results as a text table.
-pub fn table(results: &[PolicyResult], bound: f64) -> String {
-    let mut s = format!(
-        "{:<24} {:>12} {:>14} {:>16} {:>11} {:>16} {:>9}\n",
-        "policy",
-        "ergodic age",
-        "power (mW)",
-        "reward/episode",
-        "ep. length",
-        "kJ per update",
-        "RR bound"
-    );
-    for r in results {
-        s.push_str(&format!(
-            "{:<24} {:>12.3} {:>14.4} {:>16.2} {:>11.1} {:>16.3} {:>9.3}\n",
-            r.policy,
-            r.ergodic_age,
-            r.ergodic_power_mw,
-            r.reward_per_episode,
-            r.episode_len,
-            r.energy_per_update_kj,
-            bound
-        ));
-    }
-    s
 }

@@ -23,7 +23,7 @@ use serde::Serialize;
 
 use crate::dqn_policy::load_network;
 use crate::quant::{self, QuantConfig, QuantReport};
-use crate::util::write_atomic;
+use host_common::fsio::write_atomic;
 
 /// Stream tag separating calibration episodes from evaluation episodes.
 pub const CALIBRATION_STREAM: u64 = 0xCA11_B000;

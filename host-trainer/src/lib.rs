@@ -5,8 +5,8 @@
 //! ([`eval`]), DQN training ([`dqn`]: the engine — replay, Double-DQN learner, checkpoints —
 //! and [`dqn::WorldEnv`], the world behind it; [`training`]: run folders, metrics, held-out
 //! evaluation, resume), loading of trained policies ([`dqn_policy`]), λ/U/K sweeps
-//! ([`sweep`]), the figures ([`plot`]) and the one-command reproduction of the paper
-//! ([`reproduce`]). The `host-trainer` binary is the command-line front end; every physical
+//! ([`sweep`]) and the one-command reproduction of the paper ([`reproduce`]). Scenario files,
+//! atomic writes, the result type and the figures are `host-common`'s. The `host-trainer` binary is the command-line front end; every physical
 //! quantity comes from `policy-core`.
 #![deny(unsafe_code)]
 
@@ -15,10 +15,8 @@ pub mod dqn;
 pub mod dqn_policy;
 pub mod eval;
 pub mod export;
-pub mod plot;
 pub mod quant;
 pub mod reproduce;
 pub mod scenario;
 pub mod sweep;
 pub mod training;
-pub mod util;

@@ -2,9 +2,10 @@
 //!
 //! Run `host-trainer --help` for the commands.
 
+use host_common::fsio;
 use host_trainer::dqn::ComputeDevice;
 use host_trainer::training::{self, RunBudget, TrainOptions};
-use host_trainer::{eval, scenario, sweep, util};
+use host_trainer::{eval, scenario, sweep};
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -408,7 +409,7 @@ fn run(cli: Cli) -> Result<()> {
                     "seed": seed,
                     "outcome": outcome,
                 });
-                util::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+                fsio::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
                 println!("wrote {}", path.display());
             }
         }
@@ -450,7 +451,7 @@ fn run(cli: Cli) -> Result<()> {
                 "scenario {:08x}, {mode}, {episodes} episodes, lambda = {lambda}, seed {seed}",
                 file.scenario_hash
             );
-            print!("{}", eval::table(&results, bound));
+            print!("{}", host_common::result::table(&results, bound));
             if let Some(path) = json {
                 let doc = json!({
                     "command": "eval",
@@ -464,7 +465,7 @@ fn run(cli: Cli) -> Result<()> {
                     "results": results,
                     "version": env!("CARGO_PKG_VERSION"),
                 });
-                util::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())
+                fsio::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())
                     .with_context(|| format!("writing {}", path.display()))?;
                 println!("wrote {}", path.display());
             }

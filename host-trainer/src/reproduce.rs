@@ -33,15 +33,16 @@ use policy_core::{Deployment, EpisodeMode, Metrics, World};
 use serde::Serialize;
 use serde_json::{json, Value};
 
-use crate::eval::{self, EvalSettings, PolicyResult, PolicySpec};
+use crate::eval::{self, EvalSettings, PolicySpec};
 use crate::export::{self, ExportOutcome, ExportSettings};
-use crate::plot::{
-    self, ChartFigure, ChartPanel, Line, MapPanel, Marker, Series, SeriesStyle, TrajectoryFigure,
-    UavPath, PALETTE,
-};
 use crate::scenario::{self, Overrides, ScenarioFile};
 use crate::training::{self, RunBudget, RunOutcome, TrainOptions};
-use crate::util::write_atomic;
+use host_common::fsio::write_atomic;
+use host_common::plot::{
+    self, ChartFigure, ChartPanel, Line, MapPanel, Marker, RGBColor, Series, SeriesStyle,
+    TrajectoryFigure, UavPath, PALETTE,
+};
+use host_common::result::PolicyResult;
 
 /// Training slots per second per core assumed for the up-front time estimate (paper preset
 /// and network, native engine, one core of the 2-core development machine, with held-out
@@ -174,7 +175,7 @@ impl Plan {
                 None,
             ),
         };
-        let defaults = training::default_config(1);
+        let defaults = crate::dqn::DqnConfig::default();
         let mut over = serde_json::Map::new();
         // Explore over at most half of the run, so that every fidelity ends greedy.
         if defaults.exploration_slots > slots / 2 {
@@ -468,7 +469,7 @@ fn display_name(policy: &str) -> String {
 }
 
 /// The fixed colour and marker of each policy in every chart.
-fn policy_style(policy: &str) -> (plotters::style::RGBColor, Marker) {
+fn policy_style(policy: &str) -> (RGBColor, Marker) {
     match policy {
         "dqn" => (PALETTE[0], Marker::Circle),
         "ga" => (PALETTE[1], Marker::Square),
@@ -1262,7 +1263,7 @@ fn fig3(ctx: &Ctx<'_>, points: &[&PointResult], slots_note: &str) -> Result<()> 
 }
 
 /// The colour of scenario variant `v` in Fig. 4 (by its place in the plan).
-fn variant_colour(plan: &Plan, v: (u8, u16)) -> plotters::style::RGBColor {
+fn variant_colour(plan: &Plan, v: (u8, u16)) -> RGBColor {
     let i = plan.variants.iter().position(|&x| x == v).unwrap_or(0);
     [PALETTE[0], PALETTE[1], PALETTE[2], PALETTE[3], PALETTE[4]][i % 5]
 }
@@ -1273,7 +1274,7 @@ fn region_panel(
     title: String,
     points: &[PointResult],
     variants: &[(u8, u16)],
-    colour: Option<&dyn Fn((u8, u16)) -> plotters::style::RGBColor>,
+    colour: Option<&dyn Fn((u8, u16)) -> RGBColor>,
 ) -> ChartPanel {
     let mut series = Vec::new();
     for &(u, k) in variants {
@@ -1333,8 +1334,7 @@ fn fig4(ctx: &Ctx<'_>, points: &[PointResult], slots_note: &str) -> Result<()> {
     let plan = ctx.plan;
     let (u0, k0) = plan.variants[0];
     let by_variant = |v: (u8, u16)| variant_colour(plan, v);
-    let colour: Option<&dyn Fn((u8, u16)) -> plotters::style::RGBColor> = if plan.variants.len() > 1
-    {
+    let colour: Option<&dyn Fn((u8, u16)) -> RGBColor> = if plan.variants.len() > 1 {
         Some(&by_variant)
     } else {
         None
@@ -1393,7 +1393,7 @@ fn fig4(ctx: &Ctx<'_>, points: &[PointResult], slots_note: &str) -> Result<()> {
                 let mut st = s.style;
                 if colour.is_some() {
                     // Marker and line tell the policy; the colour tells the scenario.
-                    st.colour = plotters::style::RGBColor(70, 70, 70);
+                    st.colour = RGBColor(70, 70, 70);
                 }
                 legend.push((s.label.clone(), st));
             }

@@ -16,10 +16,11 @@ use policy_core::config::Preset;
 use serde::Serialize;
 use serde_json::json;
 
-use crate::eval::{self, EvalSettings, PolicyResult, PolicySpec};
+use crate::eval::{self, EvalSettings, PolicySpec};
 use crate::scenario::{self, ScenarioFile};
 use crate::training::{self, RunBudget, TrainOptions};
-use crate::util::write_atomic;
+use host_common::fsio::write_atomic;
+use host_common::result::PolicyResult;
 
 /// Everything `host-trainer sweep` needs.
 #[derive(Clone, Debug)]

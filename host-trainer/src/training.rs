@@ -32,12 +32,13 @@ use serde_json::json;
 use crate::dqn::train::Callbacks;
 use crate::dqn::{
     load_checkpoint_with_meta, save_checkpoint_with_meta, Budget, ComputeDevice, Control,
-    DqnConfig, Engine, EpisodeMetrics, TargetUpdate, Trainer, WeightInit, WorldEnv,
+    DqnConfig, Engine, EpisodeMetrics, Trainer, WorldEnv,
 };
 use crate::dqn_policy::{hash_hex, CheckpointMeta, DqnPolicy, META_FORMAT};
-use crate::eval::{self, EvalSettings, PolicyResult};
+use crate::eval::{self, EvalSettings};
 use crate::scenario::ScenarioFile;
-use crate::util::write_atomic;
+use host_common::fsio::write_atomic;
+use host_common::result::PolicyResult;
 
 /// Columns of `metrics.csv`, one row per training episode:
 /// `episode` (0-based), `global_slot` (slots so far), `learn_steps`, `reward` (sum over the
@@ -57,53 +58,8 @@ pub const EVAL_HEADER: &str = "global_slot,episode,wall_s,age,power,reward,lengt
 /// `derive_seed` stream of the held-out evaluation seed (ASCII "HELD").
 pub const HELD_OUT: u64 = 0x48_45_4C_44;
 
-/// Slots of the default budget (about 10 minutes on one core of the 2-core development
-/// machine with the paper preset and network; see the README for measured times).
-pub const DEFAULT_SLOTS: u64 = 600_000;
-
-/// The trainer's defaults: the paper's network (He-initialised, see
-/// [`crate::dqn::Mlp::init_he`]), Adam with the paper's lr 1e-4, Double DQN, Huber loss,
-/// gradient clipping at norm 10, batch 64, one learn step per slot. Tuned on the paper preset
-/// for [`DEFAULT_SLOTS`] (README "Training" has the measurements): episode ends bootstrap as time
-/// limits; gamma 0.8 (a horizon of about 5 slots: scheduling a cluster pays off in the slots that
-/// follow, and with 0.99 and time-limit ends the Q-values are 20 times larger and 600 000 slots
-/// are not enough: at lambda = 25, gamma 0.99 / 0.95 / 0.9 / 0.8 / 0.7 reached a score
-/// `age + lambda power` of 8.82 / 7.56 / 7.26 / 7.12 / 7.12); 8 in 10 exploratory decisions
-/// follow the Tour baseline (`guide_fraction` 0.8; at lambda = 25, 0.5 took the score from 7.12
-/// to 6.99 at gamma 0.8, 7.56 -> 7.45 at 0.95, 7.26 -> 7.27 at 0.9; at lambda = 3, 0.8 instead
-/// of 0.5 took the best held-out age from 6.481 to 6.381 at lower power; one run each); 3-step returns; epsilon from 1 to 0.05 over the
-/// first half of the budget (with a short schedule the greedy policy locks onto a few clusters
-/// before the network has learned which clusters are old, and its own data then cannot teach
-/// it); 5 000
-/// slots of warm-up; hard target copies every 1 000 learn steps; rewards scaled by 0.2 (per-slot
-/// rewards of about -1, TD errors in Huber's quadratic range once learned); no shaping.
-pub fn default_config(seed: u64) -> DqnConfig {
-    DqnConfig {
-        seed,
-        engine: Engine::Native,
-        hidden: vec![64, 128, 256, 128, 128],
-        init: WeightInit::He,
-        buffer_size: 100_000,
-        batch_size: 64,
-        gamma: 0.8,
-        n_step: 3,
-        learning_rate: 1e-4,
-        max_grad_norm: Some(10.0),
-        double_dqn: true,
-        target_update: TargetUpdate::Hard { period: 1_000 },
-        start_e: 1.0,
-        end_e: 0.05,
-        exploration_slots: DEFAULT_SLOTS / 2,
-        learning_starts: 5_000,
-        train_frequency: 1,
-        gradient_steps: 1,
-        reward_scale: 0.2,
-        age_potential: 0.0,
-        bootstrap_at_end: true,
-        guide_fraction: 0.8,
-        ..DqnConfig::default()
-    }
-}
+/// Slots of the default budget (see [`crate::dqn::config::DEFAULT_SLOTS`]).
+pub use crate::dqn::config::DEFAULT_SLOTS;
 
 /// When a run stops: the first limit reached, checked after each episode (an episode is never
 /// cut). All limits are totals of the run, across `--resume` sessions.
@@ -283,11 +239,14 @@ fn mode_of(mission_slots: Option<u32>) -> EpisodeMode {
     }
 }
 
-/// The DQN configuration of a fresh run: [`default_config`] (with `exploration_slots` half of a
-/// `--slots` budget), then the fields of `--dqn-config`, then `--hidden` / `--engine`.
+/// The DQN configuration of a fresh run: [`DqnConfig::default`] (with `exploration_slots` half
+/// of a `--slots` budget), then the fields of `--dqn-config`, then `--hidden` / `--engine`.
 pub fn build_config(o: &TrainOptions) -> Result<DqnConfig> {
     let seed = o.seed.unwrap_or(1);
-    let mut cfg = default_config(seed);
+    let mut cfg = DqnConfig {
+        seed,
+        ..DqnConfig::default()
+    };
     if let Some(slots) = o.budget.slots {
         // Explore over the first half of a slot budget (unless --dqn-config says otherwise).
         cfg.exploration_slots = slots / 2;

@@ -4,14 +4,10 @@
 
 use std::path::PathBuf;
 
-use burn::tensor::{Device, Tensor, TensorData};
-use host_trainer::dqn::QNet;
 use host_trainer::export::{layers_of_f32_blob, quantise_layers, ExportSettings};
 use host_trainer::scenario::{configure, generate, Overrides, ScenarioFile};
-use policy_core::blob::{Blob, BlobError};
-use policy_core::nn::Network;
+use policy_core::blob::BlobError;
 use policy_core::policy::QNetPolicy;
-use policy_core::rng::Pcg32;
 
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -23,48 +19,60 @@ fn scenario() -> ScenarioFile {
     ScenarioFile::load(&fixture("paper-seed1.json")).unwrap()
 }
 
-#[test]
-fn policy_core_f32_forward_equals_burn_forward() {
-    let bytes = std::fs::read(fixture("fixture-h32.f32.bin")).unwrap();
-    let layers = layers_of_f32_blob(&bytes).unwrap();
-    let blob = Blob::parse(&bytes).unwrap();
-    let Network::F32(ours) = blob.network() else {
-        panic!("fixture is not an f32 blob");
-    };
-    let device = Device::flex();
-    let burn_net = QNet::from_layers(&layers, &device).unwrap();
-    let (rows, d) = (32usize, ours.input_dim());
-    let mut rng = Pcg32::new(5);
-    let inputs: Vec<f32> = (0..rows * d)
-        .map(|_| rng.below(1 << 20) as f32 / (1 << 20) as f32)
-        .collect();
-    let q_burn: Vec<f32> = burn_net
-        .forward(Tensor::<2>::from_data(
-            TensorData::new(inputs.clone(), [rows, d]),
-            &device,
-        ))
-        .into_data()
-        .try_into_vec()
-        .unwrap();
-    let n_out = ours.output_dim();
-    let mut q = vec![0.0f32; n_out];
-    let mut worst = 0.0f32;
-    for r in 0..rows {
-        ours.forward(&inputs[r * d..(r + 1) * d], &mut q).unwrap();
-        for (a, (&x, &y)) in q
-            .iter()
-            .zip(&q_burn[r * n_out..(r + 1) * n_out])
-            .enumerate()
-        {
-            let rel = (x - y).abs() / y.abs().max(1.0);
-            worst = worst.max(rel);
-            assert!(
-                rel <= 1e-5,
-                "row {r} action {a}: policy-core {x} vs burn {y}"
-            );
+/// policy-core's f32 forward against burn's (the burn engine is a cargo feature).
+#[cfg(feature = "burn")]
+mod burn_reference {
+    use super::fixture;
+    use burn::tensor::{Device, Tensor, TensorData};
+    use host_trainer::dqn::QNet;
+    use host_trainer::export::layers_of_f32_blob;
+    use policy_core::blob::Blob;
+    use policy_core::nn::Network;
+    use policy_core::rng::Pcg32;
+
+    #[test]
+    fn policy_core_f32_forward_equals_burn_forward() {
+        let bytes = std::fs::read(fixture("fixture-h32.f32.bin")).unwrap();
+        let layers = layers_of_f32_blob(&bytes).unwrap();
+        let blob = Blob::parse(&bytes).unwrap();
+        let Network::F32(ours) = blob.network() else {
+            panic!("fixture is not an f32 blob");
+        };
+        let device = Device::flex();
+        let burn_net = QNet::from_layers(&layers, &device).unwrap();
+        let (rows, d) = (32usize, ours.input_dim());
+        let mut rng = Pcg32::new(5);
+        let inputs: Vec<f32> = (0..rows * d)
+            .map(|_| rng.below(1 << 20) as f32 / (1 << 20) as f32)
+            .collect();
+        let q_burn: Vec<f32> = burn_net
+            .forward(Tensor::<2>::from_data(
+                TensorData::new(inputs.clone(), [rows, d]),
+                &device,
+            ))
+            .into_data()
+            .try_into_vec()
+            .unwrap();
+        let n_out = ours.output_dim();
+        let mut q = vec![0.0f32; n_out];
+        let mut worst = 0.0f32;
+        for r in 0..rows {
+            ours.forward(&inputs[r * d..(r + 1) * d], &mut q).unwrap();
+            for (a, (&x, &y)) in q
+                .iter()
+                .zip(&q_burn[r * n_out..(r + 1) * n_out])
+                .enumerate()
+            {
+                let rel = (x - y).abs() / y.abs().max(1.0);
+                worst = worst.max(rel);
+                assert!(
+                    rel <= 1e-5,
+                    "row {r} action {a}: policy-core {x} vs burn {y}"
+                );
+            }
         }
+        eprintln!("worst relative difference policy-core vs burn: {worst:e}");
     }
-    eprintln!("worst relative difference policy-core vs burn: {worst:e}");
 }
 
 #[test]

@@ -6,7 +6,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use policy_core::physics::cell_offset_m;
+use policy_core::grid::cell_offset_m;
 use policy_core::policy::{step_slot, Policy, RandomWalk};
 use policy_core::rng::Pcg32;
 use policy_core::{Deployment, Device, EpisodeMode, ScenarioConfig, World};

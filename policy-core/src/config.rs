@@ -7,6 +7,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::{MAX_CLUSTERS, MAX_DEVICES, MAX_GRID, MAX_UAVS};
 
+/// Observation length for `U` UAVs and `L` clusters: `4 + 3 (U - 1) + 2 L` (the layout is
+/// [`crate::obs`]'s).
+pub const fn obs_dim(uavs: usize, clusters: usize) -> usize {
+    4 + 3 * uavs.saturating_sub(1) + 2 * clusters
+}
+
 /// Which preset a configuration started from (recorded in the scenario fingerprint).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -194,11 +200,13 @@ impl ScenarioConfig {
 
     /// Observation length for one UAV (see [`crate::obs`]).
     pub fn obs_dim(&self) -> usize {
-        crate::obs::obs_dim(usize::from(self.uavs), usize::from(self.clusters))
+        obs_dim(usize::from(self.uavs), usize::from(self.clusters))
     }
 
-    /// Checks every size and constant; the first problem found is returned.
-    pub fn validate(&self) -> Result<(), ConfigError> {
+    /// Checks every size and constant; the first problem found is returned. The costs derived
+    /// from them are checked by [`ScenarioConfig::validate`] (in [`crate::physics`], which
+    /// derives them).
+    pub fn check_constants(&self) -> Result<(), ConfigError> {
         if self.grid_n < 2 || self.grid_n > MAX_GRID {
             return Err(ConfigError::GridSize(self.grid_n));
         }
@@ -279,22 +287,6 @@ impl ScenarioConfig {
             }
             if value < 0.0 {
                 return Err(ConfigError::Negative(param));
-            }
-        }
-        if self.battery_enabled {
-            // Every derived cost must be representable and a recharge threshold must exist
-            // below a full battery, or the UAV could never leave the depot.
-            let costs = crate::physics::EnergyCosts::new(self);
-            if !costs.is_finite() {
-                return Err(ConfigError::NonFinite(Param::DerivedEnergy));
-            }
-            // Random start cells may be as far as 2 (N - 1) cells from the nearest depot.
-            let far = match self.start {
-                StartMode::Depots => 0,
-                StartMode::RandomCells => 2 * (i32::from(self.grid_n) - 1) * costs.c_move,
-            };
-            if costs.recharge_threshold() + far >= i32::from(self.battery_quanta) {
-                return Err(ConfigError::BatteryTooSmall);
             }
         }
         Ok(())

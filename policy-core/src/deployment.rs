@@ -189,7 +189,7 @@ pub(crate) mod tests {
         for l in 0..cfg.clusters {
             let (mut sx, mut sy, mut n) = (0.0f32, 0.0f32, 0.0f32);
             for d in devices.iter().filter(|d| d.cluster == l) {
-                let o = crate::physics::cell_offset_m(&cfg, d.cell);
+                let o = crate::grid::cell_offset_m(&cfg, d.cell);
                 sx += o[0];
                 sy += o[1];
                 n += 1.0;

@@ -8,13 +8,16 @@
 //! UAV with an empty battery.
 //!
 //! The trainer, the evaluator, the firmware simulator and the MCU image all step this one
-//! model. Layers, in the order data flows:
+//! model. Layers, in the order data flows (each module imports only modules above it; `world`
+//! builds on `shield`, and `obs` and the policies build on `world`):
 //!
-//! - [`config`]: sizes, Table I constants, presets, validation (every bad value a named error);
-//! - [`physics`]: eqs. (1)–(8) in f32 with `libm` (host and Cortex-M compute the same bits);
+//! - [`config`]: sizes, Table I constants, presets, checks (every bad value a named error);
+//! - [`grid`]: cell centres, depots, distances;
+//! - [`physics`]: eqs. (1)–(8) in f32 with `libm` (host and Cortex-M compute the same bits),
+//!   and the validation of a configuration's derived battery costs;
 //! - [`deployment`]: devices, clusters and centroids, as the BS computed them;
 //! - [`world`]: the slot transition, AoI, reward, paper and mission episodes;
-//! - [`shield`]: actions and the safety mask that keeps every UAV able to reach a depot;
+//! - [`shield`]: actions and the safety rule and mask that keep every UAV able to reach a depot;
 //! - [`obs`]: the ego-centric observation of one UAV;
 //! - [`nn`]: f32 reference and integer-only int8 Q-network inference, masked argmax;
 //! - [`blob`]: the versioned, CRC-checked, zero-copy model-blob format;
@@ -36,6 +39,7 @@ extern crate std;
 pub mod blob;
 pub mod config;
 pub mod deployment;
+pub mod grid;
 pub mod metrics;
 pub mod nn;
 pub mod obs;
@@ -63,7 +67,7 @@ pub const MAX_GRID: u8 = 64;
 /// Most actions per UAV, `5 (MAX_CLUSTERS + 1)`.
 pub const MAX_ACTIONS: usize = 5 * (MAX_CLUSTERS + 1);
 /// Longest observation, `4 + 3 (MAX_UAVS - 1) + 2 MAX_CLUSTERS`.
-pub const MAX_OBS: usize = obs::obs_dim(MAX_UAVS, MAX_CLUSTERS);
+pub const MAX_OBS: usize = config::obs_dim(MAX_UAVS, MAX_CLUSTERS);
 
 pub use config::{ConfigError, Preset, ScenarioConfig};
 pub use deployment::{Deployment, Device};

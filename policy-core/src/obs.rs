@@ -14,12 +14,8 @@
 //! Every feature is an integer over a fixed denominator ([`World::observation_denominators`]:
 //! `N - 1`, `e_max`, `A_max` or 1), so a quantiser can represent it exactly.
 
+pub use crate::config::obs_dim;
 use crate::world::World;
-
-/// Observation length for `U` UAVs and `L` clusters: `4 + 3 (U - 1) + 2 L`.
-pub const fn obs_dim(uavs: usize, clusters: usize) -> usize {
-    4 + 3 * uavs.saturating_sub(1) + 2 * clusters
-}
 
 impl World {
     /// Observation length of this world.

@@ -1,7 +1,7 @@
 //! The paper's physics (§II, eqs. 1–8), in f32 with `libm` only, so every target computes the
 //! same bits. Each function cites its equation and its units.
 
-use crate::config::{Physics, ScenarioConfig};
+use crate::config::{ConfigError, Param, Physics, ScenarioConfig, StartMode};
 
 /// `2^(M/B) - 1`: the SNR needed to deliver `M` bits in one second over bandwidth `B`
 /// (Shannon, eq. 1 solved for the SNR).
@@ -53,15 +53,6 @@ pub fn quanta_per_energy(cfg: &ScenarioConfig) -> f32 {
     f32::from(cfg.battery_quanta) / cfg.physics.battery_energy
 }
 
-/// Squared horizontal distance (m²) from the BS (grid origin) to the centre of cell `(i, j)`.
-pub fn cell_offset_m(cfg: &ScenarioConfig, cell: [u8; 2]) -> [f32; 2] {
-    let half = (f32::from(cfg.grid_n) - 1.0) * 0.5;
-    [
-        (f32::from(cell[0]) - half) * cfg.cell_m,
-        (f32::from(cell[1]) - half) * cfg.cell_m,
-    ]
-}
-
 /// Battery costs per slot in quanta (eq. 3) and the derived margins of §III-B.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -86,7 +77,7 @@ impl EnergyCosts {
         let p = &cfg.physics;
         let q = quanta_per_energy(cfg);
         let dh = p.uav_height_m - p.bs_height_m;
-        let corner = cell_offset_m(cfg, [0, 0]);
+        let corner = crate::grid::cell_offset_m(cfg, [0, 0]);
         let max_c2 = corner[0] * corner[0] + corner[1] * corner[1];
         let flight_move = q * propulsion_power_w(p, p.speed_mps);
         let flight_hover = q * propulsion_power_w(p, 0.0);
@@ -161,6 +152,31 @@ pub fn slot_energy_j(cfg: &ScenarioConfig, moved: bool, scheduled: bool, c2_afte
         0.0
     };
     propulsion_power_w(p, v) * tau + relay
+}
+
+impl ScenarioConfig {
+    /// Checks every size and constant ([`ScenarioConfig::check_constants`]) and the battery
+    /// costs derived from them; the first problem found is returned.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.check_constants()?;
+        if self.battery_enabled {
+            // Every derived cost must be representable and a recharge threshold must exist
+            // below a full battery, or the UAV could never leave the depot.
+            let costs = EnergyCosts::new(self);
+            if !costs.is_finite() {
+                return Err(ConfigError::NonFinite(Param::DerivedEnergy));
+            }
+            // Random start cells may be as far as 2 (N - 1) cells from the nearest depot.
+            let far = match self.start {
+                StartMode::Depots => 0,
+                StartMode::RandomCells => 2 * (i32::from(self.grid_n) - 1) * costs.c_move,
+            };
+            if costs.recharge_threshold() + far >= i32::from(self.battery_quanta) {
+                return Err(ConfigError::BatteryTooSmall);
+            }
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

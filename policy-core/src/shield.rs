@@ -12,6 +12,10 @@
 
 use core::fmt;
 
+use crate::config::ScenarioConfig;
+use crate::grid;
+use crate::physics::EnergyCosts;
+
 /// One of the five moves. North is +y (grid `j + 1`), East is +x (grid `i + 1`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -221,6 +225,80 @@ fn nth_set_bit(mut bits: u64, k: u32) -> u8 {
         bits &= bits.wrapping_sub(1);
     }
     bits.trailing_zeros() as u8
+}
+
+/// What the shield needs to know of one deciding UAV and its world.
+#[derive(Clone, Copy, Debug)]
+pub struct ShieldInput<'a> {
+    /// The scenario (grid, depots, whether the battery is modelled).
+    pub cfg: &'a ScenarioConfig,
+    /// Battery costs per slot (eq. 3).
+    pub costs: &'a EnergyCosts,
+    /// The UAV's cell.
+    pub cell: [u8; 2],
+    /// Its battery (quanta).
+    pub battery: i32,
+    /// Flying home to recharge (mission mode): only moves that bring it closer to a depot.
+    pub homing: bool,
+    /// Clusters already scheduled by earlier UAVs this slot (bit `l`).
+    pub claimed: u64,
+    /// `L`.
+    pub n_clusters: u8,
+}
+
+/// The shield rule: the mask of one deciding UAV (the module docs list the four conditions).
+/// A move is kept for a plain slot or a scheduling slot when the battery after that slot still
+/// covers the flight home from the new cell; a homing UAV only moves closer to a depot; the
+/// clusters are those no earlier UAV claimed. Never empty while `beta >= 0`; should it be
+/// (unreachable, see the module docs), hovering idle is the least harm.
+pub fn mask(s: &ShieldInput<'_>) -> ActionMask {
+    let l = s.n_clusters;
+    let n = s.cfg.grid_n;
+    let depot_distance = |cell| grid::depot_distance(n, s.cfg.depots, cell);
+    let here = if s.homing { depot_distance(s.cell) } else { 0 };
+    let mut plain = 0u8;
+    let mut sched = 0u8;
+    for mv in Move::ALL {
+        let Some(next) = mv.apply(s.cell, n) else {
+            continue;
+        };
+        let bit = 1u8 << mv as u8;
+        if !s.cfg.battery_enabled && !s.homing {
+            plain |= bit;
+            sched |= bit;
+            continue;
+        }
+        let h_next = depot_distance(next);
+        if s.homing && h_next >= here {
+            continue;
+        }
+        if !s.cfg.battery_enabled {
+            plain |= bit;
+            sched |= bit;
+            continue;
+        }
+        let moved = mv != Move::Hover;
+        let p = grid::cell_offset_m(s.cfg, next);
+        let c2 = p[0] * p[0] + p[1] * p[1];
+        let reserve = h_next as i32 * s.costs.c_move;
+        if s.battery - s.costs.slot_cost(moved, false, c2) - reserve >= 0 {
+            plain |= bit;
+        }
+        if s.battery - s.costs.slot_cost(moved, true, c2) - reserve >= 0 {
+            sched |= bit;
+        }
+    }
+    let all = if l >= 64 { u64::MAX } else { (1u64 << l) - 1 };
+    let mask = ActionMask {
+        moves_plain: plain,
+        moves_sched: sched,
+        clusters: all & !s.claimed,
+        n_clusters: l,
+    };
+    if mask.count() == 0 {
+        return ActionMask::idle(l);
+    }
+    mask
 }
 
 /// Why the world refused an action.

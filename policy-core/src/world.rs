@@ -9,9 +9,10 @@ use heapless::Vec;
 
 use crate::config::{ConfigError, ScenarioConfig, StartMode};
 use crate::deployment::Deployment;
+use crate::grid::{self, depot_cell, nearest_cell};
 use crate::physics::{self, EnergyCosts};
 use crate::rng::Pcg32;
-use crate::shield::{ActError, Action, ActionMask, Move};
+use crate::shield::{self, ActError, Action, ActionMask, Move, ShieldInput};
 use crate::{MAX_CLUSTERS, MAX_UAVS};
 
 /// How episodes run.
@@ -147,7 +148,7 @@ impl World {
             let members = dep.devices.iter().filter(|d| d.cluster == l);
             let (mut sx, mut sy, mut w, mut n) = (0.0f32, 0.0f32, 0.0f32, 0u16);
             for d in members.clone() {
-                let p = physics::cell_offset_m(&cfg, d.cell);
+                let p = grid::cell_offset_m(&cfg, d.cell);
                 sx += p[0];
                 sy += p[1];
                 w += d.weight;
@@ -157,7 +158,7 @@ impl World {
             let mean = [sx / nf, sy / nf];
             let (mut s1x, mut s1y, mut s2) = (0.0f32, 0.0f32, 0.0f32);
             for d in members {
-                let p = physics::cell_offset_m(&cfg, d.cell);
+                let p = grid::cell_offset_m(&cfg, d.cell);
                 let (dx, dy) = (p[0] - mean[0], p[1] - mean[1]);
                 s1x += dx;
                 s1y += dy;
@@ -362,7 +363,7 @@ impl World {
         let Some(c) = self.clusters.get(l) else {
             return 0.0;
         };
-        let p = physics::cell_offset_m(&self.cfg, cell);
+        let p = grid::cell_offset_m(&self.cfg, cell);
         let (dx, dy) = (p[0] - c.mean[0], p[1] - c.mean[1]);
         let n = f32::from(c.size);
         // sum |u - p_k|^2 = n |u - m|^2 - 2 (u - m) . sum (p_k - m) + sum |p_k - m|^2
@@ -372,11 +373,7 @@ impl World {
 
     /// Manhattan distance (cells) from `cell` to the nearest depot.
     pub fn depot_distance(&self, cell: [u8; 2]) -> u32 {
-        let n = self.cfg.grid_n;
-        (0..self.cfg.depots)
-            .map(|d| manhattan(cell, depot_cell(n, d)))
-            .min()
-            .unwrap_or(0)
+        grid::depot_distance(self.cfg.grid_n, self.cfg.depots, cell)
     }
 
     /// Battery margin `beta_u = e_u - h_u c_move` (paper §III-B); `i32::MAX` with the battery off.
@@ -432,60 +429,19 @@ impl World {
         let Some(s) = self.uavs.get(u) else {
             return ActionMask::idle(l);
         };
-        let n = self.cfg.grid_n;
-        let homing = s.status == UavStatus::Homing;
-        let here = if homing {
-            self.depot_distance(s.cell)
-        } else {
-            0
-        };
-        let mut plain = 0u8;
-        let mut sched = 0u8;
-        for mv in Move::ALL {
-            let Some(next) = mv.apply(s.cell, n) else {
-                continue;
-            };
-            let bit = 1u8 << mv as u8;
-            if !self.cfg.battery_enabled && !homing {
-                plain |= bit;
-                sched |= bit;
-                continue;
-            }
-            let h_next = self.depot_distance(next);
-            if homing && h_next >= here {
-                continue;
-            }
-            if !self.cfg.battery_enabled {
-                plain |= bit;
-                sched |= bit;
-                continue;
-            }
-            let moved = mv != Move::Hover;
-            let c2 = self.c2(next);
-            let reserve = h_next as i32 * self.costs.c_move;
-            if s.battery - self.costs.slot_cost(moved, false, c2) - reserve >= 0 {
-                plain |= bit;
-            }
-            if s.battery - self.costs.slot_cost(moved, true, c2) - reserve >= 0 {
-                sched |= bit;
-            }
-        }
-        let all = if l >= 64 { u64::MAX } else { (1u64 << l) - 1 };
-        let mask = ActionMask {
-            moves_plain: plain,
-            moves_sched: sched,
-            clusters: all & !self.claimed,
+        shield::mask(&ShieldInput {
+            cfg: &self.cfg,
+            costs: &self.costs,
+            cell: s.cell,
+            battery: s.battery,
+            homing: s.status == UavStatus::Homing,
+            claimed: self.claimed,
             n_clusters: l,
-        };
-        if mask.count() == 0 {
-            // Unreachable while beta >= 0 (see the module docs); hovering idle is the least harm.
-            return ActionMask::idle(l);
-        }
-        mask
+        })
     }
 
     fn c2(&self, cell: [u8; 2]) -> f32 {
-        let p = physics::cell_offset_m(&self.cfg, cell);
+        let p = grid::cell_offset_m(&self.cfg, cell);
         p[0] * p[0] + p[1] * p[1]
     }
 
@@ -499,6 +455,28 @@ impl World {
             return Err(ActError::NotDeciding(u as u8));
         }
         if !self.mask(u).is_legal(a) {
+            return Err(ActError::Illegal);
+        }
+        self.apply(u, a);
+        Ok(())
+    }
+
+    /// [`World::act`] with the mask the caller already holds — which must be `self.mask(u)` of
+    /// the current state — so that a decision computes its mask once (the flight-controller
+    /// loop asks the shield, then acts).
+    pub fn act_with_mask(
+        &mut self,
+        u: usize,
+        a: Action,
+        mask: &ActionMask,
+    ) -> Result<(), ActError> {
+        if u >= self.uavs.len() {
+            return Err(ActError::NoSuchUav(u as u8));
+        }
+        if !self.needs_decision(u) {
+            return Err(ActError::NotDeciding(u as u8));
+        }
+        if !mask.is_legal(a) {
             return Err(ActError::Illegal);
         }
         self.apply(u, a);
@@ -669,38 +647,6 @@ impl World {
     }
 }
 
-/// Depot `d` (0..4) of an `n x n` grid: (0,0), (N-1,N-1), (0,N-1), (N-1,0).
-pub fn depot_cell(n: u8, d: u8) -> [u8; 2] {
-    let m = n.saturating_sub(1);
-    match d % 4 {
-        0 => [0, 0],
-        1 => [m, m],
-        2 => [0, m],
-        _ => [m, 0],
-    }
-}
-
-/// Manhattan distance between two cells.
-pub fn manhattan(a: [u8; 2], b: [u8; 2]) -> u32 {
-    u32::from(a[0].abs_diff(b[0])) + u32::from(a[1].abs_diff(b[1]))
-}
-
-/// The cell whose centre is nearest to the point `p` (m, BS at the origin).
-pub fn nearest_cell(cfg: &ScenarioConfig, p: [f32; 2]) -> [u8; 2] {
-    let half = (f32::from(cfg.grid_n) - 1.0) * 0.5;
-    let max = f32::from(cfg.grid_n - 1);
-    let idx = |v: f32| -> u8 {
-        let x = libm::roundf(v / cfg.cell_m + half);
-        // NaN fails both comparisons and maps to 0.
-        if x >= 0.0 {
-            x.min(max) as u8
-        } else {
-            0
-        }
-    };
-    [idx(p[0]), idx(p[1])]
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -773,13 +719,13 @@ mod tests {
         let (dep, w) = paper_world();
         for l in 0..w.n_clusters() {
             for cell in [[0u8, 0u8], [5, 5], [10, 3], [7, 9]] {
-                let u = physics::cell_offset_m(&dep.config, cell);
+                let u = grid::cell_offset_m(&dep.config, cell);
                 let direct: f32 = dep
                     .devices
                     .iter()
                     .filter(|d| usize::from(d.cluster) == l)
                     .map(|d| {
-                        let p = physics::cell_offset_m(&dep.config, d.cell);
+                        let p = grid::cell_offset_m(&dep.config, d.cell);
                         let (dx, dy) = (u[0] - p[0], u[1] - p[1]);
                         device_tx_power_mw(&dep.config.physics, dx * dx + dy * dy)
                     })

@@ -2,7 +2,7 @@
 //! model's invariants hold whatever the policy does.
 
 use policy_core::config::StartMode;
-use policy_core::physics::cell_offset_m;
+use policy_core::grid::cell_offset_m;
 use policy_core::policy::{step_slot, Greedy, NearestNeighbour, Policy, RandomWalk, Tour};
 use policy_core::rng::Pcg32;
 use policy_core::world::UavStatus;

@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::config::{ConfigError, DqnConfig};
-use super::learner::{Learner, LearnerState};
+use super::learn::{Learner, LearnerState};
 use super::replay::ReplayBuffer;
 use super::rng::{Rng, RngState};
 use super::train::{Counters, Trainer};
@@ -280,6 +280,7 @@ mod tests {
     }
 
     #[test]
+    #[cfg(feature = "burn")]
     fn burn_engine_restores_module_and_adam_state() {
         let mut env = ToyEnv::new(spec());
         let mut a = train(

@@ -12,8 +12,18 @@ use serde::{Deserialize, Serialize};
 pub enum Engine {
     /// Hand-written f32 forward/backward/Adam on `gemm` kernels, single thread (the fast path).
     Native,
-    /// burn autodiff on the flex CPU backend with burn's Adam (the reference path).
+    /// burn autodiff on the flex CPU backend with burn's Adam (the reference path; cargo
+    /// feature `burn`).
     Burn,
+}
+
+impl Engine {
+    /// The engines this build can run.
+    #[cfg(feature = "burn")]
+    pub const BUILT: &'static [Engine] = &[Engine::Native, Engine::Burn];
+    /// The engines this build can run.
+    #[cfg(not(feature = "burn"))]
+    pub const BUILT: &'static [Engine] = &[Engine::Native];
 }
 
 /// Where burn's learn step runs (`--engine burn`; the native engine always runs on the CPU).
@@ -165,6 +175,30 @@ pub struct DqnConfig {
     pub guide_fraction: f32,
 }
 
+/// Slots of the default training budget (about 10 minutes on one core of the 2-core
+/// development machine with the paper preset and network; docs/RESULTS.md has measured times).
+pub const DEFAULT_SLOTS: u64 = 600_000;
+
+/// The trainer's one set of defaults, tuned on the paper preset for [`DEFAULT_SLOTS`] slots.
+/// What chose each value that is not the paper's or CleanRL's is in docs/TRAINING.md
+/// ("Defaults"); in short (one training run per setting, held-out best score
+/// `age + lambda power`):
+///
+/// - the paper's network (64, 128, 256, 128, 128), He-initialised ([`super::Mlp::init_he`]:
+///   with PyTorch's default init and five hidden layers the initial Q-values hardly depend on
+///   the observation); Adam with the paper's lr 1e-4; Double DQN; Huber loss; clipping at
+///   norm 10; batch 64; one learn step per slot;
+/// - `bootstrap_at_end`: episode ends are time limits (as terminal states, with every reward
+///   negative, they paid the policy for ending paper episodes early: it hovered and ended them
+///   after 37–39 slots instead of GA's 55);
+/// - `gamma` 0.8: at lambda = 25, gamma 0.99 / 0.95 / 0.9 / 0.8 / 0.7 reached 8.82 / 7.56 /
+///   7.26 / 7.12 / 7.12 (with time-limit ends and 0.99 the Q-values are 20 times larger);
+/// - `guide_fraction` 0.8: at lambda = 25, 0.5 took the score from 7.12 to 6.99; at
+///   lambda = 3, 0.8 instead of 0.5 took the best held-out age from 6.481 to 6.381;
+/// - `n_step` 3; `exploration_slots` half of [`DEFAULT_SLOTS`] (with a short schedule the
+///   greedy policy locks onto a few clusters before the network knows which are old);
+///   `learning_starts` 5 000; hard target copies every 1 000 learn steps; `reward_scale` 0.2
+///   (per-slot rewards of about -1 put TD errors in Huber's quadratic range); no shaping.
 impl Default for DqnConfig {
     fn default() -> Self {
         Self {
@@ -175,8 +209,8 @@ impl Default for DqnConfig {
             init: WeightInit::He,
             buffer_size: 100_000,
             batch_size: 64,
-            gamma: 0.99,
-            n_step: 1,
+            gamma: 0.8,
+            n_step: 3,
             learning_rate: 1e-4,
             adam_beta1: 0.9,
             adam_beta2: 0.999,
@@ -184,17 +218,17 @@ impl Default for DqnConfig {
             huber_delta: 1.0,
             max_grad_norm: Some(10.0),
             double_dqn: true,
-            target_update: TargetUpdate::Hard { period: 500 },
+            target_update: TargetUpdate::Hard { period: 1_000 },
             start_e: 1.0,
             end_e: 0.05,
-            exploration_slots: 250_000,
-            learning_starts: 2_000,
+            exploration_slots: DEFAULT_SLOTS / 2,
+            learning_starts: 5_000,
             train_frequency: 1,
             gradient_steps: 1,
-            reward_scale: 1.0,
+            reward_scale: 0.2,
             age_potential: 0.0,
-            bootstrap_at_end: false,
-            guide_fraction: 0.0,
+            bootstrap_at_end: true,
+            guide_fraction: 0.8,
         }
     }
 }
@@ -218,6 +252,8 @@ pub enum ConfigError {
     BadFrequency,
     /// A GPU device with the native engine (it runs on the CPU only).
     DeviceNeedsBurn,
+    /// The burn engine in a build without the `burn` feature.
+    BurnNotBuilt,
 }
 
 impl fmt::Display for ConfigError {
@@ -234,6 +270,9 @@ impl fmt::Display for ConfigError {
             Self::BadFrequency => "train_frequency and n_step must be >= 1",
             Self::DeviceNeedsBurn => {
                 "the native engine runs on the CPU only: use --engine burn for a GPU device"
+            }
+            Self::BurnNotBuilt => {
+                "the burn engine is not in this build: rebuild host-trainer with `--features burn`"
             }
         })
     }
@@ -312,6 +351,9 @@ impl DqnConfig {
         }
         if self.engine == Engine::Native && self.device != ComputeDevice::Cpu {
             return Err(ConfigError::DeviceNeedsBurn);
+        }
+        if self.engine == Engine::Burn && !cfg!(feature = "burn") {
+            return Err(ConfigError::BurnNotBuilt);
         }
         Ok(())
     }

@@ -1,7 +1,7 @@
 //! The environment interface the trainer drives.
 //!
 //! The trainer owns no physics: it talks to the world only through [`MultiAgentEnv`]. The real
-//! implementation lives with the scenario code; [`super::toy::ToyEnv`] is a stand-in with the same
+//! implementation lives with the scenario code; the unit tests' toy environment is a stand-in with the same
 //! sizes for tests and benchmarks; [`super::world_env::WorldEnv`] is the real world.
 
 pub use policy_core::SlotReport;

@@ -269,23 +269,6 @@ impl Mlp {
     }
 }
 
-/// Index of the largest `q[a]` among actions with `legal(a)`; ties go to the lowest index, NaN
-/// never wins. `None` if no action is legal.
-pub fn masked_argmax(q: &[f32], legal: impl Fn(usize) -> bool) -> Option<usize> {
-    let mut best: Option<(usize, f32)> = None;
-    for (a, &v) in q.iter().enumerate() {
-        if !legal(a) || v.is_nan() {
-            continue;
-        }
-        match best {
-            Some((_, bv)) if v <= bv => {}
-            _ => best = Some((a, v)),
-        }
-    }
-    best.map(|(a, _)| a)
-        .or_else(|| (0..q.len()).find(|&a| legal(a)))
-}
-
 /// Is bit `a` set in a packed legal mask?
 #[inline]
 pub fn bit(mask: &[u64], a: usize) -> bool {
@@ -368,15 +351,5 @@ mod tests {
             Mlp::from_flat(vec![2, 1], vec![0.0; 2]),
             Err(ShapeError::ParamCount)
         );
-    }
-
-    #[test]
-    fn masked_argmax_skips_illegal_and_breaks_ties_low() {
-        let q = [5.0, 1.0, 3.0, 3.0, f32::NAN];
-        assert_eq!(masked_argmax(&q, |a| a != 0), Some(2));
-        assert_eq!(masked_argmax(&q, |a| a == 4), Some(4));
-        assert_eq!(masked_argmax(&q, |_| false), None);
-        let mask = [0b1010u64];
-        assert_eq!(masked_argmax(&q, |a| bit(&mask, a)), Some(3));
     }
 }

@@ -7,27 +7,26 @@
 //! Layers, top to bottom:
 //! - [`train`]: the loop (CleanRL `dqn.py` shape), callbacks and per-episode metrics;
 //! - [`config`]: hyperparameters; [`checkpoint`]: save and resume;
-//! - [`learner`]: TD target and loss, and the two interchangeable learners —
-//!   [`native`] (hand-written `f32` backprop and Adam on `gemm`, the fast default) and
-//!   [`burn_learner`] (burn autodiff + burn Adam, the reference they are tested against);
+//! - [`learn`]: the learner behind one interface — shared TD targets and loss
+//!   ([`learn::target`]), the native engine (hand-written `f32` backprop and Adam on `gemm`,
+//!   the fast default) and the burn engine (autodiff, the reference it is tested against;
+//!   cargo feature `burn`), which do not import each other;
 //! - [`replay`]: ring buffer and lazy completion of per-agent transitions;
-//! - [`mlp`] (plain `f32` network that acts), [`qnet`] (the same network as a burn `Module`),
-//!   [`linalg`] (checked `gemm` wrapper), [`rng`] (seeded streams);
+//! - [`mlp`] (plain `f32` network that acts; `learn::qnet` is the same network as a burn
+//!   `Module`), [`linalg`] (checked `gemm` wrapper), [`rng`] (seeded streams);
 //! - [`env`]: the environment trait; [`world_env`]: `policy_core::World` behind it (paper and
-//!   mission episodes); [`toy`]: a stand-in with the real sizes.
+//!   mission episodes); a toy stand-in with the real sizes for the unit tests (`cfg(test)`).
 
-pub mod burn_learner;
 pub mod checkpoint;
 pub mod config;
 pub mod env;
-pub mod learner;
+pub mod learn;
 pub mod linalg;
 pub mod mlp;
-pub mod native;
-pub mod qnet;
 pub mod replay;
 pub mod rng;
-pub mod toy;
+#[cfg(test)]
+pub(crate) mod toy;
 pub mod train;
 pub mod world_env;
 
@@ -37,7 +36,8 @@ pub use checkpoint::{
 };
 pub use config::{ComputeDevice, ConfigError, DqnConfig, Engine, TargetUpdate, WeightInit};
 pub use env::MultiAgentEnv;
+#[cfg(feature = "burn")]
+pub use learn::qnet::QNet;
 pub use mlp::{Mlp, PlainLayers};
-pub use qnet::QNet;
 pub use train::{train, Budget, Callbacks, Control, EpisodeMetrics, Trainer};
 pub use world_env::WorldEnv;

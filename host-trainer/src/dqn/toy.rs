@@ -103,11 +103,6 @@ impl ToyEnv {
         env
     }
 
-    /// The sizes and options.
-    pub fn spec(&self) -> &ToySpec {
-        &self.spec
-    }
-
     fn below(&mut self, n: u32) -> u32 {
         (((splitmix(&mut self.rng) >> 32) * n as u64) >> 32) as u32
     }

@@ -13,12 +13,12 @@
 use std::time::{Duration, Instant};
 
 use super::config::{ConfigError, DqnConfig, TargetUpdate};
-use super::env::MultiAgentEnv;
-use super::learner::Learner;
-use super::mlp::{masked_argmax, Workspace};
-use super::native::StepTimes;
+use super::env::{MultiAgentEnv, SlotReport};
+use super::learn::{Learner, StepTimes};
+use super::mlp::Workspace;
 use super::replay::{mask_words, pack_mask, Batch, PendingTransitions, ReplayBuffer};
 use super::rng::{episode_seed, stream, Rng};
+use policy_core::nn::masked_argmax_f32;
 
 /// When a [`Trainer::run`] stops; limits count from the start of that call, the first one
 /// reached wins. Episode and wall-clock limits are checked between episodes (an episode is
@@ -188,6 +188,14 @@ pub struct SlotProfile {
     pub learn_parts: StepTimes,
 }
 
+/// The highest-Q legal action (policy-core's masked argmax, the one the flight controller
+/// runs); a network whose legal Q-values are all NaN takes the first legal action.
+fn greedy(q: &[f32], legal: &[bool]) -> usize {
+    masked_argmax_f32(q, |a| legal[a])
+        .or_else(|| legal.iter().position(|&l| l))
+        .unwrap_or(0)
+}
+
 /// Counters of the run so far.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Counters {
@@ -228,7 +236,9 @@ impl Trainer {
         n_agents: usize,
     ) -> Result<Self, TrainError> {
         cfg.validate().map_err(TrainError::Config)?;
-        let learner = Learner::new(&cfg, obs_dim, n_actions);
+        // `validate` refused a burn engine this build lacks; nothing else can fail here.
+        let learner = Learner::new(&cfg, obs_dim, n_actions)
+            .map_err(|_| TrainError::Config(ConfigError::BurnNotBuilt))?;
         let replay = ReplayBuffer::new(cfg.buffer_size, obs_dim, n_actions);
         let rng_act = Rng::new(cfg.seed, stream::ACT);
         let rng_replay = Rng::new(cfg.seed, stream::REPLAY);
@@ -337,14 +347,13 @@ impl Trainer {
                 .map_or(0, |(a, _)| a);
         }
         let q = self.learner.online().forward(&self.obs, 1, &mut self.ws);
-        let legal = &self.legal;
-        masked_argmax(q, |a| legal[a]).unwrap_or(0)
+        greedy(q, &self.legal)
     }
 
     /// Greedy action of the current online network for one observation (evaluation).
     pub fn greedy_action(&mut self, obs: &[f32], legal: &[bool]) -> usize {
         let q = self.learner.online().forward(obs, 1, &mut self.ws);
-        masked_argmax(q, |a| legal[a]).unwrap_or(0)
+        greedy(q, legal)
     }
 
     /// Trains on `env` until `budget` is spent or a callback stops it.
@@ -363,8 +372,7 @@ impl Trainer {
         let start = Instant::now();
         let (episode0, slot0) = (self.counters.episode, self.counters.global_slot);
         let out_of_slots = |c: &Counters| budget.slots.is_some_and(|n| c.global_slot - slot0 >= n);
-
-        'episodes: loop {
+        loop {
             if budget
                 .episodes
                 .is_some_and(|n| self.counters.episode - episode0 >= n)
@@ -373,120 +381,8 @@ impl Trainer {
             {
                 break;
             }
-            env.reset(episode_seed(self.cfg.seed, self.counters.episode));
-            self.pending.clear();
-            let episode_start = Instant::now();
-            let (mut reward, mut length, mut loss_sum, mut loss_n) = (0.0f64, 0u32, 0.0f64, 0u32);
-            let (mut age_sum, mut power_sum) = (0.0f64, 0.0f64);
-
-            loop {
-                let t0 = self.profile.is_some().then(Instant::now);
-                // 1. Every active agent decides, in index order; its previous transition is
-                //    completed with this observation.
-                let eps = self.cfg.epsilon(self.counters.global_slot);
-                let mut t_act = Duration::ZERO;
-                for u in 0..self.n_agents {
-                    if !env.is_active(u) {
-                        continue;
-                    }
-                    let ta = self.profile.is_some().then(Instant::now);
-                    env.observe(u, &mut self.obs);
-                    env.legal(u, &mut self.legal);
-                    pack_mask(&self.legal, &mut self.legal_bits);
-                    let action = self.select_action(eps, || env.guide_action(u));
-                    if let Some(ta) = ta {
-                        t_act += ta.elapsed();
-                    }
-                    self.pending
-                        .decide(u, &self.obs, &self.legal_bits, action, &mut self.replay);
-                    env.act(u, action);
-                }
-
-                // 2. The slot closes: shared (possibly shaped) reward to every open transition.
-                let report = env.end_slot();
-                let (r, done) = (report.reward, report.done);
-                age_sum += f64::from(report.age);
-                power_sum += f64::from(report.power_mw);
-                self.pending.reward(
-                    env.train_reward(&report) * self.cfg.reward_scale,
-                    self.cfg.gamma,
-                );
-                if done {
-                    // A time limit bootstraps from the last state; a terminal does not.
-                    for u in 0..self.n_agents {
-                        if env.bootstrap_at_end(u, &mut self.obs, &mut self.legal) {
-                            pack_mask(&self.legal, &mut self.legal_bits);
-                            self.pending
-                                .truncate(u, &self.obs, &self.legal_bits, &mut self.replay);
-                        }
-                    }
-                    self.pending.finish(&mut self.replay);
-                }
-                self.counters.global_slot += 1;
-                reward += r as f64;
-                length += 1;
-                let t1 = self.profile.is_some().then(Instant::now);
-
-                // 3. Learn: sample, Double-DQN TD target, Huber loss, clipped Adam step.
-                let mut t_sample = Duration::ZERO;
-                if self.counters.global_slot > self.cfg.learning_starts
-                    && self
-                        .counters
-                        .global_slot
-                        .is_multiple_of(self.cfg.train_frequency)
-                    && self.replay.len() >= self.cfg.batch_size
-                {
-                    for _ in 0..self.cfg.gradient_steps {
-                        let ts = self.profile.is_some().then(Instant::now);
-                        self.replay
-                            .sample(&mut self.rng_replay, self.cfg.gamma, &mut self.batch);
-                        if let Some(ts) = ts {
-                            t_sample += ts.elapsed();
-                        }
-                        let times = self.profile.as_mut().map(|p| &mut p.learn_parts);
-                        loss_sum += self.learner.learn(&self.batch, times) as f64;
-                        loss_n += 1;
-                        self.counters.learn_steps += 1;
-
-                        // 4. Target network.
-                        match self.cfg.target_update {
-                            TargetUpdate::Hard { period } => {
-                                if self.counters.learn_steps.is_multiple_of(period) {
-                                    self.learner.update_target(1.0);
-                                }
-                            }
-                            TargetUpdate::Soft { tau } => self.learner.update_target(tau),
-                        }
-                    }
-                }
-                if let (Some(p), Some(t0), Some(t1)) = (self.profile.as_mut(), t0, t1) {
-                    let ms = |d: Duration| d.as_secs_f64() * 1e3;
-                    p.slots += 1;
-                    p.act += ms(t_act);
-                    p.env += ms(t1 - t0) - ms(t_act);
-                    p.sample += ms(t_sample);
-                    p.learn += ms(t1.elapsed()) - ms(t_sample);
-                }
-                if done {
-                    break;
-                }
-                if out_of_slots(&self.counters) {
-                    break 'episodes;
-                }
-            }
-
-            // 5. Episode metrics.
-            let metrics = EpisodeMetrics {
-                episode: self.counters.episode,
-                global_slot: self.counters.global_slot,
-                learn_steps: self.counters.learn_steps,
-                reward,
-                length,
-                age: age_sum / f64::from(length.max(1)),
-                power_mw: power_sum / f64::from(length.max(1)),
-                epsilon: self.cfg.epsilon(self.counters.global_slot - 1),
-                loss: (loss_n > 0).then(|| (loss_sum / loss_n as f64) as f32),
-                slots_per_s: length as f64 / episode_start.elapsed().as_secs_f64().max(1e-9),
+            let Some(metrics) = self.episode(env, &out_of_slots) else {
+                break;
             };
             self.counters.episode += 1;
             if callbacks.on_episode(&metrics, self) == Control::Stop {
@@ -498,6 +394,182 @@ impl Trainer {
             slots: self.counters.global_slot - slot0,
             elapsed: start.elapsed(),
         })
+    }
+
+    /// Plays one episode, learning as it goes; `None` if the slot budget ran out inside it
+    /// (the episode is then left unfinished and reports nothing).
+    fn episode<E: MultiAgentEnv>(
+        &mut self,
+        env: &mut E,
+        out_of_slots: &impl Fn(&Counters) -> bool,
+    ) -> Option<EpisodeMetrics> {
+        env.reset(episode_seed(self.cfg.seed, self.counters.episode));
+        self.pending.clear();
+        let episode_start = Instant::now();
+        let (mut reward, mut length, mut loss_sum, mut loss_n) = (0.0f64, 0u32, 0.0f64, 0u32);
+        let (mut age_sum, mut power_sum) = (0.0f64, 0.0f64);
+        loop {
+            let mut clock = SlotClock::start(self.profile.is_some());
+            let report = self.play_slot(env, &mut clock);
+            age_sum += f64::from(report.age);
+            power_sum += f64::from(report.power_mw);
+            reward += report.reward as f64;
+            length += 1;
+            clock.played();
+            if let Some(loss) = self.learn_phase(&mut clock) {
+                loss_sum += loss.0;
+                loss_n += loss.1;
+            }
+            if let Some(p) = self.profile.as_mut() {
+                clock.add_to(p);
+            }
+            if report.done {
+                break;
+            }
+            if out_of_slots(&self.counters) {
+                return None;
+            }
+        }
+        Some(EpisodeMetrics {
+            episode: self.counters.episode,
+            global_slot: self.counters.global_slot,
+            learn_steps: self.counters.learn_steps,
+            reward,
+            length,
+            age: age_sum / f64::from(length.max(1)),
+            power_mw: power_sum / f64::from(length.max(1)),
+            epsilon: self.cfg.epsilon(self.counters.global_slot - 1),
+            loss: (loss_n > 0).then(|| (loss_sum / loss_n as f64) as f32),
+            slots_per_s: length as f64 / episode_start.elapsed().as_secs_f64().max(1e-9),
+        })
+    }
+
+    /// One slot of play: every active agent decides, in index order (its previous transition
+    /// is completed with this observation); the slot closes with the shared (possibly shaped)
+    /// reward to every open transition; at the episode's end a time limit bootstraps from the
+    /// last state, a terminal does not.
+    fn play_slot<E: MultiAgentEnv>(&mut self, env: &mut E, clock: &mut SlotClock) -> SlotReport {
+        let eps = self.cfg.epsilon(self.counters.global_slot);
+        for u in 0..self.n_agents {
+            if !env.is_active(u) {
+                continue;
+            }
+            let lap = clock.lap();
+            env.observe(u, &mut self.obs);
+            env.legal(u, &mut self.legal);
+            pack_mask(&self.legal, &mut self.legal_bits);
+            let action = self.select_action(eps, || env.guide_action(u));
+            clock.acted(lap);
+            self.pending
+                .decide(u, &self.obs, &self.legal_bits, action, &mut self.replay);
+            env.act(u, action);
+        }
+        let report = env.end_slot();
+        self.pending.reward(
+            env.train_reward(&report) * self.cfg.reward_scale,
+            self.cfg.gamma,
+        );
+        if report.done {
+            for u in 0..self.n_agents {
+                if env.bootstrap_at_end(u, &mut self.obs, &mut self.legal) {
+                    pack_mask(&self.legal, &mut self.legal_bits);
+                    self.pending
+                        .truncate(u, &self.obs, &self.legal_bits, &mut self.replay);
+                }
+            }
+            self.pending.finish(&mut self.replay);
+        }
+        self.counters.global_slot += 1;
+        report
+    }
+
+    /// The learn steps due after this slot (sample, Double-DQN TD target, Huber loss, clipped
+    /// Adam step, target update); the sum and count of their losses, `None` if none was due.
+    fn learn_phase(&mut self, clock: &mut SlotClock) -> Option<(f64, u32)> {
+        let due = self.counters.global_slot > self.cfg.learning_starts
+            && self
+                .counters
+                .global_slot
+                .is_multiple_of(self.cfg.train_frequency)
+            && self.replay.len() >= self.cfg.batch_size;
+        if !due {
+            return None;
+        }
+        let (mut loss_sum, mut loss_n) = (0.0f64, 0u32);
+        for _ in 0..self.cfg.gradient_steps {
+            let lap = clock.lap();
+            self.replay
+                .sample(&mut self.rng_replay, self.cfg.gamma, &mut self.batch);
+            clock.sampled(lap);
+            let times = self.profile.as_mut().map(|p| &mut p.learn_parts);
+            loss_sum += self.learner.learn(&self.batch, times) as f64;
+            loss_n += 1;
+            self.counters.learn_steps += 1;
+            match self.cfg.target_update {
+                TargetUpdate::Hard { period } => {
+                    if self.counters.learn_steps.is_multiple_of(period) {
+                        self.learner.update_target(1.0);
+                    }
+                }
+                TargetUpdate::Soft { tau } => self.learner.update_target(tau),
+            }
+        }
+        Some((loss_sum, loss_n))
+    }
+}
+
+/// The stopwatch of one slot for [`SlotProfile`]; with profiling off every call is a no-op
+/// and no clock is read.
+struct SlotClock {
+    on: bool,
+    t0: Option<Instant>,
+    t1: Option<Instant>,
+    act: Duration,
+    sample: Duration,
+}
+
+impl SlotClock {
+    fn start(on: bool) -> Self {
+        Self {
+            on,
+            t0: on.then(Instant::now),
+            t1: None,
+            act: Duration::ZERO,
+            sample: Duration::ZERO,
+        }
+    }
+
+    fn lap(&self) -> Option<Instant> {
+        self.on.then(Instant::now)
+    }
+
+    fn acted(&mut self, lap: Option<Instant>) {
+        if let Some(t) = lap {
+            self.act += t.elapsed();
+        }
+    }
+
+    fn sampled(&mut self, lap: Option<Instant>) {
+        if let Some(t) = lap {
+            self.sample += t.elapsed();
+        }
+    }
+
+    /// Play is over; learning starts.
+    fn played(&mut self) {
+        self.t1 = self.lap();
+    }
+
+    fn add_to(&self, p: &mut SlotProfile) {
+        let (Some(t0), Some(t1)) = (self.t0, self.t1) else {
+            return;
+        };
+        let ms = |d: Duration| d.as_secs_f64() * 1e3;
+        p.slots += 1;
+        p.act += ms(self.act);
+        p.env += ms(t1 - t0) - ms(self.act);
+        p.sample += ms(self.sample);
+        p.learn += ms(t1.elapsed()) - ms(self.sample);
     }
 }
 
@@ -529,19 +601,26 @@ mod tests {
             exploration_slots: 300,
             target_update: TargetUpdate::Hard { period: 25 },
             learning_rate: 1e-3,
+            // The plain DQN these tests were written for: 1-step returns, episode ends
+            // terminal, no guide, unscaled rewards.
+            gamma: 0.99,
+            n_step: 1,
+            bootstrap_at_end: false,
+            guide_fraction: 0.0,
+            reward_scale: 1.0,
             ..DqnConfig::default()
         }
     }
 
     #[test]
     fn smoke_run_of_200_slots_learns_and_reports() {
-        for engine in [Engine::Native, Engine::Burn] {
+        for &engine in Engine::BUILT {
             let mut env = ToyEnv::new(ToySpec::reference_code());
             let cfg = DqnConfig {
                 engine,
                 ..small_config(3)
             };
-            let init = Learner::new(&cfg, 27, 55).online().clone();
+            let init = Learner::new(&cfg, 27, 55).unwrap().online().clone();
             let mut episodes = Vec::new();
             let trainer = train(
                 &mut env,

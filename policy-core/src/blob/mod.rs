@@ -40,6 +40,7 @@ use core::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use crate::deployment::Deployment;
 use crate::nn::{LayerF32View, LayerI8View, MlpF32View, MlpI8View, Network, NnError, MAX_LAYERS};
 
 /// The first four bytes of every blob.
@@ -72,6 +73,22 @@ pub struct Fingerprint {
     pub n_actions: u16,
     /// Hash of the remaining scenario preset (physics constants, episode mode).
     pub preset_hash: u32,
+}
+
+impl Deployment {
+    /// The fingerprint a model blob for this deployment carries.
+    pub fn fingerprint(&self) -> Fingerprint {
+        let c = &self.config;
+        Fingerprint {
+            grid_n: c.grid_n,
+            devices: c.devices,
+            uavs: c.uavs,
+            clusters: c.clusters,
+            obs_dim: c.obs_dim() as u16,
+            n_actions: c.n_actions() as u16,
+            preset_hash: self.scenario_hash(),
+        }
+    }
 }
 
 /// Which network the blob holds.

@@ -76,7 +76,7 @@ pub fn step_toward(from: [u8; 2], to: [u8; 2], allowed: u8, n: u8) -> Option<Mov
         let Some(next) = mv.apply(from, n) else {
             continue;
         };
-        let d = crate::world::manhattan(next, to);
+        let d = crate::grid::manhattan(next, to);
         let along_major = match mv {
             Move::East | Move::West => u32::from(gap_x < gap_y),
             Move::North | Move::South => u32::from(gap_y < gap_x),

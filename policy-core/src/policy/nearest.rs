@@ -44,7 +44,7 @@ impl Policy for NearestNeighbour {
         let next = mv.apply(me.cell, n).unwrap_or(me.cell);
         let schedule = if mask.moves_sched & (1 << mv as u8) != 0 {
             // Nearest = the smallest distance from the new cell's centre to the centroid.
-            let here = crate::physics::cell_offset_m(world.config(), next);
+            let here = crate::grid::cell_offset_m(world.config(), next);
             best_cluster(
                 mask,
                 |l| {

@@ -2,7 +2,7 @@
 //! This is the decision path of the flight controller and of `host-trainer eval`.
 
 use super::Policy;
-use crate::blob::{Blob, BlobError, Fingerprint};
+use crate::blob::{Blob, BlobError};
 use crate::deployment::Deployment;
 use crate::nn::Network;
 use crate::shield::{Action, ActionMask};
@@ -59,22 +59,6 @@ impl Policy for QNetPolicy<'_> {
                 self.failures = self.failures.saturating_add(1);
                 mask.fallback()
             }
-        }
-    }
-}
-
-impl Deployment {
-    /// The fingerprint a model blob for this deployment carries.
-    pub fn fingerprint(&self) -> Fingerprint {
-        let c = &self.config;
-        Fingerprint {
-            grid_n: c.grid_n,
-            devices: c.devices,
-            uavs: c.uavs,
-            clusters: c.clusters,
-            obs_dim: c.obs_dim() as u16,
-            n_actions: c.n_actions() as u16,
-            preset_hash: self.scenario_hash(),
         }
     }
 }

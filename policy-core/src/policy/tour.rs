@@ -20,8 +20,9 @@
 use heapless::Vec;
 
 use super::{best_cluster, step_toward, Policy};
+use crate::grid::{depot_cell, manhattan};
 use crate::shield::{Action, ActionMask, Move};
-use crate::world::{depot_cell, manhattan, World};
+use crate::world::World;
 use crate::{MAX_CLUSTERS, MAX_UAVS};
 
 /// Default weight of the age term against power in Tour's score (tuned on the `paper` preset,

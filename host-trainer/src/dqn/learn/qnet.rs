@@ -8,7 +8,7 @@ use burn::nn::{Linear, LinearConfig};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
 
-use super::mlp::{PlainLayers, ShapeError};
+use super::super::mlp::{PlainLayers, ShapeError};
 
 /// Dense ReLU network `dims[0] -> hidden.. -> dims.last()` (linear output layer).
 #[derive(Module, Debug)]

@@ -1,4 +1,4 @@
-//! The reference learner: the same learn step as [`super::native::NativeLearner`], in burn
+//! The reference engine: the same learn step as the native one, in burn
 //! (autodiff on the flex CPU backend, burn's Adam).
 //!
 //! burn's own gradient clipping (`GradientClippingConfig::Norm`) clips each parameter tensor on
@@ -10,12 +10,11 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::store::ModuleRecord;
 use burn::tensor::{Bool, Bytes, Device, Int, Tensor, TensorData};
 
-use super::learner::huber_tensor;
-use super::mlp::{bit, Mlp, PlainLayers, ShapeError};
-use super::native::StepParams;
+use super::super::config::ComputeDevice;
+use super::super::mlp::{bit, Mlp, PlainLayers, ShapeError};
+use super::super::replay::Batch;
 use super::qnet::QNet;
-use super::replay::Batch;
-use super::ComputeDevice;
+use super::{BurnLearnerState, StateError, StepParams};
 
 /// Online network (autodiff), target network (plain device), burn Adam, and an `f32` mirror of
 /// the online weights for acting.
@@ -26,30 +25,6 @@ pub struct BurnLearner {
     optim: ModuleOptimizer,
     p: StepParams,
     mirror: Mlp,
-}
-
-/// A burn record that could not be written or read.
-#[derive(Debug)]
-pub struct BurnRecordError(pub String);
-
-impl core::fmt::Display for BurnRecordError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "burn record: {}", self.0)
-    }
-}
-
-impl std::error::Error for BurnRecordError {}
-
-/// Serialised state of a [`BurnLearner`]: burnpack bytes of the online net (they keep the
-/// parameter ids that key the optimizer state), of the Adam state, and the plain target weights.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct BurnLearnerState {
-    /// `ModuleRecord` of the online network.
-    pub online_burnpack: Vec<u8>,
-    /// `OptimizerRecord` of Adam (moments and step count per parameter).
-    pub optim_burnpack: Vec<u8>,
-    /// Target weights.
-    pub target: PlainLayers,
 }
 
 fn adam(p: &StepParams) -> ModuleOptimizer {
@@ -73,9 +48,9 @@ pub fn burn_device(d: ComputeDevice) -> Device {
 }
 
 impl BurnLearner {
-    /// A learner starting from `online` (the target a copy), on `p.device`.
-    pub fn new(online: &Mlp, p: StepParams) -> Self {
-        let device = burn_device(p.device).autodiff();
+    /// A learner starting from `online` (the target a copy), on `device`.
+    pub fn new(online: &Mlp, p: StepParams, device: ComputeDevice) -> Self {
+        let device = burn_device(device).autodiff();
         let layers = online.to_layers();
         let online_net = QNet::from_layers(&layers, &device).expect("valid network");
         let target = QNet::from_layers(&layers, &device.clone().inner()).expect("valid network");
@@ -155,8 +130,8 @@ impl BurnLearner {
     }
 
     /// Serialises the learner (burnpack records, see [`BurnLearnerState`]).
-    pub fn state(&self) -> Result<BurnLearnerState, BurnRecordError> {
-        let err = |e: burn::store::RecordError| BurnRecordError(e.to_string());
+    pub fn state(&self) -> Result<BurnLearnerState, StateError> {
+        let err = |e: burn::store::RecordError| StateError(e.to_string());
         Ok(BurnLearnerState {
             online_burnpack: self
                 .online
@@ -175,9 +150,10 @@ impl BurnLearner {
         state: &BurnLearnerState,
         dims: &[usize],
         p: StepParams,
-    ) -> Result<Self, BurnRecordError> {
-        let err = |e: burn::store::RecordError| BurnRecordError(e.to_string());
-        let device = burn_device(p.device).autodiff();
+        device: ComputeDevice,
+    ) -> Result<Self, StateError> {
+        let err = |e: burn::store::RecordError| StateError(e.to_string());
+        let device = burn_device(device).autodiff();
         let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(state.online_burnpack.clone()))
             .map_err(err)?;
         let online = QNet::new(dims, &device)
@@ -186,10 +162,10 @@ impl BurnLearner {
         let optim = adam(&p)
             .from_bytes(Bytes::from_bytes_vec(state.optim_burnpack.clone()))
             .map_err(err)?;
-        let shape = |e: ShapeError| BurnRecordError(e.to_string());
+        let shape = |e: ShapeError| StateError(e.to_string());
         let target = QNet::from_layers(&state.target, &device.clone().inner()).map_err(shape)?;
         if target.dims() != dims || online.dims() != dims {
-            return Err(BurnRecordError(
+            return Err(StateError(
                 "layer widths differ from the configuration".into(),
             ));
         }
@@ -205,7 +181,7 @@ impl BurnLearner {
     }
 }
 
-/// [`super::learner::td_targets`] on burn tensors: `a*` is the argmax of `q_select` with the
+/// [`super::target::td_targets`] on burn tensors: `a*` is the argmax of `q_select` with the
 /// illegal actions filled with `-inf`, the value comes from `q_target`; `[size, n_actions]` in,
 /// `[size]` out. Terminal rows (discount 0) take `r` alone.
 pub fn td_targets_tensor(q_select: Tensor<2>, q_target: Tensor<2>, batch: &Batch) -> Tensor<1> {
@@ -220,6 +196,13 @@ pub fn td_targets_tensor(q_select: Tensor<2>, q_target: Tensor<2>, batch: &Batch
     let rewards = Tensor::<1>::from_data(TensorData::new(batch.rewards.clone(), [b]), &device);
     let discounts = Tensor::<1>::from_data(TensorData::new(batch.discounts.clone(), [b]), &device);
     rewards + discounts * q_next
+}
+
+/// Elementwise Huber loss of residuals ([`super::target::huber`] on burn tensors).
+pub fn huber_tensor(r: Tensor<1>, delta: f32) -> Tensor<1> {
+    burn::nn::loss::HuberLossConfig::new(delta)
+        .init()
+        .forward_residuals(r)
 }
 
 /// Scales all gradients by `min(1, max_norm / (||g||_2 + 1e-6))`, the norm taken over every

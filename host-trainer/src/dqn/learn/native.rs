@@ -1,54 +1,17 @@
 //! The native learner: forward, backward, global-norm clipping and Adam written out in `f32`
 //! over [`Mlp`]'s flat parameters, with the matrix products on `gemm`.
 //!
-//! It computes what [`super::burn_learner::BurnLearner`] computes with burn's autodiff (the
-//! tests compare the two after identical steps) in a fraction of the time: no graph, no
+//! It computes what the burn engine computes with autodiff (`learn::cross_engine` compares
+//! the two after identical steps) in a fraction of the time: no graph, no
 //! allocation per step, one forward of `2B` rows for `s` and `s'` through the online net.
 
 use serde::{Deserialize, Serialize};
 
-use super::config::DqnConfig;
-use super::learner::{huber, td_targets};
-use super::linalg::matmul;
-use super::mlp::{Mlp, Workspace};
-use super::replay::Batch;
-
-/// The optimiser and loss settings a learn step needs (taken from [`DqnConfig`]).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StepParams {
-    /// Adam learning rate.
-    pub lr: f32,
-    /// Adam first-moment decay.
-    pub beta1: f32,
-    /// Adam second-moment decay.
-    pub beta2: f32,
-    /// Adam epsilon.
-    pub eps: f32,
-    /// Huber threshold.
-    pub huber_delta: f32,
-    /// Global gradient-norm clip.
-    pub max_grad_norm: Option<f32>,
-    /// Double DQN target.
-    pub double_dqn: bool,
-    /// Where the burn engine runs (ignored by the native engine).
-    pub device: super::ComputeDevice,
-}
-
-impl StepParams {
-    /// The learn-step settings of a configuration.
-    pub fn from_config(cfg: &DqnConfig) -> Self {
-        Self {
-            lr: cfg.learning_rate,
-            beta1: cfg.adam_beta1,
-            beta2: cfg.adam_beta2,
-            eps: cfg.adam_eps,
-            huber_delta: cfg.huber_delta,
-            max_grad_norm: cfg.max_grad_norm,
-            double_dqn: cfg.double_dqn,
-            device: cfg.device,
-        }
-    }
-}
+use super::super::linalg::matmul;
+use super::super::mlp::{Mlp, Workspace};
+use super::super::replay::Batch;
+use super::target::{huber, td_targets};
+use super::StepParams;
 
 /// Adam moments over the flat parameter vector, and the step count (PyTorch's `state_steps`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -356,13 +319,12 @@ fn sum_squares(x: &[f32]) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
-    use crate::dqn::burn_learner::BurnLearner;
     use crate::dqn::rng::Rng;
 
     /// A random batch with legal masks (at least one action legal per row) and some terminals.
-    fn random_batch(rng: &mut Rng, b: usize, d: usize, na: usize) -> Batch {
+    pub(crate) fn random_batch(rng: &mut Rng, b: usize, d: usize, na: usize) -> Batch {
         let mut batch = Batch::new(b, d, na);
         batch.states.iter_mut().for_each(|x| *x = rng.unit_f32());
         let w = batch.mask_words();
@@ -379,7 +341,7 @@ mod tests {
         batch
     }
 
-    fn params(max_grad_norm: Option<f32>, double_dqn: bool) -> StepParams {
+    pub(crate) fn params(max_grad_norm: Option<f32>, double_dqn: bool) -> StepParams {
         StepParams {
             lr: 1e-3,
             beta1: 0.9,
@@ -388,71 +350,7 @@ mod tests {
             huber_delta: 1.0,
             max_grad_norm,
             double_dqn,
-            device: crate::dqn::ComputeDevice::Cpu,
         }
-    }
-
-    fn max_diff(a: &[f32], b: &[f32]) -> f32 {
-        a.iter()
-            .zip(b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f32::max)
-    }
-
-    /// The hand-written backward pass, clipping and Adam against burn's autodiff and Adam.
-    fn compare_with_burn(p: StepParams, dims: &[usize], steps: usize) {
-        let mut rng = Rng::new(5, 0);
-        let init = Mlp::init(dims, &mut rng).unwrap();
-        let mut native = NativeLearner::new(init.clone(), p);
-        let mut reference = BurnLearner::new(&init, p);
-        for step in 0..steps {
-            let batch = random_batch(&mut rng, 32, dims[0], *dims.last().unwrap());
-            let l_native = native.learn(&batch);
-            let l_burn = reference.learn(&batch);
-            assert!(
-                (l_native - l_burn).abs() <= 1e-4 * l_burn.abs().max(1.0),
-                "step {step}: loss {l_native} vs {l_burn}"
-            );
-            let diff = max_diff(native.online().params(), reference.online().params());
-            assert!(diff < 2e-5, "step {step}: weights differ by {diff}");
-            if step == 1 {
-                native.update_target(1.0);
-                reference.update_target(1.0);
-            }
-            if step == 2 {
-                native.update_target(0.3);
-                reference.update_target(0.3);
-            }
-        }
-        let target_native = native
-            .target()
-            .to_layers()
-            .into_iter()
-            .flat_map(|(w, b)| w.into_iter().chain(b))
-            .collect::<Vec<_>>();
-        let target_burn = reference
-            .target_layers()
-            .into_iter()
-            .flat_map(|(w, b)| w.into_iter().chain(b))
-            .collect::<Vec<_>>();
-        assert!(max_diff(&target_native, &target_burn) < 2e-5);
-        assert_ne!(native.online().params(), init.params(), "the weights moved");
-    }
-
-    #[test]
-    fn native_step_matches_burn_autodiff_and_adam() {
-        compare_with_burn(params(None, true), &[7, 16, 12, 5], 5);
-    }
-
-    #[test]
-    fn native_global_norm_clipping_matches_burn() {
-        // A small max norm so that clipping is active on every step.
-        compare_with_burn(params(Some(0.05), true), &[7, 16, 12, 5], 5);
-    }
-
-    #[test]
-    fn native_vanilla_target_matches_burn() {
-        compare_with_burn(params(Some(10.0), false), &[6, 20, 70], 4);
     }
 
     #[test]

@@ -17,9 +17,12 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
-use policy_core::physics::cell_offset_m;
-use policy_core::world::depot_cell;
+use policy_core::grid::cell_offset_m;
+use policy_core::grid::depot_cell;
 use policy_core::Deployment;
+
+/// The colour type of the figure styles (plotters').
+pub use plotters::style::RGBColor;
 
 /// Font family name the embedded DejaVu Sans is registered under.
 pub const FONT: &str = "sans-serif";

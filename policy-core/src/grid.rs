@@ -1,0 +1,56 @@
+//! Grid geometry: cell centres in metres, the depots at the corners, Manhattan distances and the
+//! cell nearest to a point. The BS is at the centre of the `N x N` grid of cells of `cell_m`
+//! metres (DESIGN.md §2).
+
+use crate::config::ScenarioConfig;
+
+/// Horizontal offset (m, x then y) of the centre of cell `(i, j)` from the BS at the grid's
+/// centre.
+pub fn cell_offset_m(cfg: &ScenarioConfig, cell: [u8; 2]) -> [f32; 2] {
+    let half = (f32::from(cfg.grid_n) - 1.0) * 0.5;
+    [
+        (f32::from(cell[0]) - half) * cfg.cell_m,
+        (f32::from(cell[1]) - half) * cfg.cell_m,
+    ]
+}
+
+/// Manhattan distance (cells) from `cell` to the nearest of the first `depots` depots of an
+/// `n x n` grid (0 without depots).
+pub fn depot_distance(n: u8, depots: u8, cell: [u8; 2]) -> u32 {
+    (0..depots)
+        .map(|d| manhattan(cell, depot_cell(n, d)))
+        .min()
+        .unwrap_or(0)
+}
+
+/// Depot `d` (0..4) of an `n x n` grid: (0,0), (N-1,N-1), (0,N-1), (N-1,0).
+pub fn depot_cell(n: u8, d: u8) -> [u8; 2] {
+    let m = n.saturating_sub(1);
+    match d % 4 {
+        0 => [0, 0],
+        1 => [m, m],
+        2 => [0, m],
+        _ => [m, 0],
+    }
+}
+
+/// Manhattan distance between two cells.
+pub fn manhattan(a: [u8; 2], b: [u8; 2]) -> u32 {
+    u32::from(a[0].abs_diff(b[0])) + u32::from(a[1].abs_diff(b[1]))
+}
+
+/// The cell whose centre is nearest to the point `p` (m, BS at the origin).
+pub fn nearest_cell(cfg: &ScenarioConfig, p: [f32; 2]) -> [u8; 2] {
+    let half = (f32::from(cfg.grid_n) - 1.0) * 0.5;
+    let max = f32::from(cfg.grid_n - 1);
+    let idx = |v: f32| -> u8 {
+        let x = libm::roundf(v / cfg.cell_m + half);
+        // NaN fails both comparisons and maps to 0.
+        if x >= 0.0 {
+            x.min(max) as u8
+        } else {
+            0
+        }
+    };
+    [idx(p[0]), idx(p[1])]
+}
