@@ -41,8 +41,15 @@ step "MCU image (firmware-sim/mcu, its own workspace): cargo fmt --check, clippy
 step "cargo fmt --check"
 cargo fmt --all -- --check
 
-step "clippy -D warnings (host workspace)"
+step "clippy -D warnings (host workspace, default features; host-trainer with the burn engine)"
 cargo clippy --workspace --all-targets --release -- -D warnings
+cargo clippy -p host-trainer --all-targets --release --features burn -- -D warnings
+
+step "firmware-sim's normal dependencies hold no trainer, burn, gemm or pathfinding"
+if cargo tree -p firmware-sim -e normal --prefix none | grep -E '^(host-trainer|burn|gemm|pathfinding) '; then
+    echo "error: firmware-sim depends on the crates above" >&2
+    exit 1
+fi
 
 step "clippy -D warnings (policy-core on thumbv7em-none-eabihf)"
 cargo clippy -p policy-core --release --target thumbv7em-none-eabihf -- -D warnings
@@ -51,8 +58,8 @@ step "policy-core builds for thumbv7em-none-eabihf and thumbv6m-none-eabi (no_st
 cargo build -p policy-core --release --target thumbv7em-none-eabihf
 cargo build -p policy-core --release --target thumbv6m-none-eabi
 
-step "tests (unit, property, integration, pymavlink referee)"
-cargo test --workspace --release
+step "tests (unit, property, integration, pymavlink referee; burn engine against the native one)"
+cargo test --workspace --release --features host-trainer/burn
 
 step "docs build without warnings"
 RUSTDOCFLAGS="-D warnings" cargo doc -p policy-core --no-deps --release >/dev/null

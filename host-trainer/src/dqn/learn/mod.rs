@@ -15,8 +15,6 @@ pub mod native;
 pub mod qnet;
 pub mod target;
 
-#[cfg(feature = "burn")]
-use super::config::ComputeDevice;
 use super::config::{DqnConfig, Engine, WeightInit};
 use super::mlp::{Mlp, PlainLayers};
 use super::replay::Batch;
@@ -234,6 +232,7 @@ mod cross_engine {
     use super::native::tests::{params, random_batch};
     use super::target::tests::hand_batch;
     use super::*;
+    use crate::dqn::config::ComputeDevice;
     use crate::dqn::rng::Rng;
     use ::burn::tensor::{Device, Tensor, TensorData};
 

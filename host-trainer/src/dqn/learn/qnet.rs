@@ -34,7 +34,7 @@ impl QNet {
         device: &Device,
     ) -> Result<Self, ShapeError> {
         // Shape checks are shared with the plain network.
-        let plain = super::mlp::Mlp::from_layers(layers)?;
+        let plain = super::super::mlp::Mlp::from_layers(layers)?;
         let dims = plain.dims();
         let layers = (0..plain.n_layers())
             .map(|l| {

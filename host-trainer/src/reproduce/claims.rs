@@ -1,0 +1,266 @@
+//! The paper's claims, each checked against the reproduction's numbers with a verdict.
+
+use super::*;
+
+pub(super) fn rel(a: f64, b: f64) -> f64 {
+    if b == 0.0 {
+        0.0
+    } else {
+        (a - b) / b
+    }
+}
+
+pub(super) fn spread(v: &[f64]) -> f64 {
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    if v.is_empty() || mean == 0.0 {
+        0.0
+    } else {
+        (hi - lo) / mean.abs()
+    }
+}
+
+/// The paper's qualitative claims against our numbers.
+pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
+    let base: Vec<&PointResult> = points
+        .iter()
+        .filter(|p| (p.uavs, p.devices) == plan.variants[0])
+        .collect();
+    let mut out = Vec::new();
+    let vals = |pol: &str, m: usize| -> Vec<f64> {
+        base.iter()
+            .filter_map(|p| p.get(pol).map(|r| metric(r, m)))
+            .collect()
+    };
+
+    // 1. DRL beats RW on reward at every lambda. The accumulated reward of an episode also
+    // depends on its length (every slot adds a negative reward), so the per-slot reward is
+    // reported beside it.
+    let mut wins = 0;
+    let mut wins_slot = 0;
+    let mut ev = Vec::new();
+    let per_slot = |r: &PolicyResult| r.reward_per_episode / r.episode_len.max(1.0);
+    for p in &base {
+        if let (Some(d), Some(r)) = (p.get("dqn"), p.get("rw")) {
+            wins += usize::from(d.reward_per_episode > r.reward_per_episode);
+            wins_slot += usize::from(per_slot(d) > per_slot(r));
+            ev.push(format!(
+                "λ={}: {:.1} vs {:.1}",
+                p.lambda, d.reward_per_episode, r.reward_per_episode
+            ));
+        }
+    }
+    let mean_len = |pol: &str| {
+        let v: Vec<f64> = base
+            .iter()
+            .filter_map(|p| p.get(pol).map(|r| r.episode_len))
+            .collect();
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    out.push(Claim {
+        claim: "DRL has a higher accumulated reward than RW for every λ (Fig. 3a)".into(),
+        verdict: if wins == base.len() && wins_slot == base.len() {
+            "agrees".into()
+        } else if wins > 0 {
+            "partly".into()
+        } else {
+            "differs".into()
+        },
+        evidence: format!(
+            "per episode, DQN above RW at {wins} of {} λ (DQN vs RW: {}); per slot, DQN above RW at {wins_slot} of {} λ (episodes: DQN {:.1} slots, RW {:.1} slots on average; a shorter episode accumulates less negative reward)",
+            base.len(),
+            ev.join("; "),
+            base.len(),
+            mean_len("dqn"),
+            mean_len("rw")
+        ),
+    });
+
+    // 2. Baselines' age and power do not depend on lambda; the DQN's do.
+    let sp = |pol: &str| (spread(&vals(pol, 1)), spread(&vals(pol, 2)));
+    let (ga, nn, rw, tour, dqn) = (sp("ga"), sp("nn"), sp("rw"), sp("tour"), sp("dqn"));
+    let fixed = [ga, nn, rw].iter().all(|s| s.0 < 1e-9 && s.1 < 1e-9);
+    let dqn_p = vals("dqn", 2);
+    let dqn_a = vals("dqn", 1);
+    let (p_first, p_last) = (
+        dqn_p.first().copied().unwrap_or(f64::NAN),
+        dqn_p.last().copied().unwrap_or(f64::NAN),
+    );
+    let (a_first, a_last) = (
+        dqn_a.first().copied().unwrap_or(f64::NAN),
+        dqn_a.last().copied().unwrap_or(f64::NAN),
+    );
+    let dqn_moves = dqn.0 > 0.05 || dqn.1 > 0.05;
+    let steps_down = dqn_p.windows(2).filter(|w| w[1] < w[0]).count();
+    let steps_up = dqn_a.windows(2).filter(|w| w[1] > w[0]).count();
+    let trade = p_last < p_first && a_last >= a_first;
+    out.push(Claim {
+        claim: "Age and power of GA, NN and RW do not depend on λ; those of DRL do, trading age for power as λ grows (Fig. 3b, 3c)".into(),
+        verdict: if fixed && dqn_moves && trade {
+            "agrees".into()
+        } else if fixed && dqn_moves {
+            "partly".into()
+        } else {
+            "differs".into()
+        },
+        evidence: format!(
+            "spread (max - min) / mean over λ of age / power: GA {:.1}% / {:.1}%, NN {:.1}% / {:.1}%, RW {:.1}% / {:.1}% (same behaviour, common random numbers); DQN {:.1}% / {:.1}%; DQN from λ={} to λ={}: age {:.3} → {:.3}, power {:.4} → {:.4} mW (power falls at {steps_down} and age rises at {steps_up} of the {} steps between neighbouring λ); Tour (uses λ, beyond the paper) {:.1}% / {:.1}%",
+            100.0 * ga.0, 100.0 * ga.1, 100.0 * nn.0, 100.0 * nn.1, 100.0 * rw.0, 100.0 * rw.1,
+            100.0 * dqn.0, 100.0 * dqn.1,
+            plan.lambdas.first().copied().unwrap_or(0.0),
+            plan.lambdas.last().copied().unwrap_or(0.0),
+            a_first, a_last, p_first, p_last,
+            dqn_p.len().saturating_sub(1),
+            100.0 * tour.0, 100.0 * tour.1
+        ),
+    });
+
+    // 3. GA-like age at small lambda, NN-like power at large lambda.
+    let ga_age = vals("ga", 1).first().copied().unwrap_or(f64::NAN);
+    let nn_power = vals("nn", 2).first().copied().unwrap_or(f64::NAN);
+    let best_age_small = dqn_a.iter().take(2).copied().fold(f64::INFINITY, f64::min);
+    let age_gap = rel(best_age_small, ga_age);
+    let power_gap = rel(p_last, nn_power);
+    let ok_age = age_gap <= 0.10;
+    let ok_power = power_gap <= 0.25;
+    out.push(Claim {
+        claim: "DRL reaches GA-like age at small λ and NN-like power at large λ (Figs. 3, 4)".into(),
+        verdict: match (ok_age, ok_power) {
+            (true, true) => "agrees".into(),
+            (true, false) | (false, true) => "partly".into(),
+            _ => "differs".into(),
+        },
+        evidence: format!(
+            "best DQN age at the two smallest λ {:.3} vs GA {:.3} ({:+.1}%; within 10% counts as GA-like); DQN power at λ={} {:.4} mW vs NN {:.4} mW ({:+.1}%; within 25% counts as NN-like)",
+            best_age_small,
+            ga_age,
+            100.0 * age_gap,
+            plan.lambdas.last().copied().unwrap_or(0.0),
+            p_last,
+            nn_power,
+            100.0 * power_gap
+        ),
+    });
+
+    // 4. More UAVs and fewer devices improve the region.
+    if plan.variants.len() > 1 {
+        let (u0, k0) = plan.variants[0];
+        // A region summary per variant: the DQN's best age and best power over lambda.
+        let summary = |u: u8, k: u16| -> Option<(f64, f64)> {
+            let v: Vec<&PolicyResult> = points
+                .iter()
+                .filter(|p| (p.uavs, p.devices) == (u, k))
+                .filter_map(|p| p.dqn.as_ref())
+                .collect();
+            if v.is_empty() {
+                return None;
+            }
+            Some((
+                v.iter()
+                    .map(|r| r.ergodic_age)
+                    .fold(f64::INFINITY, f64::min),
+                v.iter()
+                    .map(|r| r.ergodic_power_mw)
+                    .fold(f64::INFINITY, f64::min),
+            ))
+        };
+        let mut us: Vec<u8> = plan
+            .variants
+            .iter()
+            .filter(|v| v.1 == k0)
+            .map(|v| v.0)
+            .collect();
+        us.sort_unstable();
+        let mut ks: Vec<u16> = plan
+            .variants
+            .iter()
+            .filter(|v| v.0 == u0)
+            .map(|v| v.1)
+            .collect();
+        ks.sort_unstable();
+        let su: Vec<(u8, (f64, f64))> = us
+            .iter()
+            .filter_map(|&u| summary(u, k0).map(|s| (u, s)))
+            .collect();
+        let sk: Vec<(u16, (f64, f64))> = ks
+            .iter()
+            .filter_map(|&k| summary(u0, k).map(|s| (k, s)))
+            .collect();
+        let u_age_better = su.windows(2).all(|w| w[1].1 .0 <= w[0].1 .0);
+        let u_pow_better = su.windows(2).all(|w| w[1].1 .1 <= w[0].1 .1);
+        let k_age_better = sk.windows(2).all(|w| w[0].1 .0 <= w[1].1 .0);
+        let k_pow_better = sk.windows(2).all(|w| w[0].1 .1 <= w[1].1 .1);
+        let n_ok = [u_age_better, u_pow_better, k_age_better, k_pow_better]
+            .iter()
+            .filter(|b| **b)
+            .count();
+        out.push(Claim {
+            claim: "More UAVs and fewer devices improve both age and power of the achievable region (Fig. 4)".into(),
+            verdict: match n_ok {
+                4 => "agrees".into(),
+                0 => "differs".into(),
+                _ => "partly".into(),
+            },
+            evidence: format!(
+                "DQN best age / best power over λ: {}; {}. GA for reference (power is per device and slot, so more updates per device cost more of it): {}",
+                su.iter()
+                    .map(|(u, s)| format!("U={u}: {:.3} / {:.4} mW", s.0, s.1))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                sk.iter()
+                    .map(|(k, s)| format!("K={k}: {:.3} / {:.4} mW", s.0, s.1))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                plan.variants
+                    .iter()
+                    .filter_map(|&(u, k)| {
+                        points
+                            .iter()
+                            .find(|p| (p.uavs, p.devices) == (u, k))
+                            .and_then(|p| p.get("ga"))
+                            .map(|r| {
+                                format!(
+                                    "U={u} K={k}: {:.3} / {:.4} mW",
+                                    r.ergodic_age, r.ergodic_power_mw
+                                )
+                            })
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        });
+    } else {
+        out.push(Claim {
+            claim: "More UAVs and fewer devices improve both age and power of the achievable region (Fig. 4)".into(),
+            verdict: "not run".into(),
+            evidence: "the U and K variants run with --full".into(),
+        });
+    }
+
+    // Beyond the paper: the DQN against the Tour baseline.
+    let mut dominated_by_tour = 0;
+    let mut beats_tour = 0;
+    for p in &base {
+        if let (Some(d), Some(t)) = (p.get("dqn"), p.get("tour")) {
+            dominated_by_tour += usize::from(crate::sweep::dominates(t, d));
+            beats_tour += usize::from(d.reward_per_episode > t.reward_per_episode);
+        }
+    }
+    out.push(Claim {
+        claim: "(beyond the paper) A learned policy is credible only against a strong hand-designed baseline: DQN vs Tour".into(),
+        verdict: if beats_tour == base.len() {
+            "agrees".into()
+        } else if beats_tour > 0 {
+            "partly".into()
+        } else {
+            "differs".into()
+        },
+        evidence: format!(
+            "DQN reward above Tour's at {beats_tour} of {} λ; Tour dominates the DQN (age and power both no worse) at {dominated_by_tour} of {} λ",
+            base.len(),
+            base.len()
+        ),
+    });
+    out
+}

@@ -1,0 +1,258 @@
+//! Tests of the world: battery margins, the shield in the world, eqs. (2) and (8), both episode modes, the observation.
+
+use super::*;
+use crate::deployment::tests::simple_deployment;
+use crate::physics::device_tx_power_mw;
+use crate::policy::{step_slot, Greedy, Policy, RandomWalk};
+
+fn paper_world() -> (Deployment, World) {
+    let dep = simple_deployment(ScenarioConfig::paper(), 11);
+    let w = World::new(&dep, EpisodeMode::Paper).unwrap();
+    (dep, w)
+}
+
+#[test]
+fn beta_golden_values_at_depots_and_centre() {
+    let (_, mut w) = paper_world();
+    // Full battery (200 quanta) at every depot: h = 0, beta = 200.
+    for d in 0..4 {
+        let cell = depot_cell(11, d);
+        assert_eq!(w.depot_distance(cell), 0);
+        assert_eq!(w.margin(cell, 200), 200);
+    }
+    // The centre (5,5) is 10 cells from every corner: beta = 200 - 10 * 3 = 170.
+    assert_eq!(w.depot_distance([5, 5]), 10);
+    assert_eq!(w.margin([5, 5], 200), 170);
+    w.uavs[0].cell = [5, 5];
+    assert_eq!(w.beta(0), 170);
+    // With only depot (0,0), the far corner is 20 cells away.
+    let mut cfg = ScenarioConfig::paper();
+    cfg.depots = 1;
+    let w1 = World::new(&simple_deployment(cfg, 1), EpisodeMode::Paper).unwrap();
+    assert_eq!(w1.margin([10, 10], 200), 200 - 60);
+}
+
+#[test]
+fn battery_mask_blocks_stranding_moves() {
+    let mut cfg = ScenarioConfig::paper();
+    cfg.depots = 1;
+    let mut w = World::new(&simple_deployment(cfg, 1), EpisodeMode::Paper).unwrap();
+    // At (5,5), 10 cells from depot (0,0), with 32 quanta: beta = 32 - 30 = 2.
+    w.uavs[0].cell = [5, 5];
+    w.uavs[0].battery = 32;
+    let m = w.mask(0);
+    let legal = |mv: Move| m.is_legal(Action { mv, schedule: None });
+    assert!(!legal(Move::Hover), "hover costs 5 > beta");
+    assert!(
+        !legal(Move::North) && !legal(Move::East),
+        "away from the depot"
+    );
+    assert!(
+        legal(Move::South) && legal(Move::West),
+        "towards the depot keeps beta"
+    );
+    assert!(m.is_legal(Action {
+        mv: Move::West,
+        schedule: Some(0)
+    }));
+    // Homing: only moves that shorten the way home, whatever the battery.
+    w.uavs[0].battery = 200;
+    w.uavs[0].status = UavStatus::Homing;
+    let m = w.mask(0);
+    assert_eq!(
+        m.moves_plain,
+        (1 << Move::South as u8) | (1 << Move::West as u8)
+    );
+}
+
+#[test]
+fn cluster_power_equals_sum_of_eq2() {
+    let (dep, w) = paper_world();
+    for l in 0..w.n_clusters() {
+        for cell in [[0u8, 0u8], [5, 5], [10, 3], [7, 9]] {
+            let u = grid::cell_offset_m(&dep.config, cell);
+            let direct: f32 = dep
+                .devices
+                .iter()
+                .filter(|d| usize::from(d.cluster) == l)
+                .map(|d| {
+                    let p = grid::cell_offset_m(&dep.config, d.cell);
+                    let (dx, dy) = (u[0] - p[0], u[1] - p[1]);
+                    device_tx_power_mw(&dep.config.physics, dx * dx + dy * dy)
+                })
+                .sum();
+            let ours = w.cluster_power_mw(l, cell);
+            assert!((ours - direct).abs() <= 1e-5 * direct, "{ours} vs {direct}");
+        }
+    }
+}
+
+#[test]
+fn ages_follow_eq8_and_reward_matches() {
+    let (_, mut w) = paper_world();
+    w.set_lambda(25.0);
+    let a = Action {
+        mv: Move::North,
+        schedule: Some(3),
+    };
+    w.act(0, a).unwrap();
+    assert_eq!(
+        w.act(
+            1,
+            Action {
+                mv: Move::Hover,
+                schedule: Some(3)
+            }
+        ),
+        Err(ActError::Illegal),
+        "cluster 3 was claimed by UAV 0"
+    );
+    w.act(1, Action::IDLE).unwrap();
+    let power = w.cluster_power_mw(3, [0, 1]) / 100.0;
+    let r = w.end_slot();
+    assert_eq!(w.cluster_age(3), 1);
+    assert_eq!(w.cluster_age(4), 2);
+    assert!((r.power_mw - power).abs() < 1e-9);
+    let expected_age = 2.0 - w.cluster_weight(3);
+    assert!((r.age - expected_age).abs() < 1e-5, "{}", r.age);
+    assert!((r.reward - (-r.age - 25.0 * r.power_mw)).abs() < 1e-6);
+    assert_eq!(r.updates, w.cluster_size(3));
+    // Battery: UAV 0 moved and scheduled (3 quanta), UAV 1 hovered (5 quanta).
+    assert_eq!(w.uav(0).unwrap().battery, 197);
+    assert_eq!(w.uav(1).unwrap().battery, 195);
+    // Ages cap at A_max.
+    for _ in 0..40 {
+        w.end_slot();
+    }
+    assert!(w.ages().iter().all(|&a| (1..=30).contains(&a)));
+}
+
+#[test]
+fn paper_episode_ends_when_a_uav_must_recharge() {
+    let (_, mut w) = paper_world();
+    let mut p = Greedy;
+    p.reset(&w, 0);
+    let mut slots = 0;
+    loop {
+        let r = step_slot(&mut w, &mut p);
+        slots += 1;
+        if r.done {
+            break;
+        }
+        assert!(slots < 1000);
+    }
+    assert!(w.uavs().iter().any(|s| w.margin(s.cell, s.battery) < 6));
+    assert!(w.uavs().iter().all(|s| w.margin(s.cell, s.battery) >= 0));
+    assert!(!w.needs_decision(0));
+}
+
+#[test]
+fn mission_mode_recharges_and_resumes() {
+    let dep = simple_deployment(ScenarioConfig::paper(), 5);
+    let mut w = World::new(&dep, EpisodeMode::Mission { slots: 600 }).unwrap();
+    let mut p = RandomWalk::new(3);
+    p.reset(&w, 3);
+    let (mut landed, mut took_off, mut homing) = (0u32, 0u32, 0u32);
+    loop {
+        let r = step_slot(&mut w, &mut p);
+        landed += r.events.landed.count_ones();
+        took_off += r.events.took_off.count_ones();
+        homing += r.events.started_homing.count_ones();
+        for u in 0..w.n_uavs() {
+            if (r.events.landed >> u) & 1 == 1 {
+                let s = w.uav(u).unwrap();
+                assert_eq!(w.depot_distance(s.cell), 0, "landed off a depot");
+            }
+        }
+        for u in 0..w.n_uavs() {
+            assert!(w.beta(u) >= 0, "UAV {u} stranded");
+        }
+        if r.done {
+            break;
+        }
+    }
+    assert_eq!(w.slot(), 600);
+    assert!(landed >= 2, "landed {landed}");
+    assert!(took_off >= 2, "took off {took_off}");
+    assert!(homing >= 1, "no UAV was flown home");
+}
+
+#[test]
+fn reference_code_episodes_are_fixed_length_and_batteryless() {
+    let dep = simple_deployment(ScenarioConfig::reference_code(), 2);
+    let mut w = World::new(&dep, EpisodeMode::Paper).unwrap();
+    w.reset(9);
+    let cells: heapless::Vec<[u8; 2], 8> = w.uavs().iter().map(|s| s.cell).collect();
+    w.reset(9);
+    assert!(w.uavs().iter().map(|s| s.cell).eq(cells.iter().copied()));
+    let mut p = RandomWalk::new(1);
+    let mut n = 0;
+    while !step_slot(&mut w, &mut p).done {
+        n += 1;
+    }
+    assert_eq!(n + 1, 100);
+    assert_eq!(w.beta(0), i32::MAX);
+}
+
+#[test]
+fn observation_layout_and_range() {
+    let (_, mut w) = paper_world();
+    let mut obs = [0.0f32; crate::MAX_OBS];
+    assert_eq!(w.obs_dim(), 57);
+    assert_eq!(w.observe(0, &mut obs), 57);
+    // UAV 0 at depot (0,0), full battery; UAV 1 at (10,10).
+    assert_eq!(&obs[..7], &[0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0]);
+    w.act(
+        0,
+        Action {
+            mv: Move::North,
+            schedule: Some(2),
+        },
+    )
+    .unwrap();
+    let n = w.observe(1, &mut obs);
+    assert_eq!(n, 57);
+    assert_eq!(&obs[..4], &[1.0, 1.0, 1.0, 1.0]);
+    assert_eq!(obs[4], 0.0);
+    assert_eq!(obs[5], 0.1);
+    assert_eq!(obs[7 + 25 + 2], 1.0, "claim of cluster 2 is visible");
+    assert!(obs[..n].iter().all(|v| (0.0..=1.0).contains(v)));
+    assert_eq!(w.observe(5, &mut obs), 0);
+    let mut short = [0.0f32; 3];
+    assert_eq!(w.observe(0, &mut short), 3);
+}
+
+/// Along a random-walk episode, every feature of every UAV's observation is `k / d`
+/// for an integer `k` in `[0, d]`, with `d` from `observation_denominators`.
+#[test]
+fn observation_features_are_integers_over_their_denominators() {
+    let (_, mut w) = paper_world();
+    let mut d = [0u16; crate::MAX_OBS];
+    assert_eq!(w.observation_denominators(&mut d), 57);
+    assert_eq!(&d[..8], &[10, 10, 200, 200, 10, 10, 200, 30]);
+    assert_eq!(d[7 + 25], 1);
+    let mut p = RandomWalk::new(3);
+    let mut obs = [0.0f32; crate::MAX_OBS];
+    let mut checked = 0;
+    w.reset(5);
+    for _ in 0..300 {
+        for u in 0..w.n_uavs() {
+            let n = w.observe(u, &mut obs);
+            for (i, (&x, &den)) in obs[..n].iter().zip(&d).enumerate() {
+                let k = x * f32::from(den);
+                assert!(
+                    (k - k.round()).abs() < 1e-3 && (0.0..=f32::from(den)).contains(&k.round()),
+                    "feature {i}: {x} is not an integer over {den}"
+                );
+                checked += 1;
+            }
+        }
+        if step_slot(&mut w, &mut p).done {
+            w.reset(6);
+            p.reset(&w, 6);
+        }
+    }
+    assert!(checked > 30_000);
+    let mut short = [0u16; 3];
+    assert_eq!(w.observation_denominators(&mut short), 3);
+}
