@@ -17,6 +17,7 @@ pub mod eval;
 pub mod export;
 pub mod quant;
 pub mod reproduce;
+pub mod rows;
 pub mod scenario;
 pub mod sweep;
 pub mod training;

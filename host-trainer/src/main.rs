@@ -139,7 +139,7 @@ enum Command {
         /// Master seed (network init, exploration, replay sampling, episodes); default 1.
         #[arg(long)]
         seed: Option<u64>,
-        /// Continue the run in --out from its latest.ckpt (see README "Training").
+        /// Continue the run in --out from its latest.ckpt (see docs/TRAINING.md).
         #[arg(long)]
         resume: bool,
         /// Train on recharge missions of this many slots instead of paper episodes.
@@ -152,8 +152,8 @@ enum Command {
         #[arg(long)]
         scenario: PathBuf,
         /// Comma-separated lambda values. The default is the paper's 0,5,10,25,50,100 plus 3
-        /// and 400, the points where the DQN dominates GA and NN at the default budget (README
-        /// "DQN results").
+        /// and 400, the points where the DQN dominated GA and NN at the default budget in paper-mode
+        /// evaluations (docs/RESULTS.md).
         #[arg(long, default_value = "0,3,5,10,25,50,100,400")]
         lambdas: String,
         /// Comma-separated UAV counts (default: the scenario's).

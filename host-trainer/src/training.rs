@@ -18,8 +18,7 @@
 
 use std::collections::VecDeque;
 use std::fs::OpenOptions;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -36,6 +35,7 @@ use crate::dqn::{
 };
 use crate::dqn_policy::{hash_hex, CheckpointMeta, DqnPolicy, META_FORMAT};
 use crate::eval::{self, EvalSettings};
+use crate::rows::{self, EvalRow, MetricsRow};
 use crate::scenario::ScenarioFile;
 use host_common::fsio::write_atomic;
 use host_common::result::PolicyResult;
@@ -433,11 +433,11 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     let c = trainer.counters();
     let metrics_csv = o.out.join("metrics.csv");
     let eval_csv = o.out.join("eval.csv");
-    prepare_csv(&metrics_csv, METRICS_HEADER, |row| {
-        first_field(row).is_some_and(|e| e < c.episode)
+    rows::keep_rows(&metrics_csv, METRICS_HEADER, |r: &MetricsRow| {
+        r.episode < c.episode
     })?;
-    prepare_csv(&eval_csv, EVAL_HEADER, |row| {
-        first_field(row).is_some_and(|s| s <= c.global_slot)
+    rows::keep_rows(&eval_csv, EVAL_HEADER, |r: &EvalRow| {
+        r.global_slot <= c.global_slot
     })?;
 
     if !o.quiet {
@@ -476,8 +476,8 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
         elapsed_before: meta.elapsed_s,
         meta,
         out: o.out.clone(),
-        metrics: OpenOptions::new().append(true).open(&metrics_csv)?,
-        eval_file: OpenOptions::new().append(true).open(&eval_csv)?,
+        metrics: rows::appender(OpenOptions::new().append(true).open(&metrics_csv)?),
+        eval_file: rows::appender(OpenOptions::new().append(true).open(&eval_csv)?),
         recent: VecDeque::new(),
         bar,
         checkpoint_replay: o.checkpoint_replay,
@@ -520,25 +520,6 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     })
 }
 
-fn first_field(row: &str) -> Option<u64> {
-    row.split(',').next().and_then(|f| f.trim().parse().ok())
-}
-
-/// Creates `path` with `header`, or keeps the header and the rows that `keep` accepts.
-fn prepare_csv(path: &Path, header: &str, keep: impl Fn(&str) -> bool) -> Result<()> {
-    let mut text = format!("{header}\n");
-    if let Ok(old) = std::fs::read_to_string(path) {
-        let mut lines = old.lines();
-        if lines.next().is_some_and(|h| h == header) {
-            for l in lines.filter(|l| keep(l)) {
-                text.push_str(l);
-                text.push('\n');
-            }
-        }
-    }
-    write_atomic(path, text.as_bytes())
-}
-
 fn progress_bar(budget: &RunBudget, quiet: bool) -> ProgressBar {
     if quiet {
         return ProgressBar::hidden();
@@ -572,8 +553,8 @@ struct RunCallbacks<'a> {
     elapsed_before: f64,
     meta: CheckpointMeta,
     out: PathBuf,
-    metrics: std::fs::File,
-    eval_file: std::fs::File,
+    metrics: csv::Writer<std::fs::File>,
+    eval_file: csv::Writer<std::fs::File>,
     recent: VecDeque<(f64, f64, f64)>,
     bar: ProgressBar,
     checkpoint_replay: bool,
@@ -614,20 +595,20 @@ impl RunCallbacks<'_> {
             &serde_json::to_string(&self.meta)?,
         )
         .context("writing latest.ckpt")?;
-        writeln!(
-            self.eval_file,
-            "{},{},{:.1},{:.4},{:.6},{:.4},{:.2},{:.4},{}",
-            c.global_slot,
-            c.episode,
-            self.meta.elapsed_s,
-            r.ergodic_age,
-            r.ergodic_power_mw,
-            r.reward_per_episode,
-            r.episode_len,
-            score,
-            u8::from(best)
+        rows::append(
+            &mut self.eval_file,
+            &EvalRow {
+                global_slot: c.global_slot,
+                episode: c.episode,
+                wall_s: self.meta.elapsed_s,
+                age: r.ergodic_age,
+                power: r.ergodic_power_mw,
+                reward: r.reward_per_episode,
+                length: r.episode_len,
+                score,
+                best: u8::from(best),
+            },
         )?;
-        self.eval_file.flush()?;
         self.last_eval = Some(r);
         self.last_eval_slot = Some(c.global_slot);
         Ok(())
@@ -656,8 +637,7 @@ impl Callbacks for RunCallbacks<'_> {
     fn on_episode(&mut self, m: &EpisodeMetrics, trainer: &Trainer) -> Control {
         let wall = self.wall_s();
         let res = (|| -> Result<()> {
-            writeln!(self.metrics, "{},{wall:.1}", m.to_csv_row())?;
-            self.metrics.flush()?;
+            rows::append(&mut self.metrics, &MetricsRow::new(m, wall))?;
             if m.global_slot >= self.next_eval {
                 self.evaluate_and_checkpoint(trainer)?;
                 while self.next_eval <= m.global_slot {

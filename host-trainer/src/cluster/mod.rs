@@ -1,4 +1,4 @@
-//! Size-constrained k-means clustering of IoT devices (DESIGN.md §2, "Clusters").
+//! Size-constrained k-means clustering of IoT devices (docs/DESIGN.md §2, "Clusters").
 //!
 //! Every cluster receives between 1 and `capacity` devices and the clusters are chosen to
 //! minimise the total squared distance of the devices to their cluster centroid.

@@ -1,4 +1,4 @@
-//! DQN trainer for the multi-UAV path-planning problem (paper §III-C, Alg. 1; DESIGN.md §5).
+//! DQN trainer for the multi-UAV path-planning problem (paper §III-C, Alg. 1; docs/DESIGN.md §5).
 //!
 //! One Q-network shared by all agents (parameter sharing, ego-centric observations), a replay
 //! buffer of per-agent transitions, a target network, linear epsilon decay and masked actions:

@@ -85,30 +85,6 @@ pub struct EpisodeMetrics {
     pub slots_per_s: f64,
 }
 
-impl EpisodeMetrics {
-    /// CSV header matching [`to_csv_row`](Self::to_csv_row).
-    pub const CSV_HEADER: &'static str =
-        "episode,global_slot,learn_steps,reward,length,age,power,epsilon,loss,slots_per_s";
-
-    /// One CSV row (empty `loss` before learning starts).
-    pub fn to_csv_row(&self) -> String {
-        let loss = self.loss.map(|l| format!("{l:.6}")).unwrap_or_default();
-        format!(
-            "{},{},{},{:.4},{},{:.4},{:.6},{:.4},{},{:.1}",
-            self.episode,
-            self.global_slot,
-            self.learn_steps,
-            self.reward,
-            self.length,
-            self.age,
-            self.power_mw,
-            self.epsilon,
-            loss,
-            self.slots_per_s
-        )
-    }
-}
-
 /// What a callback wants the loop to do next.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Control {
@@ -836,28 +812,5 @@ mod tests {
             train(&mut env, bad, Budget::episodes(1), &mut NoCallbacks),
             Err(TrainError::Config(_))
         ));
-    }
-
-    #[test]
-    fn csv_row_matches_header() {
-        let m = EpisodeMetrics {
-            episode: 3,
-            global_slot: 400,
-            learn_steps: 350,
-            reward: -123.5,
-            length: 100,
-            age: 7.25,
-            power_mw: 0.0123,
-            epsilon: 0.5,
-            loss: None,
-            slots_per_s: 1000.0,
-        };
-        assert_eq!(
-            m.to_csv_row().split(',').count(),
-            EpisodeMetrics::CSV_HEADER.split(',').count()
-        );
-        assert!(m
-            .to_csv_row()
-            .starts_with("3,400,350,-123.5000,100,7.2500,0.012300,0.5000,,"));
     }
 }

@@ -5,7 +5,7 @@
 //! |---|---|
 //! | `reset(seed)` | [`World::reset`] (the seed comes from [`super::rng::episode_seed`]) |
 //! | `is_active(u)` | [`World::needs_decision`] (false while landed and recharging) |
-//! | `observe(u)` | [`World::observe`] (DESIGN.md §5 layout, every feature in `[0, 1]`) |
+//! | `observe(u)` | [`World::observe`] (docs/DESIGN.md §5 layout, every feature in `[0, 1]`) |
 //! | `legal(u)` | [`World::mask`] then [`ActionMask::write_flags`] (the safety shield) |
 //! | `act(u, a)` | [`Action::from_index`] then [`World::act`] |
 //! | `end_slot()` | [`World::end_slot`]'s [`SlotReport`] (reward eq. 12, age, power, done) |

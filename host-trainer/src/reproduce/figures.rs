@@ -21,19 +21,12 @@ pub(super) fn smooth(v: &[f64], w: usize) -> Vec<f64> {
 
 /// Reads a run's `metrics.csv`: `(episode, reward, age, power)` per row.
 pub(super) fn read_metrics(path: &Path) -> Result<Vec<[f64; 4]>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut rows = Vec::new();
-    for l in text.lines().skip(1) {
-        let v: Vec<f64> = l
-            .split(',')
-            .map(|x| x.parse().unwrap_or(f64::NAN))
-            .collect();
-        if v.len() >= 7 {
-            rows.push([v[0], v[3], v[5], v[6]]);
-        }
-    }
-    Ok(rows)
+    let rows: Vec<crate::rows::MetricsRow> =
+        crate::rows::read_all(path, crate::training::METRICS_HEADER)?;
+    Ok(rows
+        .iter()
+        .map(|r| [r.episode as f64, r.reward, r.age, r.power])
+        .collect())
 }
 
 pub(super) fn display_name(policy: &str) -> String {

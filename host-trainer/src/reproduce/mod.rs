@@ -19,7 +19,6 @@
 //! runs hold out their own evaluation seeds, see [`crate::training`]).
 
 use std::collections::VecDeque;
-use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -360,6 +359,81 @@ pub struct Timings {
     pub report_s: f64,
     /// Everything.
     pub total_s: f64,
+}
+
+/// Everything a reproduction produced: what `results.json` holds and `results.md` renders.
+#[derive(Clone, Debug, Serialize)]
+pub struct Report<'a> {
+    /// Always `reproduce`.
+    pub command: &'static str,
+    /// The command line that ran it.
+    pub command_line: &'a [String],
+    /// host-trainer's version.
+    pub version: &'static str,
+    /// `--quick`, default or `--full`.
+    pub fidelity: Fidelity,
+    /// The seed of the scenario, every training run and the evaluation episodes.
+    pub seed: u64,
+    /// Lambdas, budgets, episodes, jobs.
+    pub plan: &'a Plan,
+    /// The up-front estimate of the wall time (s).
+    pub expected_s: f64,
+    /// The scenario and its variants.
+    pub scenarios: Vec<ScenarioEntry>,
+    /// The DQN configuration of every run.
+    pub dqn_config: &'a crate::dqn::DqnConfig,
+    /// Each run's training budget.
+    pub training_budget: RunBudget,
+    /// How policies were evaluated.
+    pub evaluation: EvaluationProtocol,
+    /// Each training run.
+    pub training: &'a [TrainRecord],
+    /// Every policy's figures at every (variant, lambda).
+    pub points: &'a [PointResult],
+    /// The int8 export and its agreement with the float network.
+    pub export: &'a ExportOutcome,
+    /// The recharge missions.
+    pub mission: &'a MissionResults,
+    /// Fig. 2's episode lengths.
+    pub trajectories: &'a [TrajectoryStats],
+    /// The paper's claims, checked.
+    pub claims: &'a [Claim],
+    /// Wall time of each step.
+    pub timings_s: &'a Timings,
+    /// The figure files.
+    pub figures: [&'static str; 4],
+}
+
+/// One scenario of a reproduction.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScenarioEntry {
+    /// `U`.
+    pub uavs: u8,
+    /// `K`.
+    pub devices: u16,
+    /// Its file.
+    pub file: String,
+    /// Its hash (8 hex digits).
+    pub scenario_hash: String,
+    /// How it was generated.
+    pub generator: host_common::scenario::Generator,
+    /// Its configuration.
+    pub config: policy_core::ScenarioConfig,
+    /// `(L/U + 1)/2`.
+    pub round_robin_age_bound: f64,
+}
+
+/// How the policies of a reproduction were evaluated.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvaluationProtocol {
+    /// Episode mode.
+    pub mode: &'static str,
+    /// Episodes per policy and lambda.
+    pub episodes: u32,
+    /// Base seed.
+    pub seed: u64,
+    /// How episode seeds derive from it.
+    pub episode_seeds: &'static str,
 }
 
 fn lambda_tag(l: f32) -> String {
@@ -760,42 +834,46 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     let claims = claims(&plan, &points);
     times.report_s = t.elapsed().as_secs_f64();
     times.total_s = t_all.elapsed().as_secs_f64();
-    let doc = json!({
-        "command": "reproduce",
-        "command_line": o.command_line,
-        "version": env!("CARGO_PKG_VERSION"),
-        "fidelity": plan.fidelity,
-        "seed": o.seed,
-        "plan": plan,
-        "expected_s": expected,
-        "scenarios": scenarios.iter().map(|(u, k, p, f)| json!({
-            "uavs": u, "devices": k,
-            "file": p.display().to_string(),
-            "scenario_hash": format!("{:08x}", f.scenario_hash),
-            "generator": f.generator,
-            "config": f.deployment.config,
-            "round_robin_age_bound": eval::rr_bound(&f.deployment),
-        })).collect::<Vec<_>>(),
-        "dqn_config": dqn_config,
-        "training_budget": template.budget,
-        "evaluation": {
-            "mode": "paper",
-            "episodes": plan.eval_episodes,
-            "seed": o.seed,
-            "episode_seeds": "derive_seed(seed, i), the same for every policy",
+    let report = Report {
+        command: "reproduce",
+        command_line: &o.command_line,
+        version: env!("CARGO_PKG_VERSION"),
+        fidelity: plan.fidelity,
+        seed: o.seed,
+        plan: &plan,
+        expected_s: expected,
+        scenarios: scenarios
+            .iter()
+            .map(|(u, k, p, f)| ScenarioEntry {
+                uavs: *u,
+                devices: *k,
+                file: p.display().to_string(),
+                scenario_hash: format!("{:08x}", f.scenario_hash),
+                generator: f.generator.clone(),
+                config: f.deployment.config,
+                round_robin_age_bound: eval::rr_bound(&f.deployment),
+            })
+            .collect(),
+        dqn_config: &dqn_config,
+        training_budget: template.budget,
+        evaluation: EvaluationProtocol {
+            mode: "paper",
+            episodes: plan.eval_episodes,
+            seed: o.seed,
+            episode_seeds: "derive_seed(seed, i), the same for every policy",
         },
-        "training": training,
-        "points": points,
-        "export": exported,
-        "mission": mission,
-        "trajectories": traj,
-        "claims": claims,
-        "timings_s": times,
-        "figures": FIGURES,
-    });
-    let md = results_md(
-        o, &plan, &doc, &scenarios, &points, &training, &exported, &mission, &traj, &claims, &times,
-    );
+        training: &training,
+        points: &points,
+        export: &exported,
+        mission: &mission,
+        trajectories: &traj,
+        claims: &claims,
+        timings_s: &times,
+        figures: FIGURES,
+    };
+    // Through a JSON value, whose objects keep their keys sorted (the file's layout).
+    let doc = serde_json::to_value(&report)?;
+    let md = results_md(&report);
     write_atomic(&o.out.join("results.md"), md.as_bytes())?;
     write_atomic(
         &o.out.join("results.json"),

@@ -2,25 +2,8 @@
 //! when finished) and the evaluations of every policy.
 
 use super::*;
-
-/// The last complete row of a run's `metrics.csv` (the file may be growing).
-pub(super) fn last_metrics_row(path: &Path) -> Option<Vec<f64>> {
-    let mut f = std::fs::File::open(path).ok()?;
-    let len = f.metadata().ok()?.len();
-    let from = len.saturating_sub(1024);
-    f.seek(SeekFrom::Start(from)).ok()?;
-    let mut text = String::new();
-    f.read_to_string(&mut text).ok()?;
-    let line = text
-        .lines()
-        .rev()
-        .find(|l| l.split(',').count() == 11 && l.starts_with(|c: char| c.is_ascii_digit()))?;
-    Some(
-        line.split(',')
-            .map(|v| v.parse::<f64>().unwrap_or(f64::NAN))
-            .collect(),
-    )
-}
+use crate::rows::{self, EvalRow, MetricsRow};
+use crate::training::EVAL_HEADER;
 
 /// Evaluates `specs` on `dep` at `lambda` with the plan's episodes, with a progress bar.
 pub(super) fn evaluate_specs(
@@ -71,13 +54,13 @@ pub(super) fn train_all(
                 let mut total = finished.load(Ordering::SeqCst) as u64 * plan.train_slots;
                 if let Ok(a) = active.lock() {
                     for (bar, dir, lambda) in a.iter() {
-                        if let Some(v) = last_metrics_row(&dir.join("metrics.csv")) {
-                            let slot = v[1] as u64;
+                        if let Some(v) = rows::last_row::<MetricsRow>(&dir.join("metrics.csv")) {
+                            let slot = v.global_slot;
                             bar.set_position(slot.min(plan.train_slots));
                             total += slot.min(plan.train_slots);
                             bar.set_message(format!(
                                 "λ={lambda:<5} ep {:>5} reward {:>8.1} age {:>6.2} power {:.4} mW eps {:.2}",
-                                v[0], v[3], v[5], v[6], v[7]
+                                v.episode, v.reward, v.age, v.power, v.epsilon
                             ));
                         }
                     }
@@ -183,28 +166,17 @@ pub(super) fn train_one(
 
 /// What a finished run folder says about its training (from `metrics.csv` and `eval.csv`).
 pub(super) fn outcome_of_run_dir(dir: &Path) -> Option<RunOutcome> {
-    let last = last_metrics_row(&dir.join("metrics.csv"))?;
-    let evals = std::fs::read_to_string(dir.join("eval.csv")).ok()?;
-    let best = evals
-        .lines()
-        .skip(1)
-        .filter(|l| l.ends_with(",1"))
-        .filter_map(|l| {
-            let v: Vec<&str> = l.split(',').collect();
-            Some((
-                v.first()?.parse::<u64>().ok()?,
-                v.get(7)?.parse::<f64>().ok()?,
-            ))
-        })
-        .last();
+    let last: MetricsRow = rows::last_row(&dir.join("metrics.csv"))?;
+    let evals: Vec<EvalRow> = rows::read_all(&dir.join("eval.csv"), EVAL_HEADER).ok()?;
+    let best = evals.iter().filter(|r| r.best == 1).last();
     Some(RunOutcome {
         run_dir: dir.to_path_buf(),
-        episodes: last[0] as u64 + 1,
-        slots: last[1] as u64,
-        learn_steps: last[2] as u64,
-        wall_s: last[10],
-        best_score: best.map(|b| b.1),
-        best_slot: best.map(|b| b.0),
+        episodes: last.episode + 1,
+        slots: last.global_slot,
+        learn_steps: last.learn_steps,
+        wall_s: last.wall_s,
+        best_score: best.map(|b| b.score),
+        best_slot: best.map(|b| b.global_slot),
         last_eval: None,
     })
 }
