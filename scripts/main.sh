@@ -2,7 +2,7 @@
 # The main job: reproduce the paper's results on the `paper` preset (seed 1) in one command,
 # `host-trainer reproduce --quick --out report/` (about 3 minutes after the build on 2 cores:
 # scenario, baselines, one DQN per lambda, int8 export, a recharge mission of the int8 policy,
-# figures, report/results.md and report/results.json), then the baseline tables of the README
+# figures, report/results.md and report/results.json), then the baseline tables of docs/RESULTS.md
 # (paper and mission mode, 200 episodes) in out/.
 #
 # REPRODUCE_FLAGS picks the reproduction: unset = --quick; empty (REPRODUCE_FLAGS=) = the

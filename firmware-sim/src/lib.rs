@@ -3,7 +3,7 @@
 //! The flight-controller loop of the project's UAVs, run on the host: every UAV of a
 //! scenario flies a recharge mission on `policy-core`'s world model, decides with a baseline
 //! policy through the safety shield, and reports and commands over real MAVLink v2 frames
-//! (DESIGN.md §7). The frames go to a file and, optionally, to a ground station over UDP;
+//! (docs/DESIGN.md §7). The frames go to a file and, optionally, to a ground station over UDP;
 //! `firmware-sim replay` reads them back, rebuilds the trajectories, checks them against the
 //! scenario and draws them.
 //!

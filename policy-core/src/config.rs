@@ -46,7 +46,7 @@ pub struct Physics {
     pub uav_height_m: f32,
     /// Base-station antenna height `h_BS` (m).
     pub bs_height_m: f32,
-    /// Reference channel gain at 1 m, `g0`, linear (-30 dB = 1e-3; see DESIGN.md §3).
+    /// Reference channel gain at 1 m, `g0`, linear (-30 dB = 1e-3; see docs/DESIGN.md §3).
     pub g0: f32,
     /// Bandwidth `B` (Hz).
     pub bandwidth_hz: f32,
@@ -113,7 +113,7 @@ pub struct ScenarioConfig {
     pub physics: Physics,
 }
 
-/// The paper's Table I constants (g0 = -30 dB, see DESIGN.md §3).
+/// The paper's Table I constants (g0 = -30 dB, see docs/DESIGN.md §3).
 pub const TABLE_I: Physics = Physics {
     uav_height_m: 100.0,
     bs_height_m: 15.0,

@@ -1,6 +1,6 @@
 //! Grid geometry: cell centres in metres, the depots at the corners, Manhattan distances and the
 //! cell nearest to a point. The BS is at the centre of the `N x N` grid of cells of `cell_m`
-//! metres (DESIGN.md §2).
+//! metres (docs/DESIGN.md §2).
 
 use crate::config::ScenarioConfig;
 

@@ -1,4 +1,4 @@
-//! Evaluation metrics (DESIGN.md §4): time averages over all evaluated slots ("ergodic").
+//! Evaluation metrics (docs/DESIGN.md §4): time averages over all evaluated slots ("ergodic").
 
 use crate::world::SlotReport;
 use crate::MAX_UAVS;

@@ -1,4 +1,4 @@
-//! The ego-centric observation of one UAV (DESIGN.md §5), every feature in `[0, 1]`:
+//! The ego-centric observation of one UAV (docs/DESIGN.md §5), every feature in `[0, 1]`:
 //!
 //! | offset | features | meaning |
 //! |---|---|---|

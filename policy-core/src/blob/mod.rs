@@ -1,4 +1,4 @@
-//! The model blob: the flashable, versioned, zero-copy network artefact (DESIGN §6).
+//! The model blob: the flashable, versioned, zero-copy network artefact (docs/DESIGN.md §6).
 //!
 //! # Layout (format version 2)
 //!

@@ -1,4 +1,4 @@
-//! Masked argmax over Q-values (the last step of every learned decision, DESIGN §5).
+//! Masked argmax over Q-values (the last step of every learned decision, docs/DESIGN.md §5).
 
 /// Index of the highest `q[i]` with `legal(i)`, ties to the lowest index; `None` when no
 /// index is legal. NaN is never selected (a legal NaN counts as masked); `-inf` can be.

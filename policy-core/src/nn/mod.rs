@@ -1,7 +1,7 @@
 //! Q-network inference: multilayer perceptrons over borrowed weight bytes.
 //!
 //! A network is a chain of fully connected layers, ReLU on every hidden layer and a linear
-//! output layer whose outputs are the Q-values, one per action (DESIGN §5). Two views run it:
+//! output layer whose outputs are the Q-values, one per action (docs/DESIGN.md §5). Two views run it:
 //!
 //! - [`MlpF32View`]: the f32 reference. Weights row-major `[out][in]` as little-endian f32
 //!   bytes, biases little-endian f32. Only IEEE basic operations in a fixed order, so x86-64

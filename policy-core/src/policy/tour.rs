@@ -14,8 +14,9 @@
 //!   when power matters, the oldest near one when age does; nothing when no cluster is worth
 //!   its power (`lambda > 0`).
 //!
-//! Heading for the best own cluster halves GA's power at about GA's age on the `paper` preset;
-//! flying the fixed circuit saves more power but ages more (measured in the README).
+//! Heading for the best own cluster about halves GA's power at about GA's age on the `paper`
+//! preset (docs/RESULTS.md, baselines); `Tour::circuit` flies the fixed circuit instead (its
+//! figures are not recorded in this repository).
 
 use heapless::Vec;
 
@@ -25,8 +26,8 @@ use crate::shield::{Action, ActionMask, Move};
 use crate::world::World;
 use crate::{MAX_CLUSTERS, MAX_UAVS};
 
-/// Default weight of the age term against power in Tour's score (tuned on the `paper` preset,
-/// lambda = 25: see the crate README's measurements).
+/// Default weight of the age term against power in Tour's score (chosen on the `paper` preset at
+/// lambda = 25; the runs that chose it were not recorded).
 pub const DEFAULT_AGE_GAIN: f32 = 8.0;
 
 /// The Tour baseline.

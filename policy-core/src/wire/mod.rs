@@ -1,4 +1,4 @@
-//! MAVLink 2 frames for the common-dialect messages the project sends (DESIGN.md §7).
+//! MAVLink 2 frames for the common-dialect messages the project sends (docs/DESIGN.md §7).
 //!
 //! `no_std`, allocation-free and panic-free: every input is checked once and bad input is a
 //! [`WireError`]. The layout follows smoltcp's wire modules: [`Frame`] is a checked view of

@@ -1,5 +1,5 @@
 //! The world model (paper §II–§III): UAV cells and batteries, per-cluster ages, the slot
-//! transition, the reward (eq. 12, normalised as DESIGN.md §4), and both episode modes.
+//! transition, the reward (eq. 12, normalised as docs/DESIGN.md §4), and both episode modes.
 //!
 //! Within a slot, UAVs decide in index order: each calls [`World::mask`] / [`World::observe`],
 //! then [`World::act`]; a later UAV sees the earlier ones' claims and new cells. [`World::end_slot`]
