@@ -27,59 +27,67 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Fly a mission and write its MAVLink frames; prints the metrics and frame counts.
-    Run {
-        /// Scenario file from `host-trainer scenario`.
-        #[arg(long)]
-        scenario: PathBuf,
-        /// Baseline policy: rw, ga, nn or tour.
-        #[arg(long, default_value = "tour")]
-        policy: String,
-        /// Fly a model blob from `host-trainer export` (int8 or f32) instead of a baseline.
-        #[arg(long)]
-        model: Option<PathBuf>,
-        /// Mission length T in slots.
-        #[arg(long, default_value_t = 2000)]
-        mission_slots: u32,
-        /// Write the frames to this file (a plain concatenation of MAVLink 2 frames).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Also send every frame as a UDP datagram to this address (e.g. 127.0.0.1:14550).
-        #[arg(long)]
-        udp: Option<SocketAddr>,
-        /// Allow a --udp address that is not a loopback address.
-        #[arg(long)]
-        udp_any: bool,
-        /// Weight of the power term in the reward (and Tour's trade-off).
-        #[arg(long, default_value_t = 25.0)]
-        lambda: f32,
-        /// Base seed (the mission uses derive_seed(seed, 0), as `host-trainer eval` episode 0).
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Write the summary, seed and configuration as JSON.
-        #[arg(long)]
-        json: Option<PathBuf>,
-    },
+    Run(RunArgs),
     /// Decode a frame file: trajectories, grants, take-offs and landings; check and plot.
-    Replay {
-        /// Frame file from `firmware-sim run --out`.
-        frames: PathBuf,
-        /// Scenario file: map set-points to cells and check them against the grid, clusters
-        /// and depots.
-        #[arg(long)]
-        scenario: Option<PathBuf>,
-        /// Summary JSON from `firmware-sim run --json`: check the counts against it.
-        #[arg(long)]
-        summary: Option<PathBuf>,
-        /// Draw the grid, devices, clusters and UAV paths to this PNG (needs --scenario).
-        #[arg(long)]
-        plot: Option<PathBuf>,
-        /// Plot only the first N slots of the paths.
-        #[arg(long)]
-        plot_slots: Option<u32>,
-        /// Write every frame as one JSON line (pymavlink field names).
-        #[arg(long)]
-        jsonl: Option<PathBuf>,
-    },
+    Replay(ReplayArgs),
+}
+
+/// The arguments of `firmware-sim run`.
+#[derive(clap::Args, Debug)]
+struct RunArgs {
+    /// Scenario file from `host-trainer scenario`.
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Baseline policy: rw, ga, nn or tour.
+    #[arg(long, default_value = "tour")]
+    policy: String,
+    /// Fly a model blob from `host-trainer export` (int8 or f32) instead of a baseline.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Mission length T in slots.
+    #[arg(long, default_value_t = 2000)]
+    mission_slots: u32,
+    /// Write the frames to this file (a plain concatenation of MAVLink 2 frames).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Also send every frame as a UDP datagram to this address (e.g. 127.0.0.1:14550).
+    #[arg(long)]
+    udp: Option<SocketAddr>,
+    /// Allow a --udp address that is not a loopback address.
+    #[arg(long)]
+    udp_any: bool,
+    /// Weight of the power term in the reward (and Tour's trade-off).
+    #[arg(long, default_value_t = 25.0)]
+    lambda: f32,
+    /// Base seed (the mission uses derive_seed(seed, 0), as `host-trainer eval` episode 0).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Write the summary, seed and configuration as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// The arguments of `firmware-sim replay`.
+#[derive(clap::Args, Debug)]
+struct ReplayArgs {
+    /// Frame file from `firmware-sim run --out`.
+    frames: PathBuf,
+    /// Scenario file: map set-points to cells and check them against the grid, clusters
+    /// and depots.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Summary JSON from `firmware-sim run --json`: check the counts against it.
+    #[arg(long)]
+    summary: Option<PathBuf>,
+    /// Draw the grid, devices, clusters and UAV paths to this PNG (needs --scenario).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Plot only the first N slots of the paths.
+    #[arg(long)]
+    plot_slots: Option<u32>,
+    /// Write every frame as one JSON line (pymavlink field names).
+    #[arg(long)]
+    jsonl: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -96,206 +104,212 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<bool> {
     match cli.command {
-        Command::Run {
-            scenario,
-            policy,
-            model,
-            mission_slots,
-            out,
-            udp,
-            udp_any,
-            lambda,
-            seed,
-            json,
-        } => {
-            let Some(kind) = BaselineKind::from_name(policy.trim()) else {
-                bail!("unknown policy `{policy}` (expected rw, ga, nn or tour)");
-            };
-            let blob: Option<&'static [u8]> = match &model {
-                Some(p) => {
-                    let bytes = std::fs::read(p)
-                        .with_context(|| format!("cannot read model blob {}", p.display()))?;
-                    // Borrowed for the whole mission, as from flash on the MCU.
-                    Some(Box::leak(bytes.into_boxed_slice()))
-                }
-                None => None,
-            };
-            let spec = MissionSpec {
-                policy: kind,
-                mission_slots,
-                lambda,
-                seed,
-            };
-            spec.validate()?;
-            let file = ScenarioFile::load(&scenario)?;
-            let dep = &file.deployment;
-            let mut sink = HostSink {
-                file: out.as_deref().map(FrameFile::create).transpose()?,
-                udp: udp.map(|a| UdpLink::open(a, udp_any)).transpose()?,
-            };
-            let label = match &model {
-                Some(p) => format!("model {}", p.display()),
-                None => kind.to_string(),
-            };
-            let summary = match blob {
-                Some(b) => mission::simulate_model(dep, &spec, b, &mut sink)?,
-                None => mission::simulate(dep, &spec, &mut sink)?,
-            };
-            println!(
-                "scenario {:08x} ({} UAVs, {} clusters), mission T = {} slots, policy {}, lambda = {}, seed {} (episode seed {:#018x})",
-                file.scenario_hash,
-                dep.config.uavs,
-                dep.config.clusters,
-                mission_slots,
-                label,
-                lambda,
-                seed,
-                spec.episode_seed()
-            );
-            print!(
-                "{}",
-                mission::summary_text(&summary, usize::from(dep.config.uavs))
-            );
-            let mut extra = serde_json::Map::new();
-            if let Some(f) = sink.file.take() {
-                f.finish()?;
-            }
-            if let Some(path) = &out {
-                println!("wrote {}", path.display());
-                extra.insert("frames_file".into(), json!(path.display().to_string()));
-            }
-            if let Some(u) = &sink.udp {
-                println!(
-                    "udp {}: {} datagrams sent, {} send errors",
-                    u.target(),
-                    u.sent,
-                    u.errors
-                );
-                extra.insert(
-                    "udp".into(),
-                    json!({"target": u.target().to_string(), "sent": u.sent, "send_errors": u.errors}),
-                );
-            }
-            if let Some(m) = &model {
-                extra.insert("model".into(), json!(m.display().to_string()));
-            }
-            if let Some(path) = json {
-                let doc = mission::summary_json(
-                    &summary,
-                    &spec,
-                    &file,
-                    &scenario,
-                    serde_json::Value::Object(extra),
-                );
-                write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())
-                    .with_context(|| format!("writing {}", path.display()))?;
-                println!("wrote {}", path.display());
-            }
-            if summary.faults > 0 {
-                bail!(
-                    "{} internal faults in the flight-controller loop",
-                    summary.faults
-                );
-            }
-            Ok(true)
+        Command::Run(a) => cmd_run(a),
+        Command::Replay(a) => cmd_replay(a),
+    }
+}
+
+fn cmd_run(a: RunArgs) -> Result<bool> {
+    let RunArgs {
+        scenario,
+        policy,
+        model,
+        mission_slots,
+        out,
+        udp,
+        udp_any,
+        lambda,
+        seed,
+        json,
+    } = a;
+    let Some(kind) = BaselineKind::from_name(policy.trim()) else {
+        bail!("unknown policy `{policy}` (expected rw, ga, nn or tour)");
+    };
+    let blob: Option<&'static [u8]> = match &model {
+        Some(p) => {
+            let bytes = std::fs::read(p)
+                .with_context(|| format!("cannot read model blob {}", p.display()))?;
+            // Borrowed for the whole mission, as from flash on the MCU.
+            Some(Box::leak(bytes.into_boxed_slice()))
         }
-        Command::Replay {
-            frames,
-            scenario,
-            summary,
-            plot: plot_path,
-            plot_slots,
-            jsonl,
-        } => {
-            let bytes = std::fs::read(&frames)
-                .with_context(|| format!("cannot read {}", frames.display()))?;
-            let r = Replay::decode(&bytes);
-            let file = scenario.as_deref().map(ScenarioFile::load).transpose()?;
-            let checked = file.as_ref().map(|f| replay::check(&r, &f.deployment));
-            print!("{}", replay::summary_text(&r, checked.as_ref()));
-            let mut problems = match &checked {
-                Some(c) => c.problems.clone(),
-                None => r.problems(),
-            };
-            if let Some(path) = &summary {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("cannot read {}", path.display()))?;
-                let doc: serde_json::Value = serde_json::from_str(&text)
-                    .with_context(|| format!("{} is not JSON", path.display()))?;
-                if let (Some(f), Some(h)) = (&file, doc["scenario_hash"].as_str()) {
-                    if h != format!("{:08x}", f.scenario_hash) {
-                        problems.push(format!(
-                            "the summary is of scenario {h}, not {:08x}",
-                            f.scenario_hash
-                        ));
-                    }
-                }
-                problems.extend(replay::check_summary(&r, &doc));
-            }
-            if let Some(path) = &jsonl {
-                let mut text = String::new();
-                let mut d = policy_core::wire::Decoder::new();
-                for f in d.decode(&bytes).flatten() {
-                    text.push_str(&firmware_sim::jsonl::line(&f, f.msg.payload_len()));
-                    text.push('\n');
-                }
-                write_atomic(path, text.as_bytes())
-                    .with_context(|| format!("writing {}", path.display()))?;
-                println!("wrote {}", path.display());
-            }
-            if let Some(path) = &plot_path {
-                let (Some(f), Some(c)) = (&file, &checked) else {
-                    bail!("--plot needs --scenario (the grid, devices and clusters)");
-                };
-                let slots = r.uavs.values().map(|t| t.slots).max().unwrap_or(0);
-                let shown = plot_slots.map_or(slots, |n| n.min(slots));
-                let mut notes = vec![
-                    format!("frames: {}", frames.display()),
-                    format!(
-                        "{} slots of tau = {} s; paths of slots 0..{}",
-                        slots,
-                        f.deployment.config.cell_m / f.deployment.config.physics.speed_mps,
-                        shown
-                    ),
-                ];
-                for (id, t) in &r.uavs {
-                    notes.push(format!(
-                        "system {id}: {} grants, {} landings",
-                        t.grants.len(),
-                        t.landings.len()
-                    ));
-                }
-                let input = plot::PlotInput {
-                    title: format!(
-                        "UAV paths over {} slots, scenario {:08x} ({}x{} cells of {} m)",
-                        shown,
-                        f.scenario_hash,
-                        f.deployment.config.grid_n,
-                        f.deployment.config.grid_n,
-                        f.deployment.config.cell_m
-                    ),
-                    checked: c,
-                    max_slot: plot_slots,
-                    notes,
-                };
-                plot::draw(path, &f.deployment, &input)?;
-                println!("wrote {}", path.display());
-            }
-            if problems.is_empty() {
-                if checked.is_some() || summary.is_some() {
-                    println!("consistent: no problems found");
-                }
-                Ok(true)
-            } else {
-                println!("{} problems:", problems.len());
-                for p in problems.iter().take(40) {
-                    println!("  {p}");
-                }
-                if problems.len() > 40 {
-                    println!("  ... and {} more", problems.len() - 40);
-                }
-                Ok(false)
+        None => None,
+    };
+    let spec = MissionSpec {
+        policy: kind,
+        mission_slots,
+        lambda,
+        seed,
+    };
+    spec.validate()?;
+    let file = ScenarioFile::load(&scenario)?;
+    let dep = &file.deployment;
+    let mut sink = HostSink {
+        file: out.as_deref().map(FrameFile::create).transpose()?,
+        udp: udp.map(|a| UdpLink::open(a, udp_any)).transpose()?,
+    };
+    let label = match &model {
+        Some(p) => format!("model {}", p.display()),
+        None => kind.to_string(),
+    };
+    let summary = match blob {
+        Some(b) => mission::simulate_model(dep, &spec, b, &mut sink)?,
+        None => mission::simulate(dep, &spec, &mut sink)?,
+    };
+    println!(
+        "scenario {:08x} ({} UAVs, {} clusters), mission T = {} slots, policy {}, lambda = {}, seed {} (episode seed {:#018x})",
+        file.scenario_hash,
+        dep.config.uavs,
+        dep.config.clusters,
+        mission_slots,
+        label,
+        lambda,
+        seed,
+        spec.episode_seed()
+    );
+    print!(
+        "{}",
+        mission::summary_text(&summary, usize::from(dep.config.uavs))
+    );
+    let mut extra = serde_json::Map::new();
+    if let Some(f) = sink.file.take() {
+        f.finish()?;
+    }
+    if let Some(path) = &out {
+        println!("wrote {}", path.display());
+        extra.insert("frames_file".into(), json!(path.display().to_string()));
+    }
+    if let Some(u) = &sink.udp {
+        println!(
+            "udp {}: {} datagrams sent, {} send errors",
+            u.target(),
+            u.sent,
+            u.errors
+        );
+        extra.insert(
+            "udp".into(),
+            json!({"target": u.target().to_string(), "sent": u.sent, "send_errors": u.errors}),
+        );
+    }
+    if let Some(m) = &model {
+        extra.insert("model".into(), json!(m.display().to_string()));
+    }
+    if let Some(path) = json {
+        let doc = mission::summary_json(
+            &summary,
+            &spec,
+            &file,
+            &scenario,
+            serde_json::Value::Object(extra),
+        );
+        write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    if summary.faults > 0 {
+        bail!(
+            "{} internal faults in the flight-controller loop",
+            summary.faults
+        );
+    }
+    Ok(true)
+}
+
+fn cmd_replay(a: ReplayArgs) -> Result<bool> {
+    let ReplayArgs {
+        frames,
+        scenario,
+        summary,
+        plot: plot_path,
+        plot_slots,
+        jsonl,
+    } = a;
+    let bytes =
+        std::fs::read(&frames).with_context(|| format!("cannot read {}", frames.display()))?;
+    let r = Replay::decode(&bytes);
+    let file = scenario.as_deref().map(ScenarioFile::load).transpose()?;
+    let checked = file.as_ref().map(|f| replay::check(&r, &f.deployment));
+    print!("{}", replay::summary_text(&r, checked.as_ref()));
+    let mut problems = match &checked {
+        Some(c) => c.problems.clone(),
+        None => r.problems(),
+    };
+    if let Some(path) = &summary {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let doc: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not JSON", path.display()))?;
+        if let (Some(f), Some(h)) = (&file, doc["scenario_hash"].as_str()) {
+            if h != format!("{:08x}", f.scenario_hash) {
+                problems.push(format!(
+                    "the summary is of scenario {h}, not {:08x}",
+                    f.scenario_hash
+                ));
             }
         }
+        problems.extend(replay::check_summary(&r, &doc));
+    }
+    if let Some(path) = &jsonl {
+        let mut text = String::new();
+        let mut d = policy_core::wire::Decoder::new();
+        for f in d.decode(&bytes).flatten() {
+            text.push_str(&firmware_sim::jsonl::line(&f, f.msg.payload_len()));
+            text.push('\n');
+        }
+        write_atomic(path, text.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    if let Some(path) = &plot_path {
+        let (Some(f), Some(c)) = (&file, &checked) else {
+            bail!("--plot needs --scenario (the grid, devices and clusters)");
+        };
+        let slots = r.uavs.values().map(|t| t.slots).max().unwrap_or(0);
+        let shown = plot_slots.map_or(slots, |n| n.min(slots));
+        let mut notes = vec![
+            format!("frames: {}", frames.display()),
+            format!(
+                "{} slots of tau = {} s; paths of slots 0..{}",
+                slots,
+                f.deployment.config.cell_m / f.deployment.config.physics.speed_mps,
+                shown
+            ),
+        ];
+        for (id, t) in &r.uavs {
+            notes.push(format!(
+                "system {id}: {} grants, {} landings",
+                t.grants.len(),
+                t.landings.len()
+            ));
+        }
+        let input = plot::PlotInput {
+            title: format!(
+                "UAV paths over {} slots, scenario {:08x} ({}x{} cells of {} m)",
+                shown,
+                f.scenario_hash,
+                f.deployment.config.grid_n,
+                f.deployment.config.grid_n,
+                f.deployment.config.cell_m
+            ),
+            checked: c,
+            max_slot: plot_slots,
+            notes,
+        };
+        plot::draw(path, &f.deployment, &input)?;
+        println!("wrote {}", path.display());
+    }
+    if problems.is_empty() {
+        if checked.is_some() || summary.is_some() {
+            println!("consistent: no problems found");
+        }
+        Ok(true)
+    } else {
+        println!("{} problems:", problems.len());
+        for p in problems.iter().take(40) {
+            println!("  {p}");
+        }
+        if problems.len() > 40 {
+            println!("  ... and {} more", problems.len() - 40);
+        }
+        Ok(false)
     }
 }

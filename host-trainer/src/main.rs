@@ -29,192 +29,216 @@ struct Cli {
 enum Command {
     /// Quantise a trained checkpoint into a flashable int8 model blob (post-training
     /// quantisation calibrated on rollouts), with an int8-vs-float agreement check.
-    Export {
-        /// Checkpoint file or run folder (its best.ckpt, else latest.ckpt).
-        #[arg(long)]
-        checkpoint: PathBuf,
-        /// Scenario file the checkpoint was trained on (default: the run's `scenario_file`).
-        #[arg(long)]
-        scenario: Option<PathBuf>,
-        /// Output int8 blob; the f32 reference blob goes beside it as `*.f32.bin`.
-        #[arg(long)]
-        out: PathBuf,
-        /// Paper-mode episodes of float-policy rollouts whose observations calibrate the
-        /// quantisation.
-        #[arg(long, default_value_t = 50)]
-        calib_episodes: u32,
-        /// Probability of a random legal action in a calibration rollout (paper episodes of a
-        /// greedy policy repeat one trajectory; 0 calibrates on exactly that).
-        #[arg(long, default_value_t = host_trainer::export::DEFAULT_CALIB_EPSILON)]
-        calib_epsilon: f64,
-        /// Episodes of the int8-vs-float agreement check.
-        #[arg(long, default_value_t = 200)]
-        eval_episodes: u32,
-        /// Reward weight used in the check's rollouts.
-        #[arg(long, default_value_t = 25.0)]
-        lambda: f32,
-        /// Base seed of the rollouts.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// `bin` (default), or `rust` to also write a `.rs` file with a `static` byte array.
-        #[arg(long, default_value = "bin")]
-        format: String,
-        /// Also write the export report (scales, agreement, seeds) as JSON.
-        #[arg(long)]
-        json: Option<PathBuf>,
-    },
+    Export(ExportArgs),
     /// Generate a scenario: devices on random cells, size-constrained k-means clusters.
-    Scenario {
-        /// Preset: `paper` (Table I) or `reference-code` (the authors' public code sizes).
-        #[arg(long, default_value = "paper")]
-        preset: String,
-        /// Seed of device placement and clustering.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Output scenario file (JSON).
-        #[arg(long)]
-        out: PathBuf,
-        /// Number of IoT devices K (clusters follow as ceil(K / C)).
-        #[arg(long)]
-        k: Option<u16>,
-        /// Number of UAVs U.
-        #[arg(long)]
-        uavs: Option<u8>,
-        /// Grid side N in cells.
-        #[arg(long)]
-        grid: Option<u8>,
-        /// Number of charging depots D (1..=4, at the grid corners).
-        #[arg(long)]
-        depots: Option<u8>,
-        /// Cluster capacity C (devices per cluster).
-        #[arg(long)]
-        capacity: Option<u8>,
-        /// k-means++ restarts of the clustering.
-        #[arg(long, default_value_t = 8)]
-        starts: usize,
-    },
+    Scenario(ScenarioArgs),
     /// Evaluate policies on a scenario and print the metrics table.
-    Eval {
-        /// Scenario file from `host-trainer scenario`.
-        #[arg(long)]
-        scenario: PathBuf,
-        /// Comma-separated policies: rw, ga, nn, tour, dqn:RUN_DIR.
-        #[arg(long, default_value = "rw,ga,nn,tour")]
-        policy: String,
-        /// Episodes (or missions) per policy.
-        #[arg(long, default_value_t = 200)]
-        episodes: u32,
-        /// Weight of the power term in the reward (and Tour's trade-off).
-        #[arg(long, default_value_t = 25.0)]
-        lambda: f32,
-        /// Run recharge missions of this many slots instead of paper episodes.
-        #[arg(long)]
-        mission_slots: Option<u32>,
-        /// Base seed of the evaluation episodes.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Also write the results, seed and configuration as JSON.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// No progress bar.
-        #[arg(long)]
-        quiet: bool,
-    },
+    Eval(EvalArgs),
     /// Train a DQN on a scenario into a run folder (config.json, metrics.csv, eval.csv,
     /// latest.ckpt, best.ckpt).
-    Train {
-        /// Scenario file from `host-trainer scenario`.
-        #[arg(long)]
-        scenario: PathBuf,
-        /// Weight of the power term in the reward.
-        #[arg(long, default_value_t = 25.0)]
-        lambda: f32,
-        /// Run folder.
-        #[arg(long)]
-        out: PathBuf,
-        #[command(flatten)]
-        budget: BudgetArgs,
-        #[command(flatten)]
-        net: NetArgs,
-        /// Master seed (network init, exploration, replay sampling, episodes); default 1.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Continue the run in --out from its latest.ckpt (see docs/TRAINING.md).
-        #[arg(long)]
-        resume: bool,
-        /// Train on recharge missions of this many slots instead of paper episodes.
-        #[arg(long)]
-        mission_slots: Option<u32>,
-    },
+    Train(TrainArgs),
     /// Train one DQN per (U, K, lambda) point and evaluate each with the baselines; one JSON.
-    Sweep {
-        /// Base scenario file.
-        #[arg(long)]
-        scenario: PathBuf,
-        /// Comma-separated lambda values. The default is the paper's 0,5,10,25,50,100 plus 3
-        /// and 400, the points where the DQN dominated GA and NN at the default budget in paper-mode
-        /// evaluations (docs/RESULTS.md).
-        #[arg(long, default_value = "0,3,5,10,25,50,100,400")]
-        lambdas: String,
-        /// Comma-separated UAV counts (default: the scenario's).
-        #[arg(long)]
-        uavs: Option<String>,
-        /// Comma-separated device counts K (default: the scenario's).
-        #[arg(long)]
-        k: Option<String>,
-        /// Output folder (one run folder per point, sweep.json).
-        #[arg(long)]
-        out: PathBuf,
-        #[command(flatten)]
-        budget: BudgetArgs,
-        #[command(flatten)]
-        net: NetArgs,
-        /// Evaluation episodes per policy and point.
-        #[arg(long, default_value_t = 200)]
-        eval_episodes: u32,
-        /// Base seed of the evaluation episodes.
-        #[arg(long, default_value_t = 1)]
-        eval_seed: u64,
-        /// Master seed of every training run.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Recharge missions of this many slots instead of paper episodes.
-        #[arg(long)]
-        mission_slots: Option<u32>,
-        /// Reuse points whose run folder already has a best.ckpt (no retraining).
-        #[arg(long)]
-        reuse: bool,
-        /// No progress bars.
-        #[arg(long)]
-        quiet: bool,
-    },
+    Sweep(SweepArgs),
     /// Reproduce the paper's results in one command on the `paper` preset: scenario, baselines,
     /// one DQN per lambda, int8 export, a recharge mission of the int8 policy, figures
     /// (trajectories, metrics vs lambda, achievable region, learning curves), results.md and
     /// results.json. Default run 16-19 minutes on 2 cores; --quick under 3.
-    Reproduce {
-        /// Report folder.
-        #[arg(long, default_value = "report")]
-        out: PathBuf,
-        /// A first look in about 3 minutes: 4 lambda values, short training, fewer episodes.
-        #[arg(long, conflicts_with = "full")]
-        quick: bool,
-        /// Also the U in {1,2,3} and K in {50,100} variants of Fig. 4 (prints its expected time).
-        #[arg(long)]
-        full: bool,
-        /// Seed of the scenario, the training runs and the evaluation episodes.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Training runs at a time (default: the available cores).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Keep finished training runs already in the report folder instead of retraining.
-        #[arg(long)]
-        reuse: bool,
-        /// The smallest run that produces every output (for tests).
-        #[arg(long, hide = true)]
-        test_size: bool,
-    },
+    Reproduce(ReproduceArgs),
+}
+
+/// The arguments of `host-trainer export`.
+#[derive(clap::Args, Debug)]
+struct ExportArgs {
+    /// Checkpoint file or run folder (its best.ckpt, else latest.ckpt).
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Scenario file the checkpoint was trained on (default: the run's `scenario_file`).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Output int8 blob; the f32 reference blob goes beside it as `*.f32.bin`.
+    #[arg(long)]
+    out: PathBuf,
+    /// Paper-mode episodes of float-policy rollouts whose observations calibrate the
+    /// quantisation.
+    #[arg(long, default_value_t = 50)]
+    calib_episodes: u32,
+    /// Probability of a random legal action in a calibration rollout (paper episodes of a
+    /// greedy policy repeat one trajectory; 0 calibrates on exactly that).
+    #[arg(long, default_value_t = host_trainer::export::DEFAULT_CALIB_EPSILON)]
+    calib_epsilon: f64,
+    /// Episodes of the int8-vs-float agreement check.
+    #[arg(long, default_value_t = 200)]
+    eval_episodes: u32,
+    /// Reward weight used in the check's rollouts.
+    #[arg(long, default_value_t = 25.0)]
+    lambda: f32,
+    /// Base seed of the rollouts.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// `bin` (default), or `rust` to also write a `.rs` file with a `static` byte array.
+    #[arg(long, default_value = "bin")]
+    format: String,
+    /// Also write the export report (scales, agreement, seeds) as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+/// The arguments of `host-trainer scenario`.
+#[derive(clap::Args, Debug)]
+struct ScenarioArgs {
+    /// Preset: `paper` (Table I) or `reference-code` (the authors' public code sizes).
+    #[arg(long, default_value = "paper")]
+    preset: String,
+    /// Seed of device placement and clustering.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output scenario file (JSON).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of IoT devices K (clusters follow as ceil(K / C)).
+    #[arg(long)]
+    k: Option<u16>,
+    /// Number of UAVs U.
+    #[arg(long)]
+    uavs: Option<u8>,
+    /// Grid side N in cells.
+    #[arg(long)]
+    grid: Option<u8>,
+    /// Number of charging depots D (1..=4, at the grid corners).
+    #[arg(long)]
+    depots: Option<u8>,
+    /// Cluster capacity C (devices per cluster).
+    #[arg(long)]
+    capacity: Option<u8>,
+    /// k-means++ restarts of the clustering.
+    #[arg(long, default_value_t = 8)]
+    starts: usize,
+}
+
+/// The arguments of `host-trainer eval`.
+#[derive(clap::Args, Debug)]
+struct EvalArgs {
+    /// Scenario file from `host-trainer scenario`.
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Comma-separated policies: rw, ga, nn, tour, dqn:RUN_DIR.
+    #[arg(long, default_value = "rw,ga,nn,tour")]
+    policy: String,
+    /// Episodes (or missions) per policy.
+    #[arg(long, default_value_t = 200)]
+    episodes: u32,
+    /// Weight of the power term in the reward (and Tour's trade-off).
+    #[arg(long, default_value_t = 25.0)]
+    lambda: f32,
+    /// Run recharge missions of this many slots instead of paper episodes.
+    #[arg(long)]
+    mission_slots: Option<u32>,
+    /// Base seed of the evaluation episodes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Also write the results, seed and configuration as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// The arguments of `host-trainer train`.
+#[derive(clap::Args, Debug)]
+struct TrainArgs {
+    /// Scenario file from `host-trainer scenario`.
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Weight of the power term in the reward.
+    #[arg(long, default_value_t = 25.0)]
+    lambda: f32,
+    /// Run folder.
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    budget: BudgetArgs,
+    #[command(flatten)]
+    net: NetArgs,
+    /// Master seed (network init, exploration, replay sampling, episodes); default 1.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Continue the run in --out from its latest.ckpt (see docs/TRAINING.md).
+    #[arg(long)]
+    resume: bool,
+    /// Train on recharge missions of this many slots instead of paper episodes.
+    #[arg(long)]
+    mission_slots: Option<u32>,
+}
+
+/// The arguments of `host-trainer sweep`.
+#[derive(clap::Args, Debug)]
+struct SweepArgs {
+    /// Base scenario file.
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Comma-separated lambda values. The default is the paper's 0,5,10,25,50,100 plus 3
+    /// and 400, the points where the DQN dominated GA and NN at the default budget in paper-mode
+    /// evaluations (docs/RESULTS.md).
+    #[arg(long, default_value = "0,3,5,10,25,50,100,400")]
+    lambdas: String,
+    /// Comma-separated UAV counts (default: the scenario's).
+    #[arg(long)]
+    uavs: Option<String>,
+    /// Comma-separated device counts K (default: the scenario's).
+    #[arg(long)]
+    k: Option<String>,
+    /// Output folder (one run folder per point, sweep.json).
+    #[arg(long)]
+    out: PathBuf,
+    #[command(flatten)]
+    budget: BudgetArgs,
+    #[command(flatten)]
+    net: NetArgs,
+    /// Evaluation episodes per policy and point.
+    #[arg(long, default_value_t = 200)]
+    eval_episodes: u32,
+    /// Base seed of the evaluation episodes.
+    #[arg(long, default_value_t = 1)]
+    eval_seed: u64,
+    /// Master seed of every training run.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Recharge missions of this many slots instead of paper episodes.
+    #[arg(long)]
+    mission_slots: Option<u32>,
+    /// Reuse points whose run folder already has a best.ckpt (no retraining).
+    #[arg(long)]
+    reuse: bool,
+    /// No progress bars.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// The arguments of `host-trainer reproduce`.
+#[derive(clap::Args, Debug)]
+struct ReproduceArgs {
+    /// Report folder.
+    #[arg(long, default_value = "report")]
+    out: PathBuf,
+    /// A first look in about 3 minutes: 4 lambda values, short training, fewer episodes.
+    #[arg(long, conflicts_with = "full")]
+    quick: bool,
+    /// Also the U in {1,2,3} and K in {50,100} variants of Fig. 4 (prints its expected time).
+    #[arg(long)]
+    full: bool,
+    /// Seed of the scenario, the training runs and the evaluation episodes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Training runs at a time (default: the available cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Keep finished training runs already in the report folder instead of retraining.
+    #[arg(long)]
+    reuse: bool,
+    /// The smallest run that produces every output (for tests).
+    #[arg(long, hide = true)]
+    test_size: bool,
 }
 
 /// Training budget; the first limit reached stops (checked between episodes). Without any,
@@ -339,303 +363,325 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Scenario {
-            preset,
-            seed,
-            out,
-            k,
-            uavs,
-            grid,
-            depots,
-            capacity,
-            starts,
-        } => {
-            let o = Overrides {
-                devices: k,
-                uavs,
-                grid,
-                depots,
-                capacity,
-            };
-            let cfg = scenario::configure(&preset, &o)?;
-            let file = scenario::generate(cfg, &preset, seed, starts.max(1))?;
-            file.save(&out)?;
-            println!("{}", file.summary());
-            println!("wrote {}", out.display());
-        }
-        Command::Export {
-            checkpoint,
-            scenario,
-            out,
-            calib_episodes,
-            calib_epsilon,
-            eval_episodes,
-            lambda,
-            seed,
-            format,
-            json,
-        } => {
-            let rust = match format.as_str() {
-                "bin" => false,
-                "rust" => true,
-                other => anyhow::bail!("--format must be `bin` or `rust`, got `{other}`"),
-            };
-            let scenario = match scenario {
-                Some(s) => s,
-                None => run_scenario_file(&checkpoint)?,
-            };
-            let file = ScenarioFile::load(&scenario)?;
-            let settings = host_trainer::export::ExportSettings {
-                calib_episodes,
-                calib_epsilon,
-                eval_episodes,
-                lambda,
-                seed,
-                rust,
-            };
-            let outcome =
-                host_trainer::export::export(&checkpoint, &file.deployment, &out, &settings)?;
-            print!("{}", host_trainer::export::summary(&outcome));
-            if let Some(path) = json {
-                let doc = json!({
-                    "command": "export",
-                    "checkpoint": checkpoint.display().to_string(),
-                    "scenario_file": scenario.display().to_string(),
-                    "scenario_hash": format!("{:08x}", file.scenario_hash),
-                    "calib_episodes": calib_episodes,
-                    "calib_epsilon": calib_epsilon,
-                    "eval_episodes": eval_episodes,
-                    "lambda": lambda,
-                    "seed": seed,
-                    "outcome": outcome,
-                });
-                fsio::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
-                println!("wrote {}", path.display());
-            }
-        }
-        Command::Eval {
-            scenario,
-            policy,
-            episodes,
-            lambda,
-            mission_slots,
-            seed,
-            json,
-            quiet,
-        } => {
-            if !lambda.is_finite() || lambda < 0.0 {
-                anyhow::bail!("--lambda must be a finite number >= 0, got {lambda}");
-            }
-            if episodes == 0 {
-                anyhow::bail!("--episodes must be at least 1");
-            }
-            if mission_slots == Some(0) {
-                anyhow::bail!("--mission-slots must be at least 1");
-            }
-            let specs = eval::parse_policies(&policy)?;
-            let file = ScenarioFile::load(&scenario)?;
-            let dep = &file.deployment;
-            let settings = eval::EvalSettings {
-                episodes,
-                lambda,
-                mission_slots,
-                seed,
-            };
-            let results = eval::evaluate_all(dep, &specs, &settings, quiet)?;
-            let bound = eval::rr_bound(dep);
-            let mode = match mission_slots {
-                Some(t) => format!("mission mode, T = {t} slots"),
-                None => "paper mode".to_string(),
-            };
-            println!(
-                "scenario {:08x}, {mode}, {episodes} episodes, lambda = {lambda}, seed {seed}",
-                file.scenario_hash
-            );
-            print!("{}", host_common::result::table(&results, bound));
-            if let Some(path) = json {
-                let doc = json!({
-                    "command": "eval",
-                    "settings": settings,
-                    "mode": if mission_slots.is_some() { "mission" } else { "paper" },
-                    "scenario_file": scenario.display().to_string(),
-                    "scenario_hash": format!("{:08x}", file.scenario_hash),
-                    "scenario_generator": file.generator,
-                    "config": dep.config,
-                    "round_robin_age_bound": bound,
-                    "results": results,
-                    "version": env!("CARGO_PKG_VERSION"),
-                });
-                fsio::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())
-                    .with_context(|| format!("writing {}", path.display()))?;
-                println!("wrote {}", path.display());
-            }
-        }
-        Command::Train {
-            scenario,
-            lambda,
-            out,
-            budget,
-            net,
-            seed,
-            resume,
-            mission_slots,
-        } => {
-            let opts = net.to_options(
-                scenario,
-                lambda,
-                out,
-                budget.to_budget()?,
-                seed,
-                resume,
-                mission_slots,
-                false,
-            )?;
-            let r = training::run(&opts)?;
-            println!(
-                "trained {}: {} episodes, {} slots, {} learn steps in {:.1} min",
-                r.run_dir.display(),
-                r.episodes,
-                r.slots,
-                r.learn_steps,
-                r.wall_s / 60.0
-            );
-            if let (Some(b), Some(s)) = (r.best_score, r.best_slot) {
-                println!("best held-out score (age + lambda * power) {b:.4} at slot {s}");
-            }
-            if let Some(e) = &r.last_eval {
-                println!(
-                    "last held-out evaluation: age {:.3}, power {:.4} mW, {:.1} slots/episode",
-                    e.ergodic_age, e.ergodic_power_mw, e.episode_len
-                );
-            }
-            println!(
-                "evaluate: host-trainer eval --scenario {} --policy dqn:{},rw,ga,nn,tour --lambda {lambda}",
-                opts.scenario.display(),
-                r.run_dir.display()
-            );
-        }
-        Command::Sweep {
-            scenario,
-            lambdas,
-            uavs,
-            k,
-            out,
-            budget,
-            net,
-            eval_episodes,
-            eval_seed,
-            seed,
-            mission_slots,
-            reuse,
-            quiet,
-        } => {
-            if eval_episodes == 0 {
-                anyhow::bail!("--eval-episodes must be at least 1");
-            }
-            let lambdas = sweep::parse_list::<f32>(&lambdas, "--lambdas")?;
-            let budget = budget.to_budget()?;
-            let template = net.to_options(
-                scenario.clone(),
-                0.0,
-                out.clone(),
-                budget,
-                Some(seed),
-                false,
-                mission_slots,
-                quiet,
-            )?;
-            let opts = sweep::SweepOptions {
-                scenario,
-                lambdas,
-                uavs: uavs
-                    .as_deref()
-                    .map(|s| sweep::parse_list(s, "--uavs"))
-                    .transpose()?,
-                devices: k
-                    .as_deref()
-                    .map(|s| sweep::parse_list(s, "--k"))
-                    .transpose()?,
-                out: out.clone(),
-                budget,
-                seed,
-                episodes: eval_episodes,
-                eval_seed,
-                mission_slots,
-                train_template: template,
-                reuse,
-                quiet,
-                command_line: std::env::args().collect(),
-            };
-            let doc = sweep::run(&opts)?;
-            let n = doc["points"].as_array().map_or(0, Vec::len);
-            println!(
-                "{:<6} {:>3} {:>4} {:>10} {:>12} {:>10} {:>12} {:>10} {:>12}",
-                "lambda", "U", "K", "DQN age", "DQN mW", "GA age", "GA mW", "Tour age", "Tour mW"
-            );
-            for p in doc["points"].as_array().into_iter().flatten() {
-                let b = |name: &str, f: &str| {
-                    p["baselines"]
-                        .as_array()
-                        .and_then(|a| a.iter().find(|r| r["policy"] == name))
-                        .and_then(|r| r[f].as_f64())
-                        .unwrap_or(f64::NAN)
-                };
-                println!(
-                    "{:<6} {:>3} {:>4} {:>10.3} {:>12.4} {:>10.3} {:>12.4} {:>10.3} {:>12.4}",
-                    p["lambda"],
-                    p["uavs"],
-                    p["devices"],
-                    p["dqn"]["ergodic_age"].as_f64().unwrap_or(f64::NAN),
-                    p["dqn"]["ergodic_power_mw"].as_f64().unwrap_or(f64::NAN),
-                    b("ga", "ergodic_age"),
-                    b("ga", "ergodic_power_mw"),
-                    b("tour", "ergodic_age"),
-                    b("tour", "ergodic_power_mw"),
-                );
-            }
-            println!("{n} point(s); wrote {}", out.join("sweep.json").display());
-        }
-        Command::Reproduce {
-            out,
-            quick,
-            full,
-            seed,
-            jobs,
-            reuse,
-            test_size,
-        } => {
-            use host_trainer::reproduce::{self, Fidelity, ReproduceOptions};
-            if jobs == Some(0) {
-                anyhow::bail!("--jobs must be at least 1");
-            }
-            let fidelity = match (test_size, quick, full) {
-                (true, _, _) => Fidelity::Test,
-                (_, true, _) => Fidelity::Quick,
-                (_, _, true) => Fidelity::Full,
-                _ => Fidelity::Default,
-            };
-            let opts = ReproduceOptions {
-                out: out.clone(),
-                fidelity,
-                seed,
-                jobs,
-                reuse,
-                variants: full,
-                command_line: std::env::args().collect(),
-            };
-            let doc = reproduce::run(&opts)?;
-            println!(
-                "reproduce: done in {:.1} min; report in {}",
-                doc["timings_s"]["total_s"].as_f64().unwrap_or(0.0) / 60.0,
-                out.display()
-            );
-            for f in ["results.md", "results.json"]
-                .iter()
-                .chain(reproduce::FIGURES.iter())
-            {
-                println!("  {}", out.join(f).display());
-            }
-        }
+        Command::Export(a) => cmd_export(a),
+        Command::Scenario(a) => cmd_scenario(a),
+        Command::Eval(a) => cmd_eval(a),
+        Command::Train(a) => cmd_train(a),
+        Command::Sweep(a) => cmd_sweep(a),
+        Command::Reproduce(a) => cmd_reproduce(a),
+    }
+}
+
+fn cmd_export(a: ExportArgs) -> Result<()> {
+    let ExportArgs {
+        checkpoint,
+        scenario,
+        out,
+        calib_episodes,
+        calib_epsilon,
+        eval_episodes,
+        lambda,
+        seed,
+        format,
+        json,
+    } = a;
+    let rust = match format.as_str() {
+        "bin" => false,
+        "rust" => true,
+        other => anyhow::bail!("--format must be `bin` or `rust`, got `{other}`"),
+    };
+    let scenario = match scenario {
+        Some(s) => s,
+        None => run_scenario_file(&checkpoint)?,
+    };
+    let file = ScenarioFile::load(&scenario)?;
+    let settings = host_trainer::export::ExportSettings {
+        calib_episodes,
+        calib_epsilon,
+        eval_episodes,
+        lambda,
+        seed,
+        rust,
+    };
+    let outcome = host_trainer::export::export(&checkpoint, &file.deployment, &out, &settings)?;
+    print!("{}", host_trainer::export::summary(&outcome));
+    if let Some(path) = json {
+        let doc = json!({
+            "command": "export",
+            "checkpoint": checkpoint.display().to_string(),
+            "scenario_file": scenario.display().to_string(),
+            "scenario_hash": format!("{:08x}", file.scenario_hash),
+            "calib_episodes": calib_episodes,
+            "calib_epsilon": calib_epsilon,
+            "eval_episodes": eval_episodes,
+            "lambda": lambda,
+            "seed": seed,
+            "outcome": outcome,
+        });
+        fsio::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn cmd_scenario(a: ScenarioArgs) -> Result<()> {
+    let ScenarioArgs {
+        preset,
+        seed,
+        out,
+        k,
+        uavs,
+        grid,
+        depots,
+        capacity,
+        starts,
+    } = a;
+    let o = Overrides {
+        devices: k,
+        uavs,
+        grid,
+        depots,
+        capacity,
+    };
+    let cfg = scenario::configure(&preset, &o)?;
+    let file = scenario::generate(cfg, &preset, seed, starts.max(1))?;
+    file.save(&out)?;
+    println!("{}", file.summary());
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+fn cmd_eval(a: EvalArgs) -> Result<()> {
+    let EvalArgs {
+        scenario,
+        policy,
+        episodes,
+        lambda,
+        mission_slots,
+        seed,
+        json,
+        quiet,
+    } = a;
+    if !lambda.is_finite() || lambda < 0.0 {
+        anyhow::bail!("--lambda must be a finite number >= 0, got {lambda}");
+    }
+    if episodes == 0 {
+        anyhow::bail!("--episodes must be at least 1");
+    }
+    if mission_slots == Some(0) {
+        anyhow::bail!("--mission-slots must be at least 1");
+    }
+    let specs = eval::parse_policies(&policy)?;
+    let file = ScenarioFile::load(&scenario)?;
+    let dep = &file.deployment;
+    let settings = eval::EvalSettings {
+        episodes,
+        lambda,
+        mission_slots,
+        seed,
+    };
+    let results = eval::evaluate_all(dep, &specs, &settings, quiet)?;
+    let bound = eval::rr_bound(dep);
+    let mode = match mission_slots {
+        Some(t) => format!("mission mode, T = {t} slots"),
+        None => "paper mode".to_string(),
+    };
+    println!(
+        "scenario {:08x}, {mode}, {episodes} episodes, lambda = {lambda}, seed {seed}",
+        file.scenario_hash
+    );
+    print!("{}", host_common::result::table(&results, bound));
+    if let Some(path) = json {
+        let doc = json!({
+            "command": "eval",
+            "settings": settings,
+            "mode": if mission_slots.is_some() { "mission" } else { "paper" },
+            "scenario_file": scenario.display().to_string(),
+            "scenario_hash": format!("{:08x}", file.scenario_hash),
+            "scenario_generator": file.generator,
+            "config": dep.config,
+            "round_robin_age_bound": bound,
+            "results": results,
+            "version": env!("CARGO_PKG_VERSION"),
+        });
+        fsio::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn cmd_train(a: TrainArgs) -> Result<()> {
+    let TrainArgs {
+        scenario,
+        lambda,
+        out,
+        budget,
+        net,
+        seed,
+        resume,
+        mission_slots,
+    } = a;
+    let opts = net.to_options(
+        scenario,
+        lambda,
+        out,
+        budget.to_budget()?,
+        seed,
+        resume,
+        mission_slots,
+        false,
+    )?;
+    let r = training::run(&opts)?;
+    println!(
+        "trained {}: {} episodes, {} slots, {} learn steps in {:.1} min",
+        r.run_dir.display(),
+        r.episodes,
+        r.slots,
+        r.learn_steps,
+        r.wall_s / 60.0
+    );
+    if let (Some(b), Some(s)) = (r.best_score, r.best_slot) {
+        println!("best held-out score (age + lambda * power) {b:.4} at slot {s}");
+    }
+    if let Some(e) = &r.last_eval {
+        println!(
+            "last held-out evaluation: age {:.3}, power {:.4} mW, {:.1} slots/episode",
+            e.ergodic_age, e.ergodic_power_mw, e.episode_len
+        );
+    }
+    println!(
+        "evaluate: host-trainer eval --scenario {} --policy dqn:{},rw,ga,nn,tour --lambda {lambda}",
+        opts.scenario.display(),
+        r.run_dir.display()
+    );
+    Ok(())
+}
+
+fn cmd_sweep(a: SweepArgs) -> Result<()> {
+    let SweepArgs {
+        scenario,
+        lambdas,
+        uavs,
+        k,
+        out,
+        budget,
+        net,
+        eval_episodes,
+        eval_seed,
+        seed,
+        mission_slots,
+        reuse,
+        quiet,
+    } = a;
+    if eval_episodes == 0 {
+        anyhow::bail!("--eval-episodes must be at least 1");
+    }
+    let lambdas = sweep::parse_list::<f32>(&lambdas, "--lambdas")?;
+    let budget = budget.to_budget()?;
+    let template = net.to_options(
+        scenario.clone(),
+        0.0,
+        out.clone(),
+        budget,
+        Some(seed),
+        false,
+        mission_slots,
+        quiet,
+    )?;
+    let opts = sweep::SweepOptions {
+        scenario,
+        lambdas,
+        uavs: uavs
+            .as_deref()
+            .map(|s| sweep::parse_list(s, "--uavs"))
+            .transpose()?,
+        devices: k
+            .as_deref()
+            .map(|s| sweep::parse_list(s, "--k"))
+            .transpose()?,
+        out: out.clone(),
+        budget,
+        seed,
+        episodes: eval_episodes,
+        eval_seed,
+        mission_slots,
+        train_template: template,
+        reuse,
+        quiet,
+        command_line: std::env::args().collect(),
+    };
+    let doc = sweep::run(&opts)?;
+    let n = doc["points"].as_array().map_or(0, Vec::len);
+    println!(
+        "{:<6} {:>3} {:>4} {:>10} {:>12} {:>10} {:>12} {:>10} {:>12}",
+        "lambda", "U", "K", "DQN age", "DQN mW", "GA age", "GA mW", "Tour age", "Tour mW"
+    );
+    for p in doc["points"].as_array().into_iter().flatten() {
+        let b = |name: &str, f: &str| {
+            p["baselines"]
+                .as_array()
+                .and_then(|a| a.iter().find(|r| r["policy"] == name))
+                .and_then(|r| r[f].as_f64())
+                .unwrap_or(f64::NAN)
+        };
+        println!(
+            "{:<6} {:>3} {:>4} {:>10.3} {:>12.4} {:>10.3} {:>12.4} {:>10.3} {:>12.4}",
+            p["lambda"],
+            p["uavs"],
+            p["devices"],
+            p["dqn"]["ergodic_age"].as_f64().unwrap_or(f64::NAN),
+            p["dqn"]["ergodic_power_mw"].as_f64().unwrap_or(f64::NAN),
+            b("ga", "ergodic_age"),
+            b("ga", "ergodic_power_mw"),
+            b("tour", "ergodic_age"),
+            b("tour", "ergodic_power_mw"),
+        );
+    }
+    println!("{n} point(s); wrote {}", out.join("sweep.json").display());
+    Ok(())
+}
+
+fn cmd_reproduce(a: ReproduceArgs) -> Result<()> {
+    let ReproduceArgs {
+        out,
+        quick,
+        full,
+        seed,
+        jobs,
+        reuse,
+        test_size,
+    } = a;
+    use host_trainer::reproduce::{self, Fidelity, ReproduceOptions};
+    if jobs == Some(0) {
+        anyhow::bail!("--jobs must be at least 1");
+    }
+    let fidelity = match (test_size, quick, full) {
+        (true, _, _) => Fidelity::Test,
+        (_, true, _) => Fidelity::Quick,
+        (_, _, true) => Fidelity::Full,
+        _ => Fidelity::Default,
+    };
+    let opts = ReproduceOptions {
+        out: out.clone(),
+        fidelity,
+        seed,
+        jobs,
+        reuse,
+        variants: full,
+        command_line: std::env::args().collect(),
+    };
+    let doc = reproduce::run(&opts)?;
+    println!(
+        "reproduce: done in {:.1} min; report in {}",
+        doc["timings_s"]["total_s"].as_f64().unwrap_or(0.0) / 60.0,
+        out.display()
+    );
+    for f in ["results.md", "results.json"]
+        .iter()
+        .chain(reproduce::FIGURES.iter())
+    {
+        println!("  {}", out.join(f).display());
     }
     Ok(())
 }

@@ -28,12 +28,17 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
         .filter(|p| (p.uavs, p.devices) == plan.variants[0])
         .collect();
     let mut out = Vec::new();
-    let vals = |pol: &str, m: usize| -> Vec<f64> {
-        base.iter()
-            .filter_map(|p| p.get(pol).map(|r| metric(r, m)))
-            .collect()
-    };
 
+    out.extend(claim_reward(&base));
+    out.extend(claims_lambda(plan, &base));
+    out.extend(claim_variants(plan, points));
+    out.extend(claim_tour(&base));
+    out
+}
+
+/// DRL above RW on reward at every lambda (Fig. 3a).
+fn claim_reward(base: &[&PointResult]) -> Vec<Claim> {
+    let mut out = Vec::new();
     // 1. DRL beats RW on reward at every lambda. The accumulated reward of an episode also
     // depends on its length (every slot adds a negative reward), so the per-slot reward is
     // reported beside it.
@@ -41,7 +46,7 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
     let mut wins_slot = 0;
     let mut ev = Vec::new();
     let per_slot = |r: &PolicyResult| r.reward_per_episode / r.episode_len.max(1.0);
-    for p in &base {
+    for p in base {
         if let (Some(d), Some(r)) = (p.get("dqn"), p.get("rw")) {
             wins += usize::from(d.reward_per_episode > r.reward_per_episode);
             wins_slot += usize::from(per_slot(d) > per_slot(r));
@@ -77,6 +82,17 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
         ),
     });
 
+    out
+}
+
+/// The baselines' figures do not depend on lambda, the DQN's do (Fig. 3b, c), and the DQN reaches GA's age at small lambda and NN's power at large lambda (Fig. 4).
+fn claims_lambda(plan: &Plan, base: &[&PointResult]) -> Vec<Claim> {
+    let mut out = Vec::new();
+    let vals = |pol: &str, m: usize| -> Vec<f64> {
+        base.iter()
+            .filter_map(|p| p.get(pol).map(|r| metric(r, m)))
+            .collect()
+    };
     // 2. Baselines' age and power do not depend on lambda; the DQN's do.
     let sp = |pol: &str| (spread(&vals(pol, 1)), spread(&vals(pol, 2)));
     let (ga, nn, rw, tour, dqn) = (sp("ga"), sp("nn"), sp("rw"), sp("tour"), sp("dqn"));
@@ -143,6 +159,12 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
         ),
     });
 
+    out
+}
+
+/// More UAVs and fewer devices improve the achievable region (Fig. 4, `--full`).
+fn claim_variants(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
+    let mut out = Vec::new();
     // 4. More UAVs and fewer devices improve the region.
     if plan.variants.len() > 1 {
         let (u0, k0) = plan.variants[0];
@@ -238,10 +260,16 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
         });
     }
 
+    out
+}
+
+/// Beyond the paper: the DQN against Tour.
+fn claim_tour(base: &[&PointResult]) -> Vec<Claim> {
+    let mut out = Vec::new();
     // Beyond the paper: the DQN against the Tour baseline.
     let mut dominated_by_tour = 0;
     let mut beats_tour = 0;
-    for p in &base {
+    for p in base {
         if let (Some(d), Some(t)) = (p.get("dqn"), p.get("tour")) {
             dominated_by_tour += usize::from(crate::sweep::dominates(t, d));
             beats_tour += usize::from(d.reward_per_episode > t.reward_per_episode);

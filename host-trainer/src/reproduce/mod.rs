@@ -573,29 +573,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     // 1. Scenarios.
     ctx.step("scenario: devices, size-constrained k-means");
     let t = Instant::now();
-    let mut scenarios: Vec<(u8, u16, PathBuf, ScenarioFile)> = Vec::new();
-    for &(u, k) in &plan.variants {
-        let ov = Overrides {
-            devices: Some(k),
-            uavs: Some(u),
-            ..Overrides::default()
-        };
-        let cfg = if (u, k) == plan.variants[0] {
-            base_cfg
-        } else {
-            scenario::configure(preset, &ov)?
-        };
-        let file = scenario::generate(cfg, preset, o.seed, 8)?;
-        let path = if (u, k) == plan.variants[0] {
-            o.out.join("scenario.json")
-        } else {
-            o.out
-                .join("scenarios")
-                .join(format!("scenario_u{u}_k{k}.json"))
-        };
-        file.save(&path)?;
-        scenarios.push((u, k, path, file));
-    }
+    let scenarios = make_scenarios(&ctx, preset, base_cfg)?;
     let base = &scenarios[0].3;
     ctx.log(base.summary());
     times.scenario_s = t.elapsed().as_secs_f64();
@@ -603,37 +581,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     // 2. Baselines in paper mode at every lambda, for every variant.
     ctx.step("baselines RW, GA, NN, Tour in paper mode at every λ");
     let t = Instant::now();
-    let baseline_specs = [
-        PolicySpec::Rw,
-        PolicySpec::Ga,
-        PolicySpec::Nn,
-        PolicySpec::Tour,
-    ];
-    let mut points: Vec<PointResult> = Vec::new();
-    for (u, k, _, file) in &scenarios {
-        for &lambda in &plan.lambdas {
-            let settings = EvalSettings {
-                episodes: plan.eval_episodes,
-                lambda,
-                mission_slots: None,
-                seed: o.seed,
-            };
-            let baselines = evaluate_specs(
-                &ctx,
-                &file.deployment,
-                &baseline_specs,
-                &settings,
-                &format!("baselines λ={lambda}"),
-            )?;
-            points.push(PointResult {
-                uavs: *u,
-                devices: *k,
-                lambda,
-                dqn: None,
-                baselines,
-            });
-        }
-    }
+    let mut points = baseline_points(&ctx, &scenarios)?;
     times.baselines_s = t.elapsed().as_secs_f64();
 
     // 3. Training, one DQN per (variant, lambda).
@@ -643,77 +591,15 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         plan.jobs
     ));
     let t = Instant::now();
-    let overrides_path = o.out.join("dqn_overrides.json");
-    let dqn_config = if plan.dqn_overrides.is_empty() {
-        None
-    } else {
-        write_atomic(
-            &overrides_path,
-            serde_json::to_string_pretty(&plan.dqn_overrides)?.as_bytes(),
-        )?;
-        Some(overrides_path.clone())
-    };
-    let template = TrainOptions {
-        scenario: PathBuf::new(),
-        lambda: 0.0,
-        out: PathBuf::new(),
-        budget: RunBudget {
-            minutes: Some(plan.train_minutes_cap),
-            episodes: None,
-            slots: Some(plan.train_slots),
-        },
-        seed: Some(o.seed),
-        hidden: plan.hidden.clone(),
-        engine: None,
-        device: None,
-        dqn_config,
-        resume: false,
-        mission_slots: None,
-        eval_every: plan.heldout_every,
-        eval_episodes: plan.heldout_episodes,
-        checkpoint_replay: false,
-        quiet: true,
-        command_line: o.command_line.clone(),
-    };
-    let mut jobs = Vec::new();
-    for (u, k, path, _) in &scenarios {
-        for &lambda in &plan.lambdas {
-            jobs.push(Job {
-                uavs: *u,
-                devices: *k,
-                lambda,
-                scenario: path.clone(),
-                run_dir: o.out.join("runs").join(run_name(*u, *k, lambda)),
-            });
-        }
-    }
+    let template = train_template(o, &plan)?;
+    let jobs = training_jobs(o, &plan, &scenarios);
     let training = train_all(&ctx, &jobs, &template)?;
     times.training_s = t.elapsed().as_secs_f64();
 
     // 4. Each DQN on the baselines' episodes.
     ctx.step("evaluating each DQN on the baselines' episodes");
     let t = Instant::now();
-    for (job, p) in jobs.iter().zip(points.iter_mut()) {
-        let file = &scenarios
-            .iter()
-            .find(|s| s.0 == job.uavs && s.1 == job.devices)
-            .context("scenario of a job")?
-            .3;
-        let settings = EvalSettings {
-            episodes: plan.eval_episodes,
-            lambda: job.lambda,
-            mission_slots: None,
-            seed: o.seed,
-        };
-        let mut r = evaluate_specs(
-            &ctx,
-            &file.deployment,
-            &[PolicySpec::Dqn(job.run_dir.clone())],
-            &settings,
-            &format!("DQN {}", run_name(job.uavs, job.devices, job.lambda)),
-        )?;
-        p.dqn = r.pop();
-    }
+    evaluate_dqns(&ctx, &jobs, &scenarios, &mut points)?;
     times.dqn_eval_s = t.elapsed().as_secs_f64();
     let base_points: Vec<&PointResult> = points
         .iter()
@@ -734,38 +620,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         plan.export_lambda
     ));
     let t = Instant::now();
-    let (u0, k0) = plan.variants[0];
-    let export_run = o
-        .out
-        .join("runs")
-        .join(run_name(u0, k0, plan.export_lambda));
-    let blob_path = o
-        .out
-        .join(format!("policy_l{}.bin", lambda_tag(plan.export_lambda)));
-    let exported: ExportOutcome = export::export(
-        &export_run,
-        &base.deployment,
-        &blob_path,
-        &ExportSettings {
-            calib_episodes: plan.calib_episodes,
-            calib_epsilon: export::DEFAULT_CALIB_EPSILON,
-            eval_episodes: plan.agreement_episodes,
-            lambda: plan.export_lambda,
-            seed: o.seed,
-            rust: false,
-        },
-    )?;
-    let a = &exported.agreement;
-    ctx.log(format!(
-        "  int8 blob {} bytes; {:.2}% of {} decisions agree with float; age {:.3} vs {:.3}, power {:.4} vs {:.4} mW",
-        exported.blob_len,
-        100.0 * a.agreement,
-        a.decisions,
-        a.int8_age,
-        a.float_age,
-        a.int8_power_mw,
-        a.float_power_mw
-    ));
+    let (export_run, exported) = export_policy(&ctx, base)?;
     times.export_s = t.elapsed().as_secs_f64();
 
     // 6. The int8 mission (as firmware-sim flies it), with the f32 blob and the baselines.
@@ -774,46 +629,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         plan.mission_slots
     ));
     let t = Instant::now();
-    let mission_settings = EvalSettings {
-        episodes: 1,
-        lambda: plan.export_lambda,
-        mission_slots: Some(plan.mission_slots),
-        seed: o.seed,
-    };
-    let mission_specs = [
-        PolicySpec::Blob(exported.blob_path.clone()),
-        PolicySpec::Blob(exported.f32_blob_path.clone()),
-        PolicySpec::Rw,
-        PolicySpec::Ga,
-        PolicySpec::Nn,
-        PolicySpec::Tour,
-    ];
-    let mut mission_results = Vec::new();
-    let bar = ctx.eval_bar(mission_specs.len() as u64, "missions");
-    for spec in &mission_specs {
-        let mut p = eval::make_policy(spec, &base.deployment, plan.export_lambda, o.seed)?;
-        let mut r = eval::evaluate(
-            &base.deployment,
-            p.as_mut(),
-            spec.name(),
-            &mission_settings,
-            || {},
-        )?;
-        r.policy = match spec {
-            PolicySpec::Blob(p) if p == &exported.blob_path => "dqn-int8".into(),
-            PolicySpec::Blob(_) => "dqn-f32".into(),
-            s => s.name(),
-        };
-        mission_results.push(r);
-        bar.inc(1);
-    }
-    bar.finish_and_clear();
-    let mission = MissionResults {
-        mission_slots: plan.mission_slots,
-        lambda: plan.export_lambda,
-        seed: o.seed,
-        results: mission_results,
-    };
+    let mission = missions(&ctx, base, &exported)?;
     times.mission_s = t.elapsed().as_secs_f64();
 
     // 7. Figures.
@@ -881,4 +697,256 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     )?;
     ctx.steps.finish_and_clear();
     Ok(doc)
+}
+
+/// Step 1: the base scenario and its variants, saved in the report folder.
+fn make_scenarios(
+    ctx: &Ctx<'_>,
+    preset: &str,
+    base_cfg: policy_core::ScenarioConfig,
+) -> Result<Vec<(u8, u16, PathBuf, ScenarioFile)>> {
+    let (o, plan) = (ctx.o, ctx.plan);
+    let mut scenarios: Vec<(u8, u16, PathBuf, ScenarioFile)> = Vec::new();
+    for &(u, k) in &plan.variants {
+        let ov = Overrides {
+            devices: Some(k),
+            uavs: Some(u),
+            ..Overrides::default()
+        };
+        let cfg = if (u, k) == plan.variants[0] {
+            base_cfg
+        } else {
+            scenario::configure(preset, &ov)?
+        };
+        let file = scenario::generate(cfg, preset, o.seed, 8)?;
+        let path = if (u, k) == plan.variants[0] {
+            o.out.join("scenario.json")
+        } else {
+            o.out
+                .join("scenarios")
+                .join(format!("scenario_u{u}_k{k}.json"))
+        };
+        file.save(&path)?;
+        scenarios.push((u, k, path, file));
+    }
+    Ok(scenarios)
+}
+
+/// Step 2: RW, GA, NN and Tour in paper mode at every lambda, for every variant; one point
+/// each, its DQN still to come.
+fn baseline_points(
+    ctx: &Ctx<'_>,
+    scenarios: &[(u8, u16, PathBuf, ScenarioFile)],
+) -> Result<Vec<PointResult>> {
+    let (o, plan) = (ctx.o, ctx.plan);
+    let baseline_specs = [
+        PolicySpec::Rw,
+        PolicySpec::Ga,
+        PolicySpec::Nn,
+        PolicySpec::Tour,
+    ];
+    let mut points: Vec<PointResult> = Vec::new();
+    for (u, k, _, file) in scenarios {
+        for &lambda in &plan.lambdas {
+            let settings = EvalSettings {
+                episodes: plan.eval_episodes,
+                lambda,
+                mission_slots: None,
+                seed: o.seed,
+            };
+            let baselines = evaluate_specs(
+                ctx,
+                &file.deployment,
+                &baseline_specs,
+                &settings,
+                &format!("baselines λ={lambda}"),
+            )?;
+            points.push(PointResult {
+                uavs: *u,
+                devices: *k,
+                lambda,
+                dqn: None,
+                baselines,
+            });
+        }
+    }
+    Ok(points)
+}
+
+/// Step 3's run settings, common to every run (the plan's DQN overrides go to a file the runs
+/// read).
+fn train_template(o: &ReproduceOptions, plan: &Plan) -> Result<TrainOptions> {
+    let overrides_path = o.out.join("dqn_overrides.json");
+    let dqn_config = if plan.dqn_overrides.is_empty() {
+        None
+    } else {
+        write_atomic(
+            &overrides_path,
+            serde_json::to_string_pretty(&plan.dqn_overrides)?.as_bytes(),
+        )?;
+        Some(overrides_path.clone())
+    };
+    Ok(TrainOptions {
+        scenario: PathBuf::new(),
+        lambda: 0.0,
+        out: PathBuf::new(),
+        budget: RunBudget {
+            minutes: Some(plan.train_minutes_cap),
+            episodes: None,
+            slots: Some(plan.train_slots),
+        },
+        seed: Some(o.seed),
+        hidden: plan.hidden.clone(),
+        engine: None,
+        device: None,
+        dqn_config,
+        resume: false,
+        mission_slots: None,
+        eval_every: plan.heldout_every,
+        eval_episodes: plan.heldout_episodes,
+        checkpoint_replay: false,
+        quiet: true,
+        command_line: o.command_line.clone(),
+    })
+}
+
+/// Step 3's runs: one per (variant, lambda), in the points' order.
+fn training_jobs(
+    o: &ReproduceOptions,
+    plan: &Plan,
+    scenarios: &[(u8, u16, PathBuf, ScenarioFile)],
+) -> Vec<Job> {
+    let mut jobs = Vec::new();
+    for (u, k, path, _) in scenarios {
+        for &lambda in &plan.lambdas {
+            jobs.push(Job {
+                uavs: *u,
+                devices: *k,
+                lambda,
+                scenario: path.clone(),
+                run_dir: o.out.join("runs").join(run_name(*u, *k, lambda)),
+            });
+        }
+    }
+    jobs
+}
+
+/// Step 4: each run's `best.ckpt` on the baselines' episodes, into its point.
+fn evaluate_dqns(
+    ctx: &Ctx<'_>,
+    jobs: &[Job],
+    scenarios: &[(u8, u16, PathBuf, ScenarioFile)],
+    points: &mut [PointResult],
+) -> Result<()> {
+    let (o, plan) = (ctx.o, ctx.plan);
+    for (job, p) in jobs.iter().zip(points.iter_mut()) {
+        let file = &scenarios
+            .iter()
+            .find(|s| s.0 == job.uavs && s.1 == job.devices)
+            .context("scenario of a job")?
+            .3;
+        let settings = EvalSettings {
+            episodes: plan.eval_episodes,
+            lambda: job.lambda,
+            mission_slots: None,
+            seed: o.seed,
+        };
+        let mut r = evaluate_specs(
+            ctx,
+            &file.deployment,
+            &[PolicySpec::Dqn(job.run_dir.clone())],
+            &settings,
+            &format!("DQN {}", run_name(job.uavs, job.devices, job.lambda)),
+        )?;
+        p.dqn = r.pop();
+    }
+    Ok(())
+}
+
+/// Step 5: the int8 export of the export lambda's policy; its run folder and the outcome.
+fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile) -> Result<(PathBuf, ExportOutcome)> {
+    let (o, plan) = (ctx.o, ctx.plan);
+    let (u0, k0) = plan.variants[0];
+    let export_run = o
+        .out
+        .join("runs")
+        .join(run_name(u0, k0, plan.export_lambda));
+    let blob_path = o
+        .out
+        .join(format!("policy_l{}.bin", lambda_tag(plan.export_lambda)));
+    let exported: ExportOutcome = export::export(
+        &export_run,
+        &base.deployment,
+        &blob_path,
+        &ExportSettings {
+            calib_episodes: plan.calib_episodes,
+            calib_epsilon: export::DEFAULT_CALIB_EPSILON,
+            eval_episodes: plan.agreement_episodes,
+            lambda: plan.export_lambda,
+            seed: o.seed,
+            rust: false,
+        },
+    )?;
+    let a = &exported.agreement;
+    ctx.log(format!(
+        "  int8 blob {} bytes; {:.2}% of {} decisions agree with float; age {:.3} vs {:.3}, power {:.4} vs {:.4} mW",
+        exported.blob_len,
+        100.0 * a.agreement,
+        a.decisions,
+        a.int8_age,
+        a.float_age,
+        a.int8_power_mw,
+        a.float_power_mw
+    ));
+    Ok((export_run, exported))
+}
+
+/// Step 6: one recharge mission of the int8 blob (as `firmware-sim run --model` flies it), of
+/// the f32 blob and of each baseline.
+fn missions(
+    ctx: &Ctx<'_>,
+    base: &ScenarioFile,
+    exported: &ExportOutcome,
+) -> Result<MissionResults> {
+    let (o, plan) = (ctx.o, ctx.plan);
+    let mission_settings = EvalSettings {
+        episodes: 1,
+        lambda: plan.export_lambda,
+        mission_slots: Some(plan.mission_slots),
+        seed: o.seed,
+    };
+    let mission_specs = [
+        PolicySpec::Blob(exported.blob_path.clone()),
+        PolicySpec::Blob(exported.f32_blob_path.clone()),
+        PolicySpec::Rw,
+        PolicySpec::Ga,
+        PolicySpec::Nn,
+        PolicySpec::Tour,
+    ];
+    let mut mission_results = Vec::new();
+    let bar = ctx.eval_bar(mission_specs.len() as u64, "missions");
+    for spec in &mission_specs {
+        let mut p = eval::make_policy(spec, &base.deployment, plan.export_lambda, o.seed)?;
+        let mut r = eval::evaluate(
+            &base.deployment,
+            p.as_mut(),
+            spec.name(),
+            &mission_settings,
+            || {},
+        )?;
+        r.policy = match spec {
+            PolicySpec::Blob(p) if p == &exported.blob_path => "dqn-int8".into(),
+            PolicySpec::Blob(_) => "dqn-f32".into(),
+            s => s.name(),
+        };
+        mission_results.push(r);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(MissionResults {
+        mission_slots: plan.mission_slots,
+        lambda: plan.export_lambda,
+        seed: o.seed,
+        results: mission_results,
+    })
 }
