@@ -314,82 +314,9 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     };
 
     let (trainer, meta, budget) = if o.resume {
-        if !latest.is_file() {
-            bail!(
-                "--resume: {} does not exist (nothing to resume in {})",
-                latest.display(),
-                o.out.display()
-            );
-        }
-        let (trainer, meta) = load_checkpoint_with_meta(&latest)
-            .with_context(|| format!("cannot resume from {}", latest.display()))?;
-        let meta: CheckpointMeta =
-            serde_json::from_str(&meta).context("latest.ckpt has no host-trainer metadata")?;
-        if meta.scenario_hash != hash {
-            bail!(
-                "--resume: the run was trained on scenario {}, but {} is scenario {hash}",
-                meta.scenario_hash,
-                o.scenario.display()
-            );
-        }
-        if meta.lambda != o.lambda || meta.mission_slots != o.mission_slots {
-            bail!(
-                "--resume: the run was trained with lambda {} and mission slots {:?}; pass the same --lambda / --mission-slots",
-                meta.lambda,
-                meta.mission_slots
-            );
-        }
-        let stored: Option<RunConfig> = std::fs::read_to_string(o.out.join("config.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok());
-        let cfg = trainer.config();
-        if o.seed.is_some()
-            || o.hidden.is_some()
-            || o.engine.is_some()
-            || o.device.is_some()
-            || o.dqn_config.is_some()
-        {
-            let asked = build_config(&TrainOptions {
-                seed: Some(o.seed.unwrap_or(cfg.seed)),
-                ..o.clone()
-            })?;
-            if asked != *cfg {
-                bail!("--resume continues the run's own configuration, and --seed / --hidden / --engine / --device / --dqn-config ask for another one; drop them (or start a new run)");
-            }
-        }
-        let budget = if o.budget.is_empty() {
-            stored
-                .map(|c| c.budget)
-                .unwrap_or_else(RunBudget::default_slots)
-        } else {
-            o.budget
-        };
-        (trainer, meta, budget)
+        resumed_state(o, &latest, &hash)?
     } else {
-        if latest.exists() {
-            bail!(
-                "{} already holds a run (latest.ckpt); pass --resume to continue it or choose another --out",
-                o.out.display()
-            );
-        }
-        let cfg = build_config(o)?;
-        let trainer =
-            Trainer::new(cfg, sizes[0], sizes[1], sizes[2]).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let meta = CheckpointMeta {
-            format: META_FORMAT.to_string(),
-            scenario_hash: hash.clone(),
-            lambda: o.lambda,
-            mission_slots: o.mission_slots,
-            elapsed_s: 0.0,
-            best_score: None,
-            best_slot: None,
-        };
-        let budget = if o.budget.is_empty() {
-            RunBudget::default_slots()
-        } else {
-            o.budget
-        };
-        (trainer, meta, budget)
+        fresh_state(o, &latest, &hash, sizes)?
     };
     let cfg = trainer.config().clone();
     let mut env = env
@@ -399,33 +326,7 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create run folder {}", o.out.display()))?;
     let eval_seed = derive_seed(cfg.seed, HELD_OUT);
-    let run_cfg = RunConfig {
-        command_line: o.command_line.clone(),
-        scenario_file: o.scenario.display().to_string(),
-        scenario_hash: hash.clone(),
-        seed: cfg.seed,
-        lambda: o.lambda,
-        mode: if o.mission_slots.is_some() {
-            "mission"
-        } else {
-            "paper"
-        }
-        .into(),
-        mission_slots: o.mission_slots,
-        budget,
-        eval_every: o.eval_every,
-        eval_episodes: o.eval_episodes,
-        eval_seed,
-        device: match (cfg.engine, cfg.device) {
-            (_, ComputeDevice::Cpu) | (Engine::Native, _) => "cpu".into(),
-            (Engine::Burn, ComputeDevice::Cuda(i)) => format!("cuda:{i}"),
-            (Engine::Burn, ComputeDevice::Wgpu) => "wgpu".into(),
-        },
-        dqn: cfg.clone(),
-        sizes,
-        scenario_config: serde_json::to_value(dep.config)?,
-        version: env!("CARGO_PKG_VERSION").into(),
-    };
+    let run_cfg = run_config(o, &cfg, &hash, budget, eval_seed, sizes, dep)?;
     write_atomic(
         &o.out.join("config.json"),
         serde_json::to_string_pretty(&run_cfg)?.as_bytes(),
@@ -517,6 +418,138 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
         best_score: cb.meta.best_score,
         best_slot: cb.meta.best_slot,
         last_eval: cb.last_eval,
+    })
+}
+
+/// The trainer, metadata and budget of `--resume`: `latest.ckpt` of the run folder, refused
+/// when it belongs to another scenario, lambda, mode or configuration.
+fn resumed_state(
+    o: &TrainOptions,
+    latest: &std::path::Path,
+    hash: &str,
+) -> Result<(Trainer, CheckpointMeta, RunBudget)> {
+    if !latest.is_file() {
+        bail!(
+            "--resume: {} does not exist (nothing to resume in {})",
+            latest.display(),
+            o.out.display()
+        );
+    }
+    let (trainer, meta) = load_checkpoint_with_meta(&latest)
+        .with_context(|| format!("cannot resume from {}", latest.display()))?;
+    let meta: CheckpointMeta =
+        serde_json::from_str(&meta).context("latest.ckpt has no host-trainer metadata")?;
+    if meta.scenario_hash != hash {
+        bail!(
+            "--resume: the run was trained on scenario {}, but {} is scenario {hash}",
+            meta.scenario_hash,
+            o.scenario.display()
+        );
+    }
+    if meta.lambda != o.lambda || meta.mission_slots != o.mission_slots {
+        bail!(
+            "--resume: the run was trained with lambda {} and mission slots {:?}; pass the same --lambda / --mission-slots",
+            meta.lambda,
+            meta.mission_slots
+        );
+    }
+    let stored: Option<RunConfig> = std::fs::read_to_string(o.out.join("config.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let cfg = trainer.config();
+    if o.seed.is_some()
+        || o.hidden.is_some()
+        || o.engine.is_some()
+        || o.device.is_some()
+        || o.dqn_config.is_some()
+    {
+        let asked = build_config(&TrainOptions {
+            seed: Some(o.seed.unwrap_or(cfg.seed)),
+            ..o.clone()
+        })?;
+        if asked != *cfg {
+            bail!("--resume continues the run's own configuration, and --seed / --hidden / --engine / --device / --dqn-config ask for another one; drop them (or start a new run)");
+        }
+    }
+    let budget = if o.budget.is_empty() {
+        stored
+            .map(|c| c.budget)
+            .unwrap_or_else(RunBudget::default_slots)
+    } else {
+        o.budget
+    };
+    Ok((trainer, meta, budget))
+}
+
+/// A fresh trainer, metadata and budget; refused when the folder already holds a run.
+fn fresh_state(
+    o: &TrainOptions,
+    latest: &std::path::Path,
+    hash: &str,
+    sizes: [usize; 3],
+) -> Result<(Trainer, CheckpointMeta, RunBudget)> {
+    if latest.exists() {
+        bail!(
+            "{} already holds a run (latest.ckpt); pass --resume to continue it or choose another --out",
+            o.out.display()
+        );
+    }
+    let cfg = build_config(o)?;
+    let trainer =
+        Trainer::new(cfg, sizes[0], sizes[1], sizes[2]).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let meta = CheckpointMeta {
+        format: META_FORMAT.to_string(),
+        scenario_hash: hash.to_string(),
+        lambda: o.lambda,
+        mission_slots: o.mission_slots,
+        elapsed_s: 0.0,
+        best_score: None,
+        best_slot: None,
+    };
+    let budget = if o.budget.is_empty() {
+        RunBudget::default_slots()
+    } else {
+        o.budget
+    };
+    Ok((trainer, meta, budget))
+}
+
+/// What `config.json` records of a run.
+fn run_config(
+    o: &TrainOptions,
+    cfg: &DqnConfig,
+    hash: &str,
+    budget: RunBudget,
+    eval_seed: u64,
+    sizes: [usize; 3],
+    dep: &policy_core::Deployment,
+) -> Result<RunConfig> {
+    Ok(RunConfig {
+        command_line: o.command_line.clone(),
+        scenario_file: o.scenario.display().to_string(),
+        scenario_hash: hash.to_string(),
+        seed: cfg.seed,
+        lambda: o.lambda,
+        mode: if o.mission_slots.is_some() {
+            "mission"
+        } else {
+            "paper"
+        }
+        .into(),
+        mission_slots: o.mission_slots,
+        budget,
+        eval_every: o.eval_every,
+        eval_episodes: o.eval_episodes,
+        eval_seed,
+        device: match (cfg.engine, cfg.device) {
+            (_, ComputeDevice::Cpu) | (Engine::Native, _) => "cpu".into(),
+            (Engine::Burn, ComputeDevice::Cuda(i)) => format!("cuda:{i}"),
+            (Engine::Burn, ComputeDevice::Wgpu) => "wgpu".into(),
+        },
+        dqn: cfg.clone(),
+        sizes,
+        scenario_config: serde_json::to_value(dep.config)?,
+        version: env!("CARGO_PKG_VERSION").into(),
     })
 }
 

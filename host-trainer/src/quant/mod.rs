@@ -505,136 +505,20 @@ pub fn quantise(
     let mut reports = Vec::with_capacity(layers.len());
     let mut output_scale = 1.0f64;
     for (l, ((w, b), &(in_dim, out_dim))) in layers.iter().zip(&dims).enumerate() {
-        let mut w_q = Vec::with_capacity(w.len());
-        let mut s_acc = Vec::with_capacity(out_dim);
-        let mut b_q = Vec::with_capacity(out_dim);
-        let mut bound = Vec::with_capacity(out_dim);
         let mean = &stats.input_mean[l];
-        let s_ref = s_in.iter().copied().fold(0.0f64, f64::max);
-        // Each row as it multiplies the integer inputs, w[o][i] * s_in[i], in units of the
-        // largest input scale (so that one scale per layer gives the row itself, exactly),
-        // and its per-channel grid step.
-        let folded: Vec<f64> = w
-            .chunks_exact(in_dim)
-            .flat_map(|row| {
-                row.iter()
-                    .zip(&s_in)
-                    .map(|(&v, &s)| f64::from(v) * (s / s_ref))
-            })
-            .collect();
-        let steps: Vec<f64> = folded
-            .chunks_exact(in_dim)
-            .map(|row| {
-                let wmax = row.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                if wmax > 0.0 {
-                    wmax / 127.0
-                } else {
-                    1.0
-                }
-            })
-            .collect();
-        let rounded: Vec<i8> = if cfg.error_feedback {
-            let h = input_gram(&x_q, in_dim);
-            gptq(&folded, &steps, &h, in_dim, cfg.damping)
-        } else {
-            round_nearest(&folded, &steps, in_dim)
-        };
-        for (o, ((row, &bias), &s_w)) in folded.chunks_exact(in_dim).zip(b).zip(&steps).enumerate()
-        {
-            let q_row = &rounded[o * in_dim..(o + 1) * in_dim];
-            // Accumulator scale of the channel (real = acc * acc_scale).
-            let acc_scale = s_w * s_ref;
-            let mut abs_sum = 0i64;
-            // Mean output shift caused by rounding this row: sum_i (w_hat - w) * E[x_i].
-            let mut shift_mean = 0.0f64;
-            for (((&f, &q), &s), &mu) in row.iter().zip(q_row).zip(&s_in).zip(mean) {
-                abs_sum += i64::from(q).abs();
-                shift_mean += (f64::from(q) * s_w - f) * (s_ref / s) * mu;
-                w_q.push(q);
-            }
-            let corrected = if cfg.bias_correction {
-                f64::from(bias) - shift_mean
-            } else {
-                f64::from(bias)
-            };
-            // The inputs are codes `x_q = x / s - 128`: `sum_i w_q x / s = sum_i w_q x_q +
-            // 128 sum_i w_q`, the zero point's term, folded into the bias.
-            let zero_point_term =
-                -f64::from(ACT_ZERO_POINT) * q_row.iter().map(|&q| f64::from(q)).sum::<f64>();
-            let bq = (corrected / acc_scale + zero_point_term)
-                .round()
-                .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
-            // |x_q| <= 128.
-            bound.push(i64::from(bq).abs() + 128 * abs_sum);
-            s_acc.push(acc_scale);
-            b_q.push(bq);
-        }
-        // Output scale of every channel.
-        let (act_max, s_out): (Option<f64>, Vec<f64>) = if l == last {
-            let worst = bound
-                .iter()
-                .zip(&s_acc)
-                .map(|(&n, &s)| n as f64 * s)
-                .fold(0.0f64, f64::max);
-            let s_q = if worst > 0.0 {
-                worst / OUTPUT_RANGE
-            } else {
-                1.0
-            };
-            (None, vec![s_q; out_dim])
-        } else {
-            let layer_max = stats.act_max[l];
-            let alpha = cfg.act_channel_alpha;
-            let scales = stats.channel_max[l]
-                .iter()
-                .map(|&c| {
-                    // A channel never active in calibration keeps the layer's scale.
-                    let c = if c > 0.0 { c.min(layer_max) } else { layer_max };
-                    let m = layer_max.powf(1.0 - alpha) * c.powf(alpha);
-                    if m > 0.0 {
-                        m / 255.0
-                    } else {
-                        1.0 / 255.0
-                    }
-                })
-                .collect();
-            (Some(layer_max), scales)
-        };
-        let mut mult = Vec::with_capacity(out_dim);
-        let mut shift = Vec::with_capacity(out_dim);
-        for ((&sa, &n), &so) in s_acc.iter().zip(&bound).zip(&s_out) {
-            // A channel whose accumulator is always 0 needs no multiplier.
-            let (m, s) = if n == 0 {
-                (0, 0)
-            } else {
-                quantize_multiplier(sa / so)?
-            };
-            mult.push(m);
-            shift.push(s);
-        }
-        // Weight scales in the real domain: acc_scale / s_in of the row's largest term.
-        let ws = w.chunks_exact(in_dim).zip(&s_acc).map(|(row, &sa)| {
-            let wmax = row.iter().fold(0.0f64, |a, &v| a.max(f64::from(v).abs()));
-            if wmax > 0.0 {
-                wmax / 127.0
-            } else {
-                sa
-            }
-        });
-        let fold = |v: &[f64], f: fn(f64, f64) -> f64, init: f64| v.iter().copied().fold(init, f);
-        reports.push(LayerReport {
-            in_dim,
-            out_dim,
-            in_scale: fold(&s_in, f64::max, 0.0),
-            weight_scale_min: ws.clone().fold(f64::INFINITY, f64::min),
-            weight_scale_max: ws.fold(0.0, f64::max),
+        let q = quantise_weights(w, b, (in_dim, out_dim), &s_in, mean, &x_q, cfg);
+        let (act_max, s_out) = output_scales(l == last, &q, &stats, l, cfg, out_dim);
+        let (mult, shift) = multipliers(&q, &s_out)?;
+        reports.push(layer_report(
+            w,
+            (in_dim, out_dim),
+            &s_in,
+            &q.s_acc,
             act_max,
-            out_scale: fold(&s_out, f64::max, 0.0),
-            shift_range: (
-                shift.iter().copied().min().unwrap_or(0),
-                shift.iter().copied().max().unwrap_or(0),
-            ),
-        });
+            &s_out,
+            &shift,
+        ));
+        let QuantisedWeights { w_q, b_q, .. } = q;
         owned.push(OwnedLayer {
             in_dim,
             out_dim,
@@ -687,6 +571,197 @@ pub fn quantise(
         },
         blob,
     })
+}
+
+/// One layer's integer weights and biases, before its output scale is known.
+struct QuantisedWeights {
+    /// Weights, row-major.
+    w_q: Vec<i8>,
+    /// Accumulator scale of each output channel (real = acc * scale).
+    s_acc: Vec<f64>,
+    /// Biases in accumulator scale, the zero point's term folded in.
+    b_q: Vec<i32>,
+    /// Largest accumulator magnitude of each channel.
+    bound: Vec<i64>,
+}
+
+/// The weights of one layer on the integer inputs of scales `s_in`: rows folded with the
+/// input scales, per-channel steps, rounded (error feedback over the calibration inputs `x_q`
+/// or to nearest), biases corrected for the mean rounding shift (inputs' means `mean`).
+fn quantise_weights(
+    w: &[f32],
+    b: &[f32],
+    (in_dim, out_dim): (usize, usize),
+    s_in: &[f64],
+    mean: &[f64],
+    x_q: &[Vec<i8>],
+    cfg: &QuantConfig,
+) -> QuantisedWeights {
+    let mut w_q = Vec::with_capacity(w.len());
+    let mut s_acc = Vec::with_capacity(out_dim);
+    let mut b_q = Vec::with_capacity(out_dim);
+    let mut bound = Vec::with_capacity(out_dim);
+    let s_ref = s_in.iter().copied().fold(0.0f64, f64::max);
+    // Each row as it multiplies the integer inputs, w[o][i] * s_in[i], in units of the
+    // largest input scale (so that one scale per layer gives the row itself, exactly),
+    // and its per-channel grid step.
+    let folded: Vec<f64> = w
+        .chunks_exact(in_dim)
+        .flat_map(|row| {
+            row.iter()
+                .zip(s_in)
+                .map(|(&v, &s)| f64::from(v) * (s / s_ref))
+        })
+        .collect();
+    let steps: Vec<f64> = folded
+        .chunks_exact(in_dim)
+        .map(|row| {
+            let wmax = row.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            if wmax > 0.0 {
+                wmax / 127.0
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let rounded: Vec<i8> = if cfg.error_feedback {
+        let h = input_gram(&x_q, in_dim);
+        gptq(&folded, &steps, &h, in_dim, cfg.damping)
+    } else {
+        round_nearest(&folded, &steps, in_dim)
+    };
+    for (o, ((row, &bias), &s_w)) in folded.chunks_exact(in_dim).zip(b).zip(&steps).enumerate() {
+        let q_row = &rounded[o * in_dim..(o + 1) * in_dim];
+        // Accumulator scale of the channel (real = acc * acc_scale).
+        let acc_scale = s_w * s_ref;
+        let mut abs_sum = 0i64;
+        // Mean output shift caused by rounding this row: sum_i (w_hat - w) * E[x_i].
+        let mut shift_mean = 0.0f64;
+        for (((&f, &q), &s), &mu) in row.iter().zip(q_row).zip(s_in).zip(mean) {
+            abs_sum += i64::from(q).abs();
+            shift_mean += (f64::from(q) * s_w - f) * (s_ref / s) * mu;
+            w_q.push(q);
+        }
+        let corrected = if cfg.bias_correction {
+            f64::from(bias) - shift_mean
+        } else {
+            f64::from(bias)
+        };
+        // The inputs are codes `x_q = x / s - 128`: `sum_i w_q x / s = sum_i w_q x_q +
+        // 128 sum_i w_q`, the zero point's term, folded into the bias.
+        let zero_point_term =
+            -f64::from(ACT_ZERO_POINT) * q_row.iter().map(|&q| f64::from(q)).sum::<f64>();
+        let bq = (corrected / acc_scale + zero_point_term)
+            .round()
+            .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
+        // |x_q| <= 128.
+        bound.push(i64::from(bq).abs() + 128 * abs_sum);
+        s_acc.push(acc_scale);
+        b_q.push(bq);
+    }
+    QuantisedWeights {
+        w_q,
+        s_acc,
+        b_q,
+        bound,
+    }
+}
+
+/// The output scale of every channel of a layer: one scale for all Q-values (the last layer,
+/// from the accumulator bounds), else per-channel activation scales blended with the layer's.
+fn output_scales(
+    is_last: bool,
+    q: &QuantisedWeights,
+    stats: &CalibrationStats,
+    l: usize,
+    cfg: &QuantConfig,
+    out_dim: usize,
+) -> (Option<f64>, Vec<f64>) {
+    // Output scale of every channel.
+    if is_last {
+        let worst = q
+            .bound
+            .iter()
+            .zip(&q.s_acc)
+            .map(|(&n, &s)| n as f64 * s)
+            .fold(0.0f64, f64::max);
+        let s_q = if worst > 0.0 {
+            worst / OUTPUT_RANGE
+        } else {
+            1.0
+        };
+        (None, vec![s_q; out_dim])
+    } else {
+        let layer_max = stats.act_max[l];
+        let alpha = cfg.act_channel_alpha;
+        let scales = stats.channel_max[l]
+            .iter()
+            .map(|&c| {
+                // A channel never active in calibration keeps the layer's scale.
+                let c = if c > 0.0 { c.min(layer_max) } else { layer_max };
+                let m = layer_max.powf(1.0 - alpha) * c.powf(alpha);
+                if m > 0.0 {
+                    m / 255.0
+                } else {
+                    1.0 / 255.0
+                }
+            })
+            .collect();
+        (Some(layer_max), scales)
+    }
+}
+
+/// The requantisation multiplier and shift of every channel.
+fn multipliers(q: &QuantisedWeights, s_out: &[f64]) -> Result<(Vec<i32>, Vec<i8>), QuantError> {
+    let out_dim = s_out.len();
+    let mut mult = Vec::with_capacity(out_dim);
+    let mut shift = Vec::with_capacity(out_dim);
+    for ((&sa, &n), &so) in q.s_acc.iter().zip(&q.bound).zip(s_out) {
+        // A channel whose accumulator is always 0 needs no multiplier.
+        let (m, s) = if n == 0 {
+            (0, 0)
+        } else {
+            quantize_multiplier(sa / so)?
+        };
+        mult.push(m);
+        shift.push(s);
+    }
+    Ok((mult, shift))
+}
+
+/// What the export report says of one layer.
+fn layer_report(
+    w: &[f32],
+    (in_dim, out_dim): (usize, usize),
+    s_in: &[f64],
+    s_acc: &[f64],
+    act_max: Option<f64>,
+    s_out: &[f64],
+    shift: &[i8],
+) -> LayerReport {
+    // Weight scales in the real domain: acc_scale / s_in of the row's largest term.
+    let ws = w.chunks_exact(in_dim).zip(s_acc).map(|(row, &sa)| {
+        let wmax = row.iter().fold(0.0f64, |a, &v| a.max(f64::from(v).abs()));
+        if wmax > 0.0 {
+            wmax / 127.0
+        } else {
+            sa
+        }
+    });
+    let fold = |v: &[f64], f: fn(f64, f64) -> f64, init: f64| v.iter().copied().fold(init, f);
+    LayerReport {
+        in_dim,
+        out_dim,
+        in_scale: fold(s_in, f64::max, 0.0),
+        weight_scale_min: ws.clone().fold(f64::INFINITY, f64::min),
+        weight_scale_max: ws.fold(0.0, f64::max),
+        act_max,
+        out_scale: fold(s_out, f64::max, 0.0),
+        shift_range: (
+            shift.iter().copied().min().unwrap_or(0),
+            shift.iter().copied().max().unwrap_or(0),
+        ),
+    }
 }
 
 /// How often `candidate` picks the same legal action as `reference`; `legal[k][a]` says
