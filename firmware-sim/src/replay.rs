@@ -333,131 +333,166 @@ pub fn check(replay: &Replay, dep: &Deployment) -> Checked {
             start,
             ..Trajectory::default()
         };
-        // Moves: on the grid, at h_u, one cell at a time, at the slot's time.
-        let mut cell = start;
-        let mut last_slot = None;
-        for w in &t.waypoints {
-            let Some(c) = cell_of(dep, w.east_m, w.north_m) else {
-                p.push(format!(
-                    "UAV {u} slot {}: set-point ({}, {}) m is not a cell centre of the grid",
-                    w.slot, w.north_m, w.east_m
-                ));
-                continue;
-            };
-            if (f64::from(w.down_m) + f64::from(cfg.physics.uav_height_m)).abs() > 1e-3 {
-                p.push(format!(
-                    "UAV {u} slot {}: z = {} m, expected -h_u = {}",
-                    w.slot, w.down_m, -cfg.physics.uav_height_m
-                ));
-            }
-            if u64::from(w.time_boot_ms) != (u64::from(w.slot) * tau_ms) % (1u64 << 32) {
-                p.push(format!(
-                    "UAV {u} slot {}: time_boot_ms {} is not slot * tau = {}",
-                    w.slot,
-                    w.time_boot_ms,
-                    u64::from(w.slot) * tau_ms
-                ));
-            }
-            if let Some(prev) = cell {
-                if manhattan(prev, c) != 1 {
-                    p.push(format!(
-                        "UAV {u} slot {}: jump from {prev:?} to {c:?}",
-                        w.slot
-                    ));
-                }
-            }
-            if last_slot == Some(w.slot) {
-                p.push(format!(
-                    "UAV {u} slot {}: two set-points in one slot",
-                    w.slot
-                ));
-            }
-            last_slot = Some(w.slot);
-            cell = Some(c);
-            traj.moves.push((w.slot, c));
-        }
-        // Grants: existing clusters, once per UAV and per cluster in a slot.
-        let mut last_grant = None;
-        for g in &t.grants {
-            let l = g.param1;
-            if !(l >= 0.0 && l < f32::from(cfg.clusters) && l.fract() == 0.0) {
-                p.push(format!(
-                    "UAV {u} slot {}: grant of cluster {l}, not one of 0..{}",
-                    g.slot, cfg.clusters
-                ));
-                continue;
-            }
-            let l = l as u8;
-            if !granted.insert((g.slot, l)) {
-                p.push(format!(
-                    "slot {}: cluster {l} granted to more than one UAV",
-                    g.slot
-                ));
-            }
-            if last_grant == Some(g.slot) {
-                p.push(format!("UAV {u} slot {}: two grants in one slot", g.slot));
-            }
-            last_grant = Some(g.slot);
-            traj.grants.push((g.slot, l));
-        }
-        // Take-off at slot 0, then landing and take-off alternate; landings on a depot;
-        // nothing is commanded on the ground.
-        if t.takeoffs.first() != Some(&0) {
-            p.push(format!("UAV {u}: no take-off at mission start"));
-        }
-        let mut events: Vec<(u32, bool)> = t
-            .takeoffs
-            .iter()
-            .map(|&s| (s, true))
-            .chain(t.landings.iter().map(|&s| (s, false)))
-            .collect();
-        events.sort_by_key(|&(s, up)| (s, !up));
-        let mut airborne = false;
-        let mut ground_since = None;
-        for &(s, up) in &events {
-            if up == airborne {
-                p.push(format!(
-                    "UAV {u} slot {s}: {} while {}",
-                    if up { "take-off" } else { "landing" },
-                    if airborne { "airborne" } else { "landed" }
-                ));
-            }
-            airborne = up;
-            if up {
-                if let Some(a) = ground_since.take() {
-                    let busy = traj.moves.iter().any(|&(m, _)| m > a && m <= s)
-                        || traj.grants.iter().any(|&(g, _)| g > a && g <= s);
-                    if busy {
-                        p.push(format!(
-                            "UAV {u}: commanded on the ground in slots {a}..={s}"
-                        ));
-                    }
-                }
-            } else {
-                ground_since = Some(s);
-                let here = traj
-                    .moves
-                    .iter()
-                    .rev()
-                    .find(|&&(m, _)| m <= s)
-                    .map(|&(_, c)| c)
-                    .or(start);
-                if let Some(c) = here {
-                    let on_depot = (0..cfg.depots).any(|d| depot_cell(cfg.grid_n, d) == c);
-                    if !on_depot {
-                        p.push(format!("UAV {u} slot {s}: landed at {c:?}, not a depot"));
-                    }
-                }
-            }
-        }
-        if let Some(a) = ground_since {
-            if traj.moves.iter().any(|&(m, _)| m > a) || traj.grants.iter().any(|&(g, _)| g > a) {
-                p.push(format!("UAV {u}: commanded on the ground after slot {a}"));
-            }
-        }
+        check_moves(u, t, dep, tau_ms, &mut traj, p);
+        check_grants(u, t, dep, &mut granted, &mut traj, p);
+        check_flight(u, t, dep, &traj, p);
         out.trajectories.push(traj);
     }
     out
+}
+
+/// UAV `u`'s moves: on the grid, at `h_u`, one cell at a time, at the slot's time.
+fn check_moves(
+    u: usize,
+    t: &UavTrack,
+    dep: &Deployment,
+    tau_ms: u64,
+    traj: &mut Trajectory,
+    p: &mut Vec<String>,
+) {
+    let cfg = &dep.config;
+    let mut cell = traj.start;
+    // Moves: on the grid, at h_u, one cell at a time, at the slot's time.
+    let mut last_slot = None;
+    for w in &t.waypoints {
+        let Some(c) = cell_of(dep, w.east_m, w.north_m) else {
+            p.push(format!(
+                "UAV {u} slot {}: set-point ({}, {}) m is not a cell centre of the grid",
+                w.slot, w.north_m, w.east_m
+            ));
+            continue;
+        };
+        if (f64::from(w.down_m) + f64::from(cfg.physics.uav_height_m)).abs() > 1e-3 {
+            p.push(format!(
+                "UAV {u} slot {}: z = {} m, expected -h_u = {}",
+                w.slot, w.down_m, -cfg.physics.uav_height_m
+            ));
+        }
+        if u64::from(w.time_boot_ms) != (u64::from(w.slot) * tau_ms) % (1u64 << 32) {
+            p.push(format!(
+                "UAV {u} slot {}: time_boot_ms {} is not slot * tau = {}",
+                w.slot,
+                w.time_boot_ms,
+                u64::from(w.slot) * tau_ms
+            ));
+        }
+        if let Some(prev) = cell {
+            if manhattan(prev, c) != 1 {
+                p.push(format!(
+                    "UAV {u} slot {}: jump from {prev:?} to {c:?}",
+                    w.slot
+                ));
+            }
+        }
+        if last_slot == Some(w.slot) {
+            p.push(format!(
+                "UAV {u} slot {}: two set-points in one slot",
+                w.slot
+            ));
+        }
+        last_slot = Some(w.slot);
+        cell = Some(c);
+        traj.moves.push((w.slot, c));
+    }
+}
+
+/// UAV `u`'s grants: existing clusters, once per UAV in a slot, and no cluster to two UAVs in
+/// one slot (`granted` holds the fleet's grants so far).
+fn check_grants(
+    u: usize,
+    t: &UavTrack,
+    dep: &Deployment,
+    granted: &mut HashSet<(u32, u8)>,
+    traj: &mut Trajectory,
+    p: &mut Vec<String>,
+) {
+    let cfg = &dep.config;
+    // Grants: existing clusters, once per UAV and per cluster in a slot.
+    let mut last_grant = None;
+    for g in &t.grants {
+        let l = g.param1;
+        if !(l >= 0.0 && l < f32::from(cfg.clusters) && l.fract() == 0.0) {
+            p.push(format!(
+                "UAV {u} slot {}: grant of cluster {l}, not one of 0..{}",
+                g.slot, cfg.clusters
+            ));
+            continue;
+        }
+        let l = l as u8;
+        if !granted.insert((g.slot, l)) {
+            p.push(format!(
+                "slot {}: cluster {l} granted to more than one UAV",
+                g.slot
+            ));
+        }
+        if last_grant == Some(g.slot) {
+            p.push(format!("UAV {u} slot {}: two grants in one slot", g.slot));
+        }
+        last_grant = Some(g.slot);
+        traj.grants.push((g.slot, l));
+    }
+}
+
+/// UAV `u`'s flight: take-off at slot 0, then landing and take-off alternate; landings on a
+/// depot; nothing is commanded on the ground.
+fn check_flight(u: usize, t: &UavTrack, dep: &Deployment, traj: &Trajectory, p: &mut Vec<String>) {
+    let cfg = &dep.config;
+    let start = traj.start;
+    // Take-off at slot 0, then landing and take-off alternate; landings on a depot;
+    // nothing is commanded on the ground.
+    if t.takeoffs.first() != Some(&0) {
+        p.push(format!("UAV {u}: no take-off at mission start"));
+    }
+    let mut events: Vec<(u32, bool)> = t
+        .takeoffs
+        .iter()
+        .map(|&s| (s, true))
+        .chain(t.landings.iter().map(|&s| (s, false)))
+        .collect();
+    events.sort_by_key(|&(s, up)| (s, !up));
+    let mut airborne = false;
+    let mut ground_since = None;
+    for &(s, up) in &events {
+        if up == airborne {
+            p.push(format!(
+                "UAV {u} slot {s}: {} while {}",
+                if up { "take-off" } else { "landing" },
+                if airborne { "airborne" } else { "landed" }
+            ));
+        }
+        airborne = up;
+        if up {
+            if let Some(a) = ground_since.take() {
+                let busy = traj.moves.iter().any(|&(m, _)| m > a && m <= s)
+                    || traj.grants.iter().any(|&(g, _)| g > a && g <= s);
+                if busy {
+                    p.push(format!(
+                        "UAV {u}: commanded on the ground in slots {a}..={s}"
+                    ));
+                }
+            }
+        } else {
+            ground_since = Some(s);
+            let here = traj
+                .moves
+                .iter()
+                .rev()
+                .find(|&&(m, _)| m <= s)
+                .map(|&(_, c)| c)
+                .or(start);
+            if let Some(c) = here {
+                let on_depot = (0..cfg.depots).any(|d| depot_cell(cfg.grid_n, d) == c);
+                if !on_depot {
+                    p.push(format!("UAV {u} slot {s}: landed at {c:?}, not a depot"));
+                }
+            }
+        }
+    }
+    if let Some(a) = ground_since {
+        if traj.moves.iter().any(|&(m, _)| m > a) || traj.grants.iter().any(|&(g, _)| g > a) {
+            p.push(format!("UAV {u}: commanded on the ground after slot {a}"));
+        }
+    }
 }
 
 /// Checks the replay against the summary JSON of `firmware-sim run`: frame counts, slots,

@@ -49,7 +49,7 @@ pub fn register_fonts() -> Result<()> {
 /// neighbouring ids differ.
 pub fn cluster_colour(l: usize) -> HSLColor {
     let h = (l as f64 * 0.618_033_988_75).fract();
-    let light = if l.is_multiple_of(2) { 0.42 } else { 0.60 };
+    let light = if l % 2 == 0 { 0.42 } else { 0.60 };
     HSLColor(h, 0.75, light)
 }
 
@@ -148,6 +148,35 @@ pub fn draw_trajectories(path: &Path, dep: &Deployment, fig: &TrajectoryFigure<'
     Ok(())
 }
 
+/// Where each device is drawn (m) and its cluster: at its cell's centre, or, when devices
+/// share the cell, on a small ring around it.
+fn device_positions(dep: &Deployment) -> Vec<((f64, f64), usize)> {
+    let cfg = &dep.config;
+    let d = f64::from(cfg.cell_m);
+    let mut per_cell: std::collections::HashMap<[u8; 2], (usize, usize)> = Default::default();
+    for dev in &dep.devices {
+        per_cell.entry(dev.cell).or_default().1 += 1;
+    }
+    let mut out = Vec::new();
+    for dev in &dep.devices {
+        let e = per_cell.entry(dev.cell).or_default();
+        let (k, m) = (e.0, e.1);
+        e.0 += 1;
+        let c = cell_offset_m(cfg, dev.cell);
+        let (dx, dy) = if m > 1 {
+            let a = std::f64::consts::TAU * k as f64 / m as f64;
+            (0.2 * d * a.cos(), 0.2 * d * a.sin())
+        } else {
+            (0.0, 0.0)
+        };
+        out.push((
+            (f64::from(c[0]) + dx, f64::from(c[1]) + dy),
+            usize::from(dev.cluster),
+        ));
+    }
+    out
+}
+
 fn draw_map(area: &Area<'_>, dep: &Deployment, panel: &MapPanel<'_>) -> Result<()> {
     let cfg = &dep.config;
     let d = f64::from(cfg.cell_m);
@@ -185,24 +214,9 @@ fn draw_map(area: &Area<'_>, dep: &Deployment, panel: &MapPanel<'_>) -> Result<(
     chart.draw_series(lines).map_err(err)?;
 
     // Devices, coloured by cluster; devices sharing a cell sit on a small ring around it.
-    let mut per_cell: std::collections::HashMap<[u8; 2], (usize, usize)> = Default::default();
-    for dev in &dep.devices {
-        per_cell.entry(dev.cell).or_default().1 += 1;
-    }
     let mut dots = Vec::new();
-    for dev in &dep.devices {
-        let e = per_cell.entry(dev.cell).or_default();
-        let (k, m) = (e.0, e.1);
-        e.0 += 1;
-        let c = cell_offset_m(cfg, dev.cell);
-        let (dx, dy) = if m > 1 {
-            let a = std::f64::consts::TAU * k as f64 / m as f64;
-            (0.2 * d * a.cos(), 0.2 * d * a.sin())
-        } else {
-            (0.0, 0.0)
-        };
-        let colour = cluster_colour(usize::from(dev.cluster));
-        let at = (f64::from(c[0]) + dx, f64::from(c[1]) + dy);
+    for (at, l) in device_positions(dep) {
+        let colour = cluster_colour(l);
         dots.push(Circle::new(at, 5, colour.filled()));
         dots.push(Circle::new(at, 5, BLACK.mix(0.6).stroke_width(1)));
     }

@@ -95,15 +95,14 @@ fn main() {
         let device = Device::flex();
         let net = QNet::from_layers(&layers, &device).expect("burn net");
         let o = calib[0].clone();
-        let t_burn = time_per_call(
+        time_per_call(
             || {
                 let x = Tensor::<2>::from_data(TensorData::new(o.clone(), [1, 57]), &device);
                 let q: Vec<f32> = net.forward(x).into_data().try_into_vec().expect("q");
                 black_box(q);
             },
             n / 4,
-        );
-        t_burn
+        )
     };
     println!("paper-size network, one UAV decision (best of 5 runs):");
     println!(

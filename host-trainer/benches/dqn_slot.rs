@@ -103,6 +103,12 @@ fn main() {
         per(p.learn_parts.update)
     );
 
+    learn_steps(&cfg, d, na);
+}
+
+/// The learn step alone on a fixed batch of 64, on this configuration's network and on the
+/// paper's: native against burn (with `--features burn`).
+fn learn_steps(cfg: &DqnConfig, d: usize, na: usize) {
     // The learn step alone on a fixed batch: this net and the paper's.
     let paper_dims = vec![57, 64, 128, 256, 128, 128, 130];
     for (name, dims) in [
@@ -120,7 +126,7 @@ fn main() {
             batch.rewards[i] = -5.0;
             batch.discounts[i] = 0.99;
         }
-        let mut native = NativeLearner::new(init.clone(), StepParams::from_config(&cfg));
+        let mut native = NativeLearner::new(init.clone(), StepParams::from_config(cfg));
         for _ in 0..200 {
             native.learn(&batch);
         }

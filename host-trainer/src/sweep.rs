@@ -155,27 +155,7 @@ pub fn run(o: &SweepOptions) -> Result<serde_json::Value> {
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create {}", o.out.display()))?;
 
-    // Expected time, up front.
-    let per_point_s = match (budget.minutes, budget.slots, budget.episodes) {
-        (Some(m), _, _) => m * 60.0,
-        (None, Some(s), _) => s as f64 / NOMINAL_SLOTS_PER_S,
-        (None, None, Some(e)) => e as f64 * 55.0 / NOMINAL_SLOTS_PER_S,
-        _ => 0.0,
-    };
-    eprintln!(
-        "sweep: {n_points} point(s) ({} lambda x {} U x {} K), budget {} per point: expect about {:.0} min of training{} plus about {} s of evaluation per point",
-        o.lambdas.len(),
-        uavs.len(),
-        ks.len(),
-        budget.describe(),
-        per_point_s * n_points as f64 / 60.0,
-        if budget.minutes.is_some() {
-            ""
-        } else {
-            " (estimated from a nominal rate; the first point gives the real one)"
-        },
-        (f64::from(o.episodes) * 5.0 * 0.004).ceil()
-    );
+    announce(o, &budget, uavs.len(), ks.len());
 
     let started = Instant::now();
     let mut points = Vec::new();
@@ -188,29 +168,7 @@ pub fn run(o: &SweepOptions) -> Result<serde_json::Value> {
             let dep = &file.deployment;
             for &lambda in &o.lambdas {
                 let run_dir = o.out.join(format!("u{u}_k{k}_l{}", lambda_tag(lambda)));
-                let training = if o.reuse && run_dir.join("best.ckpt").is_file() {
-                    eprintln!("sweep: reusing {}", run_dir.display());
-                    json!({"reused": true})
-                } else {
-                    let opts = TrainOptions {
-                        scenario: scen_path.clone(),
-                        lambda,
-                        out: run_dir.clone(),
-                        budget,
-                        seed: Some(o.seed),
-                        resume: false,
-                        mission_slots: o.mission_slots,
-                        quiet: o.quiet,
-                        command_line: o.command_line.clone(),
-                        ..o.train_template.clone()
-                    };
-                    let t0 = Instant::now();
-                    let r = training::run(&opts)
-                        .with_context(|| format!("training {}", run_dir.display()))?;
-                    let mut v = training::outcome_json(&r);
-                    v["session_s"] = json!(t0.elapsed().as_secs_f64());
-                    v
-                };
+                let training = train_point(o, &scen_path, &run_dir, lambda, budget)?;
                 let settings = EvalSettings {
                     episodes: o.episodes,
                     lambda,
@@ -262,6 +220,64 @@ pub fn run(o: &SweepOptions) -> Result<serde_json::Value> {
         }
     }
     write_doc(o, &base, &points, started)
+}
+
+/// The up-front estimate of a sweep's time.
+fn announce(o: &SweepOptions, budget: &RunBudget, n_uavs: usize, n_ks: usize) {
+    let n_points = n_uavs * n_ks * o.lambdas.len();
+    let per_point_s = match (budget.minutes, budget.slots, budget.episodes) {
+        (Some(m), _, _) => m * 60.0,
+        (None, Some(s), _) => s as f64 / NOMINAL_SLOTS_PER_S,
+        (None, None, Some(e)) => e as f64 * 55.0 / NOMINAL_SLOTS_PER_S,
+        _ => 0.0,
+    };
+    eprintln!(
+        "sweep: {n_points} point(s) ({} lambda x {} U x {} K), budget {} per point: expect about {:.0} min of training{} plus about {} s of evaluation per point",
+        o.lambdas.len(),
+        n_uavs,
+        n_ks,
+        budget.describe(),
+        per_point_s * n_points as f64 / 60.0,
+        if budget.minutes.is_some() {
+            ""
+        } else {
+            " (estimated from a nominal rate; the first point gives the real one)"
+        },
+        (f64::from(o.episodes) * 5.0 * 0.004).ceil()
+    );
+}
+
+/// Trains one point's DQN (or reuses a finished run folder with `--reuse`); what the sweep
+/// records of its training.
+fn train_point(
+    o: &SweepOptions,
+    scen_path: &std::path::Path,
+    run_dir: &std::path::Path,
+    lambda: f32,
+    budget: RunBudget,
+) -> Result<serde_json::Value> {
+    Ok(if o.reuse && run_dir.join("best.ckpt").is_file() {
+        eprintln!("sweep: reusing {}", run_dir.display());
+        json!({"reused": true})
+    } else {
+        let opts = TrainOptions {
+            scenario: scen_path.to_path_buf(),
+            lambda,
+            out: run_dir.to_path_buf(),
+            budget,
+            seed: Some(o.seed),
+            resume: false,
+            mission_slots: o.mission_slots,
+            quiet: o.quiet,
+            command_line: o.command_line.clone(),
+            ..o.train_template.clone()
+        };
+        let t0 = Instant::now();
+        let r = training::run(&opts).with_context(|| format!("training {}", run_dir.display()))?;
+        let mut v = training::outcome_json(&r);
+        v["session_s"] = json!(t0.elapsed().as_secs_f64());
+        v
+    })
 }
 
 /// Slots per second assumed for the up-front estimate (paper preset and network, native

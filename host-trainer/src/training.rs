@@ -296,15 +296,7 @@ pub fn build_config(o: &TrainOptions) -> Result<DqnConfig> {
 pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     let file = ScenarioFile::load(&o.scenario)?;
     let dep = &file.deployment;
-    if !o.lambda.is_finite() || o.lambda < 0.0 {
-        bail!("--lambda must be a finite number >= 0, got {}", o.lambda);
-    }
-    if o.mission_slots == Some(0) {
-        bail!("--mission-slots must be at least 1");
-    }
-    if o.eval_every == 0 || o.eval_episodes == 0 {
-        bail!("--eval-every and --eval-episodes must be at least 1");
-    }
+    check_options(o)?;
     let hash = hash_hex(dep.scenario_hash());
     let latest = o.out.join("latest.ckpt");
     let env = WorldEnv::new(dep, mode_of(o.mission_slots), o.lambda)?;
@@ -421,6 +413,20 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     })
 }
 
+/// The options' ranges, checked before anything is loaded or written.
+fn check_options(o: &TrainOptions) -> Result<()> {
+    if !o.lambda.is_finite() || o.lambda < 0.0 {
+        bail!("--lambda must be a finite number >= 0, got {}", o.lambda);
+    }
+    if o.mission_slots == Some(0) {
+        bail!("--mission-slots must be at least 1");
+    }
+    if o.eval_every == 0 || o.eval_episodes == 0 {
+        bail!("--eval-every and --eval-episodes must be at least 1");
+    }
+    Ok(())
+}
+
 /// The trainer, metadata and budget of `--resume`: `latest.ckpt` of the run folder, refused
 /// when it belongs to another scenario, lambda, mode or configuration.
 fn resumed_state(
@@ -435,7 +441,7 @@ fn resumed_state(
             o.out.display()
         );
     }
-    let (trainer, meta) = load_checkpoint_with_meta(&latest)
+    let (trainer, meta) = load_checkpoint_with_meta(latest)
         .with_context(|| format!("cannot resume from {}", latest.display()))?;
     let meta: CheckpointMeta =
         serde_json::from_str(&meta).context("latest.ckpt has no host-trainer metadata")?;

@@ -75,20 +75,9 @@ fn csv_rows(p: &Path) -> Vec<String> {
         .collect()
 }
 
-#[test]
-fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenario() {
-    let d = tmp("smoke");
-    let scen = scenario(&d, "scenario.json", "1");
-    let settings = small_settings(&d);
-    let run = d.join("run");
-    let text = ok(train(
-        &scen,
-        &run,
-        &settings,
-        &["--slots", "300", "--seed", "3"],
-    ));
-    assert!(text.contains("trained"), "{text}");
-
+/// The files of a fresh 300-slot run of `smoke_training...` and what they record; returns the
+/// number of episode rows.
+fn assert_run_folder(run: &std::path::Path) -> usize {
     // The run folder.
     for f in [
         "config.json",
@@ -133,7 +122,24 @@ fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenar
         "global_slot,episode,wall_s,age,power,reward,length,score,best"
     );
     assert!(evals.len() >= 4, "held-out evaluations every 100 slots");
-    let episodes_before = rows.len() - 1;
+    rows.len() - 1
+}
+
+#[test]
+fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenario() {
+    let d = tmp("smoke");
+    let scen = scenario(&d, "scenario.json", "1");
+    let settings = small_settings(&d);
+    let run = d.join("run");
+    let text = ok(train(
+        &scen,
+        &run,
+        &settings,
+        &["--slots", "300", "--seed", "3"],
+    ));
+    assert!(text.contains("trained"), "{text}");
+
+    let episodes_before = assert_run_folder(&run);
 
     // Evaluation of the run folder (best.ckpt) and of a checkpoint file, beside a baseline.
     let out = ok(bin()

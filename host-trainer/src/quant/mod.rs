@@ -625,7 +625,7 @@ fn quantise_weights(
         })
         .collect();
     let rounded: Vec<i8> = if cfg.error_feedback {
-        let h = input_gram(&x_q, in_dim);
+        let h = input_gram(x_q, in_dim);
         gptq(&folded, &steps, &h, in_dim, cfg.damping)
     } else {
         round_nearest(&folded, &steps, in_dim)

@@ -52,6 +52,7 @@ pub use claims::claims;
 pub use figures::FIGURES;
 use figures::*;
 use report::*;
+pub use report::{EvaluationProtocol, Report, ScenarioEntry};
 use runs::*;
 
 /// Training slots per second per core assumed for the up-front time estimate (paper preset
@@ -361,81 +362,6 @@ pub struct Timings {
     pub total_s: f64,
 }
 
-/// Everything a reproduction produced: what `results.json` holds and `results.md` renders.
-#[derive(Clone, Debug, Serialize)]
-pub struct Report<'a> {
-    /// Always `reproduce`.
-    pub command: &'static str,
-    /// The command line that ran it.
-    pub command_line: &'a [String],
-    /// host-trainer's version.
-    pub version: &'static str,
-    /// `--quick`, default or `--full`.
-    pub fidelity: Fidelity,
-    /// The seed of the scenario, every training run and the evaluation episodes.
-    pub seed: u64,
-    /// Lambdas, budgets, episodes, jobs.
-    pub plan: &'a Plan,
-    /// The up-front estimate of the wall time (s).
-    pub expected_s: f64,
-    /// The scenario and its variants.
-    pub scenarios: Vec<ScenarioEntry>,
-    /// The DQN configuration of every run.
-    pub dqn_config: &'a crate::dqn::DqnConfig,
-    /// Each run's training budget.
-    pub training_budget: RunBudget,
-    /// How policies were evaluated.
-    pub evaluation: EvaluationProtocol,
-    /// Each training run.
-    pub training: &'a [TrainRecord],
-    /// Every policy's figures at every (variant, lambda).
-    pub points: &'a [PointResult],
-    /// The int8 export and its agreement with the float network.
-    pub export: &'a ExportOutcome,
-    /// The recharge missions.
-    pub mission: &'a MissionResults,
-    /// Fig. 2's episode lengths.
-    pub trajectories: &'a [TrajectoryStats],
-    /// The paper's claims, checked.
-    pub claims: &'a [Claim],
-    /// Wall time of each step.
-    pub timings_s: &'a Timings,
-    /// The figure files.
-    pub figures: [&'static str; 4],
-}
-
-/// One scenario of a reproduction.
-#[derive(Clone, Debug, Serialize)]
-pub struct ScenarioEntry {
-    /// `U`.
-    pub uavs: u8,
-    /// `K`.
-    pub devices: u16,
-    /// Its file.
-    pub file: String,
-    /// Its hash (8 hex digits).
-    pub scenario_hash: String,
-    /// How it was generated.
-    pub generator: host_common::scenario::Generator,
-    /// Its configuration.
-    pub config: policy_core::ScenarioConfig,
-    /// `(L/U + 1)/2`.
-    pub round_robin_age_bound: f64,
-}
-
-/// How the policies of a reproduction were evaluated.
-#[derive(Clone, Debug, Serialize)]
-pub struct EvaluationProtocol {
-    /// Episode mode.
-    pub mode: &'static str,
-    /// Episodes per policy and lambda.
-    pub episodes: u32,
-    /// Base seed.
-    pub seed: u64,
-    /// How episode seeds derive from it.
-    pub episode_seeds: &'static str,
-}
-
 fn lambda_tag(l: f32) -> String {
     format!("{l}").replace('.', "p")
 }
@@ -497,6 +423,23 @@ struct Ctx<'a> {
     steps: ProgressBar,
 }
 
+impl<'a> Ctx<'a> {
+    /// The context of a run: the step display (hidden when stderr is not a terminal).
+    fn new(o: &'a ReproduceOptions, plan: &'a Plan) -> Self {
+        let mp = MultiProgress::new();
+        if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+            mp.set_draw_target(ProgressDrawTarget::hidden());
+        }
+        let steps = mp.add(ProgressBar::new(8));
+        steps.set_style(style(
+            "{prefix:>10} step {pos}/{len} {wide_msg} {elapsed_precise}",
+        ));
+        steps.set_prefix("reproduce");
+        steps.enable_steady_tick(Duration::from_millis(500));
+        Ctx { o, plan, mp, steps }
+    }
+}
+
 impl Ctx<'_> {
     fn step(&self, msg: impl Into<String>) {
         self.steps.inc(1);
@@ -527,48 +470,11 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     let mut times = Timings::default();
     let preset = "paper";
     let base_cfg = scenario::configure(preset, &Overrides::default())?;
-    let plan = Plan::new(
-        o.fidelity,
-        (base_cfg.uavs, base_cfg.devices),
-        o.jobs,
-        o.variants,
-    );
-    if !plan.lambdas.contains(&plan.export_lambda) {
-        bail!("the plan has no lambda = {} run", plan.export_lambda);
-    }
-    std::fs::create_dir_all(&o.out)
-        .with_context(|| format!("cannot create report folder {}", o.out.display()))?;
+    let plan = plan_of(o, &base_cfg)?;
 
-    let expected = plan.expected_s();
-    eprintln!(
-        "reproduce ({} run): paper preset, seed {}, {} lambda x {} scenario variant(s) = {} DQN runs of {} slots, {} at a time; expect about {:.0} min on 2 cores (estimated at {:.0} training slots/s per core)",
-        plan.fidelity.name(),
-        o.seed,
-        plan.lambdas.len(),
-        plan.variants.len(),
-        plan.runs(),
-        plan.train_slots,
-        plan.jobs,
-        (expected / 60.0).ceil(),
-        NOMINAL_SLOTS_PER_S
-    );
+    let expected = announce(o, &plan);
 
-    let mp = MultiProgress::new();
-    if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-        mp.set_draw_target(ProgressDrawTarget::hidden());
-    }
-    let steps = mp.add(ProgressBar::new(8));
-    steps.set_style(style(
-        "{prefix:>10} step {pos}/{len} {wide_msg} {elapsed_precise}",
-    ));
-    steps.set_prefix("reproduce");
-    steps.enable_steady_tick(Duration::from_millis(500));
-    let ctx = Ctx {
-        o,
-        plan: &plan,
-        mp,
-        steps,
-    };
+    let ctx = Ctx::new(o, &plan);
 
     // 1. Scenarios.
     ctx.step("scenario: devices, size-constrained k-means");
@@ -605,14 +511,6 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         .iter()
         .filter(|p| (p.uavs, p.devices) == plan.variants[0])
         .collect();
-    for p in &base_points {
-        if let Some(d) = &p.dqn {
-            ctx.log(format!(
-                "  λ = {:>5}: DQN age {:.3} power {:.4} mW reward {:.1}",
-                p.lambda, d.ergodic_age, d.ergodic_power_mw, d.reward_per_episode
-            ));
-        }
-    }
 
     // 5. int8 export of the lambda = 25 policy.
     ctx.step(format!(
@@ -658,18 +556,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         seed: o.seed,
         plan: &plan,
         expected_s: expected,
-        scenarios: scenarios
-            .iter()
-            .map(|(u, k, p, f)| ScenarioEntry {
-                uavs: *u,
-                devices: *k,
-                file: p.display().to_string(),
-                scenario_hash: format!("{:08x}", f.scenario_hash),
-                generator: f.generator.clone(),
-                config: f.deployment.config,
-                round_robin_age_bound: eval::rr_bound(&f.deployment),
-            })
-            .collect(),
+        scenarios: scenarios.iter().map(ScenarioEntry::of).collect(),
         dqn_config: &dqn_config,
         training_budget: template.budget,
         evaluation: EvaluationProtocol {
@@ -697,6 +584,40 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     )?;
     ctx.steps.finish_and_clear();
     Ok(doc)
+}
+
+/// The plan of a run, checked, with the report folder made.
+fn plan_of(o: &ReproduceOptions, base_cfg: &policy_core::ScenarioConfig) -> Result<Plan> {
+    let plan = Plan::new(
+        o.fidelity,
+        (base_cfg.uavs, base_cfg.devices),
+        o.jobs,
+        o.variants,
+    );
+    if !plan.lambdas.contains(&plan.export_lambda) {
+        bail!("the plan has no lambda = {} run", plan.export_lambda);
+    }
+    std::fs::create_dir_all(&o.out)
+        .with_context(|| format!("cannot create report folder {}", o.out.display()))?;
+    Ok(plan)
+}
+
+/// Prints the plan and its expected time (s), before anything runs; returns that time.
+fn announce(o: &ReproduceOptions, plan: &Plan) -> f64 {
+    let expected = plan.expected_s();
+    eprintln!(
+        "reproduce ({} run): paper preset, seed {}, {} lambda x {} scenario variant(s) = {} DQN runs of {} slots, {} at a time; expect about {:.0} min on 2 cores (estimated at {:.0} training slots/s per core)",
+        plan.fidelity.name(),
+        o.seed,
+        plan.lambdas.len(),
+        plan.variants.len(),
+        plan.runs(),
+        plan.train_slots,
+        plan.jobs,
+        (expected / 60.0).ceil(),
+        NOMINAL_SLOTS_PER_S
+    );
+    expected
 }
 
 /// Step 1: the base scenario and its variants, saved in the report folder.
@@ -859,6 +780,17 @@ fn evaluate_dqns(
             &format!("DQN {}", run_name(job.uavs, job.devices, job.lambda)),
         )?;
         p.dqn = r.pop();
+    }
+    for p in points
+        .iter()
+        .filter(|p| (p.uavs, p.devices) == plan.variants[0])
+    {
+        if let Some(d) = &p.dqn {
+            ctx.log(format!(
+                "  λ = {:>5}: DQN age {:.3} power {:.4} mW reward {:.1}",
+                p.lambda, d.ergodic_age, d.ergodic_power_mw, d.reward_per_episode
+            ));
+        }
     }
     Ok(())
 }

@@ -2,6 +2,95 @@
 
 use super::*;
 
+/// Everything a reproduction produced: what `results.json` holds and `results.md` renders.
+#[derive(Clone, Debug, Serialize)]
+pub struct Report<'a> {
+    /// Always `reproduce`.
+    pub command: &'static str,
+    /// The command line that ran it.
+    pub command_line: &'a [String],
+    /// host-trainer's version.
+    pub version: &'static str,
+    /// `--quick`, default or `--full`.
+    pub fidelity: Fidelity,
+    /// The seed of the scenario, every training run and the evaluation episodes.
+    pub seed: u64,
+    /// Lambdas, budgets, episodes, jobs.
+    pub plan: &'a Plan,
+    /// The up-front estimate of the wall time (s).
+    pub expected_s: f64,
+    /// The scenario and its variants.
+    pub scenarios: Vec<ScenarioEntry>,
+    /// The DQN configuration of every run.
+    pub dqn_config: &'a crate::dqn::DqnConfig,
+    /// Each run's training budget.
+    pub training_budget: RunBudget,
+    /// How policies were evaluated.
+    pub evaluation: EvaluationProtocol,
+    /// Each training run.
+    pub training: &'a [TrainRecord],
+    /// Every policy's figures at every (variant, lambda).
+    pub points: &'a [PointResult],
+    /// The int8 export and its agreement with the float network.
+    pub export: &'a ExportOutcome,
+    /// The recharge missions.
+    pub mission: &'a MissionResults,
+    /// Fig. 2's episode lengths.
+    pub trajectories: &'a [TrajectoryStats],
+    /// The paper's claims, checked.
+    pub claims: &'a [Claim],
+    /// Wall time of each step.
+    pub timings_s: &'a Timings,
+    /// The figure files.
+    pub figures: [&'static str; 4],
+}
+
+/// One scenario of a reproduction.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScenarioEntry {
+    /// `U`.
+    pub uavs: u8,
+    /// `K`.
+    pub devices: u16,
+    /// Its file.
+    pub file: String,
+    /// Its hash (8 hex digits).
+    pub scenario_hash: String,
+    /// How it was generated.
+    pub generator: host_common::scenario::Generator,
+    /// Its configuration.
+    pub config: policy_core::ScenarioConfig,
+    /// `(L/U + 1)/2`.
+    pub round_robin_age_bound: f64,
+}
+
+/// How the policies of a reproduction were evaluated.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvaluationProtocol {
+    /// Episode mode.
+    pub mode: &'static str,
+    /// Episodes per policy and lambda.
+    pub episodes: u32,
+    /// Base seed.
+    pub seed: u64,
+    /// How episode seeds derive from it.
+    pub episode_seeds: &'static str,
+}
+
+impl ScenarioEntry {
+    pub(super) fn of((u, k, p, f): &(u8, u16, PathBuf, ScenarioFile)) -> Self {
+        ScenarioEntry {
+            uavs: *u,
+            devices: *k,
+            file: p.display().to_string(),
+            scenario_hash: format!("{:08x}", f.scenario_hash),
+            generator: f.generator.clone(),
+            config: f.deployment.config,
+            round_robin_age_bound: eval::rr_bound(&f.deployment),
+        }
+    }
+}
+
 pub(super) fn fmt_row(label: &str, r: &PolicyResult) -> String {
     format!(
         "| {label} | {:.3} | {:.4} | {:.2} | {:.1} | {:.3} |\n",

@@ -168,7 +168,7 @@ pub(super) fn train_one(
 pub(super) fn outcome_of_run_dir(dir: &Path) -> Option<RunOutcome> {
     let last: MetricsRow = rows::last_row(&dir.join("metrics.csv"))?;
     let evals: Vec<EvalRow> = rows::read_all(&dir.join("eval.csv"), EVAL_HEADER).ok()?;
-    let best = evals.iter().filter(|r| r.best == 1).last();
+    let best = evals.iter().rev().find(|r| r.best == 1);
     Some(RunOutcome {
         run_dir: dir.to_path_buf(),
         episodes: last.episode + 1,

@@ -152,6 +152,36 @@ impl NativeLearner {
         })
     }
 
+    /// Global-norm clipping (PyTorch `clip_grad_norm_`), then Adam (PyTorch's formula). The
+    /// clip factor is applied inside the Adam loop; the stored gradient stays unclipped.
+    #[inline(always)]
+    fn clip_and_adam(&mut self) {
+        let mut coef = 1.0f32;
+        if let Some(max_norm) = self.p.max_grad_norm {
+            let norm = sum_squares(&self.grads).sqrt() as f32;
+            coef = (max_norm / (norm + 1e-6)).min(1.0);
+        }
+        self.adam.t += 1;
+        let t = self.adam.t as f64;
+        let bc1 = 1.0 - (self.p.beta1 as f64).powf(t);
+        let bc2_sqrt = (1.0 - (self.p.beta2 as f64).powf(t)).sqrt();
+        let step = (self.p.lr as f64 / bc1) as f32;
+        let inv_bc2_sqrt = (1.0 / bc2_sqrt) as f32;
+        let (b1, b2, eps) = (self.p.beta1, self.p.beta2, self.p.eps);
+        let params = self.online.params_mut();
+        for (((p, &g), m), v) in params
+            .iter_mut()
+            .zip(&self.grads)
+            .zip(&mut self.adam.m)
+            .zip(&mut self.adam.v)
+        {
+            let g = g * coef;
+            *m = flush(b1 * *m + (1.0 - b1) * g);
+            *v = flush(b2 * *v + (1.0 - b2) * g * g);
+            *p -= step * *m / (v.sqrt() * inv_bc2_sqrt + eps);
+        }
+    }
+
     #[inline(always)]
     fn learn_impl(&mut self, batch: &Batch, times: Option<&mut StepTimes>) -> f32 {
         let clock = std::time::Instant::now();
@@ -256,32 +286,7 @@ impl NativeLearner {
         }
         let t_backward = clock.elapsed();
 
-        // Global-norm clipping (PyTorch clip_grad_norm_), then Adam (PyTorch's formula).
-        // The clip factor is applied inside the Adam loop; the stored gradient stays unclipped.
-        let mut coef = 1.0f32;
-        if let Some(max_norm) = self.p.max_grad_norm {
-            let norm = sum_squares(&self.grads).sqrt() as f32;
-            coef = (max_norm / (norm + 1e-6)).min(1.0);
-        }
-        self.adam.t += 1;
-        let t = self.adam.t as f64;
-        let bc1 = 1.0 - (self.p.beta1 as f64).powf(t);
-        let bc2_sqrt = (1.0 - (self.p.beta2 as f64).powf(t)).sqrt();
-        let step = (self.p.lr as f64 / bc1) as f32;
-        let inv_bc2_sqrt = (1.0 / bc2_sqrt) as f32;
-        let (b1, b2, eps) = (self.p.beta1, self.p.beta2, self.p.eps);
-        let params = self.online.params_mut();
-        for (((p, &g), m), v) in params
-            .iter_mut()
-            .zip(&self.grads)
-            .zip(&mut self.adam.m)
-            .zip(&mut self.adam.v)
-        {
-            let g = g * coef;
-            *m = flush(b1 * *m + (1.0 - b1) * g);
-            *v = flush(b2 * *v + (1.0 - b2) * g * g);
-            *p -= step * *m / (v.sqrt() * inv_bc2_sqrt + eps);
-        }
+        self.clip_and_adam();
         if let Some(times) = times {
             let t_all = clock.elapsed();
             times.forward += t_forward.as_secs_f64() * 1e3;
