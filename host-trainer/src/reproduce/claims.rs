@@ -292,3 +292,108 @@ fn claim_tour(base: &[&PointResult]) -> Vec<Claim> {
     });
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result(policy: &str, age: f64, power: f64, reward: f64) -> PolicyResult {
+        PolicyResult {
+            policy: policy.into(),
+            ergodic_age: age,
+            ergodic_power_mw: power,
+            reward_per_episode: reward,
+            episode_len: 50.0,
+            energy_per_update_kj: 0.0,
+            slots: 0,
+            episodes: 0,
+            recharges: vec![],
+        }
+    }
+
+    fn plan(lambdas: &[f32]) -> Plan {
+        let mut p = Plan::new(Fidelity::Test, (2, 100), Some(1), false);
+        p.lambdas = lambdas.to_vec();
+        p
+    }
+
+    /// One point per lambda: GA (age 6.4, 0.05 mW), NN (8.0, 0.01 mW), RW (`rw_reward`) and
+    /// Tour (`tour_reward`) the same at every lambda; the DQN's `(age, power, reward)` given.
+    fn points(
+        plan: &Plan,
+        dqn: &[(f64, f64, f64)],
+        rw_reward: f64,
+        tour_reward: f64,
+    ) -> Vec<PointResult> {
+        plan.lambdas
+            .iter()
+            .zip(dqn)
+            .map(|(&lambda, &(a, p, r))| PointResult {
+                uavs: 2,
+                devices: 100,
+                lambda,
+                dqn: Some(result("dqn", a, p, r)),
+                baselines: vec![
+                    result("rw", 12.0, 0.05, rw_reward),
+                    result("ga", 6.4, 0.05, -300.0),
+                    result("nn", 8.0, 0.01, -400.0),
+                    result("tour", 6.5, 0.03, tour_reward),
+                ],
+            })
+            .collect()
+    }
+
+    fn verdicts(plan: &Plan, points: &[PointResult]) -> Vec<String> {
+        claims(plan, points)
+            .into_iter()
+            .map(|c| c.verdict)
+            .collect()
+    }
+
+    #[test]
+    fn a_clear_win_agrees_with_every_claim_it_is_tested_on() {
+        let p = plan(&[0.0, 25.0, 100.0]);
+        // Age rises and power falls with lambda; GA's age at small lambda (6.5 vs 6.4, within
+        // 10 %), NN's power at the largest (0.011 vs 0.01 mW, within 25 %); reward above RW's and
+        // Tour's at every lambda.
+        let dqn = [
+            (6.5, 0.05, -310.0),
+            (7.0, 0.03, -320.0),
+            (7.6, 0.011, -330.0),
+        ];
+        let v = verdicts(&p, &points(&p, &dqn, -600.0, -400.0));
+        assert_eq!(v, ["agrees", "agrees", "agrees", "not run", "agrees"]);
+    }
+
+    #[test]
+    fn a_loss_differs() {
+        let p = plan(&[0.0, 25.0, 100.0]);
+        // Below RW and Tour everywhere; the same figures at every lambda; far from GA and NN.
+        let dqn = [(9.0, 0.05, -700.0); 3];
+        let v = verdicts(&p, &points(&p, &dqn, -600.0, -400.0));
+        assert_eq!(v, ["differs", "differs", "differs", "not run", "differs"]);
+    }
+
+    #[test]
+    fn a_mixed_result_is_partly() {
+        let p = plan(&[0.0, 25.0, 100.0]);
+        // Above RW at one lambda of three; moves with lambda but power rises (no trade-off);
+        // GA-like age but power far above NN's; above Tour at one lambda.
+        let dqn = [
+            (6.5, 0.02, -350.0),
+            (7.0, 0.03, -650.0),
+            (7.6, 0.05, -700.0),
+        ];
+        let v = verdicts(&p, &points(&p, &dqn, -600.0, -400.0));
+        assert_eq!(v, ["partly", "partly", "partly", "not run", "partly"]);
+    }
+
+    #[test]
+    fn baselines_that_move_with_lambda_break_the_fixed_baseline_claim() {
+        let p = plan(&[0.0, 25.0]);
+        let dqn = [(6.5, 0.05, -310.0), (7.0, 0.02, -320.0)];
+        let mut pts = points(&p, &dqn, -600.0, -400.0);
+        pts[1].baselines[1].ergodic_age = 7.0; // GA differs between the two lambdas.
+        assert_eq!(verdicts(&p, &pts)[1], "differs");
+    }
+}
