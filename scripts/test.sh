@@ -33,6 +33,16 @@ rustup target list --installed | grep -qx thumbv7em-none-eabihf \
 # Missing MCU tools now fail the MCU tests instead of skipping them.
 export MCU_TESTS_REQUIRED=1
 
+step "defmt-print (decodes the defmt variant of the MCU image in tests/tests/mcu_qemu.rs)"
+# A no-op when installed; otherwise built from crates.io (a few minutes on 2 cores). defmt-print 1.x
+# reads the defmt 1 wire format of the image (firmware-sim/mcu/Cargo.lock).
+command -v defmt-print >/dev/null || cargo install --locked --quiet defmt-print
+export MCU_DEFMT_REQUIRED=1
+# The AVX2 int8 kernel test needs an AVX2 CPU: required wherever the CPU reports one.
+if [ "$(uname -m)" = x86_64 ] && grep -qw avx2 /proc/cpuinfo; then
+    export POLICY_CORE_AVX2_REQUIRED=1
+fi
+
 step "MCU image (firmware-sim/mcu, its own workspace): cargo fmt --check, clippy -D warnings"
 (cd firmware-sim/mcu && cargo fmt -- --check \
     && cargo clippy --release -- -D warnings \
@@ -59,7 +69,18 @@ cargo build -p policy-core --release --target thumbv7em-none-eabihf
 cargo build -p policy-core --release --target thumbv6m-none-eabi
 
 step "tests (unit, property, integration, pymavlink referee; burn engine against the native one)"
-cargo test --workspace --release --features host-trainer/burn
+mkdir -p target
+cargo test --workspace --release --features host-trainer/burn 2>&1 | tee target/test.log
+# Every skip prints `SKIPPED: ...` to the real stderr (libtest does not capture it). With the
+# variables above none may remain, except the AVX2 test on a CPU without AVX2.
+skipped=$(grep '^SKIPPED: ' target/test.log || true)
+if [ -z "${POLICY_CORE_AVX2_REQUIRED:-}" ]; then
+    skipped=$(printf '%s\n' "$skipped" | grep -v 'test_avx2_layer_kernel_equals_portable' || true)
+fi
+if [ -n "$skipped" ]; then
+    printf 'error: tests were skipped:\n%s\n' "$skipped" >&2
+    exit 1
+fi
 
 step "docs build without warnings"
 RUSTDOCFLAGS="-D warnings" cargo doc -p policy-core --no-deps --release >/dev/null

@@ -40,9 +40,13 @@ fn pymavlink_decodes_every_frame_of_a_mission() {
     let skip = |why: String| {
         assert!(
             !required,
-            "pymavlink referee required (WIRE_REFEREE_REQUIRED=1), but {why}"
+            "pymavlink_decodes_every_frame_of_a_mission: WIRE_REFEREE_REQUIRED=1 but {why}"
         );
-        eprintln!("skipping the pymavlink referee: {why} (set WIRE_REFEREE_PYTHON)");
+        use std::io::Write as _;
+        let _ = writeln!(
+            std::io::stderr().lock(),
+            "SKIPPED: pymavlink_decodes_every_frame_of_a_mission because {why} (WIRE_REFEREE_PYTHON picks the interpreter); set WIRE_REFEREE_REQUIRED=1 to require it"
+        );
     };
     if !script.exists() {
         return skip(format!("{} does not exist", script.display()));
@@ -399,7 +403,10 @@ fn cli_run_and_replay() {
     );
     assert!(stdout.contains("consistent: no problems found"), "{stdout}");
     let png_bytes = std::fs::read(&png).expect("plot written");
-    assert!(png_bytes.starts_with(b"\x89PNG") && png_bytes.len() > 20_000);
+    assert!(png_bytes.starts_with(b"\x89PNG\r\n\x1a\n") && &png_bytes[12..16] == b"IHDR");
+    let be = |i: usize| u32::from_be_bytes(png_bytes[i..i + 4].try_into().unwrap());
+    // firmware_sim::plot::draw: the map (1000 x 1000) and the legend (400 wide).
+    assert_eq!((be(16), be(20)), (1400, 1000));
 
     // A summary of another mission does not match.
     let other = dir.join("other.json");

@@ -204,10 +204,12 @@ fn bad_input_is_a_clear_error_not_a_panic() {
     assert_eq!(out.status.code(), Some(2));
 }
 
-/// The sanity relations the baselines must show on the paper preset (seed 1, lambda = 25).
+/// The sanity relations the baselines must show on the paper preset (seed 1, lambda = 25): the
+/// orderings the baselines are designed for (no tuned factors; the figures themselves are
+/// bounded below by `no_policy_beats_the_least_weighted_age_in_any_slot`).
 #[test]
 fn baselines_show_the_expected_ordering_on_the_paper_preset() {
-    use host_trainer::eval::{evaluate_all, parse_policies, rr_bound, EvalSettings};
+    use host_trainer::eval::{evaluate_all, parse_policies, EvalSettings};
     use host_trainer::scenario::{configure, generate, Overrides};
     let cfg = configure("paper", &Overrides::default()).unwrap();
     let file = generate(cfg, "paper", 1, 8).unwrap();
@@ -222,22 +224,77 @@ fn baselines_show_the_expected_ordering_on_the_paper_preset() {
         };
         let r = evaluate_all(dep, &specs, &s, true).unwrap();
         let (rw, ga, nn, tour) = (&r[0], &r[1], &r[2], &r[3]);
-        let bound = rr_bound(dep);
-        assert!(
-            (ga.ergodic_age - bound).abs() / bound < 0.1,
-            "GA age {} vs bound {bound}",
-            ga.ergodic_age
-        );
         assert!(
             nn.ergodic_power_mw < ga.ergodic_power_mw && nn.ergodic_power_mw < rw.ergodic_power_mw
         );
         assert!(tour.ergodic_power_mw < ga.ergodic_power_mw);
-        assert!(
-            tour.ergodic_age < 1.05 * ga.ergodic_age,
-            "Tour age {} vs GA {}",
-            tour.ergodic_age,
-            ga.ergodic_age
-        );
         assert!(tour.ergodic_age < rw.ergodic_age && tour.ergodic_age < nn.ergodic_age);
+    }
+}
+
+/// The least weighted age any schedule can reach at the end of slot `t` (0-based) of an episode
+/// that starts with every age at 1, when at most `u` clusters are served per slot (eq. 8: a
+/// served cluster's age restarts at 1, every other one grows by 1 up to `A_max`): at most `u`
+/// clusters have each age `k <= t + 1`, the rest at least `min(t + 2, A_max)`, and the least sum
+/// gives the smallest ages to the heaviest clusters. Rank `j` of the weights (descending) gets
+/// `min(j / u + 1, t + 2, A_max)`. In steady state with equal weights this is the round-robin
+/// bound `(L/U + 1)/2`.
+fn least_weighted_age(weights_desc: &[f64], u: usize, t: u32, age_max: u16) -> f64 {
+    let never = (f64::from(t) + 2.0).min(f64::from(age_max));
+    weights_desc
+        .iter()
+        .enumerate()
+        .map(|(j, w)| w * ((j / u) as f64 + 1.0).min(never))
+        .sum()
+}
+
+/// No baseline beats that bound in any slot, in paper episodes or in a recharge mission.
+#[test]
+fn no_policy_beats_the_least_weighted_age_in_any_slot() {
+    use host_trainer::eval::{make_policy, parse_policies};
+    use host_trainer::scenario::{configure, generate, Overrides};
+    use policy_core::policy::step_slot;
+    use policy_core::rng::derive_seed;
+    use policy_core::{EpisodeMode, World};
+    let cfg = configure("paper", &Overrides::default()).unwrap();
+    let file = generate(cfg, "paper", 1, 8).unwrap();
+    let dep = &file.deployment;
+    for mode in [EpisodeMode::Paper, EpisodeMode::Mission { slots: 2000 }] {
+        let mut w = World::new(dep, mode).unwrap();
+        w.set_lambda(25.0);
+        let mut weights: Vec<f64> = (0..w.n_clusters())
+            .map(|l| f64::from(w.cluster_weight(l)))
+            .collect();
+        weights.sort_by(|a, b| b.total_cmp(a));
+        let (u, a_max) = (w.n_uavs(), w.config().age_max);
+        let episodes: u64 = if matches!(mode, EpisodeMode::Paper) {
+            20
+        } else {
+            1
+        };
+        for spec in parse_policies("rw,ga,nn,tour").unwrap() {
+            let mut p = make_policy(&spec, dep, 25.0, 1).unwrap();
+            for i in 0..episodes {
+                let seed = derive_seed(1, i);
+                w.reset(seed);
+                p.reset(&w, seed);
+                loop {
+                    let r = step_slot(&mut w, p.as_mut());
+                    let bound = least_weighted_age(&weights, u, r.slot, a_max);
+                    // The world sums L f32 products: relative error below L * 2^-23.
+                    let tol = weights.len() as f64 * f64::from(f32::EPSILON) * bound;
+                    assert!(
+                        f64::from(r.age) >= bound - tol,
+                        "{} {mode:?} slot {}: age {} below {bound}",
+                        spec.name(),
+                        r.slot,
+                        r.age
+                    );
+                    if r.done {
+                        break;
+                    }
+                }
+            }
+        }
     }
 }

@@ -4,10 +4,12 @@
 
 use std::path::PathBuf;
 
+use host_trainer::eval::{evaluate, EvalSettings};
 use host_trainer::export::{layers_of_f32_blob, quantise_layers, ExportSettings};
 use host_trainer::scenario::{configure, generate, Overrides, ScenarioFile};
 use policy_core::blob::BlobError;
-use policy_core::policy::QNetPolicy;
+use policy_core::policy::{Policy, QNetPolicy};
+use policy_core::{Action, ActionMask, World, MAX_OBS};
 
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -17,6 +19,66 @@ fn fixture(name: &str) -> PathBuf {
 
 fn scenario() -> ScenarioFile {
     ScenarioFile::load(&fixture("paper-seed1.json")).unwrap()
+}
+
+/// A Q-network policy that counts its decisions and checks that the network itself (before
+/// the shield's fallback) only ever picks a legal action.
+struct Watched<'a> {
+    inner: QNetPolicy<'a>,
+    decisions: u64,
+}
+
+impl<'a> Watched<'a> {
+    fn new(inner: QNetPolicy<'a>) -> Self {
+        Self {
+            inner,
+            decisions: 0,
+        }
+    }
+}
+
+impl Policy for Watched<'_> {
+    fn name(&self) -> &'static str {
+        "watched"
+    }
+
+    fn decide(&mut self, w: &World, u: usize, m: &ActionMask) -> Action {
+        let mut obs = [0.0f32; MAX_OBS];
+        let n = w.observe(u, &mut obs);
+        let raw = self
+            .inner
+            .network()
+            .decide(&obs[..n], |a| m.is_legal_index(a))
+            .expect("the network runs on the world's observation");
+        if let Some(a) = raw {
+            assert!(
+                m.is_legal_index(a),
+                "{} picked illegal action {a}",
+                self.inner.name()
+            );
+        }
+        self.decisions += 1;
+        self.inner.decide(w, u, m)
+    }
+}
+
+/// `got` as pretty JSON against `tests/fixtures/<name>`; `UPDATE_FIXTURES=1` rewrites the file.
+/// A changed figure is then a reviewed diff of a committed file, not a re-tuned bound.
+fn golden(name: &str, got: &impl serde::Serialize) {
+    let path = fixture(name);
+    let text = serde_json::to_string_pretty(got).unwrap() + "\n";
+    if std::env::var("UPDATE_FIXTURES").is_ok_and(|v| v == "1") {
+        std::fs::write(&path, &text).unwrap();
+        return;
+    }
+    let want = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (create it with UPDATE_FIXTURES=1)", path.display()));
+    assert_eq!(
+        text,
+        want,
+        "{} differs; if intended, rerun with UPDATE_FIXTURES=1 and commit the diff",
+        path.display()
+    );
 }
 
 /// policy-core's f32 forward against burn's (the burn engine is a cargo feature).
@@ -94,23 +156,30 @@ fn int8_tracks_float_over_evaluation_rollouts() {
         "fixture int8 vs f32: agreement {:.4} over {} decisions, d_age {:+.4}, d_power {:+.4}",
         a.agreement, a.decisions, a.rel_delta_age, a.rel_delta_power
     );
-    // Measured on this fixture (a small 32x32 policy, held-out age 7.47, power 0.032 mW):
-    // agreement 0.941 on the greedy trajectories and 0.927 on held-out perturbed ones, age
-    // +3.1 %, power -0.65 % (format version 1: 0.898, +2.2 %, -2.8 %). The bounds leave a
-    // little room, no more.
-    assert!(a.decisions > 10_000 && a.perturbed_decisions > 10_000);
-    assert!(a.agreement >= 0.92, "agreement {}", a.agreement);
-    assert!(
-        a.perturbed_agreement >= 0.91,
-        "perturbed agreement {}",
-        a.perturbed_agreement
-    );
-    assert!(a.rel_delta_age.abs() <= 0.04, "age {}", a.rel_delta_age);
-    assert!(
-        a.rel_delta_power.abs() <= 0.02,
-        "power {}",
-        a.rel_delta_power
-    );
+    // (1) Exact: the check's rollouts are `host-trainer eval` of each blob, bit for bit.
+    let settings = EvalSettings {
+        episodes: s.eval_episodes,
+        lambda: s.lambda,
+        mission_slots: None,
+        seed: s.seed,
+    };
+    let dep = &file.deployment;
+    let mut float = Watched::new(QNetPolicy::from_blob(&q.f32_blob, dep).unwrap());
+    let rf = evaluate(dep, &mut float, "f32".into(), &settings, || {}).unwrap();
+    let mut int8 = Watched::new(QNetPolicy::from_blob(&q.int8_blob, dep).unwrap());
+    let ri = evaluate(dep, &mut int8, "int8".into(), &settings, || {}).unwrap();
+    assert!(a.agreed <= a.decisions && a.perturbed_agreed <= a.perturbed_decisions);
+    assert_eq!(rf.ergodic_age.to_bits(), a.float_age.to_bits());
+    assert_eq!(rf.ergodic_power_mw.to_bits(), a.float_power_mw.to_bits());
+    assert_eq!(ri.ergodic_age.to_bits(), a.int8_age.to_bits());
+    assert_eq!(ri.ergodic_power_mw.to_bits(), a.int8_power_mw.to_bits());
+    // (2) Invariant (asserted inside `Watched`): neither network ever picks an illegal action,
+    // and no forward pass failed.
+    assert_eq!((float.inner.failures, int8.inner.failures), (0, 0));
+    assert!(float.decisions > 0 && int8.decisions > 0);
+    // (3) Regression: every count and ratio equals the committed summary, regenerated with
+    // the blob (`UPDATE_FIXTURES=1`, see tests/fixtures/README.md).
+    golden("fixture-h32.agreement.json", a);
     // Out-of-range settings are refused with a message, not a panic.
     for bad in [
         ExportSettings {

@@ -108,7 +108,15 @@ fn assert_run_folder(run: &std::path::Path) -> usize {
         rows[0],
         "episode,global_slot,learn_steps,reward,length,age,power,epsilon,loss,slots_per_s,wall_s"
     );
-    assert!(rows.len() >= 6, "300 slots hold several paper episodes");
+    // Episodes tile the slots: each row's global_slot is the previous one plus its length.
+    let mut prev = 0u64;
+    for r in &rows[1..] {
+        let f: Vec<&str> = r.split(',').collect();
+        let (slot, len): (u64, u64) = (f[1].parse().unwrap(), f[4].parse().unwrap());
+        assert!(len >= 1, "{r}");
+        assert_eq!(slot, prev + len, "row {r}");
+        prev = slot;
+    }
     let last: Vec<&str> = rows.last().unwrap().split(',').collect();
     assert_eq!(last.len(), 11);
     assert!(last[1].parse::<u64>().unwrap() >= 300);

@@ -11,8 +11,10 @@
 //! another scenario is refused by the image with exit status 1.
 //!
 //! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/test.sh`
-//! installs both). Without them the tests print why and pass, unless
-//! `MCU_TESTS_REQUIRED=1`, which turns a missing tool into a failure.
+//! installs both). Without them the tests print a `SKIPPED:` line and pass, unless
+//! `MCU_TESTS_REQUIRED=1`, which turns a missing tool into a failure (the defmt test also
+//! needs `defmt-print`: `MCU_DEFMT_REQUIRED=1`). `scripts/test.sh` sets both and fails on any
+//! `SKIPPED:` line.
 //!
 //! The release build links only if no panic is reachable anywhere in the image; when it
 //! fails for that reason, the test rebuilds with the reporting handler and lists the call
@@ -50,8 +52,19 @@ fn mcu_dir() -> PathBuf {
     repo().join("firmware-sim/mcu")
 }
 
-fn required() -> bool {
-    std::env::var("MCU_TESTS_REQUIRED").is_ok_and(|v| v == "1")
+/// Lets a test that cannot run here pass with a `SKIPPED:` line, or fails it when `var=1`. The
+/// line goes straight to stderr: libtest hides a passing test's `eprintln!`, and
+/// `scripts/test.sh` fails on any `SKIPPED:` line it finds.
+fn skip(test: &str, reason: &str, var: &str) {
+    assert!(
+        !std::env::var(var).is_ok_and(|v| v == "1"),
+        "{test}: {var}=1 but {reason}"
+    );
+    use std::io::Write as _;
+    let _ = writeln!(
+        std::io::stderr().lock(),
+        "SKIPPED: {test} because {reason}; set {var}=1 to require it"
+    );
 }
 
 /// What is missing to build and run the image, if anything.
@@ -79,13 +92,13 @@ fn missing_tools() -> Option<String> {
     None
 }
 
-/// Skips (returns false) or, with `MCU_TESTS_REQUIRED=1`, fails when a tool is missing.
-fn tools_present() -> bool {
+/// Whether the image can be built and run here; otherwise [`skip`]s `test` (a failure with
+/// `MCU_TESTS_REQUIRED=1`).
+fn tools_present(test: &str) -> bool {
     match missing_tools() {
         None => true,
-        Some(why) if required() => panic!("MCU_TESTS_REQUIRED=1 but {why}"),
         Some(why) => {
-            eprintln!("skipped: {why}");
+            skip(test, &why, "MCU_TESTS_REQUIRED");
             false
         }
     }
@@ -487,8 +500,8 @@ fn host_report(
 }
 
 /// Flies one mission on both sides and compares every line.
-fn compare(policy: Fly<'_>, slots: u32, seed: u64, lambda: u32) {
-    if !tools_present() {
+fn compare(test: &str, policy: Fly<'_>, slots: u32, seed: u64, lambda: u32) {
+    if !tools_present(test) {
         return;
     }
     let elf = image();
@@ -536,12 +549,24 @@ fn compare(policy: Fly<'_>, slots: u32, seed: u64, lambda: u32) {
 
 #[test]
 fn mcu_tour_mission_matches_host() {
-    compare(Fly::Baseline(BaselineKind::Tour), 2000, 1, 25);
+    compare(
+        "mcu_tour_mission_matches_host",
+        Fly::Baseline(BaselineKind::Tour),
+        2000,
+        1,
+        25,
+    );
 }
 
 #[test]
 fn mcu_ga_mission_matches_host() {
-    compare(Fly::Baseline(BaselineKind::Ga), 1000, 7, 25);
+    compare(
+        "mcu_ga_mission_matches_host",
+        Fly::Baseline(BaselineKind::Ga),
+        1000,
+        7,
+        25,
+    );
 }
 
 /// The int8 Q-network (`QNetPolicy` over the embedded fixture blob) decides and frames
@@ -556,13 +581,25 @@ fn mcu_int8_qnet_mission_matches_host() {
         mcu_scenario == blob_scenario,
         "the image's scenario must be the one the fixture blob was trained on"
     );
-    compare(Fly::Dqn(&blob), 2000, 1, 25);
-    compare(Fly::Dqn(&blob), 500, 9, 40);
+    compare(
+        "mcu_int8_qnet_mission_matches_host",
+        Fly::Dqn(&blob),
+        2000,
+        1,
+        25,
+    );
+    compare(
+        "mcu_int8_qnet_mission_matches_host",
+        Fly::Dqn(&blob),
+        500,
+        9,
+        40,
+    );
 }
 
 #[test]
 fn mcu_rejects_a_bad_command_line_with_status_1() {
-    if !tools_present() {
+    if !tools_present("mcu_rejects_a_bad_command_line_with_status_1") {
         return;
     }
     let (status, out) = qemu(image(), "policy=sac");
@@ -616,7 +653,7 @@ fn blob_for_another_scenario(dep: &Deployment) -> Vec<u8> {
 /// knows no baseline.
 #[test]
 fn mcu_refuses_a_blob_for_another_scenario_with_status_1() {
-    if !tools_present() {
+    if !tools_present("mcu_refuses_a_blob_for_another_scenario_with_status_1") {
         return;
     }
     let dep = deployment();
@@ -651,11 +688,12 @@ fn mcu_refuses_a_blob_for_another_scenario_with_status_1() {
 }
 
 /// The `defmt` variant (feature `defmt`: binary frames over semihosting) decodes, with
-/// `defmt-print`, to the same report as the text variant. Runs only where `defmt-print` is
-/// installed (`cargo install defmt-print`); it is not part of `MCU_TESTS_REQUIRED`.
+/// `defmt-print`, to the same report as the text variant. Needs `defmt-print`
+/// (`cargo install --locked defmt-print`); `MCU_DEFMT_REQUIRED=1` turns its absence into a
+/// failure.
 #[test]
 fn mcu_defmt_variant_decodes_to_the_text_report() {
-    if !tools_present() {
+    if !tools_present("mcu_defmt_variant_decodes_to_the_text_report") {
         return;
     }
     let has_decoder = Command::new("defmt-print")
@@ -665,7 +703,11 @@ fn mcu_defmt_variant_decodes_to_the_text_report() {
         .status()
         .is_ok_and(|s| s.success());
     if !has_decoder {
-        eprintln!("skipped: defmt-print is not installed (cargo install defmt-print)");
+        skip(
+            "mcu_defmt_variant_decodes_to_the_text_report",
+            "defmt-print is not installed (cargo install --locked defmt-print)",
+            "MCU_DEFMT_REQUIRED",
+        );
         return;
     }
     let text_elf = image();

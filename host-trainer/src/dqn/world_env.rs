@@ -226,8 +226,15 @@ mod tests {
     #[test]
     fn paper_episodes_end_and_missions_recharge() {
         let d = dep("paper");
-        for (mode, min_len) in [
-            (EpisodeMode::Paper, 30),
+        // Action 0 (hover, no uplink) is always legal first: both UAVs hover on their depots,
+        // so the margin is the battery; each slot costs the hover quanta, and the episode ends
+        // after the first slot that leaves the margin below the recharge threshold.
+        let probe = WorldEnv::new(&d, EpisodeMode::Paper, 0.0).unwrap();
+        let hover = probe.world().costs().slot_cost(false, false, 0.0);
+        let full = i32::from(d.config.battery_quanta);
+        let paper_len = ((full - probe.world().recharge_threshold()) / hover + 1) as u32;
+        for (mode, want_len) in [
+            (EpisodeMode::Paper, paper_len),
             (EpisodeMode::Mission { slots: 300 }, 300),
         ] {
             let mut env = WorldEnv::new(&d, mode, 0.0).unwrap();
@@ -252,9 +259,8 @@ mod tests {
                 }
                 assert!(len <= 10_000);
             }
-            assert!(len >= min_len, "{mode:?}: {len}");
-            if let EpisodeMode::Mission { slots } = mode {
-                assert_eq!(len, slots);
+            assert_eq!(len, want_len, "{mode:?}");
+            if let EpisodeMode::Mission { .. } = mode {
                 assert!(inactive > 0, "a UAV landed to recharge");
             }
         }

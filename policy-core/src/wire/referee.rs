@@ -308,8 +308,15 @@ fn test_generated_frames_decode_back() {
 fn test_pymavlink_referee() {
     let required = std::env::var("WIRE_REFEREE_REQUIRED").is_ok_and(|v| v == "1");
     let skip = |why: &str| {
-        assert!(!required, "pymavlink referee required but {why}");
-        std::eprintln!("skipping pymavlink referee: {why}");
+        assert!(
+            !required,
+            "test_pymavlink_referee: WIRE_REFEREE_REQUIRED=1 but {why}"
+        );
+        use std::io::Write as _;
+        let _ = std::writeln!(
+            std::io::stderr().lock(),
+            "SKIPPED: test_pymavlink_referee because {why}; set WIRE_REFEREE_REQUIRED=1 to require it"
+        );
     };
     let python = std::env::var("WIRE_REFEREE_PYTHON").unwrap_or_else(|_| "python3".into());
     let script = std::env::var("WIRE_REFEREE_SCRIPT")

@@ -141,7 +141,10 @@ fn paper_episode_ends_when_a_uav_must_recharge() {
         }
         assert!(slots < 1000);
     }
-    assert!(w.uavs().iter().any(|s| w.margin(s.cell, s.battery) < 6));
+    assert!(w
+        .uavs()
+        .iter()
+        .any(|s| w.margin(s.cell, s.battery) < w.recharge_threshold()));
     assert!(w.uavs().iter().all(|s| w.margin(s.cell, s.battery) >= 0));
     assert!(!w.needs_decision(0));
 }

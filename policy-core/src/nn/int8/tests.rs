@@ -44,7 +44,18 @@ fn test_avx2_layer_kernel_equals_portable() {
         }
         let mut acc = [0i32; MAX_WIDTH];
         if !x86::dots(&w, n, &x, &mut acc) {
-            return; // No AVX2 on this CPU: the portable kernel is the only one.
+            // No AVX2 on this CPU: the portable kernel is the only one.
+            let var = "POLICY_CORE_AVX2_REQUIRED";
+            assert!(
+                !std::env::var(var).is_ok_and(|v| v == "1"),
+                "test_avx2_layer_kernel_equals_portable: {var}=1 but the CPU has no AVX2"
+            );
+            use std::io::Write as _;
+            let _ = writeln!(
+                std::io::stderr().lock(),
+                "SKIPPED: test_avx2_layer_kernel_equals_portable because the CPU has no AVX2; set {var}=1 to require it"
+            );
+            return;
         }
         for (o, row) in w.chunks(n).enumerate() {
             assert_eq!(acc[o], portable::dot_i8(row, &x), "n {n} row {o}");
