@@ -127,8 +127,8 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
     };
     let blob: Option<&'static [u8]> = match &model {
         Some(p) => {
-            let bytes = std::fs::read(p)
-                .with_context(|| format!("cannot read model blob {}", p.display()))?;
+            // About twice the largest blob the format holds (8 f32 layers of 512 x 512).
+            let bytes = host_common::fsio::read_capped(p, 16 << 20, "model blob")?;
             // Borrowed for the whole mission, as from flash on the MCU.
             Some(Box::leak(bytes.into_boxed_slice()))
         }
@@ -223,8 +223,8 @@ fn cmd_replay(a: ReplayArgs) -> Result<bool> {
         plot_slots,
         jsonl,
     } = a;
-    let bytes =
-        std::fs::read(&frames).with_context(|| format!("cannot read {}", frames.display()))?;
+    // Frames of a mission of 10^6 slots of 8 UAVs are far below this.
+    let bytes = host_common::fsio::read_capped(&frames, 4 << 30, "frame file")?;
     let r = Replay::decode(&bytes);
     let file = scenario.as_deref().map(ScenarioFile::load).transpose()?;
     let checked = file.as_ref().map(|f| replay::check(&r, &f.deployment));

@@ -1,26 +1,228 @@
-//! Small file helpers.
+//! The one way the host tools write a result file.
 
+use std::fs::{self, File, OpenOptions};
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 
-/// Writes `bytes` to `path` atomically: a temporary file beside it, synced, then renamed.
+/// Writes `bytes` to `path` so that no reader ever sees a partial file, and what `path` names
+/// keeps its kind:
+///
+/// - a new path or a regular file: a hidden temporary file beside it (`.NAME.tmpPID`), written,
+///   synced, then renamed over it; the temporary file is removed on any failure;
+/// - a symbolic link: followed; the file it points to is written as above (the link stays);
+/// - an existing file that is not a regular one (a device such as `/dev/null` or `/dev/full`,
+///   a FIFO): written into directly, since a rename would replace the node;
+/// - a directory: refused.
+///
+/// Missing parent folders are created. Every error names the path.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let target = resolve(path)?;
+    match fs::metadata(&target) {
+        Ok(m) if m.is_dir() => bail!("cannot write {}: it is a directory", path.display()),
+        Ok(m) if !m.is_file() => {
+            let mut f = OpenOptions::new()
+                .write(true)
+                .open(&target)
+                .with_context(|| format!("cannot open {}", path.display()))?;
+            return f
+                .write_all(bytes)
+                .and_then(|()| f.flush())
+                .with_context(|| format!("cannot write {}", path.display()));
+        }
+        _ => {}
     }
-    let tmp = path.with_extension(format!(
-        "{}.tmp{}",
-        path.extension().and_then(|e| e.to_str()).unwrap_or(""),
-        std::process::id()
-    ));
-    {
-        let mut f = std::fs::File::create(&tmp)
-            .with_context(|| format!("cannot create {}", tmp.display()))?;
+    let name = target
+        .file_name()
+        .with_context(|| format!("cannot write {}: no file name", path.display()))?;
+    let dir = target
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(format!(".tmp{}", std::process::id()));
+    let tmp = Temp(dir.join(tmp_name));
+    let write = || -> std::io::Result<()> {
+        let mut f = File::create(&tmp.0)?;
         f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+        f.sync_all()
+    };
+    write().with_context(|| format!("cannot write {}", path.display()))?;
+    fs::rename(&tmp.0, &target).with_context(|| format!("cannot write {}", path.display()))?;
+    std::mem::forget(tmp);
     Ok(())
+}
+
+/// Reads at most `max` bytes of `path` (a scenario, a blob, a frame file): a larger input,
+/// such as `/dev/zero`, is an error naming the file, not an unbounded allocation. `what` names
+/// the expected kind of file in the message.
+pub fn read_capped(path: &Path, max: u64, what: &str) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let f = File::open(path).with_context(|| format!("cannot read {what} {}", path.display()))?;
+    let mut bytes = Vec::new();
+    f.take(max + 1)
+        .read_to_end(&mut bytes)
+        .with_context(|| format!("cannot read {what} {}", path.display()))?;
+    if bytes.len() as u64 > max {
+        bail!(
+            "{} is larger than {max} bytes: not a {what}",
+            path.display()
+        );
+    }
+    Ok(bytes)
+}
+
+/// The path a write to `path` lands on: `path`, or the file a symbolic link points to.
+fn resolve(path: &Path) -> Result<PathBuf> {
+    let mut p = path.to_path_buf();
+    // A bounded walk: a link loop ends in an error, not a hang.
+    for _ in 0..40 {
+        match fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let to = fs::read_link(&p)
+                    .with_context(|| format!("cannot read the link {}", p.display()))?;
+                p = match p.parent() {
+                    Some(dir) if to.is_relative() => dir.join(to),
+                    _ => to,
+                };
+            }
+            _ => return Ok(p),
+        }
+    }
+    bail!(
+        "cannot write {}: too many levels of symbolic links",
+        path.display()
+    )
+}
+
+/// A temporary file that is removed unless the write succeeded (then it was renamed away).
+struct Temp(PathBuf);
+
+impl Drop for Temp {
+    fn drop(&mut self) {
+        let _ = fs::remove_file(&self.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("fsio-{}-{name}", std::process::id()));
+        let _ = fs::remove_dir_all(&d);
+        fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn leftovers(d: &Path) -> Vec<String> {
+        fs::read_dir(d)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains(".tmp"))
+            .collect()
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn reads_are_capped() {
+        let err = format!(
+            "{:#}",
+            read_capped(Path::new("/dev/zero"), 1 << 20, "scenario file").unwrap_err()
+        );
+        assert!(
+            err.contains("/dev/zero") && err.contains("not a scenario file"),
+            "{err}"
+        );
+        let d = dir("cap");
+        let p = d.join("small");
+        fs::write(&p, b"0123456789").unwrap();
+        assert_eq!(read_capped(&p, 10, "x").unwrap(), b"0123456789");
+        assert!(read_capped(&p, 9, "x").is_err());
+        fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn writes_replace_regular_files_whole_and_create_folders() {
+        let d = dir("regular");
+        let p = d.join("sub/out.json");
+        write_atomic(&p, b"first").unwrap();
+        write_atomic(&p, b"second").unwrap();
+        assert_eq!(fs::read(&p).unwrap(), b"second");
+        assert!(leftovers(&d.join("sub")).is_empty());
+        fs::remove_dir_all(&d).ok();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn links_are_followed_and_stay_links() {
+        let d = dir("link");
+        let target = d.join("target.json");
+        fs::write(&target, b"old").unwrap();
+        let link = d.join("link.json");
+        std::os::unix::fs::symlink("target.json", &link).unwrap();
+        write_atomic(&link, b"new").unwrap();
+        assert!(fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert_eq!(fs::read(&target).unwrap(), b"new");
+        assert!(leftovers(&d).is_empty());
+        fs::remove_dir_all(&d).ok();
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn devices_are_written_into_not_replaced() {
+        use std::os::unix::fs::FileTypeExt;
+        write_atomic(Path::new("/dev/null"), b"x").unwrap();
+        let err = format!(
+            "{:#}",
+            write_atomic(Path::new("/dev/full"), b"x").unwrap_err()
+        );
+        assert!(err.contains("/dev/full"), "{err}");
+        for dev in ["/dev/null", "/dev/full"] {
+            assert!(
+                fs::metadata(dev).unwrap().file_type().is_char_device(),
+                "{dev}"
+            );
+        }
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_fifo_is_written_into() {
+        use std::os::unix::fs::FileTypeExt;
+        let d = dir("fifo");
+        let fifo = d.join("pipe");
+        let ok = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .is_ok_and(|s| s.success());
+        assert!(ok, "mkfifo");
+        let reader = {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || fs::read(&fifo).unwrap())
+        };
+        write_atomic(&fifo, b"through the pipe").unwrap();
+        assert_eq!(reader.join().unwrap(), b"through the pipe");
+        assert!(fs::metadata(&fifo).unwrap().file_type().is_fifo());
+        assert!(leftovers(&d).is_empty());
+        fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn a_directory_is_refused_and_nothing_is_left_behind() {
+        let d = dir("dir");
+        let target = d.join("out");
+        fs::create_dir_all(&target).unwrap();
+        let err = format!("{:#}", write_atomic(&target, b"x").unwrap_err());
+        assert!(err.contains("directory") && err.contains("out"), "{err}");
+        assert!(leftovers(&d).is_empty());
+        fs::remove_dir_all(&d).ok();
+    }
 }

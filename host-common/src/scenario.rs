@@ -9,6 +9,9 @@ use anyhow::{bail, Context, Result};
 use policy_core::Deployment;
 use serde::{Deserialize, Serialize};
 
+/// The largest scenario file read (the largest deployment policy-core holds is far smaller).
+pub const MAX_SCENARIO_BYTES: u64 = 16 << 20;
+
 /// The `format` string of scenario files.
 pub const FORMAT: &str = "uav-aoi-scenario";
 /// The scenario file version this build writes and reads.
@@ -45,8 +48,9 @@ pub struct ScenarioFile {
 impl ScenarioFile {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<ScenarioFile> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read scenario file {}", path.display()))?;
+        let bytes = crate::fsio::read_capped(path, MAX_SCENARIO_BYTES, "scenario file")?;
+        let text = String::from_utf8(bytes)
+            .with_context(|| format!("{} is not a valid scenario file", path.display()))?;
         let file: ScenarioFile = serde_json::from_str(&text)
             .with_context(|| format!("{} is not a valid scenario file", path.display()))?;
         if file.format != FORMAT {

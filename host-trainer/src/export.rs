@@ -228,6 +228,12 @@ pub fn quantise_layers(
     if !(0.0..=1.0).contains(&s.calib_epsilon) {
         bail!("--calib-epsilon must be in [0, 1], got {}", s.calib_epsilon);
     }
+    if s.eval_episodes == 0 {
+        bail!("--eval-episodes must be at least 1 (the agreement is measured on them)");
+    }
+    if !s.lambda.is_finite() || s.lambda < 0.0 {
+        bail!("--lambda must be a finite number >= 0, got {}", s.lambda);
+    }
     let fp = dep.fingerprint();
     let f32_blob = quant::write_f32_blob(&fp, layers)
         .map_err(|e| anyhow::anyhow!("writing the f32 blob: {e}"))?;

@@ -256,17 +256,29 @@ fn train_point(
     lambda: f32,
     budget: RunBudget,
 ) -> Result<serde_json::Value> {
-    Ok(if o.reuse && run_dir.join("best.ckpt").is_file() {
-        eprintln!("sweep: reusing {}", run_dir.display());
-        json!({"reused": true})
+    let has_run = run_dir.join("latest.ckpt").is_file();
+    if has_run && !o.reuse {
+        bail!(
+            "{} already holds a run; pass --reuse to keep finished points and resume unfinished ones, or choose another --out",
+            run_dir.display()
+        );
+    }
+    // A point is finished only when its budget is spent; an interrupted one resumes.
+    let finished = has_run && training::run_finished(run_dir, &budget) == Some(true);
+    Ok(if finished {
+        eprintln!("sweep: reusing {} (budget spent)", run_dir.display());
+        json!({"reused": true, "budget_spent": true})
     } else {
+        if has_run {
+            eprintln!("sweep: resuming {} (budget not spent)", run_dir.display());
+        }
         let opts = TrainOptions {
             scenario: scen_path.to_path_buf(),
             lambda,
             out: run_dir.to_path_buf(),
             budget,
-            seed: Some(o.seed),
-            resume: false,
+            seed: if has_run { None } else { Some(o.seed) },
+            resume: has_run,
             mission_slots: o.mission_slots,
             quiet: o.quiet,
             command_line: o.command_line.clone(),

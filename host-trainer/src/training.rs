@@ -87,7 +87,8 @@ impl RunBudget {
         }
     }
 
-    fn reached(&self, episodes: u64, slots: u64, wall_s: f64) -> bool {
+    /// Whether a run at `episodes`, `slots` and `wall_s` has spent this budget.
+    pub fn reached(&self, episodes: u64, slots: u64, wall_s: f64) -> bool {
         self.episodes.is_some_and(|e| episodes >= e)
             || self.slots.is_some_and(|s| slots >= s)
             || self.minutes.is_some_and(|m| wall_s >= m * 60.0)
@@ -297,6 +298,8 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     let file = ScenarioFile::load(&o.scenario)?;
     let dep = &file.deployment;
     check_options(o)?;
+    // Held until the run returns: a second process on the same folder stops here.
+    let _lock = lock_run_folder(&o.out)?;
     let hash = hash_hex(dep.scenario_hash());
     let latest = o.out.join("latest.ckpt");
     let env = WorldEnv::new(dep, mode_of(o.mission_slots), o.lambda)?;
@@ -411,6 +414,43 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
         best_slot: cb.meta.best_slot,
         last_eval: cb.last_eval,
     })
+}
+
+/// An exclusive lock on a run folder (its file `.lock`), released when dropped.
+#[derive(Debug)]
+pub struct RunLock(#[allow(dead_code)] std::fs::File);
+
+/// Takes the run folder's lock (creating the folder): two `train` processes never share one
+/// folder; the second is refused with a message.
+pub fn lock_run_folder(dir: &std::path::Path) -> Result<RunLock> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create run folder {}", dir.display()))?;
+    let path = dir.join(".lock");
+    let f = OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("cannot open {}", path.display()))?;
+    match f.try_lock() {
+        Ok(()) => Ok(RunLock(f)),
+        Err(std::fs::TryLockError::WouldBlock) => bail!(
+            "{} is in use by another host-trainer run (it holds {}); wait for it to finish or choose another --out",
+            dir.display(),
+            path.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(e).with_context(|| format!("cannot lock {}", path.display()))
+        }
+    }
+}
+
+/// Whether the run in `dir` has spent `budget` (from the last row of its `metrics.csv`):
+/// `Some(false)` when it stopped short of it (it can resume), `None` when the folder holds no
+/// readable run.
+pub fn run_finished(dir: &std::path::Path, budget: &RunBudget) -> Option<bool> {
+    let last: MetricsRow = rows::last_row(&dir.join("metrics.csv"))?;
+    Some(budget.reached(last.episode + 1, last.global_slot, last.wall_s))
 }
 
 /// The options' ranges, checked before anything is loaded or written.

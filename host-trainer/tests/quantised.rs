@@ -190,9 +190,17 @@ fn int8_tracks_float_over_evaluation_rollouts() {
             calib_episodes: 0,
             ..s.clone()
         },
+        ExportSettings {
+            eval_episodes: 0,
+            ..s.clone()
+        },
+        ExportSettings {
+            lambda: f32::NAN,
+            ..s.clone()
+        },
     ] {
         let err = quantise_layers(&layers, &file.deployment, &bad).unwrap_err();
-        assert!(err.to_string().contains("--calib-"), "{err}");
+        assert!(err.to_string().contains("must"), "{err}");
     }
     // The export is deterministic: it reproduces the shipped int8 blob byte for byte.
     let shipped = std::fs::read(fixture("fixture-h32.bin")).unwrap();

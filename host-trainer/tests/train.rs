@@ -263,25 +263,49 @@ fn a_tiny_sweep_reports_dqn_and_baseline_points() {
     let scen = scenario(&d, "scenario.json", "1");
     let settings = small_settings(&d);
     let out = d.join("sweep");
-    let text = ok(bin()
-        .args(["sweep", "--quiet", "--lambdas", "0,50", "--slots", "150"])
-        .args([
-            "--eval-episodes",
-            "3",
-            "--eval-every",
-            "100",
-            "--heldout-episodes",
-            "1",
-        ])
-        .arg("--scenario")
-        .arg(&scen)
-        .arg("--out")
-        .arg(&out)
-        .arg("--dqn-config")
-        .arg(&settings)
-        .output()
-        .unwrap());
+    let sweep = |slots: &str, reuse: bool| {
+        let mut c = bin();
+        c.args(["sweep", "--quiet", "--lambdas", "0,50", "--slots", slots])
+            .args([
+                "--eval-episodes",
+                "3",
+                "--eval-every",
+                "100",
+                "--heldout-episodes",
+                "1",
+            ])
+            .arg("--scenario")
+            .arg(&scen)
+            .arg("--out")
+            .arg(&out)
+            .arg("--dqn-config")
+            .arg(&settings);
+        if reuse {
+            c.arg("--reuse");
+        }
+        c.output().unwrap()
+    };
+    let text = ok(sweep("150", false));
     assert!(text.contains("2 point(s)"), "{text}");
+    // Again without --reuse: refused, naming the flag that exists.
+    let e = fails(sweep("150", false));
+    assert!(e.contains("--reuse") && !e.contains("--resume"), "{e}");
+    // A larger budget with --reuse: the points' budgets are not spent, so they resume (and
+    // are not counted as finished); the same budget again reuses them.
+    let out_text = sweep("300", true);
+    let err = String::from_utf8_lossy(&out_text.stderr).to_string();
+    ok(out_text);
+    assert_eq!(err.matches("resuming").count(), 2, "{err}");
+    let rows = csv_rows(&out.join("u2_k100_l0").join("metrics.csv"));
+    let last: Vec<&str> = rows.last().unwrap().split(',').collect();
+    assert!(
+        last[1].parse::<u64>().unwrap() >= 300,
+        "resumed to the new budget"
+    );
+    let again = sweep("300", true);
+    let err = String::from_utf8_lossy(&again.stderr).to_string();
+    ok(again);
+    assert_eq!(err.matches("budget spent").count(), 2, "{err}");
     let doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
     let points = doc["points"].as_array().unwrap();
@@ -298,4 +322,20 @@ fn a_tiny_sweep_reports_dqn_and_baseline_points() {
         assert_eq!(p["dqn"]["episodes"], 3);
     }
     assert_eq!(points[1]["lambda"], 50.0);
+}
+
+#[test]
+fn a_run_folder_is_locked_while_a_run_holds_it() {
+    use host_trainer::training::lock_run_folder;
+    let d = tmp("lock");
+    let held = lock_run_folder(&d).unwrap();
+    let e = format!("{:#}", lock_run_folder(&d).unwrap_err());
+    assert!(e.contains("in use by another host-trainer run"), "{e}");
+    // And through the CLI: a second `train` on the folder is refused with exit code 1.
+    let scen = scenario(&d, "scenario.json", "1");
+    let settings = small_settings(&d);
+    let e = fails(train(&scen, &d, &settings, &["--slots", "100"]));
+    assert!(e.starts_with("error: ") && e.contains("in use"), "{e}");
+    drop(held);
+    lock_run_folder(&d).unwrap();
 }

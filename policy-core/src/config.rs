@@ -428,6 +428,8 @@ pub enum ConfigError {
     },
     /// Device `index` sits outside the grid.
     DeviceOffGrid(u16),
+    /// A cluster centroid lies outside the grid's area.
+    CentroidOffGrid(u8),
     /// Device `index` names a cluster `>= L`.
     DeviceCluster(u16),
     /// Cluster `index` holds 0 or more than `C` devices.
@@ -485,6 +487,9 @@ impl fmt::Display for ConfigError {
                 write!(f, "expected L = {expected} centroids, found {found}")
             }
             ConfigError::DeviceOffGrid(i) => write!(f, "device {i} lies outside the grid"),
+            ConfigError::CentroidOffGrid(l) => {
+                write!(f, "the centroid of cluster {l} lies outside the grid")
+            }
             ConfigError::DeviceCluster(i) => write!(f, "device {i} names a cluster >= L"),
             ConfigError::ClusterSize { cluster, size } => {
                 write!(f, "cluster {cluster} holds {size} devices, outside 1..=C")

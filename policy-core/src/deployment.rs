@@ -68,6 +68,10 @@ impl Deployment {
                 *s += 1;
             }
         }
+        if !weight_sum.is_finite() {
+            // Finite weights whose sum overflows f32 would make every age infinite.
+            return Err(ConfigError::NonFinite(Param::DeviceWeight));
+        }
         if weight_sum <= 0.0 {
             return Err(ConfigError::ZeroWeightSum);
         }
@@ -79,9 +83,15 @@ impl Deployment {
                 });
             }
         }
-        for c in &self.centroids {
+        // Devices sit on cell centres, so their centroids lie within the grid's area, half a
+        // side from the BS at its centre.
+        let half = f32::from(cfg.grid_n) * cfg.cell_m / 2.0;
+        for (l, c) in self.centroids.iter().enumerate() {
             if !c[0].is_finite() || !c[1].is_finite() {
                 return Err(ConfigError::NonFinite(Param::Centroid));
+            }
+            if c[0].abs() > half || c[1].abs() > half {
+                return Err(ConfigError::CentroidOffGrid(l as u8));
             }
         }
         Ok(())
@@ -238,6 +248,17 @@ pub(crate) mod tests {
                 size: 5
             })
         );
+        let mut d = good.clone();
+        for dev in d.devices.iter_mut() {
+            dev.weight = 3e38; // each finite, their sum not
+        }
+        assert_eq!(
+            d.validate(),
+            Err(ConfigError::NonFinite(Param::DeviceWeight))
+        );
+        let mut d = good.clone();
+        d.centroids[3] = [1e30, 0.0];
+        assert_eq!(d.validate(), Err(ConfigError::CentroidOffGrid(3)));
         let mut d = good.clone();
         d.devices[0].weight = f32::NAN;
         assert_eq!(

@@ -125,5 +125,18 @@ pub fn round_robin_age_bound(clusters: usize, uavs: usize) -> f64 {
     if uavs == 0 {
         return f64::INFINITY;
     }
-    (clusters as f64 / uavs as f64 + 1.0) / 2.0
+    // With more UAVs than clusters every cluster can be served every slot: age 1.
+    ((clusters as f64 / uavs as f64 + 1.0) / 2.0).max(1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_robin_bound_is_never_below_one() {
+        assert_eq!(round_robin_age_bound(25, 2), 6.75);
+        assert_eq!(round_robin_age_bound(2, 2), 1.0);
+        assert_eq!(round_robin_age_bound(2, 5), 1.0);
+    }
 }

@@ -23,8 +23,7 @@
 //! holds `batch_size` transitions).
 
 use std::fs;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
@@ -35,7 +34,8 @@ use super::rng::{Rng, RngState};
 use super::train::{Counters, Trainer};
 
 const MAGIC: [u8; 8] = *b"UAV-DQN\0";
-const VERSION: u32 = 2;
+/// 3: a CRC-32 of the whole file in its last four bytes, checked before anything is decoded.
+const VERSION: u32 = 3;
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -76,6 +76,12 @@ pub enum CheckpointError {
     Config(ConfigError),
     /// Networks, Adam state or replay buffer do not match the stored sizes.
     Mismatch,
+    /// The file's CRC-32 does not match its contents (damaged or truncated).
+    Corrupt,
+    /// A weight, Adam moment or replay entry is NaN or infinite.
+    NonFinite(&'static str),
+    /// The file could not be written.
+    Write(String),
 }
 
 impl core::fmt::Display for CheckpointError {
@@ -88,6 +94,11 @@ impl core::fmt::Display for CheckpointError {
             Self::UnsupportedVersion(v) => write!(f, "unsupported checkpoint version {v}"),
             Self::Config(e) => write!(f, "checkpoint configuration: {e}"),
             Self::Mismatch => f.write_str("checkpoint contents do not match its sizes"),
+            Self::Corrupt => f.write_str(
+                "checkpoint is damaged or truncated (its CRC-32 does not match its contents)",
+            ),
+            Self::NonFinite(what) => write!(f, "checkpoint holds non-finite values in {what}"),
+            Self::Write(e) => write!(f, "checkpoint: {e}"),
         }
     }
 }
@@ -142,13 +153,17 @@ pub fn save_checkpoint_with_meta(
         meta: meta.to_string(),
         replay: include_replay.then(|| trainer.replay.clone()),
     };
-    let bytes = postcard::to_stdvec(&file).map_err(|e| CheckpointError::Encode(e.to_string()))?;
-    write_atomic(path, &bytes)
+    let mut bytes =
+        postcard::to_stdvec(&file).map_err(|e| CheckpointError::Encode(e.to_string()))?;
+    let crc = policy_core::blob::crc32(&bytes);
+    bytes.extend_from_slice(&crc.to_le_bytes());
+    host_common::fsio::write_atomic(path, &bytes)
+        .map_err(|e| CheckpointError::Write(format!("{e:#}")))
 }
 
 /// Reads a checkpoint and rebuilds the trainer; also returns the stored `meta` string.
 pub fn load_checkpoint_with_meta(path: &Path) -> Result<(Trainer, String), CheckpointError> {
-    let bytes = fs::read(path)?;
+    let bytes = read_capped(path)?;
     let (header, _) =
         postcard::take_from_bytes::<Header>(&bytes).map_err(|_| CheckpointError::BadMagic)?;
     if header.magic != MAGIC {
@@ -157,8 +172,14 @@ pub fn load_checkpoint_with_meta(path: &Path) -> Result<(Trainer, String), Check
     if header.version != VERSION {
         return Err(CheckpointError::UnsupportedVersion(header.version));
     }
+    let body = bytes.len().checked_sub(4).ok_or(CheckpointError::Corrupt)?;
+    let (bytes, crc) = bytes.split_at(body);
+    if policy_core::blob::crc32(bytes).to_le_bytes() != crc {
+        return Err(CheckpointError::Corrupt);
+    }
     let file: CheckpointFile =
-        postcard::from_bytes(&bytes).map_err(|e| CheckpointError::Decode(e.to_string()))?;
+        postcard::from_bytes(bytes).map_err(|e| CheckpointError::Decode(e.to_string()))?;
+    check_finite(&file)?;
     let cfg: DqnConfig = serde_json::from_str(&file.config_json)
         .map_err(|e| CheckpointError::Decode(e.to_string()))?;
     cfg.validate().map_err(CheckpointError::Config)?;
@@ -188,23 +209,61 @@ pub fn load_checkpoint_with_meta(path: &Path) -> Result<(Trainer, String), Check
     Ok((trainer, file.meta))
 }
 
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
-    let name = path
-        .file_name()
-        .ok_or_else(|| CheckpointError::Io(std::io::ErrorKind::InvalidInput.into()))?;
-    let mut tmp_name = name.to_os_string();
-    tmp_name.push(format!(".tmp-{}", std::process::id()));
-    let tmp: PathBuf = path.with_file_name(tmp_name);
-    let result = (|| {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
+/// The largest checkpoint read: a replay buffer of 10^7 paper-size transitions is about 5 GB;
+/// anything larger is not a checkpoint of this format (and is not read into memory).
+pub const MAX_CHECKPOINT_BYTES: u64 = 8 << 30;
+
+fn read_capped(path: &Path) -> Result<Vec<u8>, CheckpointError> {
+    use std::io::Read;
+    let mut f = fs::File::open(path)?;
+    // The header first: a file that is not a checkpoint (say `/dev/zero`) is refused before
+    // anything large is read.
+    let mut head = Vec::new();
+    (&mut f).take(16).read_to_end(&mut head)?;
+    let (header, _) =
+        postcard::take_from_bytes::<Header>(&head).map_err(|_| CheckpointError::BadMagic)?;
+    if header.magic != MAGIC {
+        return Err(CheckpointError::BadMagic);
     }
-    Ok(result?)
+    let mut bytes = head;
+    f.take(MAX_CHECKPOINT_BYTES + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > MAX_CHECKPOINT_BYTES {
+        return Err(CheckpointError::Decode(format!(
+            "larger than {MAX_CHECKPOINT_BYTES} bytes"
+        )));
+    }
+    Ok(bytes)
+}
+
+/// Refuses NaN or infinite weights, Adam moments or replay entries (a diverged or poisoned
+/// file would otherwise evaluate and resume with exit 0).
+fn check_finite(file: &CheckpointFile) -> Result<(), CheckpointError> {
+    let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+    match &file.learner {
+        LearnerState::Native {
+            online,
+            target,
+            adam,
+        } => {
+            if !finite(online.params()) || !finite(target.params()) {
+                return Err(CheckpointError::NonFinite("the networks"));
+            }
+            if !finite(&adam.m) || !finite(&adam.v) {
+                return Err(CheckpointError::NonFinite("the Adam moments"));
+            }
+        }
+        LearnerState::Burn(b) => {
+            if !b.target.iter().all(|(w, bias)| finite(w) && finite(bias)) {
+                return Err(CheckpointError::NonFinite("the target network"));
+            }
+        }
+    }
+    if let Some(r) = &file.replay {
+        if !r.is_finite() {
+            return Err(CheckpointError::NonFinite("the replay buffer"));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -213,6 +272,7 @@ mod tests {
     use crate::dqn::config::{Engine, TargetUpdate};
     use crate::dqn::toy::{ToyEnv, ToySpec};
     use crate::dqn::train::{train, Budget, NoCallbacks};
+    use std::path::PathBuf;
 
     fn cfg(engine: Engine) -> DqnConfig {
         DqnConfig {
@@ -343,12 +403,81 @@ mod tests {
         fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
         assert!(matches!(
             load_checkpoint(&path),
-            Err(CheckpointError::Decode(_))
+            Err(CheckpointError::Corrupt)
         ));
         fs::remove_file(&path).unwrap();
         assert!(matches!(
             load_checkpoint(&path),
             Err(CheckpointError::Io(_))
         ));
+    }
+
+    /// Rewrites a saved checkpoint after `edit` (with a valid CRC), as a damaged or poisoned
+    /// file that still frames correctly.
+    fn rewrite(path: &Path, edit: impl FnOnce(&mut CheckpointFile)) {
+        let bytes = std::fs::read(path).unwrap();
+        let mut file: CheckpointFile = postcard::from_bytes(&bytes[..bytes.len() - 4]).unwrap();
+        edit(&mut file);
+        let mut out = postcard::to_stdvec(&file).unwrap();
+        let crc = policy_core::blob::crc32(&out);
+        out.extend_from_slice(&crc.to_le_bytes());
+        std::fs::write(path, out).unwrap();
+    }
+
+    #[test]
+    fn damaged_truncated_and_non_finite_checkpoints_are_refused_by_name() {
+        let mut env = ToyEnv::new(spec());
+        let t = train(
+            &mut env,
+            cfg(Engine::Native),
+            Budget::episodes(3),
+            &mut NoCallbacks,
+        )
+        .unwrap();
+        let path = tmp("damaged");
+        save_checkpoint(&t, &path, true).unwrap();
+        let good = std::fs::read(&path).unwrap();
+        assert!(load_checkpoint(&path).is_ok());
+        // One flipped bit anywhere after the header: the CRC catches it.
+        for at in [20, good.len() / 2, good.len() - 1] {
+            let mut bad = good.clone();
+            bad[at] ^= 0x10;
+            std::fs::write(&path, &bad).unwrap();
+            let e = load_checkpoint(&path).err().unwrap();
+            assert!(matches!(e, CheckpointError::Corrupt), "byte {at}: {e}");
+        }
+        // An endless input is refused from its first bytes, not read into memory.
+        #[cfg(target_os = "linux")]
+        assert!(matches!(
+            load_checkpoint(Path::new("/dev/zero")).err().unwrap(),
+            CheckpointError::BadMagic
+        ));
+        // Truncated.
+        std::fs::write(&path, &good[..good.len() / 3]).unwrap();
+        assert!(matches!(
+            load_checkpoint(&path).err().unwrap(),
+            CheckpointError::Corrupt
+        ));
+        // NaN weights, and a poisoned replay buffer, behind a valid CRC.
+        std::fs::write(&path, &good).unwrap();
+        rewrite(&path, |f| {
+            if let LearnerState::Native { online, .. } = &mut f.learner {
+                online.params_mut()[0] = f32::NAN;
+            }
+        });
+        let e = load_checkpoint(&path).err().unwrap();
+        assert!(
+            e.to_string().contains("non-finite values in the networks"),
+            "{e}"
+        );
+        std::fs::write(&path, &good).unwrap();
+        rewrite(&path, |f| {
+            if let Some(r) = &mut f.replay {
+                r.poison_for_test();
+            }
+        });
+        let e = load_checkpoint(&path).err().unwrap();
+        assert!(e.to_string().contains("replay buffer"), "{e}");
+        std::fs::remove_file(&path).ok();
     }
 }

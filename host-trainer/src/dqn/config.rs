@@ -254,6 +254,10 @@ pub enum ConfigError {
     DeviceNeedsBurn,
     /// The burn engine in a build without the `burn` feature.
     BurnNotBuilt,
+    /// More layers or wider layers than the model blob holds.
+    NotExportable,
+    /// `reward_scale` not in `(0, 1e6]`.
+    BadRewardScale,
 }
 
 impl fmt::Display for ConfigError {
@@ -267,7 +271,11 @@ impl fmt::Display for ConfigError {
             }
             Self::BadEpsilon => "start_e, end_e and guide_fraction must be in [0, 1]",
             Self::BadTargetUpdate => "target update needs period >= 1 or tau in (0, 1]",
-            Self::BadFrequency => "train_frequency and n_step must be >= 1",
+            Self::BadFrequency => "train_frequency, gradient_steps and n_step must be >= 1",
+            Self::NotExportable => {
+                "the network must have at most 7 hidden layers of at most policy-core's MAX_WIDTH (512) units, the most a model blob holds"
+            }
+            Self::BadRewardScale => "reward_scale must be a positive number of at most 1e6",
             Self::DeviceNeedsBurn => {
                 "the native engine runs on the CPU only: use --engine burn for a GPU device"
             }
@@ -315,6 +323,13 @@ impl DqnConfig {
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return Err(ConfigError::BadHidden);
         }
+        // What the model blob (and the flight controller) can hold: refused before training,
+        // not after it (and before a width allocates gigabytes).
+        if self.hidden.len() + 1 > policy_core::nn::MAX_LAYERS
+            || self.hidden.iter().any(|&w| w > policy_core::nn::MAX_WIDTH)
+        {
+            return Err(ConfigError::NotExportable);
+        }
         if self.batch_size == 0 || self.batch_size > self.buffer_size {
             return Err(ConfigError::BadBatch);
         }
@@ -328,10 +343,15 @@ impl DqnConfig {
             || !betas_ok
             || !pos(self.huber_delta)
             || self.max_grad_norm.is_some_and(|m| !pos(m))
-            || !self.reward_scale.is_finite()
             || !self.age_potential.is_finite()
         {
             return Err(ConfigError::BadOptimizer);
+        }
+        if !pos(self.reward_scale) || self.reward_scale > 1e6 {
+            return Err(ConfigError::BadRewardScale);
+        }
+        if self.gradient_steps == 0 {
+            return Err(ConfigError::BadFrequency);
         }
         if !(0.0..=1.0).contains(&self.start_e)
             || !(0.0..=1.0).contains(&self.end_e)
@@ -443,6 +463,24 @@ mod tests {
             ConfigError::BadTargetUpdate
         );
         assert_eq!(bad(|c| c.train_frequency = 0), ConfigError::BadFrequency);
+        assert_eq!(bad(|c| c.gradient_steps = 0), ConfigError::BadFrequency);
+        assert_eq!(bad(|c| c.reward_scale = -0.2), ConfigError::BadRewardScale);
+        assert_eq!(bad(|c| c.reward_scale = 1e30), ConfigError::BadRewardScale);
+        assert_eq!(
+            bad(|c| c.hidden = vec![100_000, 100_000]),
+            ConfigError::NotExportable
+        );
+        assert_eq!(bad(|c| c.hidden = vec![8; 8]), ConfigError::NotExportable);
+        let mut seven = DqnConfig {
+            hidden: vec![8; 7],
+            ..DqnConfig::default()
+        };
+        seven.hidden[0] = policy_core::nn::MAX_WIDTH;
+        assert_eq!(
+            seven.validate(),
+            Ok(()),
+            "the largest exportable network trains"
+        );
         assert_eq!(
             bad(|c| c.device = ComputeDevice::Cuda(0)),
             ConfigError::DeviceNeedsBurn

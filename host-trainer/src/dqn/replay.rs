@@ -182,6 +182,20 @@ impl ReplayBuffer {
         }
     }
 
+    /// Whether every stored observation and reward is finite.
+    pub fn is_finite(&self) -> bool {
+        let f = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        f(&self.obs) && f(&self.next_obs) && f(&self.reward)
+    }
+
+    /// Sets the first stored reward to NaN (the checkpoint tests' poisoned buffer).
+    #[cfg(test)]
+    pub(crate) fn poison_for_test(&mut self) {
+        if let Some(r) = self.reward.first_mut() {
+            *r = f32::NAN;
+        }
+    }
+
     /// Appends a transition, overwriting the oldest once full.
     pub fn push(&mut self, t: &Transition<'_>) {
         debug_assert!(t.action < self.n_actions);
