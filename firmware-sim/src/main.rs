@@ -91,7 +91,10 @@ struct ReplayArgs {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match host_common::cli::parse::<Cli>() {
+        Ok(cli) => cli,
+        Err(code) => return code,
+    };
     match run(cli) {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(1),
@@ -152,7 +155,15 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         None => kind.to_string(),
     };
     let summary = match blob {
-        Some(b) => mission::simulate_model(dep, &spec, b, &mut sink)?,
+        Some(b) => mission::simulate_model(dep, &spec, b, &mut sink).with_context(|| {
+            format!(
+                "{}",
+                model
+                    .as_deref()
+                    .unwrap_or(std::path::Path::new(""))
+                    .display()
+            )
+        })?,
         None => mission::simulate(dep, &spec, &mut sink)?,
     };
     println!(
@@ -294,7 +305,8 @@ fn cmd_replay(a: ReplayArgs) -> Result<bool> {
             max_slot: plot_slots,
             notes,
         };
-        plot::draw(path, &f.deployment, &input)?;
+        plot::draw(path, &f.deployment, &input)
+            .with_context(|| format!("cannot draw the plot {}", path.display()))?;
         println!("wrote {}", path.display());
     }
     if problems.is_empty() {

@@ -1,11 +1,13 @@
 //! # host-common
 //!
 //! What the std host tools (`host-trainer`, `firmware-sim`) share, so that neither depends on
-//! the other: the scenario file ([`scenario`]), atomic file writes ([`fsio`]), the figures of
+//! the other: the scenario file ([`scenario`]), atomic file writes and capped reads ([`fsio`]), the
+//! command-line parsing with one-line usage errors ([`cli`]), the figures of
 //! one policy's evaluation ([`result`]) and the PNG figures ([`plot`]). Every physical quantity
 //! comes from `policy-core`.
 #![deny(unsafe_code)]
 
+pub mod cli;
 pub mod fsio;
 pub mod plot;
 pub mod result;

@@ -351,7 +351,10 @@ impl NetArgs {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match host_common::cli::parse::<Cli>() {
+        Ok(cli) => cli,
+        Err(code) => return code,
+    };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -512,6 +515,7 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
 }
 
 fn cmd_train(a: TrainArgs) -> Result<()> {
+    training::stop_on_ctrl_c();
     let TrainArgs {
         scenario,
         lambda,
@@ -559,6 +563,7 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
 }
 
 fn cmd_sweep(a: SweepArgs) -> Result<()> {
+    training::stop_on_ctrl_c();
     let SweepArgs {
         scenario,
         lambdas,

@@ -404,6 +404,14 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     }
     cb.bar.finish_and_clear();
     let c = trainer.counters();
+    if interrupted() {
+        bail!(
+            "interrupted at episode {} / slot {}; {} holds latest.ckpt: run the same command with --resume to continue",
+            c.episode,
+            c.global_slot,
+            o.out.display()
+        );
+    }
     Ok(RunOutcome {
         run_dir: o.out.clone(),
         episodes: c.episode,
@@ -414,6 +422,27 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
         best_slot: cb.meta.best_slot,
         last_eval: cb.last_eval,
     })
+}
+
+/// Set by Ctrl-C (see [`stop_on_ctrl_c`]): a run stops after its episode, checkpoints and
+/// returns an error that says how to resume.
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Makes Ctrl-C (SIGINT) stop training runs cleanly: the episode in progress ends, a final
+/// evaluation and `latest.ckpt` are written, and the run returns an error naming `--resume`.
+/// A second Ctrl-C exits at once (status 130). For the CLI; library callers keep the default
+/// signal behaviour unless they call it.
+pub fn stop_on_ctrl_c() {
+    let _ = ctrlc::set_handler(|| {
+        if INTERRUPTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\ninterrupted: finishing the episode and writing latest.ckpt (Ctrl-C again to quit now)");
+    });
+}
+
+fn interrupted() -> bool {
+    INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst)
 }
 
 /// An exclusive lock on a run folder (its file `.lock`), released when dropped.
@@ -742,7 +771,7 @@ impl Callbacks for RunCallbacks<'_> {
         };
         self.bar.set_position(pos);
         self.bar.set_message(self.message(m));
-        if self.budget.reached(m.episode + 1, m.global_slot, wall) {
+        if interrupted() || self.budget.reached(m.episode + 1, m.global_slot, wall) {
             Control::Stop
         } else {
             Control::Continue

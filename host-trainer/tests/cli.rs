@@ -199,9 +199,18 @@ fn bad_input_is_a_clear_error_not_a_panic() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(needle), "{args:?}: {err}");
     }
-    // Unknown flags are rejected by the parser with usage help (exit code 2).
+    // Unknown flags: one line, exit code 1, as every other bad input.
     let out = bin().args(["eval", "--bogus"]).output().unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with("error: ") && err.contains("--bogus"),
+        "{err}"
+    );
+    // --help still prints the help and succeeds.
+    let out = bin().args(["eval", "--help"]).output().unwrap();
+    assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("Usage"));
 }
 
 /// The sanity relations the baselines must show on the paper preset (seed 1, lambda = 25): the

@@ -339,3 +339,79 @@ fn a_run_folder_is_locked_while_a_run_holds_it() {
     drop(held);
     lock_run_folder(&d).unwrap();
 }
+
+/// Ctrl-C stops a run after its episode with latest.ckpt written and a message naming
+/// `--resume`, and the run then resumes.
+#[cfg(unix)]
+#[test]
+fn ctrl_c_checkpoints_and_says_how_to_resume() {
+    let d = tmp("sigint");
+    let scen = scenario(&d, "scenario.json", "1");
+    let settings = small_settings(&d);
+    let run = d.join("run");
+    let child = bin()
+        .args(["train", "--lambda", "25", "--eval-every", "100"])
+        .args([
+            "--heldout-episodes",
+            "2",
+            "--slots",
+            "100000000",
+            "--scenario",
+        ])
+        .arg(&scen)
+        .arg("--out")
+        .arg(&run)
+        .arg("--dqn-config")
+        .arg(&settings)
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until it has finished a few episodes, then interrupt it.
+    let metrics = run.join("metrics.csv");
+    let started = std::time::Instant::now();
+    while csv_rows_or_empty(&metrics).len() < 4 {
+        assert!(started.elapsed().as_secs() < 120, "no training progress");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(sent, "kill -INT");
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("interrupted at episode") && err.contains("--resume"),
+        "{err}"
+    );
+    assert!(run.join("latest.ckpt").is_file());
+    let rows = csv_rows(&metrics);
+    let last: u64 = rows
+        .last()
+        .unwrap()
+        .split(',')
+        .nth(1)
+        .unwrap()
+        .parse()
+        .unwrap();
+    let budget = (last + 200).to_string();
+    ok(train(
+        &scen,
+        &run,
+        &settings,
+        &["--slots", &budget, "--resume"],
+    ));
+    assert!(
+        csv_rows(&metrics).len() > rows.len(),
+        "the resumed run went on"
+    );
+}
+
+fn csv_rows_or_empty(p: &Path) -> Vec<String> {
+    std::fs::read_to_string(p)
+        .map(|t| t.lines().map(str::to_string).collect())
+        .unwrap_or_default()
+}
