@@ -48,6 +48,14 @@ pub fn configure(preset: &str, o: &Overrides) -> Result<ScenarioConfig> {
         cfg.cluster_capacity = c;
     }
     let l = cfg.default_clusters();
+    if usize::from(l) > policy_core::MAX_CLUSTERS {
+        bail!(
+            "K = {} devices in clusters of C = {} make L = ceil(K / C) = {l} clusters; at most {} are supported: raise --capacity or lower --k",
+            cfg.devices,
+            cfg.cluster_capacity,
+            policy_core::MAX_CLUSTERS
+        );
+    }
     cfg.clusters = u8::try_from(l).unwrap_or(u8::MAX);
     if cfg != base {
         cfg.preset = Preset::Custom;
@@ -167,6 +175,14 @@ mod tests {
         };
         assert!(configure("paper", &bad).is_err());
         assert!(configure("nope", &Overrides::default()).is_err());
+        // The cause named is K and C, not a wrapped L.
+        let many = Overrides {
+            devices: Some(256),
+            capacity: Some(1),
+            ..Default::default()
+        };
+        let e = format!("{:#}", configure("paper", &many).unwrap_err());
+        assert!(e.contains("L = ceil(K / C) = 256"), "{e}");
     }
 
     #[test]
