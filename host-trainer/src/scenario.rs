@@ -48,7 +48,10 @@ pub fn configure(preset: &str, o: &Overrides) -> Result<ScenarioConfig> {
         cfg.cluster_capacity = c;
     }
     let l = cfg.default_clusters();
-    if usize::from(l) > policy_core::MAX_CLUSTERS {
+    // (Too many devices is its own error, from `validate` below.)
+    if usize::from(cfg.devices) <= policy_core::MAX_DEVICES
+        && usize::from(l) > policy_core::MAX_CLUSTERS
+    {
         bail!(
             "K = {} devices in clusters of C = {} make L = ceil(K / C) = {l} clusters; at most {} are supported: raise --capacity or lower --k",
             cfg.devices,
