@@ -130,8 +130,8 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
     };
     let blob: Option<&'static [u8]> = match &model {
         Some(p) => {
-            // About twice the largest blob the format holds (8 f32 layers of 512 x 512).
-            let bytes = host_common::fsio::read_capped(p, 16 << 20, "model blob")?;
+            let bytes =
+                host_common::fsio::read_capped(p, host_common::fsio::MAX_BLOB_BYTES, "model blob")?;
             // Borrowed for the whole mission, as from flash on the MCU.
             Some(Box::leak(bytes.into_boxed_slice()))
         }

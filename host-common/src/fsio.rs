@@ -56,6 +56,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
+/// The largest model blob the host tools read: about twice the largest the format holds (8 f32
+/// layers of 512 x 512).
+pub const MAX_BLOB_BYTES: u64 = 16 << 20;
+
 /// Reads at most `max` bytes of `path` (a scenario, a blob, a frame file): a larger input,
 /// such as `/dev/zero`, is an error naming the file, not an unbounded allocation. `what` names
 /// the expected kind of file in the message.

@@ -85,16 +85,13 @@ pub fn make_policy(
 /// Loads a model blob as a policy. The bytes are kept for the life of the process (the
 /// policy borrows them, zero copy, as on the MCU).
 pub fn load_blob_policy(path: &std::path::Path, dep: &Deployment) -> Result<Box<dyn Policy>> {
-    let bytes = host_common::fsio::read_capped(path, MAX_BLOB_BYTES, "model blob")?;
+    let bytes =
+        host_common::fsio::read_capped(path, host_common::fsio::MAX_BLOB_BYTES, "model blob")?;
     let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
     let p = policy_core::policy::QNetPolicy::from_blob(bytes, dep)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     Ok(Box::new(p))
 }
-
-/// The largest model blob read: about twice the largest the format holds (8 f32 layers of
-/// 512 x 512).
-pub const MAX_BLOB_BYTES: u64 = 16 << 20;
 
 /// Evaluation settings.
 #[derive(Clone, Copy, Debug, Serialize)]

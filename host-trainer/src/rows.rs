@@ -42,7 +42,7 @@ fn opt_d6<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
 }
 
 /// One training episode (`metrics.csv`).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct MetricsRow {
     /// Episode index (0-based).
     pub episode: u64,
@@ -95,7 +95,7 @@ impl MetricsRow {
 }
 
 /// One held-out evaluation (`eval.csv`).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct EvalRow {
     /// Slots played when it ran.
     pub global_slot: u64,
@@ -131,40 +131,6 @@ pub fn header<R: Serialize + Default>() -> String {
     let bytes = w.into_inner().unwrap_or_default();
     let text = String::from_utf8_lossy(&bytes);
     text.lines().next().unwrap_or_default().to_string()
-}
-
-impl Default for MetricsRow {
-    fn default() -> Self {
-        Self {
-            episode: 0,
-            global_slot: 0,
-            learn_steps: 0,
-            reward: 0.0,
-            length: 0,
-            age: 0.0,
-            power: 0.0,
-            epsilon: 0.0,
-            loss: None,
-            slots_per_s: 0.0,
-            wall_s: 0.0,
-        }
-    }
-}
-
-impl Default for EvalRow {
-    fn default() -> Self {
-        Self {
-            global_slot: 0,
-            episode: 0,
-            wall_s: 0.0,
-            age: 0.0,
-            power: 0.0,
-            reward: 0.0,
-            length: 0.0,
-            score: 0.0,
-            best: 0,
-        }
-    }
 }
 
 /// An appending writer of rows without a header (the file has one already).

@@ -164,14 +164,6 @@ pub fn save_checkpoint_with_meta(
 /// Reads a checkpoint and rebuilds the trainer; also returns the stored `meta` string.
 pub fn load_checkpoint_with_meta(path: &Path) -> Result<(Trainer, String), CheckpointError> {
     let bytes = read_capped(path)?;
-    let (header, _) =
-        postcard::take_from_bytes::<Header>(&bytes).map_err(|_| CheckpointError::BadMagic)?;
-    if header.magic != MAGIC {
-        return Err(CheckpointError::BadMagic);
-    }
-    if header.version != VERSION {
-        return Err(CheckpointError::UnsupportedVersion(header.version));
-    }
     let body = bytes.len().checked_sub(4).ok_or(CheckpointError::Corrupt)?;
     let (bytes, crc) = bytes.split_at(body);
     if policy_core::blob::crc32(bytes).to_le_bytes() != crc {
@@ -216,14 +208,17 @@ pub const MAX_CHECKPOINT_BYTES: u64 = 8 << 30;
 fn read_capped(path: &Path) -> Result<Vec<u8>, CheckpointError> {
     use std::io::Read;
     let mut f = fs::File::open(path)?;
-    // The header first: a file that is not a checkpoint (say `/dev/zero`) is refused before
-    // anything large is read.
+    // The header first: a file that is not a checkpoint of this version (say `/dev/zero`) is
+    // refused before anything large is read.
     let mut head = Vec::new();
     (&mut f).take(16).read_to_end(&mut head)?;
     let (header, _) =
         postcard::take_from_bytes::<Header>(&head).map_err(|_| CheckpointError::BadMagic)?;
     if header.magic != MAGIC {
         return Err(CheckpointError::BadMagic);
+    }
+    if header.version != VERSION {
+        return Err(CheckpointError::UnsupportedVersion(header.version));
     }
     let mut bytes = head;
     f.take(MAX_CHECKPOINT_BYTES + 1).read_to_end(&mut bytes)?;

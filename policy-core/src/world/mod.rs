@@ -448,17 +448,8 @@ impl World {
     /// UAV `u` takes action `a` in this slot. The move happens at once (later UAVs see the new
     /// cell); a scheduled cluster is claimed and its devices upload to the UAV's new cell.
     pub fn act(&mut self, u: usize, a: Action) -> Result<(), ActError> {
-        if u >= self.uavs.len() {
-            return Err(ActError::NoSuchUav(u as u8));
-        }
-        if !self.needs_decision(u) {
-            return Err(ActError::NotDeciding(u as u8));
-        }
-        if !self.mask(u).is_legal(a) {
-            return Err(ActError::Illegal);
-        }
-        self.apply(u, a);
-        Ok(())
+        let mask = self.mask(u);
+        self.act_with_mask(u, a, &mask)
     }
 
     /// [`World::act`] with the mask the caller already holds — which must be `self.mask(u)` of
