@@ -179,6 +179,20 @@ pub(super) fn training_note(plan: &Plan, training: &[TrainRecord]) -> String {
     }
 }
 
+/// Fig. 3's style of a policy: the DQN solid, the baselines dashed.
+fn fig3_style(pol: &str) -> SeriesStyle {
+    let (c, mk) = policy_style(pol);
+    if pol == "dqn" {
+        SeriesStyle::line(c, mk)
+    } else {
+        SeriesStyle {
+            line: Line::Dashed,
+            width: 2,
+            ..SeriesStyle::line(c, mk)
+        }
+    }
+}
+
 pub(super) fn fig3(ctx: &Ctx<'_>, points: &[&PointResult], slots_note: &str) -> Result<()> {
     let titles = [
         (
@@ -198,19 +212,9 @@ pub(super) fn fig3(ctx: &Ctx<'_>, points: &[&PointResult], slots_note: &str) -> 
             series: POLICIES
                 .iter()
                 .map(|&pol| {
-                    let (c, mk) = policy_style(pol);
-                    let st = if pol == "dqn" {
-                        SeriesStyle::line(c, mk)
-                    } else {
-                        SeriesStyle {
-                            line: Line::Dashed,
-                            width: 2,
-                            ..SeriesStyle::line(c, mk)
-                        }
-                    };
                     Series::new(
                         display_name(pol),
-                        st,
+                        fig3_style(pol),
                         points
                             .iter()
                             .filter_map(|p| p.get(pol).map(|r| (f64::from(p.lambda), metric(r, m))))
@@ -235,16 +239,7 @@ pub(super) fn fig3(ctx: &Ctx<'_>, points: &[&PointResult], slots_note: &str) -> 
         legend: POLICIES
             .iter()
             .map(|&p| {
-                let (c, mk) = policy_style(p);
-                let st = if p == "dqn" {
-                    SeriesStyle::line(c, mk)
-                } else {
-                    SeriesStyle {
-                        line: Line::Dashed,
-                        width: 2,
-                        ..SeriesStyle::line(c, mk)
-                    }
-                };
+                let st = fig3_style(p);
                 (
                     match p {
                         "dqn" => "DQN (one run per λ)".to_string(),
