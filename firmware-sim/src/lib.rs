@@ -24,7 +24,7 @@
 //! ## The loop
 //!
 //! A mission is `World::new(deployment, EpisodeMode::Mission { slots })`, `set_lambda`,
-//! then [`fc::start_mission`] with `derive_seed(seed, 0)` (world reset, then policy reset),
+//! then [`fc::start_mission`] with the mission's test-stream seed (world reset, then policy reset),
 //! then [`fc::run_mission`], which calls [`fc::FlightController::slot`] until the world is
 //! done. Each slot has four phases, UAVs in index order within each:
 //!

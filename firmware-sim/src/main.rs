@@ -59,9 +59,18 @@ struct RunArgs {
     /// Weight of the power term in the reward (and Tour's trade-off).
     #[arg(long, default_value_t = 25.0)]
     lambda: f32,
-    /// Base seed (the mission uses derive_seed(seed, 0), as `host-trainer eval` episode 0).
+    /// Base seed of the test stream: the mission is its episode --episode, as that episode of
+    /// `host-trainer eval --seed SEED --mission-slots T` (the same start and random stream).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Which test episode of --seed the mission is.
+    #[arg(long, default_value_t = 0)]
+    episode: u64,
+    /// Where the mission starts: random (cell, battery and ages drawn from the episode's seed,
+    /// as `host-trainer eval` by default) or depots (a real take-off: full batteries, ages 1;
+    /// what the MCU image flies).
+    #[arg(long, default_value = "random", value_parser = parse_starts)]
+    starts: policy_core::Starts,
     /// Write the summary, seed and configuration as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -88,6 +97,22 @@ struct ReplayArgs {
     /// Write every frame as one JSON line (pymavlink field names).
     #[arg(long)]
     jsonl: Option<PathBuf>,
+    /// How the mission started, for the check of the first positions: depots (each UAV's first
+    /// position a step from its depot) or random (taken as it is). Default: the summary's
+    /// `settings.starts`, else random.
+    #[arg(long, value_parser = parse_starts)]
+    starts: Option<policy_core::Starts>,
+}
+
+/// Parses `--starts depots|random`.
+fn parse_starts(s: &str) -> std::result::Result<policy_core::Starts, String> {
+    match s {
+        "depots" => Ok(policy_core::Starts::Depots),
+        "random" => Ok(policy_core::Starts::Random),
+        other => Err(format!(
+            "unknown start distribution `{other}` (expected depots or random)"
+        )),
+    }
 }
 
 fn main() -> ExitCode {
@@ -123,6 +148,8 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         udp_any,
         lambda,
         seed,
+        episode,
+        starts,
         json,
     } = a;
     let Some(kind) = BaselineKind::from_name(policy.trim()) else {
@@ -142,6 +169,8 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         mission_slots,
         lambda,
         seed,
+        episode,
+        starts,
     };
     spec.validate()?;
     let file = ScenarioFile::load(&scenario)?;
@@ -167,13 +196,14 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         None => mission::simulate(dep, &spec, &mut sink)?,
     };
     println!(
-        "scenario {:08x} ({} UAVs, {} clusters), mission T = {} slots, policy {}, lambda = {}, seed {} (episode seed {:#018x})",
+        "scenario {:08x} ({} UAVs, {} clusters), mission T = {} slots, policy {}, lambda = {}, {} start, test episode {episode} of seed {} (episode seed {:#018x})",
         file.scenario_hash,
         dep.config.uavs,
         dep.config.clusters,
         mission_slots,
         label,
         lambda,
+        if starts == policy_core::Starts::Random { "random" } else { "depot" },
         seed,
         spec.episode_seed()
     );
@@ -233,22 +263,38 @@ fn cmd_replay(a: ReplayArgs) -> Result<bool> {
         plot: plot_path,
         plot_slots,
         jsonl,
+        starts,
     } = a;
+    let summary_doc = match &summary {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            Some(
+                serde_json::from_str::<serde_json::Value>(&text)
+                    .with_context(|| format!("{} is not JSON", path.display()))?,
+            )
+        }
+        None => None,
+    };
+    let from_depots = match starts {
+        Some(s) => s == policy_core::Starts::Depots,
+        None => summary_doc
+            .as_ref()
+            .is_some_and(|d| d["settings"]["starts"] == "depots"),
+    };
     // Frames of a mission of 10^6 slots of 8 UAVs are far below this.
     let bytes = host_common::fsio::read_capped(&frames, 4 << 30, "frame file")?;
     let r = Replay::decode(&bytes);
     let file = scenario.as_deref().map(ScenarioFile::load).transpose()?;
-    let checked = file.as_ref().map(|f| replay::check(&r, &f.deployment));
+    let checked = file
+        .as_ref()
+        .map(|f| replay::check(&r, &f.deployment, from_depots));
     print!("{}", replay::summary_text(&r, checked.as_ref()));
     let mut problems = match &checked {
         Some(c) => c.problems.clone(),
         None => r.problems(),
     };
-    if let Some(path) = &summary {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        let doc: serde_json::Value = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not JSON", path.display()))?;
+    if let Some(doc) = &summary_doc {
         if let (Some(f), Some(h)) = (&file, doc["scenario_hash"].as_str()) {
             if h != format!("{:08x}", f.scenario_hash) {
                 problems.push(format!(
@@ -257,7 +303,7 @@ fn cmd_replay(a: ReplayArgs) -> Result<bool> {
                 ));
             }
         }
-        problems.extend(replay::check_summary(&r, &doc));
+        problems.extend(replay::check_summary(&r, doc));
     }
     if let Some(path) = &jsonl {
         let mut text = String::new();

@@ -8,9 +8,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use policy_core::metrics::Metrics;
-use policy_core::rng::derive_seed;
+use policy_core::rng::{episode_seed, Stream};
 use policy_core::wire::FrameRepr;
-use policy_core::{Deployment, EpisodeMode, World};
+use policy_core::{Deployment, EpisodeMode, Starts, World};
 use serde_json::{json, Value};
 
 use host_common::result::PolicyResult;
@@ -27,15 +27,20 @@ pub struct MissionSpec {
     pub mission_slots: u32,
     /// Weight of the power term in the reward (and Tour's trade-off).
     pub lambda: f32,
-    /// Base seed; the mission uses `derive_seed(seed, 0)`, as episode 0 of
-    /// `host-trainer eval --seed seed`.
+    /// Base seed of the test stream; the mission is its episode `episode`, as episode
+    /// `episode` of `host-trainer eval --seed seed --mission-slots T`.
     pub seed: u64,
+    /// Which test episode the mission is.
+    pub episode: u64,
+    /// Where the mission starts: the depots (a real take-off, what the MCU image flies) or a
+    /// random start (`host-trainer eval`'s default).
+    pub starts: Starts,
 }
 
 impl MissionSpec {
     /// The seed the world and the policy are reset with.
     pub fn episode_seed(&self) -> u64 {
-        derive_seed(self.seed, 0)
+        episode_seed(Stream::Test, self.seed, self.episode)
     }
 
     /// Checks the numbers a user can get wrong.
@@ -61,6 +66,7 @@ pub fn mission_world(dep: &Deployment, spec: &MissionSpec) -> Result<World> {
     )
     .context("invalid deployment")?;
     world.set_lambda(spec.lambda);
+    world.set_starts(spec.starts);
     Ok(world)
 }
 
@@ -113,7 +119,9 @@ fn fly<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
 /// The metrics of a mission in `host-trainer eval`'s terms: the one result type of the host
 /// tools (its `policy` name is empty here and left out of the JSON).
 pub fn results(m: &Metrics, uavs: usize) -> PolicyResult {
-    PolicyResult::from_metrics(String::new(), m, uavs)
+    let mut one = host_common::result::EpisodeSamples::default();
+    one.push(m);
+    PolicyResult::from_samples(String::new(), one, m, uavs)
 }
 
 /// Frame counts as a JSON object keyed by [`FrameKind::key`], plus `total` and `bytes`.
@@ -313,6 +321,9 @@ pub fn summary_json(
             "mission_slots": spec.mission_slots,
             "lambda": spec.lambda,
             "seed": spec.seed,
+            "stream": "test",
+            "episode": spec.episode,
+            "starts": if spec.starts == Starts::Random { "random" } else { "depots" },
             "episode_seed": spec.episode_seed(),
         },
         "mode": "mission",

@@ -300,8 +300,10 @@ pub fn cell_of(dep: &Deployment, east_m: f32, north_m: f32) -> Option<[u8; 2]> {
     Some([idx(east_m)?, idx(north_m)?])
 }
 
-/// Checks the replay against the scenario; returns the trajectories in cells.
-pub fn check(replay: &Replay, dep: &Deployment) -> Checked {
+/// Checks the replay against the scenario; returns the trajectories in cells. With
+/// `from_depots`, the first position of UAV `u` must be a step from its depot (the scenario's
+/// start); otherwise (a random start, or unknown) the first position is taken as it is.
+pub fn check(replay: &Replay, dep: &Deployment, from_depots: bool) -> Checked {
     let cfg = &dep.config;
     let mut out = Checked {
         problems: replay.problems(),
@@ -326,8 +328,10 @@ pub fn check(replay: &Replay, dep: &Deployment) -> Checked {
             continue;
         };
         let start = match cfg.start {
-            StartMode::Depots => Some(depot_cell(cfg.grid_n, (u % usize::from(cfg.depots)) as u8)),
-            StartMode::RandomCells => None,
+            StartMode::Depots if from_depots => {
+                Some(depot_cell(cfg.grid_n, (u % usize::from(cfg.depots)) as u8))
+            }
+            _ => None,
         };
         let mut traj = Trajectory {
             start,

@@ -61,6 +61,8 @@ fn no_allocation_per_slot() {
                 mission_slots: 1500,
                 lambda: 25.0,
                 seed: 11,
+                episode: 0,
+                starts: policy_core::Starts::Depots,
             };
             // Start-up may allocate (it does not, but it is not what is measured).
             let mut world = mission_world(&file.deployment, &spec).expect("world");

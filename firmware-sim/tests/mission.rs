@@ -20,6 +20,8 @@ fn spec(policy: BaselineKind, slots: u32, seed: u64) -> MissionSpec {
         mission_slots: slots,
         lambda: 25.0,
         seed,
+        episode: 0,
+        starts: policy_core::Starts::Depots,
     }
 }
 
@@ -157,7 +159,7 @@ fn replay_rebuilds_the_mission_log() {
         let mut log = Log::default();
         let summary = mission::simulate_logged(dep, &s, &mut rec, &mut log).expect("mission");
         let r = Replay::decode(&rec.bytes());
-        let checked = replay::check(&r, dep);
+        let checked = replay::check(&r, dep, true);
         assert!(
             checked.problems.is_empty(),
             "{kind}: {:?}",
@@ -240,7 +242,7 @@ fn replay_reports_damaged_streams() {
     let mut dropped = rec.frames.clone();
     dropped.remove(i);
     let bytes: Vec<u8> = dropped.iter().flat_map(|(_, b)| b.clone()).collect();
-    let p = replay::check(&Replay::decode(&bytes), dep).problems;
+    let p = replay::check(&Replay::decode(&bytes), dep, true).problems;
     assert!(p.iter().any(|s| s.contains("frames lost")), "{p:?}");
     assert!(p.iter().any(|s| s.contains("jump")), "{p:?}");
     // A set-point moved off the grid and a grant of cluster 99, re-encoded with valid CRCs.
@@ -256,7 +258,7 @@ fn replay_reports_damaged_streams() {
         *b = buf[..n].to_vec();
     }
     let bytes: Vec<u8> = edited.iter().flat_map(|(_, b)| b.clone()).collect();
-    let p = replay::check(&Replay::decode(&bytes), dep).problems;
+    let p = replay::check(&Replay::decode(&bytes), dep, true).problems;
     assert!(p.iter().any(|s| s.contains("not a cell centre")), "{p:?}");
     assert!(p.iter().any(|s| s.contains("grant of cluster 99")), "{p:?}");
     // Garbage at the end.
@@ -269,10 +271,11 @@ fn replay_reports_damaged_streams() {
 /// (d) The mission's metrics equal `host-trainer eval --episodes 1` bit for bit.
 #[test]
 fn summary_equals_host_trainer_eval() {
-    for (file, slots, seed, lambda) in [
-        (paper_scenario(), 2000, 1, 25.0),
-        (paper_scenario(), 600, 9, 0.0),
-        (small_scenario(), 500, 2, 60.0),
+    use policy_core::Starts;
+    for (file, slots, seed, lambda, starts) in [
+        (paper_scenario(), 2000, 1, 25.0, Starts::Depots),
+        (paper_scenario(), 600, 9, 0.0, Starts::Random),
+        (small_scenario(), 500, 2, 60.0, Starts::Random),
     ] {
         let dep = &file.deployment;
         for kind in BaselineKind::ALL {
@@ -281,6 +284,8 @@ fn summary_equals_host_trainer_eval() {
                 mission_slots: slots,
                 lambda,
                 seed,
+                episode: 0,
+                starts,
             };
             let ours = mission::simulate(dep, &s, &mut |_: &[u8]| {}).expect("mission");
             let pspec = match kind {
@@ -295,6 +300,8 @@ fn summary_equals_host_trainer_eval() {
                 lambda,
                 mission_slots: Some(slots),
                 seed,
+                starts,
+                stream: host_common::seeds::Stream::Test,
             };
             let theirs =
                 evaluate(dep, policy.as_mut(), pspec.name(), &settings, || {}).expect("eval");
@@ -359,6 +366,8 @@ fn cli_run_and_replay() {
             "1",
             "--lambda",
             "25",
+            "--starts",
+            "depots",
         ])
         .arg("--out")
         .arg(&frames)

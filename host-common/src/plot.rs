@@ -450,6 +450,9 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
     /// Optional text beside each point (same length as `points`, or empty).
     pub annotations: Vec<String>,
+    /// Optional 95 % interval half-widths `(x, y)` of each point, drawn as error bars (same
+    /// length as `points`, or empty; 0 or NaN draws no bar on that axis).
+    pub errors: Vec<(f64, f64)>,
 }
 
 impl Series {
@@ -460,7 +463,14 @@ impl Series {
             style,
             points,
             annotations: Vec::new(),
+            errors: Vec::new(),
         }
+    }
+
+    /// The same series with error bars.
+    pub fn with_errors(mut self, errors: Vec<(f64, f64)>) -> Self {
+        self.errors = errors;
+        self
     }
 }
 
@@ -623,9 +633,24 @@ fn draw_point(chart: &mut Chart<'_, '_>, pt: (f64, f64), s: &SeriesStyle) -> Res
     Ok(())
 }
 
+/// The x (or y) values a series covers, error bars included.
+fn extent(s: &Series, x: bool) -> Vec<f64> {
+    let mut v = Vec::with_capacity(s.points.len() * 2);
+    for (i, &(px, py)) in s.points.iter().enumerate() {
+        let (c, e) = match s.errors.get(i) {
+            Some(&(ex, ey)) => (if x { px } else { py }, if x { ex } else { ey }),
+            None => (if x { px } else { py }, 0.0),
+        };
+        let e = if e.is_finite() { e } else { 0.0 };
+        v.push(c - e);
+        v.push(c + e);
+    }
+    v
+}
+
 fn draw_panel(area: &Area<'_>, p: &ChartPanel) -> Result<()> {
     let x_range = p.x_range.unwrap_or_else(|| {
-        let r = data_range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)));
+        let r = data_range(p.series.iter().flat_map(|s| extent(s, true)));
         let has_notes = p.series.iter().any(|s| !s.annotations.is_empty());
         // Room on the right for the point annotations.
         if has_notes {
@@ -636,7 +661,7 @@ fn draw_panel(area: &Area<'_>, p: &ChartPanel) -> Result<()> {
     });
     let y_range = p
         .y_range
-        .unwrap_or_else(|| data_range(p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1))));
+        .unwrap_or_else(|| data_range(p.series.iter().flat_map(|s| extent(s, false))));
     let (xd, yd) = (
         decimals(x_range.1 - x_range.0),
         decimals(y_range.1 - y_range.0),
@@ -683,6 +708,34 @@ fn draw_panel(area: &Area<'_>, p: &ChartPanel) -> Result<()> {
             }
         }
         for (i, &pt) in s.points.iter().enumerate() {
+            if let Some(&(ex, ey)) = s.errors.get(i) {
+                let bar = st.colour.stroke_width(2);
+                let (xs, ys) = (x_range.1 - x_range.0, y_range.1 - y_range.0);
+                if ey.is_finite() && ey > 0.0 {
+                    let cap = 0.006 * xs;
+                    for seg in [
+                        vec![(pt.0, pt.1 - ey), (pt.0, pt.1 + ey)],
+                        vec![(pt.0 - cap, pt.1 - ey), (pt.0 + cap, pt.1 - ey)],
+                        vec![(pt.0 - cap, pt.1 + ey), (pt.0 + cap, pt.1 + ey)],
+                    ] {
+                        chart
+                            .draw_series(std::iter::once(PathElement::new(seg, bar)))
+                            .map_err(err)?;
+                    }
+                }
+                if ex.is_finite() && ex > 0.0 {
+                    let cap = 0.008 * ys;
+                    for seg in [
+                        vec![(pt.0 - ex, pt.1), (pt.0 + ex, pt.1)],
+                        vec![(pt.0 - ex, pt.1 - cap), (pt.0 - ex, pt.1 + cap)],
+                        vec![(pt.0 + ex, pt.1 - cap), (pt.0 + ex, pt.1 + cap)],
+                    ] {
+                        chart
+                            .draw_series(std::iter::once(PathElement::new(seg, bar)))
+                            .map_err(err)?;
+                    }
+                }
+            }
             draw_point(&mut chart, pt, &st)?;
             if let Some(text) = s.annotations.get(i).filter(|t| !t.is_empty()) {
                 chart

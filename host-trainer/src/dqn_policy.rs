@@ -31,12 +31,20 @@ pub struct CheckpointMeta {
     pub lambda: f32,
     /// Mission length of the training episodes; `None` for paper episodes.
     pub mission_slots: Option<u32>,
+    /// Where training episodes started (`depots` or `random`; checkpoints from before the
+    /// setting existed trained from the depots).
+    #[serde(default = "depots")]
+    pub starts: String,
     /// Training wall-clock time up to this checkpoint, all sessions of the run (s).
     pub elapsed_s: f64,
     /// Best held-out score so far (`age + lambda * power`, lower is better).
     pub best_score: Option<f64>,
     /// Global slot of the best held-out evaluation.
     pub best_slot: Option<u64>,
+}
+
+fn depots() -> String {
+    "depots".into()
 }
 
 /// Formats a scenario hash the way scenario files and checkpoints show it.

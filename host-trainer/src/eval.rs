@@ -3,12 +3,12 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use host_common::result::PolicyResult;
+use host_common::result::{EpisodeSamples, PolicyResult};
+use host_common::seeds::{episode_seed, Stream};
 use indicatif::{ProgressBar, ProgressStyle};
 use policy_core::metrics::round_robin_age_bound;
 use policy_core::policy::{run_episode, Greedy, NearestNeighbour, Policy, RandomWalk, Tour};
-use policy_core::rng::derive_seed;
-use policy_core::{Deployment, EpisodeMode, Metrics, World};
+use policy_core::{Deployment, EpisodeMode, Metrics, Starts, World};
 use serde::Serialize;
 
 /// A policy named on the command line.
@@ -26,6 +26,13 @@ pub enum PolicySpec {
     Dqn(PathBuf),
     /// A model blob (int8 or f32) as the flight controller runs it.
     Blob(PathBuf),
+    /// The rollout planning reference ([`crate::rollout`]): look-ahead in slots and base policy.
+    Rollout {
+        /// Look-ahead `H` (slots).
+        horizon: u32,
+        /// Base policy: `tour`, `ga` or `nn`.
+        base: String,
+    },
 }
 
 impl PolicySpec {
@@ -38,11 +45,41 @@ impl PolicySpec {
             PolicySpec::Tour => "tour".into(),
             PolicySpec::Dqn(p) => format!("dqn:{}", p.display()),
             PolicySpec::Blob(p) => format!("blob:{}", p.display()),
+            PolicySpec::Rollout { horizon, base } => {
+                if *horizon == crate::rollout::DEFAULT_HORIZON && base == "tour" {
+                    "rollout".into()
+                } else {
+                    format!("rollout:{horizon}:{base}")
+                }
+            }
         }
+    }
+
+    /// Whether the policy is tied to one deployment (a trained network).
+    pub fn is_trained(&self) -> bool {
+        matches!(self, PolicySpec::Dqn(_) | PolicySpec::Blob(_))
     }
 }
 
-/// Parses `rw,ga,nn,tour,dqn:PATH`.
+/// Parses `rollout`, `rollout:H` or `rollout:H:BASE`.
+fn parse_rollout(p: &str) -> Result<PolicySpec> {
+    let mut parts = p.split(':').skip(1);
+    let horizon = match parts.next() {
+        None => crate::rollout::DEFAULT_HORIZON,
+        Some(h) => match h.parse::<u32>() {
+            Ok(h) if (1..=1000).contains(&h) => h,
+            _ => bail!("bad rollout horizon `{h}` in `{p}` (expected 1..=1000 slots)"),
+        },
+    };
+    let base = parts.next().unwrap_or("tour").to_string();
+    crate::rollout::Base::parse(&base, 0.0, 0)?;
+    if parts.next().is_some() {
+        bail!("bad rollout policy `{p}` (expected rollout, rollout:H or rollout:H:BASE)");
+    }
+    Ok(PolicySpec::Rollout { horizon, base })
+}
+
+/// Parses `rw,ga,nn,tour,rollout[:H[:BASE]],dqn:PATH,blob:PATH`.
 pub fn parse_policies(s: &str) -> Result<Vec<PolicySpec>> {
     let mut out = Vec::new();
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
@@ -51,10 +88,11 @@ pub fn parse_policies(s: &str) -> Result<Vec<PolicySpec>> {
             "ga" => PolicySpec::Ga,
             "nn" => PolicySpec::Nn,
             "tour" => PolicySpec::Tour,
+            p if p == "rollout" || p.starts_with("rollout:") => parse_rollout(p)?,
             p if p.starts_with("dqn:") => PolicySpec::Dqn(PathBuf::from(&p[4..])),
             p if p.starts_with("blob:") => PolicySpec::Blob(PathBuf::from(&p[5..])),
             other => {
-                bail!("unknown policy `{other}` (expected rw, ga, nn, tour, dqn:RUN or blob:FILE)")
+                bail!("unknown policy `{other}` (expected rw, ga, nn, tour, rollout[:H[:BASE]], dqn:RUN or blob:FILE)")
             }
         };
         out.push(spec);
@@ -79,6 +117,10 @@ pub fn make_policy(
         PolicySpec::Tour => Box::new(Tour::new(lambda)),
         PolicySpec::Dqn(path) => crate::dqn_policy::load_policy(path, dep)?,
         PolicySpec::Blob(path) => load_blob_policy(path, dep)?,
+        PolicySpec::Rollout { horizon, base } => Box::new(crate::rollout::Rollout::new(
+            crate::rollout::Base::parse(base, lambda, seed)?,
+            *horizon,
+        )),
     })
 }
 
@@ -102,8 +144,38 @@ pub struct EvalSettings {
     pub lambda: f32,
     /// Mission length; `None` runs paper episodes.
     pub mission_slots: Option<u32>,
-    /// Base seed; episode `i` uses `derive_seed(seed, i)` for every policy (common random numbers).
+    /// Base seed of the episodes' stream.
     pub seed: u64,
+    /// Where episodes start.
+    #[serde(serialize_with = "crate::eval::ser_starts")]
+    pub starts: Starts,
+    /// Which stream the episodes come from: episode `i` resets with
+    /// `episode_seed(stream, seed, i)` for every policy (common random numbers).
+    pub stream: Stream,
+}
+
+/// `depots` / `random`, as on the command line.
+pub fn starts_name(s: Starts) -> &'static str {
+    match s {
+        Starts::Depots => "depots",
+        Starts::Random => "random",
+    }
+}
+
+/// Serialises a [`Starts`] as [`starts_name`].
+pub fn ser_starts<S: serde::Serializer>(s: &Starts, ser: S) -> Result<S::Ok, S::Error> {
+    ser.serialize_str(starts_name(*s))
+}
+
+/// Parses `--starts depots|random`.
+pub fn parse_starts(s: &str) -> std::result::Result<Starts, String> {
+    match s {
+        "depots" => Ok(Starts::Depots),
+        "random" => Ok(Starts::Random),
+        other => Err(format!(
+            "unknown start distribution `{other}` (expected depots or random)"
+        )),
+    }
 }
 
 /// Runs `policy` for the configured episodes; `tick` is called after each.
@@ -120,17 +192,27 @@ pub fn evaluate(
     };
     let mut world = World::new(dep, mode)?;
     world.set_lambda(s.lambda);
-    let mut m = Metrics::new();
+    world.set_starts(s.starts);
+    let mut all = Metrics::new();
+    let mut samples = EpisodeSamples::default();
     for i in 0..s.episodes {
+        let mut m = Metrics::new();
         run_episode(
             &mut world,
             policy,
-            derive_seed(s.seed, u64::from(i)),
+            episode_seed(s.stream, s.seed, u64::from(i)),
             &mut m,
         );
+        samples.push(&m);
+        all.merge(&m);
         tick();
     }
-    Ok(PolicyResult::from_metrics(name, &m, world.n_uavs()))
+    Ok(PolicyResult::from_samples(
+        name,
+        samples,
+        &all,
+        world.n_uavs(),
+    ))
 }
 
 /// Evaluates several policies with a progress bar.
@@ -140,7 +222,20 @@ pub fn evaluate_all(
     s: &EvalSettings,
     quiet: bool,
 ) -> Result<Vec<PolicyResult>> {
-    let total = u64::from(s.episodes) * specs.len() as u64;
+    let mut r = evaluate_deployments(&[dep], specs, s, quiet)?;
+    Ok(r.per_deployment.pop().unwrap_or_default())
+}
+
+/// The results of several policies over several deployments.
+#[derive(Clone, Debug, Default)]
+pub struct MultiEval {
+    /// `per_deployment[d][p]`: policy `p` on deployment `d`.
+    pub per_deployment: Vec<Vec<PolicyResult>>,
+    /// Policy `p` pooled over the deployments (the mean of their means).
+    pub pooled: Vec<PolicyResult>,
+}
+
+fn progress(total: u64, quiet: bool) -> ProgressBar {
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
@@ -153,14 +248,76 @@ pub fn evaluate_all(
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> "),
     );
-    let mut out = Vec::new();
-    for spec in specs {
-        let mut p = make_policy(spec, dep, s.lambda, s.seed)?;
-        bar.set_prefix(spec.name());
-        out.push(evaluate(dep, p.as_mut(), spec.name(), s, || bar.inc(1))?);
+    bar
+}
+
+/// Evaluates every policy on every deployment, each on the same test episodes, with one
+/// progress bar. A trained policy (`dqn:`, `blob:`) belongs to one deployment: with several
+/// deployments it is refused.
+pub fn evaluate_deployments(
+    deps: &[&Deployment],
+    specs: &[PolicySpec],
+    s: &EvalSettings,
+    quiet: bool,
+) -> Result<MultiEval> {
+    if deps.len() > 1 {
+        if let Some(t) = specs.iter().find(|p| p.is_trained()) {
+            bail!(
+                "{} was trained on one deployment; evaluate it with that deployment's scenario alone",
+                t.name()
+            );
+        }
+    }
+    let bar = progress(
+        u64::from(s.episodes) * specs.len() as u64 * deps.len() as u64,
+        quiet,
+    );
+    let mut out = MultiEval::default();
+    for dep in deps {
+        let mut row = Vec::new();
+        for spec in specs {
+            let mut p = make_policy(spec, dep, s.lambda, s.seed)?;
+            bar.set_prefix(spec.name());
+            row.push(evaluate(dep, p.as_mut(), spec.name(), s, || bar.inc(1))?);
+        }
+        out.per_deployment.push(row);
     }
     bar.finish_and_clear();
+    for p in 0..specs.len() {
+        let parts: Vec<PolicyResult> = out
+            .per_deployment
+            .iter()
+            .filter_map(|row| row.get(p).cloned())
+            .collect();
+        if let Some(r) = PolicyResult::pool(&parts) {
+            out.pooled.push(r);
+        }
+    }
     Ok(out)
+}
+
+/// One row per episode: `policy,deployment,episode,age,power_mw,reward,len`, for every
+/// result (each a policy on `deployment`, a label such as the scenario hash).
+pub fn episodes_csv(rows: &[(String, &PolicyResult)]) -> String {
+    let mut s = String::from("policy,deployment,episode,age,power_mw,reward,len\n");
+    for (dep, r) in rows {
+        for smp in &r.samples {
+            for i in 0..smp.len() {
+                let get = |v: &[f64]| v.get(i).copied().unwrap_or(f64::NAN);
+                s.push_str(&format!(
+                    "{},{},{},{},{},{},{}\n",
+                    r.policy,
+                    dep,
+                    i,
+                    get(&smp.age),
+                    get(&smp.power_mw),
+                    get(&smp.reward),
+                    get(&smp.len)
+                ));
+            }
+        }
+    }
+    s
 }
 
 /// The round-robin age bound of the deployment.

@@ -1,9 +1,12 @@
 //! `host-trainer export`: post-training int8 quantisation of a trained checkpoint into a
 //! flashable model blob, calibrated on rollouts of the scenario, with an agreement check.
 //!
-//! Seeds: calibration rollouts use `derive_seed(seed ^ CALIBRATION_STREAM, i)`, the
-//! agreement rollouts `derive_seed(seed, i)` (the evaluation's seeds) and the perturbed
-//! agreement rollouts `derive_seed(seed ^ PERTURBED_STREAM, i)`, so no two share an episode.
+//! Seeds and starts: calibration rollouts start from the depots (perturbed by the calibration
+//! epsilon; the committed fixtures were calibrated so), the agreement and perturbed rollouts
+//! from random starts ([`policy_core::Starts::Random`]). Calibration rollouts use `derive_seed(seed ^ CALIBRATION_STREAM, i)`, the agreement
+//! rollouts are `host-trainer eval`'s test episodes of `seed` (the test stream of
+//! [`host_common::seeds`]) and the perturbed agreement rollouts
+//! `derive_seed(seed ^ PERTURBED_STREAM, i)`, so no two share an episode.
 //!
 //! Paper episodes start every UAV at its depot, so greedy rollouts of a deterministic policy
 //! repeat one trajectory. Calibration therefore follows the float policy but takes a random
@@ -192,9 +195,11 @@ fn rollouts(
     episodes: u32,
     seed: impl Fn(u32) -> u64,
     lambda: f32,
+    starts: policy_core::Starts,
 ) -> Result<Metrics> {
     let mut w = World::new(dep, EpisodeMode::Paper)?;
     w.set_lambda(lambda);
+    w.set_starts(starts);
     let mut m = Metrics::new();
     for i in 0..episodes {
         policy_core::policy::run_episode(&mut w, p, seed(i), &mut m);
@@ -254,6 +259,7 @@ pub fn quantise_layers(
             s.calib_episodes,
             |i| derive_seed(s.seed ^ CALIBRATION_STREAM, u64::from(i)),
             s.lambda,
+            policy_core::Starts::Depots,
         )?;
     }
     let steps = input_steps(dep)?;
@@ -265,9 +271,18 @@ pub fn quantise_layers(
         bail!("the quantiser did not produce an int8 network");
     }
 
-    let eval_seed = |i: u32| derive_seed(s.seed, u64::from(i));
+    // The agreement runs on `host-trainer eval`'s test episodes (random starts, test stream of
+    // `seed`), through its code path: its figures are `eval`'s of each blob, bit for bit.
+    let settings = crate::eval::EvalSettings {
+        episodes: s.eval_episodes,
+        lambda: s.lambda,
+        mission_slots: None,
+        seed: s.seed,
+        starts: policy_core::Starts::Random,
+        stream: host_common::seeds::Stream::Test,
+    };
     let mut cmp = Comparator::new(float, int8, 0.0, s.seed);
-    let mf = rollouts(dep, &mut cmp, s.eval_episodes, eval_seed, s.lambda)?;
+    let mf = crate::eval::evaluate(dep, &mut cmp, "f32".into(), &settings, || {})?;
     let mut perturbed = Comparator::new(float, int8, PERTURBED_EPSILON, s.seed ^ PERTURBED_STREAM);
     rollouts(
         dep,
@@ -275,20 +290,21 @@ pub fn quantise_layers(
         s.eval_episodes,
         |i| derive_seed(s.seed ^ PERTURBED_STREAM, u64::from(i)),
         s.lambda,
+        policy_core::Starts::Random,
     )?;
     let mut int8_only = int8;
-    let mi = rollouts(dep, &mut int8_only, s.eval_episodes, eval_seed, s.lambda)?;
+    let mi = crate::eval::evaluate(dep, &mut int8_only, "int8".into(), &settings, || {})?;
     let rel = |a: f64, b: f64| if b == 0.0 { 0.0 } else { (a - b) / b };
     let agreement = AgreementSummary {
         decisions: cmp.decisions,
         agreed: cmp.agreed,
         agreement: cmp.agreement(),
-        float_age: mf.ergodic_age(),
-        int8_age: mi.ergodic_age(),
-        float_power_mw: mf.ergodic_power_mw(),
-        int8_power_mw: mi.ergodic_power_mw(),
-        rel_delta_age: rel(mi.ergodic_age(), mf.ergodic_age()),
-        rel_delta_power: rel(mi.ergodic_power_mw(), mf.ergodic_power_mw()),
+        float_age: mf.ergodic_age,
+        int8_age: mi.ergodic_age,
+        float_power_mw: mf.ergodic_power_mw,
+        int8_power_mw: mi.ergodic_power_mw,
+        rel_delta_age: rel(mi.ergodic_age, mf.ergodic_age),
+        rel_delta_power: rel(mi.ergodic_power_mw, mf.ergodic_power_mw),
         perturbed_decisions: perturbed.decisions,
         perturbed_agreed: perturbed.agreed,
         perturbed_agreement: perturbed.agreement(),

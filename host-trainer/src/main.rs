@@ -118,12 +118,24 @@ struct ScenarioArgs {
 /// The arguments of `host-trainer eval`.
 #[derive(clap::Args, Debug)]
 struct EvalArgs {
-    /// Scenario file from `host-trainer scenario`.
-    #[arg(long)]
-    scenario: PathBuf,
-    /// Comma-separated policies: rw, ga, nn, tour, dqn:RUN_DIR.
+    /// Scenario file from `host-trainer scenario`; repeat it for several deployments (each
+    /// is evaluated on its own, then pooled: the mean of their means).
+    #[arg(long, required = true)]
+    scenario: Vec<PathBuf>,
+    /// Comma-separated policies: rw, ga, nn, tour, rollout[:H[:BASE]] (the planning reference,
+    /// H slots of look-ahead over BASE = tour, ga or nn; default 10 and tour), dqn:RUN_DIR,
+    /// blob:FILE.
     #[arg(long, default_value = "rw,ga,nn,tour")]
     policy: String,
+    /// Where episodes start: `random` (cell, battery and ages drawn from each episode's seed;
+    /// see the README) or `depots` (the paper's fixed start: one trajectory per deterministic
+    /// policy).
+    #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
+    starts: policy_core::Starts,
+    /// Also write one CSV row per episode (policy, deployment, episode, age, power, reward,
+    /// length).
+    #[arg(long)]
+    episodes_csv: Option<PathBuf>,
     /// Episodes (or missions) per policy.
     #[arg(long, default_value_t = 200)]
     episodes: u32,
@@ -169,6 +181,10 @@ struct TrainArgs {
     /// Train on recharge missions of this many slots instead of paper episodes.
     #[arg(long)]
     mission_slots: Option<u32>,
+    /// Where training and validation episodes start: `random` (drawn from each episode's
+    /// seed; see the README) or `depots` (the paper's fixed start).
+    #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
+    starts: policy_core::Starts,
 }
 
 /// The arguments of `host-trainer sweep`.
@@ -207,9 +223,24 @@ struct SweepArgs {
     /// Recharge missions of this many slots instead of paper episodes.
     #[arg(long)]
     mission_slots: Option<u32>,
-    /// Reuse points whose run folder already has a best.ckpt (no retraining).
+    /// Keep runs whose budget is spent and resume unfinished ones (without it, an existing
+    /// run folder is an error).
     #[arg(long)]
     reuse: bool,
+    /// Deployments per variant: scenario generator seeds seed..seed+N-1 of the base file, one
+    /// DQN per deployment and lambda; tables show each deployment and the pooled figure.
+    #[arg(long, default_value_t = 1)]
+    deployments: u32,
+    /// Training runs (and point evaluations) at a time (default: the available cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Where training, validation and test episodes start: random (default) or depots.
+    #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
+    starts: policy_core::Starts,
+    /// Leave the rollout planning reference out of the baselines (it costs about 35 ms per
+    /// paper episode).
+    #[arg(long)]
+    no_rollout: bool,
     /// No progress bars.
     #[arg(long)]
     quiet: bool,
@@ -233,9 +264,18 @@ struct ReproduceArgs {
     /// Training runs at a time (default: the available cores).
     #[arg(long)]
     jobs: Option<usize>,
-    /// Keep finished training runs already in the report folder instead of retraining.
+    /// Keep finished training runs already in the report folder (and resume unfinished ones)
+    /// instead of retraining.
     #[arg(long)]
     reuse: bool,
+    /// Deployments: scenario generator seeds seed..seed+N-1, one DQN per deployment and λ,
+    /// every figure pooled over them (default 3; 2 with --quick).
+    #[arg(long)]
+    deployments: Option<u32>,
+    /// Where training, validation and test episodes start: random (default) or depots (the
+    /// paper's fixed start; Fig. 2 always starts from the depots).
+    #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
+    starts: policy_core::Starts,
     /// The smallest run that produces every output (for tests).
     #[arg(long, hide = true)]
     test_size: bool,
@@ -294,8 +334,9 @@ struct NetArgs {
     /// Slots between held-out greedy evaluations and checkpoints.
     #[arg(long, default_value_t = 20_000)]
     eval_every: u64,
-    /// Episodes per held-out evaluation.
-    #[arg(long, default_value_t = 20)]
+    /// Validation episodes per held-out evaluation (the same episodes every time, from the
+    /// validation seed stream; best.ckpt is the checkpoint that scored best on them).
+    #[arg(long, default_value_t = 50)]
     heldout_episodes: u32,
     /// Leave the replay buffer out of latest.ckpt (smaller files; --resume then refills it).
     #[arg(long)]
@@ -341,6 +382,7 @@ impl NetArgs {
             dqn_config: self.dqn_config.clone(),
             resume,
             mission_slots,
+            starts: policy_core::Starts::Random,
             eval_every: self.eval_every,
             eval_episodes: self.heldout_episodes,
             checkpoint_replay: !self.no_replay_checkpoint,
@@ -458,6 +500,8 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
     let EvalArgs {
         scenario,
         policy,
+        starts,
+        episodes_csv,
         episodes,
         lambda,
         mission_slots,
@@ -475,36 +519,89 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         anyhow::bail!("--mission-slots must be at least 1");
     }
     let specs = eval::parse_policies(&policy)?;
-    let file = ScenarioFile::load(&scenario)?;
-    let dep = &file.deployment;
+    let files = scenario
+        .iter()
+        .map(|p| ScenarioFile::load(p))
+        .collect::<Result<Vec<_>>>()?;
+    let deps: Vec<&policy_core::Deployment> = files.iter().map(|f| &f.deployment).collect();
     let settings = eval::EvalSettings {
         episodes,
         lambda,
         mission_slots,
         seed,
+        starts,
+        stream: host_common::seeds::Stream::Test,
     };
-    let results = eval::evaluate_all(dep, &specs, &settings, quiet)?;
-    let bound = eval::rr_bound(dep);
+    let started = std::time::Instant::now();
+    let multi = eval::evaluate_deployments(&deps, &specs, &settings, quiet)?;
+    let wall_s = started.elapsed().as_secs_f64();
     let mode = match mission_slots {
         Some(t) => format!("mission mode, T = {t} slots"),
         None => "paper mode".to_string(),
     };
-    println!(
-        "scenario {:08x}, {mode}, {episodes} episodes, lambda = {lambda}, seed {seed}",
-        file.scenario_hash
-    );
-    print!("{}", host_common::result::table(&results, bound));
+    let mut per = Vec::new();
+    for (file, results) in files.iter().zip(&multi.per_deployment) {
+        let bound = eval::rr_bound(&file.deployment);
+        println!(
+            "scenario {:08x}, {mode}, {episodes} episodes ({} starts), lambda = {lambda}, test seed {seed}",
+            file.scenario_hash,
+            eval::starts_name(starts)
+        );
+        print!("{}", host_common::result::table(results, bound));
+        let cmp =
+            host_common::result::Comparison::all_pairs(results).map_err(anyhow::Error::msg)?;
+        per.push(json!({
+            "scenario_hash": format!("{:08x}", file.scenario_hash),
+            "scenario_generator": file.generator,
+            "round_robin_age_bound": bound,
+            "results": results,
+            "comparisons": cmp,
+        }));
+        if files.len() == 1 && results.len() > 1 {
+            print!("{}", host_common::result::comparison_table(&cmp));
+        }
+    }
+    let pooled_cmp =
+        host_common::result::Comparison::all_pairs(&multi.pooled).map_err(anyhow::Error::msg)?;
+    if files.len() > 1 {
+        let bound = eval::rr_bound(&files[0].deployment);
+        println!(
+            "pooled over {} deployments (mean of their means; 95 % stratified bootstrap intervals)",
+            files.len()
+        );
+        print!("{}", host_common::result::table(&multi.pooled, bound));
+        if multi.pooled.len() > 1 {
+            print!("{}", host_common::result::comparison_table(&pooled_cmp));
+        }
+    }
+    if !quiet {
+        eprintln!("evaluated in {wall_s:.1} s");
+    }
+    if let Some(path) = episodes_csv {
+        let rows: Vec<(String, &host_common::result::PolicyResult)> = files
+            .iter()
+            .zip(&multi.per_deployment)
+            .flat_map(|(f, rs)| {
+                rs.iter()
+                    .map(move |r| (format!("{:08x}", f.scenario_hash), r))
+            })
+            .collect();
+        fsio::write_atomic(&path, eval::episodes_csv(&rows).as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
     if let Some(path) = json {
         let doc = json!({
             "command": "eval",
+            "command_line": std::env::args().collect::<Vec<_>>(),
             "settings": settings,
+            "seed_streams": host_common::seeds::describe(None, Some(seed)),
             "mode": if mission_slots.is_some() { "mission" } else { "paper" },
-            "scenario_file": scenario.display().to_string(),
-            "scenario_hash": format!("{:08x}", file.scenario_hash),
-            "scenario_generator": file.generator,
-            "config": dep.config,
-            "round_robin_age_bound": bound,
-            "results": results,
+            "scenario_files": scenario.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+            "config": files[0].deployment.config,
+            "deployments": per,
+            "pooled": if files.len() > 1 { json!({"results": multi.pooled, "comparisons": pooled_cmp}) } else { serde_json::Value::Null },
+            "wall_s": wall_s,
             "version": env!("CARGO_PKG_VERSION"),
         });
         fsio::write_atomic(&path, serde_json::to_string_pretty(&doc)?.as_bytes())
@@ -525,8 +622,9 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
         seed,
         resume,
         mission_slots,
+        starts,
     } = a;
-    let opts = net.to_options(
+    let mut opts = net.to_options(
         scenario,
         lambda,
         out,
@@ -536,6 +634,7 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
         mission_slots,
         false,
     )?;
+    opts.starts = starts;
     let r = training::run(&opts)?;
     println!(
         "trained {}: {} episodes, {} slots, {} learn steps in {:.1} min",
@@ -577,10 +676,17 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
         seed,
         mission_slots,
         reuse,
+        deployments,
+        jobs,
+        starts,
+        no_rollout,
         quiet,
     } = a;
     if eval_episodes == 0 {
         anyhow::bail!("--eval-episodes must be at least 1");
+    }
+    if jobs == Some(0) {
+        anyhow::bail!("--jobs must be at least 1");
     }
     let lambdas = sweep::parse_list::<f32>(&lambdas, "--lambdas")?;
     let budget = budget.to_budget()?;
@@ -594,6 +700,7 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
         mission_slots,
         quiet,
     )?;
+    let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
     let opts = sweep::SweepOptions {
         scenario,
         lambdas,
@@ -613,37 +720,24 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
         mission_slots,
         train_template: template,
         reuse,
+        deployments,
+        jobs: jobs.unwrap_or(cores),
+        starts,
+        rollout: !no_rollout,
         quiet,
         command_line: std::env::args().collect(),
     };
-    let doc = sweep::run(&opts)?;
-    let n = doc["points"].as_array().map_or(0, Vec::len);
-    println!(
-        "{:<6} {:>3} {:>4} {:>10} {:>12} {:>10} {:>12} {:>10} {:>12}",
-        "lambda", "U", "K", "DQN age", "DQN mW", "GA age", "GA mW", "Tour age", "Tour mW"
-    );
-    for p in doc["points"].as_array().into_iter().flatten() {
-        let b = |name: &str, f: &str| {
-            p["baselines"]
-                .as_array()
-                .and_then(|a| a.iter().find(|r| r["policy"] == name))
-                .and_then(|r| r[f].as_f64())
-                .unwrap_or(f64::NAN)
-        };
-        println!(
-            "{:<6} {:>3} {:>4} {:>10.3} {:>12.4} {:>10.3} {:>12.4} {:>10.3} {:>12.4}",
-            p["lambda"],
-            p["uavs"],
-            p["devices"],
-            p["dqn"]["ergodic_age"].as_f64().unwrap_or(f64::NAN),
-            p["dqn"]["ergodic_power_mw"].as_f64().unwrap_or(f64::NAN),
-            b("ga", "ergodic_age"),
-            b("ga", "ergodic_power_mw"),
-            b("tour", "ergodic_age"),
-            b("tour", "ergodic_power_mw"),
-        );
+    let sweep::SweepOutcome { points, pooled, .. } = sweep::run(&opts)?;
+    if deployments > 1 {
+        print!("{}", sweep::table(&points));
     }
-    println!("{n} point(s); wrote {}", out.join("sweep.json").display());
+    print!("{}", sweep::table(&pooled));
+    println!(
+        "{} point(s) over {deployments} deployment(s); wrote {} and {}",
+        points.len(),
+        out.join("sweep.json").display(),
+        out.join("episodes.csv").display()
+    );
     Ok(())
 }
 
@@ -655,8 +749,13 @@ fn cmd_reproduce(a: ReproduceArgs) -> Result<()> {
         seed,
         jobs,
         reuse,
+        deployments,
+        starts,
         test_size,
     } = a;
+    if deployments == Some(0) {
+        anyhow::bail!("--deployments must be at least 1");
+    }
     use host_trainer::reproduce::{self, Fidelity, ReproduceOptions};
     if jobs == Some(0) {
         anyhow::bail!("--jobs must be at least 1");
@@ -673,6 +772,8 @@ fn cmd_reproduce(a: ReproduceArgs) -> Result<()> {
         seed,
         jobs,
         reuse,
+        deployments,
+        starts,
         variants: full,
         command_line: std::env::args().collect(),
     };

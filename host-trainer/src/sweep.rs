@@ -1,26 +1,29 @@
-//! `host-trainer sweep`: one DQN per point of a grid of `lambda` (and optionally `U`, `K`),
-//! each evaluated with the baselines, all points in one JSON.
+//! `host-trainer sweep`: one DQN per point of a grid of deployments x `lambda` (and optionally
+//! `U`, `K`), each evaluated with the baselines on the same test episodes, all points in one
+//! JSON. The runner is [`crate::experiment`]'s, the one `reproduce` uses.
 //!
-//! A point `(U, K, lambda)` trains in `OUT/u{U}_k{K}_l{lambda}/` on a scenario regenerated from
-//! the base file's configuration with `U` and `K` replaced (same generator seed and k-means
-//! starts; the base scenario itself when neither changes), written to `OUT/scenario_u{U}_k{K}.json`.
-//! Then the DQN (its `best.ckpt`) and RW, GA, NN and Tour (at the point's `lambda`) are
-//! evaluated with [`crate::eval`] on the same episodes (`--episodes`, 200 by default,
-//! `--eval-seed`).
+//! Deployment `d` of variant `(U, K)` is the base file's configuration with `U` and `K`
+//! replaced, regenerated with generator seed `seed + d` (the base scenario itself for `d = 0`
+//! when neither changes), written to `OUT/scenarios/d{d}_u{U}_k{K}.json`; its DQN at `lambda`
+//! trains in `OUT/d{d}_u{U}_k{K}_l{lambda}/`. Every point is evaluated on `--episodes` test
+//! episodes (`--eval-seed`, `--starts`) for the DQN's `best.ckpt`, RW, GA, NN, Tour and the
+//! rollout reference; the points of one `(U, K, lambda)` are then pooled over the deployments
+//! with the paired verdict of the DQN against each baseline.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use policy_core::config::Preset;
-use serde::Serialize;
+use policy_core::Starts;
 use serde_json::json;
 
 use crate::eval::{self, EvalSettings, PolicySpec};
+use crate::experiment::{self, Existing, PointResult, Runner, Scenario};
 use crate::scenario::{self, ScenarioFile};
-use crate::training::{self, RunBudget, TrainOptions};
+use crate::training::{RunBudget, TrainOptions};
 use host_common::fsio::write_atomic;
-use host_common::result::PolicyResult;
+use host_common::seeds::Stream;
 
 /// Everything `host-trainer sweep` needs.
 #[derive(Clone, Debug)]
@@ -47,44 +50,20 @@ pub struct SweepOptions {
     pub mission_slots: Option<u32>,
     /// Options passed to every training run (hidden, engine, DQN settings).
     pub train_template: TrainOptions,
-    /// Skip points whose run folder already holds a finished `best.ckpt`.
+    /// Reuse finished runs and resume unfinished ones.
     pub reuse: bool,
+    /// Deployments per variant (generator seeds `seed..seed+N-1` of the base file).
+    pub deployments: u32,
+    /// Training runs (and point evaluations) at a time.
+    pub jobs: usize,
+    /// Where evaluation (and training) episodes start.
+    pub starts: Starts,
+    /// Evaluate the rollout reference too.
+    pub rollout: bool,
     /// No progress bars.
     pub quiet: bool,
     /// Command line, for the JSON.
     pub command_line: Vec<String>,
-}
-
-/// One point of the sweep.
-#[derive(Clone, Debug, Serialize)]
-pub struct SweepPoint {
-    /// UAVs.
-    pub uavs: u8,
-    /// Devices.
-    pub devices: u16,
-    /// Reward weight.
-    pub lambda: f32,
-    /// Scenario hash.
-    pub scenario_hash: String,
-    /// Run folder.
-    pub run_dir: String,
-    /// Round-robin age bound of the scenario.
-    pub round_robin_age_bound: f64,
-    /// Training summary.
-    pub training: serde_json::Value,
-    /// The DQN's evaluation.
-    pub dqn: PolicyResult,
-    /// RW, GA, NN, Tour on the same episodes.
-    pub baselines: Vec<PolicyResult>,
-    /// For each baseline: does the DQN have age and power both no worse, one strictly better?
-    pub dqn_dominates: Vec<(String, bool)>,
-}
-
-/// `a` is no worse than `b` in age and power and strictly better in one.
-pub fn dominates(a: &PolicyResult, b: &PolicyResult) -> bool {
-    a.ergodic_age <= b.ergodic_age
-        && a.ergodic_power_mw <= b.ergodic_power_mw
-        && (a.ergodic_age < b.ergodic_age || a.ergodic_power_mw < b.ergodic_power_mw)
 }
 
 /// Parses a comma-separated list.
@@ -105,10 +84,11 @@ pub fn parse_list<T: std::str::FromStr>(s: &str, what: &str) -> Result<Vec<T>> {
     Ok(v)
 }
 
-/// The base scenario with `U` and `K` replaced (regenerated with the base generator's seed).
-fn variant(base: &ScenarioFile, uavs: u8, devices: u16) -> Result<ScenarioFile> {
+/// The base scenario with `U` and `K` replaced, regenerated with generator seed `seed` (the
+/// base itself when nothing changes).
+pub fn variant(base: &ScenarioFile, uavs: u8, devices: u16, seed: u64) -> Result<ScenarioFile> {
     let c0 = base.deployment.config;
-    if c0.uavs == uavs && c0.devices == devices {
+    if c0.uavs == uavs && c0.devices == devices && seed == base.generator.seed {
         return Ok(base.clone());
     }
     let mut cfg = c0;
@@ -118,25 +98,30 @@ fn variant(base: &ScenarioFile, uavs: u8, devices: u16) -> Result<ScenarioFile> 
     cfg.preset = Preset::Custom;
     cfg.validate()
         .with_context(|| format!("invalid scenario with U = {uavs}, K = {devices}"))?;
-    scenario::generate(
-        cfg,
-        &base.generator.preset,
-        base.generator.seed,
-        base.generator.starts,
-    )
+    scenario::generate(cfg, &base.generator.preset, seed, base.generator.starts)
 }
 
-fn lambda_tag(l: f32) -> String {
-    format!("{l}").replace('.', "p")
+/// What a sweep produced.
+#[derive(Clone, Debug)]
+pub struct SweepOutcome {
+    /// The `sweep.json` document.
+    pub doc: serde_json::Value,
+    /// Every point, per deployment.
+    pub points: Vec<PointResult>,
+    /// The points pooled over the deployments.
+    pub pooled: Vec<PointResult>,
 }
 
-/// Runs the sweep; writes `OUT/sweep.json` and returns its document.
-pub fn run(o: &SweepOptions) -> Result<serde_json::Value> {
+/// Runs the sweep; writes `OUT/sweep.json` and `OUT/episodes.csv`.
+pub fn run(o: &SweepOptions) -> Result<SweepOutcome> {
     let base = ScenarioFile::load(&o.scenario)?;
     for &l in &o.lambdas {
         if !l.is_finite() || l < 0.0 {
             bail!("--lambdas: every value must be finite and >= 0, got {l}");
         }
+    }
+    if o.deployments == 0 {
+        bail!("--deployments must be at least 1");
     }
     let uavs = o
         .uavs
@@ -151,80 +136,179 @@ pub fn run(o: &SweepOptions) -> Result<serde_json::Value> {
     } else {
         o.budget
     };
-    let n_points = uavs.len() * ks.len() * o.lambdas.len();
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create {}", o.out.display()))?;
-
-    announce(o, &budget, uavs.len(), ks.len());
-
     let started = Instant::now();
-    let mut points = Vec::new();
-    let mut done = 0usize;
-    for &u in &uavs {
-        for &k in &ks {
-            let file = variant(&base, u, k)?;
-            let scen_path = o.out.join(format!("scenario_u{u}_k{k}.json"));
-            file.save(&scen_path)?;
-            let dep = &file.deployment;
-            for &lambda in &o.lambdas {
-                let run_dir = o.out.join(format!("u{u}_k{k}_l{}", lambda_tag(lambda)));
-                let training = train_point(o, &scen_path, &run_dir, lambda, budget)?;
-                let settings = EvalSettings {
-                    episodes: o.episodes,
-                    lambda,
-                    mission_slots: o.mission_slots,
-                    seed: o.eval_seed,
-                };
-                let specs = [
-                    PolicySpec::Dqn(run_dir.clone()),
-                    PolicySpec::Rw,
-                    PolicySpec::Ga,
-                    PolicySpec::Nn,
-                    PolicySpec::Tour,
-                ];
-                let mut results = eval::evaluate_all(dep, &specs, &settings, o.quiet)?;
-                let dqn = results.remove(0);
-                let dqn_dominates = results
-                    .iter()
-                    .map(|b| (b.policy.clone(), dominates(&dqn, b)))
-                    .collect();
-                done += 1;
-                eprintln!(
-                    "sweep: point {done}/{n_points} U={u} K={k} lambda={lambda}: DQN age {:.3} power {:.4} mW | {} | {:.1} min elapsed",
-                    dqn.ergodic_age,
-                    dqn.ergodic_power_mw,
-                    results
-                        .iter()
-                        .map(|b| format!(
-                            "{} {:.3}/{:.4}",
-                            b.policy, b.ergodic_age, b.ergodic_power_mw
-                        ))
-                        .collect::<Vec<_>>()
-                        .join(", "),
-                    started.elapsed().as_secs_f64() / 60.0
-                );
-                points.push(SweepPoint {
+    let mut scenarios = Vec::new();
+    for d in 0..o.deployments {
+        for &u in &uavs {
+            for &k in &ks {
+                let file = variant(&base, u, k, base.generator.seed + u64::from(d))?;
+                let path = o.out.join("scenarios").join(format!("d{d}_u{u}_k{k}.json"));
+                file.save(&path)?;
+                scenarios.push(Scenario {
+                    deployment: d,
                     uavs: u,
                     devices: k,
-                    lambda,
-                    scenario_hash: format!("{:08x}", file.scenario_hash),
-                    run_dir: run_dir.display().to_string(),
-                    round_robin_age_bound: eval::rr_bound(dep),
-                    training,
-                    dqn,
-                    baselines: results,
-                    dqn_dominates,
+                    path,
+                    file,
                 });
-                write_doc(o, &base, &points, started)?;
             }
         }
     }
-    write_doc(o, &base, &points, started)
+    let jobs = experiment::jobs_of(&scenarios, &o.lambdas, &o.out);
+    announce(o, &budget, jobs.len());
+    let template = TrainOptions {
+        budget,
+        seed: Some(o.seed),
+        mission_slots: o.mission_slots,
+        starts: o.starts,
+        command_line: o.command_line.clone(),
+        ..o.train_template.clone()
+    };
+    let runner = Runner::new(o.jobs, o.reuse, Existing::Refuse, template, o.quiet);
+    let training = runner.train_all(&jobs)?;
+    let specs_of = |job: &experiment::Job| {
+        let mut v = vec![PolicySpec::Dqn(job.run_dir.clone())];
+        v.extend(experiment::baseline_specs(o.rollout));
+        v
+    };
+    let points = runner.par_map(&jobs, |job| {
+        let sc = &scenarios[job.scenario];
+        let settings = EvalSettings {
+            episodes: o.episodes,
+            lambda: job.lambda,
+            mission_slots: o.mission_slots,
+            seed: o.eval_seed,
+            starts: o.starts,
+            stream: Stream::Test,
+        };
+        let name = experiment::run_name(job.deployment, job.uavs, job.devices, job.lambda);
+        let mut results = runner.evaluate(&sc.file.deployment, &specs_of(job), &settings, &name)?;
+        let dqn = results.remove(0);
+        let mut p = PointResult {
+            deployment: Some(job.deployment),
+            deployments: 1,
+            uavs: job.uavs,
+            devices: job.devices,
+            lambda: job.lambda,
+            scenario_hash: Some(format!("{:08x}", sc.file.scenario_hash)),
+            dqn: Some(dqn),
+            baselines: results,
+            verdicts: Vec::new(),
+        };
+        p.compare()?;
+        runner.log(format!("sweep: evaluated {name}: {}", point_line(&p)));
+        Ok(p)
+    })?;
+    let pooled = PointResult::pooled(&points)?;
+    let doc = json!({
+        "command": "sweep",
+        "command_line": o.command_line,
+        "base_scenario_file": o.scenario.display().to_string(),
+        "base_scenario_hash": format!("{:08x}", base.scenario_hash),
+        "deployments": o.deployments,
+        "scenarios": scenarios.iter().map(|s| json!({
+            "deployment": s.deployment, "uavs": s.uavs, "devices": s.devices,
+            "generator_seed": s.file.generator.seed,
+            "scenario_hash": format!("{:08x}", s.file.scenario_hash),
+            "file": s.path.display().to_string(),
+        })).collect::<Vec<_>>(),
+        "mode": if o.mission_slots.is_some() { "mission" } else { "paper" },
+        "mission_slots": o.mission_slots,
+        "starts": eval::starts_name(o.starts),
+        "eval_episodes": o.episodes,
+        "eval_seed": o.eval_seed,
+        "train_seed": o.seed,
+        "seed_streams": host_common::seeds::describe(Some(o.seed), Some(o.eval_seed)),
+        "training_seeds_per_point": 1,
+        "training": training,
+        "points": points,
+        "pooled": pooled,
+        "wall_s": started.elapsed().as_secs_f64(),
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    let path: &Path = &o.out.join("sweep.json");
+    write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    let csv: Vec<(String, &host_common::result::PolicyResult)> = points
+        .iter()
+        .flat_map(|p| {
+            let tag = format!("d{}_l{}", p.deployment.unwrap_or(0), p.lambda);
+            p.dqn
+                .iter()
+                .chain(&p.baselines)
+                .map(move |r| (tag.clone(), r))
+        })
+        .collect();
+    write_atomic(
+        &o.out.join("episodes.csv"),
+        eval::episodes_csv(&csv).as_bytes(),
+    )?;
+    Ok(SweepOutcome {
+        doc,
+        points,
+        pooled,
+    })
+}
+
+/// `DQN age ± ci / power ± ci; vs ga: verdict, ...`.
+pub fn point_line(p: &PointResult) -> String {
+    let d = p.dqn.as_ref();
+    format!(
+        "DQN age {} power {} mW | {}",
+        d.map_or("-".into(), |d| host_common::result::pm(
+            d.ergodic_age,
+            d.ci95.ergodic_age,
+            3
+        )),
+        d.map_or("-".into(), |d| host_common::result::pm(
+            d.ergodic_power_mw,
+            d.ci95.ergodic_power_mw,
+            4
+        )),
+        p.verdicts
+            .iter()
+            .map(|c| format!("vs {}: {}", c.b, c.verdict.word()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
+}
+
+/// The table of points: per point the DQN's and each baseline's age and power with their
+/// intervals, and the DQN's verdict against each baseline.
+pub fn table(points: &[PointResult]) -> String {
+    let mut s = String::new();
+    for p in points {
+        s.push_str(&format!(
+            "U = {}, K = {}, lambda = {}, {}\n",
+            p.uavs,
+            p.devices,
+            p.lambda,
+            match p.deployment {
+                Some(d) => format!("deployment {d}"),
+                None => format!("pooled over {} deployments", p.deployments),
+            }
+        ));
+        s.push_str(&format!(
+            "  {:<10} {:>18} {:>20} {:>12}\n",
+            "policy", "age", "power (mW)", "DQN vs it"
+        ));
+        for r in p.dqn.iter().chain(&p.baselines) {
+            let v = p.verdict(&r.policy).map_or("", |c| c.verdict.word());
+            s.push_str(&format!(
+                "  {:<10} {:>18} {:>20} {:>12}\n",
+                r.policy,
+                host_common::result::pm(r.ergodic_age, r.ci95.ergodic_age, 3),
+                host_common::result::pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4),
+                v
+            ));
+        }
+    }
+    s
 }
 
 /// The up-front estimate of a sweep's time.
-fn announce(o: &SweepOptions, budget: &RunBudget, n_uavs: usize, n_ks: usize) {
-    let n_points = n_uavs * n_ks * o.lambdas.len();
+fn announce(o: &SweepOptions, budget: &RunBudget, n_points: usize) {
     let per_point_s = match (budget.minutes, budget.slots, budget.episodes) {
         (Some(m), _, _) => m * 60.0,
         (None, Some(s), _) => s as f64 / NOMINAL_SLOTS_PER_S,
@@ -232,12 +316,12 @@ fn announce(o: &SweepOptions, budget: &RunBudget, n_uavs: usize, n_ks: usize) {
         _ => 0.0,
     };
     eprintln!(
-        "sweep: {n_points} point(s) ({} lambda x {} U x {} K), budget {} per point: expect about {:.0} min of training{} plus about {} s of evaluation per point",
+        "sweep: {n_points} training run(s) ({} deployment(s) x variants x {} lambda), {} at a time, budget {} per run: expect about {:.0} min of training{} plus about {} s of evaluation per point",
+        o.deployments,
         o.lambdas.len(),
-        n_uavs,
-        n_ks,
+        o.jobs,
         budget.describe(),
-        per_point_s * n_points as f64 / 60.0,
+        per_point_s * n_points.div_ceil(o.jobs.max(1)) as f64 / 60.0,
         if budget.minutes.is_some() {
             ""
         } else {
@@ -247,76 +331,6 @@ fn announce(o: &SweepOptions, budget: &RunBudget, n_uavs: usize, n_ks: usize) {
     );
 }
 
-/// Trains one point's DQN (or reuses a finished run folder with `--reuse`); what the sweep
-/// records of its training.
-fn train_point(
-    o: &SweepOptions,
-    scen_path: &std::path::Path,
-    run_dir: &std::path::Path,
-    lambda: f32,
-    budget: RunBudget,
-) -> Result<serde_json::Value> {
-    let has_run = run_dir.join("latest.ckpt").is_file();
-    if has_run && !o.reuse {
-        bail!(
-            "{} already holds a run; pass --reuse to keep finished points and resume unfinished ones, or choose another --out",
-            run_dir.display()
-        );
-    }
-    // A point is finished only when its budget is spent; an interrupted one resumes.
-    let finished = has_run && training::run_finished(run_dir, &budget) == Some(true);
-    Ok(if finished {
-        eprintln!("sweep: reusing {} (budget spent)", run_dir.display());
-        json!({"reused": true, "budget_spent": true})
-    } else {
-        if has_run {
-            eprintln!("sweep: resuming {} (budget not spent)", run_dir.display());
-        }
-        let opts = TrainOptions {
-            scenario: scen_path.to_path_buf(),
-            lambda,
-            out: run_dir.to_path_buf(),
-            budget,
-            seed: if has_run { None } else { Some(o.seed) },
-            resume: has_run,
-            mission_slots: o.mission_slots,
-            quiet: o.quiet,
-            command_line: o.command_line.clone(),
-            ..o.train_template.clone()
-        };
-        let t0 = Instant::now();
-        let r = training::run(&opts).with_context(|| format!("training {}", run_dir.display()))?;
-        let mut v = training::outcome_json(&r);
-        v["session_s"] = json!(t0.elapsed().as_secs_f64());
-        v
-    })
-}
-
 /// Slots per second assumed for the up-front estimate (paper preset and network, native
 /// engine, one core of the development machine).
 pub const NOMINAL_SLOTS_PER_S: f64 = 1_000.0;
-
-fn write_doc(
-    o: &SweepOptions,
-    base: &ScenarioFile,
-    points: &[SweepPoint],
-    started: Instant,
-) -> Result<serde_json::Value> {
-    let doc = json!({
-        "command": "sweep",
-        "command_line": o.command_line,
-        "base_scenario_file": o.scenario.display().to_string(),
-        "base_scenario_hash": format!("{:08x}", base.scenario_hash),
-        "mode": if o.mission_slots.is_some() { "mission" } else { "paper" },
-        "mission_slots": o.mission_slots,
-        "eval_episodes": o.episodes,
-        "eval_seed": o.eval_seed,
-        "train_seed": o.seed,
-        "wall_s": started.elapsed().as_secs_f64(),
-        "points": points,
-        "version": env!("CARGO_PKG_VERSION"),
-    });
-    let path: &Path = &o.out.join("sweep.json");
-    write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
-    Ok(doc)
-}

@@ -8,9 +8,9 @@
 //!   `latest.ckpt` (everything needed to resume, replay buffer included) and `best.ckpt` (the
 //!   network with the best held-out score; no replay buffer). Files are written atomically
 //!   (temporary file, then rename); the CSVs are appended and flushed after every row.
-//! - periodic greedy evaluation on held-out episodes (seeds `derive_seed(eval_seed, i)`, with
-//!   `eval_seed = derive_seed(seed, HELD_OUT)`: never a training episode's seed, never the
-//!   default `host-trainer eval --seed 1` episodes either), through [`crate::eval::evaluate`],
+//! - periodic greedy evaluation on validation episodes (the validation stream of the master
+//!   seed, [`host_common::seeds`]: never a training episode, never a test episode of
+//!   `host-trainer eval`), through [`crate::eval::evaluate`],
 //!   the code path of `host-trainer eval`. Score: ergodic `age + lambda * power` (lower is
 //!   better), the per-slot cost the reward (eq. 12) penalises.
 //! - `--resume`: see [`run`].
@@ -23,7 +23,6 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use policy_core::rng::derive_seed;
 use policy_core::{Deployment, EpisodeMode};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -54,9 +53,6 @@ pub const METRICS_HEADER: &str =
 /// `length` (mean episode length), `score` (`age + lambda * power`), `best` (1 if this
 /// evaluation wrote `best.ckpt`).
 pub const EVAL_HEADER: &str = "global_slot,episode,wall_s,age,power,reward,length,score,best";
-
-/// `derive_seed` stream of the held-out evaluation seed (ASCII "HELD").
-pub const HELD_OUT: u64 = 0x48_45_4C_44;
 
 /// Slots of the default budget (see [`crate::dqn::config::DEFAULT_SLOTS`]).
 pub use crate::dqn::config::DEFAULT_SLOTS;
@@ -135,6 +131,8 @@ pub struct TrainOptions {
     pub resume: bool,
     /// Train on recharge missions of this many slots instead of paper episodes.
     pub mission_slots: Option<u32>,
+    /// Where training and validation episodes start.
+    pub starts: policy_core::Starts,
     /// Slots between held-out evaluations (and checkpoints).
     pub eval_every: u64,
     /// Episodes per held-out evaluation.
@@ -145,6 +143,32 @@ pub struct TrainOptions {
     pub quiet: bool,
     /// The command line, for `config.json`.
     pub command_line: Vec<String>,
+}
+
+impl TrainOptions {
+    /// The trainer's defaults for `scenario` at `lambda` into `out`: the default budget and
+    /// network, random starts, validation every 20 000 slots over 50 episodes, quiet.
+    pub fn new(scenario: PathBuf, lambda: f32, out: PathBuf) -> Self {
+        Self {
+            scenario,
+            lambda,
+            out,
+            budget: RunBudget::default(),
+            seed: None,
+            hidden: None,
+            engine: None,
+            device: None,
+            dqn_config: None,
+            resume: false,
+            mission_slots: None,
+            starts: policy_core::Starts::Random,
+            eval_every: 20_000,
+            eval_episodes: 50,
+            checkpoint_replay: true,
+            quiet: true,
+            command_line: Vec::new(),
+        }
+    }
 }
 
 /// What a finished run reports.
@@ -185,13 +209,18 @@ pub struct RunConfig {
     pub mode: String,
     /// Mission length (mission mode).
     pub mission_slots: Option<u32>,
+    /// Where training and validation episodes start (`depots` or `random`).
+    pub starts: String,
+    /// The training, validation and test seed streams ([`host_common::seeds`]).
+    pub seed_streams: serde_json::Value,
     /// Budget (totals of the run).
     pub budget: RunBudget,
     /// Held-out evaluation: every this many slots...
     pub eval_every: u64,
     /// ...this many episodes...
     pub eval_episodes: u32,
-    /// ...with base seed `derive_seed(seed, HELD_OUT)`.
+    /// ...from the validation stream of this base seed (the master seed): `best.ckpt` is
+    /// chosen on these episodes only.
     pub eval_seed: u64,
     /// Compute device of the learn step (also in `dqn.device`).
     pub device: String,
@@ -317,10 +346,11 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     let mut env = env
         .with_age_shaping(cfg.age_potential, cfg.gamma)
         .with_truncation(cfg.bootstrap_at_end)
-        .with_guide((cfg.guide_fraction > 0.0).then_some(o.lambda));
+        .with_guide((cfg.guide_fraction > 0.0).then_some(o.lambda))
+        .with_starts(o.starts);
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create run folder {}", o.out.display()))?;
-    let eval_seed = derive_seed(cfg.seed, HELD_OUT);
+    let eval_seed = cfg.seed;
     let run_cfg = run_config(o, &cfg, &hash, budget, eval_seed, sizes, dep)?;
     write_atomic(
         &o.out.join("config.json"),
@@ -364,6 +394,8 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
             lambda: o.lambda,
             mission_slots: o.mission_slots,
             seed: eval_seed,
+            starts: o.starts,
+            stream: host_common::seeds::Stream::Validation,
         },
         eval_every: o.eval_every,
         next_eval: (c.global_slot / o.eval_every + 1) * o.eval_every,
@@ -521,6 +553,13 @@ fn resumed_state(
             o.scenario.display()
         );
     }
+    if meta.starts != crate::eval::starts_name(o.starts) {
+        bail!(
+            "--resume: the run was trained from {} starts; pass --starts {}",
+            meta.starts,
+            meta.starts
+        );
+    }
     if meta.lambda != o.lambda || meta.mission_slots != o.mission_slots {
         bail!(
             "--resume: the run was trained with lambda {} and mission slots {:?}; pass the same --lambda / --mission-slots",
@@ -577,6 +616,7 @@ fn fresh_state(
         scenario_hash: hash.to_string(),
         lambda: o.lambda,
         mission_slots: o.mission_slots,
+        starts: crate::eval::starts_name(o.starts).into(),
         elapsed_s: 0.0,
         best_score: None,
         best_slot: None,
@@ -612,6 +652,8 @@ fn run_config(
         }
         .into(),
         mission_slots: o.mission_slots,
+        starts: crate::eval::starts_name(o.starts).into(),
+        seed_streams: host_common::seeds::describe(Some(cfg.seed), None),
         budget,
         eval_every: o.eval_every,
         eval_episodes: o.eval_episodes,

@@ -88,12 +88,88 @@ fn eval_table_and_json_hold_every_policy_seed_and_config() {
     assert_eq!(v["settings"]["episodes"], 20);
     assert_eq!(v["config"]["uavs"], 3);
     assert_eq!(v["config"]["devices"], 40);
-    let results = v["results"].as_array().unwrap();
+    assert_eq!(v["settings"]["starts"], "random");
+    assert_eq!(v["settings"]["stream"], "test");
+    assert_eq!(v["seed_streams"]["test"]["base"], 7);
+    let results = v["deployments"][0]["results"].as_array().unwrap();
     assert_eq!(results.len(), 4);
     for r in results {
         assert_eq!(r["episodes"], 20);
         assert!(r["ergodic_age"].as_f64().unwrap() >= 1.0);
+        // Every figure carries its 95 % interval, finite and positive over random starts.
+        for f in ["ergodic_age", "ergodic_power_mw", "reward_per_episode"] {
+            let h = r["ci95"][f].as_f64().unwrap();
+            assert!(h.is_finite() && h > 0.0, "{f}: {h}");
+        }
     }
+    // Six paired comparisons of four policies, each with a verdict.
+    let cmp = v["deployments"][0]["comparisons"].as_array().unwrap();
+    assert_eq!(cmp.len(), 6);
+    assert!(cmp.iter().all(|c| c["verdict"].is_string()));
+    assert!(table.contains(" ± "), "{table}");
+}
+
+/// Two scenarios: each deployment's table and the pooled one; a trained policy is refused
+/// with several deployments; the per-episode CSV has a row per policy, deployment and episode.
+#[test]
+fn eval_pools_several_deployments() {
+    let d = tmp("pool");
+    let mut files = Vec::new();
+    for seed in [1, 2] {
+        let s = d.join(format!("s{seed}.json"));
+        let out = bin()
+            .args([
+                "scenario",
+                "--preset",
+                "paper",
+                "--seed",
+                &seed.to_string(),
+                "--out",
+            ])
+            .arg(&s)
+            .output()
+            .unwrap();
+        assert!(out.status.success());
+        files.push(s);
+    }
+    let csv = d.join("episodes.csv");
+    let out = bin()
+        .args([
+            "eval",
+            "--policy",
+            "ga,tour,rollout:2",
+            "--episodes",
+            "6",
+            "--quiet",
+        ])
+        .args(["--scenario"])
+        .arg(&files[0])
+        .args(["--scenario"])
+        .arg(&files[1])
+        .arg("--episodes-csv")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("pooled over 2 deployments"), "{table}");
+    // A row in each deployment's table and the pooled one, and two pooled comparisons.
+    assert_eq!(table.matches("rollout:2:tour").count(), 3 + 2, "{table}");
+    let rows = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(rows.lines().count(), 1 + 3 * 2 * 6);
+    let out = bin()
+        .args(["eval", "--policy", "dqn:nowhere", "--scenario"])
+        .arg(&files[0])
+        .arg("--scenario")
+        .arg(&files[1])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("trained on one deployment"));
 }
 
 #[test]
@@ -224,12 +300,19 @@ fn baselines_show_the_expected_ordering_on_the_paper_preset() {
     let file = generate(cfg, "paper", 1, 8).unwrap();
     let dep = &file.deployment;
     let specs = parse_policies("rw,ga,nn,tour").unwrap();
-    for mission in [None, Some(2000)] {
+    for (mission, starts) in [None, Some(2000)].into_iter().flat_map(|m| {
+        [
+            (m, policy_core::Starts::Depots),
+            (m, policy_core::Starts::Random),
+        ]
+    }) {
         let s = EvalSettings {
             episodes: if mission.is_some() { 20 } else { 200 },
             lambda: 25.0,
             mission_slots: mission,
             seed: 1,
+            starts,
+            stream: host_common::seeds::Stream::Test,
         };
         let r = evaluate_all(dep, &specs, &s, true).unwrap();
         let (rw, ga, nn, tour) = (&r[0], &r[1], &r[2], &r[3]);

@@ -162,6 +162,8 @@ fn int8_tracks_float_over_evaluation_rollouts() {
         lambda: s.lambda,
         mission_slots: None,
         seed: s.seed,
+        starts: policy_core::Starts::Random,
+        stream: host_common::seeds::Stream::Test,
     };
     let dep = &file.deployment;
     let mut float = Watched::new(QNetPolicy::from_blob(&q.f32_blob, dep).unwrap());

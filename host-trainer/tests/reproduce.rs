@@ -87,8 +87,10 @@ fn quick_reproduction_writes_every_promised_file() {
         "scenario.json",
         "policy_l25.bin",
         "policy_l25.f32.bin",
-        "runs/u2_k100_l0/metrics.csv",
-        "runs/u2_k100_l25/best.ckpt",
+        "runs/d0_u2_k100_l0/metrics.csv",
+        "runs/d1_u2_k100_l25/best.ckpt",
+        "scenarios/scenario_d1_u2_k100.json",
+        "episodes.csv",
     ] {
         let len = std::fs::metadata(out.join(f))
             .unwrap_or_else(|e| panic!("{f}: {e}"))
@@ -110,8 +112,10 @@ fn quick_reproduction_writes_every_promised_file() {
         "| DQN f32 blob |",
         "| 0 |",
         "| 25 |",
-        "| `runs/u2_k100_l0` |",
-        "| `runs/u2_k100_l25` |",
+        "| `runs/d0_u2_k100_l0` |",
+        "| `runs/d1_u2_k100_l25` |",
+        "| rollout (Tour base, H = 10) |",
+        "### Per deployment",
         "| **total** |",
     ] {
         assert!(md.contains(row), "results.md has no `{row}` row:\n{md}");
@@ -132,26 +136,41 @@ fn quick_reproduction_writes_every_promised_file() {
             .expect("results.json parses");
     assert_eq!(doc["seed"], 1);
     assert_eq!(doc["scenarios"][0]["config"]["devices"], 100);
+    // Two deployments x two lambdas, and the two pooled points.
     let points = doc["points"].as_array().unwrap();
-    assert_eq!(points.len(), 2);
-    for p in points {
+    assert_eq!(points.len(), 4);
+    let pooled = doc["pooled"].as_array().unwrap();
+    assert_eq!(pooled.len(), 2);
+    for p in points.iter().chain(pooled) {
         assert!(p["dqn"]["ergodic_age"].as_f64().unwrap() > 0.0, "{p}");
+        assert!(
+            p["dqn"]["ci95"]["ergodic_age"].as_f64().unwrap() > 0.0,
+            "{p}"
+        );
         let names: Vec<&str> = p["baselines"]
             .as_array()
             .unwrap()
             .iter()
             .map(|b| b["policy"].as_str().unwrap())
             .collect();
-        assert_eq!(names, ["rw", "ga", "nn", "tour"]);
+        assert_eq!(names, ["rw", "ga", "nn", "tour", "rollout"]);
+        assert_eq!(p["verdicts"].as_array().unwrap().len(), 5);
     }
+    assert_eq!(pooled[0]["deployments"], 2);
+    assert_eq!(pooled[0]["dqn"]["deployments"], 2);
+    assert_eq!(doc["evaluation"]["starts"], "random");
+    assert_eq!(doc["evaluation"]["seed_streams"]["validation"]["stream"], 2);
     let agree = doc["export"]["agreement"]["agreement"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&agree));
     let mission = doc["mission"]["results"].as_array().unwrap();
     assert_eq!(mission[0]["policy"], "dqn-int8");
-    assert_eq!(mission.len(), 6);
+    assert_eq!(mission.len(), 7);
+    assert_eq!(doc["mission"]["missions"], 2);
+    assert_eq!(mission[0]["episodes"], 2);
+    assert_eq!(doc["mission"]["comparisons"].as_array().unwrap().len(), 6);
     assert!(doc["claims"].as_array().unwrap().len() >= 4);
     assert!(doc["timings_s"]["total_s"].as_f64().unwrap() > 0.0);
-    assert_eq!(doc["training"].as_array().unwrap().len(), 2);
+    assert_eq!(doc["training"].as_array().unwrap().len(), 4);
 
     // Again with --reuse: the runs are kept, the report rewritten with the same numbers.
     let first = doc["points"].clone();
@@ -187,17 +206,26 @@ fn reproduce_rejects_bad_flags() {
 fn full_variants_at_test_size() {
     let out = tmp("full");
     let o = bin()
-        .args(["reproduce", "--full", "--test-size", "--jobs", "2", "--out"])
+        .args([
+            "reproduce",
+            "--full",
+            "--test-size",
+            "--deployments",
+            "1",
+            "--jobs",
+            "2",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for f in [
-        "scenarios/scenario_u1_k100.json",
-        "scenarios/scenario_u3_k100.json",
-        "scenarios/scenario_u2_k50.json",
-        "runs/u3_k100_l25/best.ckpt",
-        "runs/u2_k50_l0/metrics.csv",
+        "scenarios/scenario_d0_u1_k100.json",
+        "scenarios/scenario_d0_u3_k100.json",
+        "scenarios/scenario_d0_u2_k50.json",
+        "runs/d0_u3_k100_l25/best.ckpt",
+        "runs/d0_u2_k50_l0/metrics.csv",
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }

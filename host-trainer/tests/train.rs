@@ -161,7 +161,12 @@ fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenar
         ))
         .output()
         .unwrap());
-    assert_eq!(out.matches("dqn:").count(), 2, "{out}");
+    // One table row per checkpoint (the paired comparisons below it name them again).
+    let rows = out
+        .lines()
+        .filter(|l| l.starts_with("dqn:") && !l.contains(" vs "));
+    assert_eq!(rows.count(), 2, "{out}");
+    assert!(out.contains("paired"), "{out}");
 
     // Resume to 500 slots: counters go on, the CSV continues.
     ok(train(
@@ -266,6 +271,7 @@ fn a_tiny_sweep_reports_dqn_and_baseline_points() {
     let sweep = |slots: &str, reuse: bool| {
         let mut c = bin();
         c.args(["sweep", "--quiet", "--lambdas", "0,50", "--slots", slots])
+            .args(["--deployments", "2", "--jobs", "2"])
             .args([
                 "--eval-episodes",
                 "3",
@@ -286,7 +292,8 @@ fn a_tiny_sweep_reports_dqn_and_baseline_points() {
         c.output().unwrap()
     };
     let text = ok(sweep("150", false));
-    assert!(text.contains("2 point(s)"), "{text}");
+    assert!(text.contains("4 point(s) over 2 deployment(s)"), "{text}");
+    assert!(text.contains("pooled over 2 deployments"), "{text}");
     // Again without --reuse: refused, naming the flag that exists.
     let e = fails(sweep("150", false));
     assert!(e.contains("--reuse") && !e.contains("--resume"), "{e}");
@@ -295,8 +302,8 @@ fn a_tiny_sweep_reports_dqn_and_baseline_points() {
     let out_text = sweep("300", true);
     let err = String::from_utf8_lossy(&out_text.stderr).to_string();
     ok(out_text);
-    assert_eq!(err.matches("resuming").count(), 2, "{err}");
-    let rows = csv_rows(&out.join("u2_k100_l0").join("metrics.csv"));
+    assert_eq!(err.matches("resuming").count(), 4, "{err}");
+    let rows = csv_rows(&out.join("d1_u2_k100_l0").join("metrics.csv"));
     let last: Vec<&str> = rows.last().unwrap().split(',').collect();
     assert!(
         last[1].parse::<u64>().unwrap() >= 300,
@@ -305,11 +312,29 @@ fn a_tiny_sweep_reports_dqn_and_baseline_points() {
     let again = sweep("300", true);
     let err = String::from_utf8_lossy(&again.stderr).to_string();
     ok(again);
-    assert_eq!(err.matches("budget spent").count(), 2, "{err}");
+    assert_eq!(err.matches("budget spent").count(), 4, "{err}");
     let doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
     let points = doc["points"].as_array().unwrap();
-    assert_eq!(points.len(), 2);
+    assert_eq!(points.len(), 4);
+    // Deployment 1 is the base file's configuration regenerated with generator seed 2.
+    assert_eq!(doc["scenarios"][1]["generator_seed"], 2);
+    assert_ne!(
+        doc["scenarios"][0]["scenario_hash"],
+        doc["scenarios"][1]["scenario_hash"]
+    );
+    let pooled = doc["pooled"].as_array().unwrap();
+    assert_eq!(pooled.len(), 2);
+    assert_eq!(pooled[0]["deployments"], 2);
+    assert_eq!(pooled[0]["dqn"]["episodes"], 6);
+    assert_eq!(pooled[0]["verdicts"].as_array().unwrap().len(), 5);
+    assert_eq!(doc["seed_streams"]["test"]["stream"], 3);
+    let csv = csv_rows(&out.join("episodes.csv"));
+    assert_eq!(
+        csv.len(),
+        1 + 4 * 6 * 3,
+        "4 points x 6 policies x 3 episodes"
+    );
     for p in points {
         assert!(p["dqn"]["ergodic_age"].as_f64().unwrap() >= 1.0);
         let names: Vec<&str> = p["baselines"]
@@ -318,10 +343,11 @@ fn a_tiny_sweep_reports_dqn_and_baseline_points() {
             .iter()
             .map(|b| b["policy"].as_str().unwrap())
             .collect();
-        assert_eq!(names, ["rw", "ga", "nn", "tour"]);
+        assert_eq!(names, ["rw", "ga", "nn", "tour", "rollout"]);
         assert_eq!(p["dqn"]["episodes"], 3);
     }
     assert_eq!(points[1]["lambda"], 50.0);
+    assert_eq!(points[2]["deployment"], 1);
 }
 
 #[test]

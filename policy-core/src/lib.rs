@@ -73,4 +73,4 @@ pub use config::{ConfigError, Preset, ScenarioConfig};
 pub use deployment::{Deployment, Device};
 pub use metrics::Metrics;
 pub use shield::{Action, ActionMask, Move};
-pub use world::{EpisodeMode, SlotReport, World};
+pub use world::{EpisodeMode, SlotReport, Starts, World};

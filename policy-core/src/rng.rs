@@ -30,6 +30,32 @@ pub fn derive_seed(seed: u64, stream: u64) -> u64 {
     s.next_u64()
 }
 
+/// The three seed streams of every experiment (docs/DESIGN.md §11): training episodes,
+/// the validation episodes that pick a checkpoint, and the test episodes every reported
+/// figure rests on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[serde(rename_all = "lowercase")]
+pub enum Stream {
+    /// Training episodes.
+    Train = 1,
+    /// Checkpoint selection.
+    Validation = 2,
+    /// Reported figures (and the flight controller's missions).
+    Test = 3,
+}
+
+/// Episode indices per stream: `index` is taken modulo this (never reached in practice).
+pub const STREAM_LEN: u64 = 1 << 56;
+
+/// The reset seed of episode `index` of `stream` with base seed `base`:
+/// `derive_seed(base, stream << 56 | index)`. For one `base`, [`derive_seed`] is a bijection
+/// of `u64` (an odd multiply, an xor, an add and SplitMix64's invertible finaliser), so the
+/// streams are disjoint by construction for `index < 2^56`.
+pub fn episode_seed(stream: Stream, base: u64, index: u64) -> u64 {
+    derive_seed(base, ((stream as u64) << 56) | (index % STREAM_LEN))
+}
+
 /// PCG-XSH-RR 64/32.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]

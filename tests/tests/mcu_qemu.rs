@@ -402,6 +402,8 @@ fn host_report(
         mission_slots: slots,
         lambda: lambda as f32,
         seed,
+        episode: 0,
+        starts: policy_core::Starts::Depots,
     };
     let mut frames = new_digest();
     let mut trace = Trace {

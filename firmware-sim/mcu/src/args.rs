@@ -5,7 +5,7 @@
 //! |---|---|---|
 //! | `policy` | `tour`, `ga`, `nn`, `rw`, `dqn` (the embedded model blob) | `tour` (`dqn` without the `baselines` feature) |
 //! | `slots` | mission length `T`, >= 1 | 2000 |
-//! | `seed` | base seed (the mission uses `derive_seed(seed, 0)`) | 1 |
+//! | `seed` | base seed (the mission is test episode 0 of it from the depots: `episode_seed(Stream::Test, seed, 0)`) | 1 |
 //! | `lambda` | power weight, a whole number | 25 |
 //! | `trace` | `1`: one line per decision, `0`: digest only | 1 |
 

@@ -25,7 +25,8 @@
 //!
 //! Exactly `firmware_sim::mission::simulate`: `World::new(dep, Mission { slots })`,
 //! `set_lambda`, the baseline built by `Baseline::new(kind, lambda, seed)`,
-//! `fc::start_mission(.., derive_seed(seed, 0))`, then `FlightController::slot_logged`
+//! `fc::start_mission(.., episode_seed(Stream::Test, seed, 0))` (test episode 0, from the
+//! depots), then `FlightController::slot_logged`
 //! until the world is done. Each slot: HEARTBEAT per UAV; UAVs in index order decide through
 //! the shield (`World::mask` → policy → `ActionMask::shield` → `World::act`), sending
 //! SET_POSITION_TARGET_LOCAL_NED per move and the MAV_CMD_USER_1 grant (param1 = cluster)
@@ -70,7 +71,7 @@ use cortex_m_rt::entry;
 use firmware_sim::fc::{self, FlightController};
 use policy_core::blob::Fingerprint;
 use policy_core::config::ConfigError;
-use policy_core::rng::derive_seed;
+use policy_core::rng::{episode_seed, Stream};
 use policy_core::{EpisodeMode, World};
 
 use crate::args::{PolicyChoice, Settings};
@@ -135,7 +136,7 @@ fn run() -> bool {
     }
 
     let world = &mut st.world;
-    fc::start_mission(world, policy, derive_seed(s.seed, 0));
+    fc::start_mission(world, policy, episode_seed(Stream::Test, s.seed, 0));
     let mut fc = FlightController::new(world);
     let mut sink = FrameDigest::new();
     let mut trace = Trace::new(world.n_clusters(), s.trace);

@@ -3,7 +3,6 @@
 //! Only `next_u32` / `next_u64` of ChaCha8 are used; the mapping to ranges is written here, so
 //! the streams do not change with `rand`'s distribution code.
 
-use policy_core::rng::derive_seed;
 use rand_chacha::rand_core::{Rng as _, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -87,15 +86,11 @@ impl Rng {
     }
 }
 
-/// `derive_seed` stream of the training episodes (ASCII "TRAIN"), so that training episode `i`
-/// never reuses the reset seed of evaluation episode `i` (evaluation uses
-/// `derive_seed(eval_seed, i)`, see [`crate::eval::EvalSettings`]).
-pub const TRAIN_EPISODES: u64 = 0x54_52_41_49_4E;
-
-/// The reset seed of training episode `index`: `derive_seed(derive_seed(seed, TRAIN_EPISODES),
-/// index)`, with [`policy_core::rng::derive_seed`], the function evaluation seeds its episodes with.
+/// The reset seed of training episode `index`: episode `index` of the training stream
+/// ([`host_common::seeds`]) of master seed `seed`, disjoint from the validation and test
+/// streams.
 pub fn episode_seed(seed: u64, index: u64) -> u64 {
-    derive_seed(derive_seed(seed, TRAIN_EPISODES), index)
+    host_common::seeds::episode_seed(host_common::seeds::Stream::Train, seed, index)
 }
 
 #[cfg(test)]
@@ -128,8 +123,12 @@ mod tests {
 
     #[test]
     fn training_episodes_are_not_the_evaluation_episodes() {
+        use host_common::seeds::{episode_seed as stream_seed, Stream};
         for i in 0..100 {
-            assert_ne!(episode_seed(1, i), derive_seed(1, i));
+            for j in 0..100 {
+                assert_ne!(episode_seed(1, i), stream_seed(Stream::Validation, 1, j));
+                assert_ne!(episode_seed(1, i), stream_seed(Stream::Test, 1, j));
+            }
             assert_eq!(episode_seed(1, i), episode_seed(1, i));
         }
         assert_ne!(episode_seed(1, 0), episode_seed(2, 0));

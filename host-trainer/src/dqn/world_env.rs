@@ -55,6 +55,12 @@ impl WorldEnv {
         })
     }
 
+    /// Training episodes start from `starts` (see [`policy_core::Starts`]).
+    pub fn with_starts(mut self, starts: policy_core::Starts) -> Self {
+        self.world.set_starts(starts);
+        self
+    }
+
     /// Turns on the age-potential shaping of the learner's reward with coefficient `c` (see the
     /// module docs); `gamma` must be the trainer's discount. `c = 0` turns it off.
     pub fn with_age_shaping(mut self, c: f32, gamma: f32) -> Self {

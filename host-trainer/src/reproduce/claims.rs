@@ -36,36 +36,32 @@ pub fn claims(plan: &Plan, points: &[PointResult]) -> Vec<Claim> {
     out
 }
 
+/// `a`'s reward is significantly above `b`'s (paired over the same episodes).
+fn reward_above(a: &PolicyResult, b: &PolicyResult) -> bool {
+    a.paired(b, host_common::result::Figure::Reward)
+        .is_ok_and(|p| p.significant && p.diff.mean > 0.0)
+}
+
 /// DRL above RW on reward at every lambda (Fig. 3a).
 fn claim_reward(base: &[&PointResult]) -> Vec<Claim> {
     let mut out = Vec::new();
-    // 1. DRL beats RW on reward at every lambda. The accumulated reward of an episode also
-    // depends on its length (every slot adds a negative reward), so the per-slot reward is
-    // reported beside it.
+    // 1. DRL beats RW on reward at every lambda: a paired test on the same episodes.
     let mut wins = 0;
-    let mut wins_slot = 0;
     let mut ev = Vec::new();
-    let per_slot = |r: &PolicyResult| r.reward_per_episode / r.episode_len.max(1.0);
     for p in base {
         if let (Some(d), Some(r)) = (p.get("dqn"), p.get("rw")) {
-            wins += usize::from(d.reward_per_episode > r.reward_per_episode);
-            wins_slot += usize::from(per_slot(d) > per_slot(r));
+            wins += usize::from(reward_above(d, r));
             ev.push(format!(
-                "λ={}: {:.1} vs {:.1}",
-                p.lambda, d.reward_per_episode, r.reward_per_episode
+                "λ={}: {} vs {}",
+                p.lambda,
+                host_common::result::pm(d.reward_per_episode, d.ci95.reward_per_episode, 1),
+                host_common::result::pm(r.reward_per_episode, r.ci95.reward_per_episode, 1)
             ));
         }
     }
-    let mean_len = |pol: &str| {
-        let v: Vec<f64> = base
-            .iter()
-            .filter_map(|p| p.get(pol).map(|r| r.episode_len))
-            .collect();
-        v.iter().sum::<f64>() / v.len().max(1) as f64
-    };
     out.push(Claim {
         claim: "DRL has a higher accumulated reward than RW for every λ (Fig. 3a)".into(),
-        verdict: if wins == base.len() && wins_slot == base.len() {
+        verdict: if wins == base.len() && !base.is_empty() {
             "agrees".into()
         } else if wins > 0 {
             "partly".into()
@@ -73,15 +69,11 @@ fn claim_reward(base: &[&PointResult]) -> Vec<Claim> {
             "differs".into()
         },
         evidence: format!(
-            "per episode, DQN above RW at {wins} of {} λ (DQN vs RW: {}); per slot, DQN above RW at {wins_slot} of {} λ (episodes: DQN {:.1} slots, RW {:.1} slots on average; a shorter episode accumulates less negative reward)",
+            "DQN significantly above RW (paired t test, 5 %) at {wins} of {} λ (DQN vs RW: {})",
             base.len(),
             ev.join("; "),
-            base.len(),
-            mean_len("dqn"),
-            mean_len("rw")
         ),
     });
-
     out
 }
 
@@ -269,10 +261,13 @@ fn claim_tour(base: &[&PointResult]) -> Vec<Claim> {
     // Beyond the paper: the DQN against the Tour baseline.
     let mut dominated_by_tour = 0;
     let mut beats_tour = 0;
+    let mut verdicts = Vec::new();
     for p in base {
         if let (Some(d), Some(t)) = (p.get("dqn"), p.get("tour")) {
-            dominated_by_tour += usize::from(crate::sweep::dominates(t, d));
-            beats_tour += usize::from(d.reward_per_episode > t.reward_per_episode);
+            let v = p.verdict("tour").map(|c| c.verdict);
+            dominated_by_tour += usize::from(v == Some(host_common::stats::Verdict::Dominated));
+            beats_tour += usize::from(reward_above(d, t));
+            verdicts.push(format!("λ={}: {}", p.lambda, v.map_or("-", |v| v.word())));
         }
     }
     out.push(Claim {
@@ -285,9 +280,10 @@ fn claim_tour(base: &[&PointResult]) -> Vec<Claim> {
             "differs".into()
         },
         evidence: format!(
-            "DQN reward above Tour's at {beats_tour} of {} λ; Tour dominates the DQN (age and power both no worse) at {dominated_by_tour} of {} λ",
+            "DQN reward significantly above Tour's at {beats_tour} of {} λ; Tour dominates the DQN (paired tests: significantly better on one of age and power, no significant loss on the other) at {dominated_by_tour} of {} λ; DQN vs Tour: {}",
             base.len(),
-            base.len()
+            base.len(),
+            verdicts.join(", ")
         ),
     });
     out
@@ -297,18 +293,19 @@ fn claim_tour(base: &[&PointResult]) -> Vec<Claim> {
 mod tests {
     use super::*;
 
+    /// 40 episodes around `(age, power, reward)`, with per-policy noise (so that paired
+    /// differences have spread and clear gaps are significant).
     fn result(policy: &str, age: f64, power: f64, reward: f64) -> PolicyResult {
-        PolicyResult {
-            policy: policy.into(),
-            ergodic_age: age,
-            ergodic_power_mw: power,
-            reward_per_episode: reward,
-            episode_len: 50.0,
-            energy_per_update_kj: 0.0,
-            slots: 0,
-            episodes: 0,
-            recharges: vec![],
+        let salt = policy.bytes().map(f64::from).sum::<f64>();
+        let mut s = host_common::result::EpisodeSamples::default();
+        for i in 0..40 {
+            let e = ((f64::from(i) * 0.37 + salt).sin()) * 0.01;
+            s.age.push(age * (1.0 + e));
+            s.power_mw.push(power * (1.0 + e));
+            s.reward.push(reward * (1.0 + e));
+            s.len.push(50.0);
         }
+        PolicyResult::from_samples(policy.into(), s, &Metrics::new(), 2)
     }
 
     fn plan(lambdas: &[f32]) -> Plan {
@@ -328,17 +325,25 @@ mod tests {
         plan.lambdas
             .iter()
             .zip(dqn)
-            .map(|(&lambda, &(a, p, r))| PointResult {
-                uavs: 2,
-                devices: 100,
-                lambda,
-                dqn: Some(result("dqn", a, p, r)),
-                baselines: vec![
-                    result("rw", 12.0, 0.05, rw_reward),
-                    result("ga", 6.4, 0.05, -300.0),
-                    result("nn", 8.0, 0.01, -400.0),
-                    result("tour", 6.5, 0.03, tour_reward),
-                ],
+            .map(|(&lambda, &(a, p, r))| {
+                let mut pt = PointResult {
+                    deployment: None,
+                    deployments: 1,
+                    uavs: 2,
+                    devices: 100,
+                    lambda,
+                    scenario_hash: None,
+                    dqn: Some(result("dqn", a, p, r)),
+                    baselines: vec![
+                        result("rw", 12.0, 0.05, rw_reward),
+                        result("ga", 6.4, 0.05, -300.0),
+                        result("nn", 8.0, 0.01, -400.0),
+                        result("tour", 6.5, 0.03, tour_reward),
+                    ],
+                    verdicts: Vec::new(),
+                };
+                pt.compare().unwrap();
+                pt
             })
             .collect()
     }
@@ -393,7 +398,7 @@ mod tests {
         let p = plan(&[0.0, 25.0]);
         let dqn = [(6.5, 0.05, -310.0), (7.0, 0.02, -320.0)];
         let mut pts = points(&p, &dqn, -600.0, -400.0);
-        pts[1].baselines[1].ergodic_age = 7.0; // GA differs between the two lambdas.
+        pts[1].baselines[1] = result("ga", 7.0, 0.05, -300.0); // GA differs between the two lambdas.
         assert_eq!(verdicts(&p, &pts)[1], "differs");
     }
 }

@@ -36,6 +36,7 @@ pub(super) fn display_name(policy: &str) -> String {
         "ga" => "GA".into(),
         "nn" => "NN".into(),
         "tour" => "Tour".into(),
+        "rollout" => "rollout (Tour base, H = 10)".into(),
         p if p.starts_with("blob:") && p.ends_with(".f32.bin") => "DQN f32 blob".into(),
         p if p.starts_with("blob:") => "DQN int8 blob".into(),
         p => p.into(),
@@ -50,6 +51,7 @@ pub(super) fn policy_style(policy: &str) -> (RGBColor, Marker) {
         "nn" => (PALETTE[2], Marker::Triangle),
         "rw" => (PALETTE[8], Marker::Cross),
         "tour" => (PALETTE[4], Marker::Ring),
+        "rollout" => (PALETTE[5], Marker::Square),
         _ => (PALETTE[3], Marker::Circle),
     }
 }
@@ -69,7 +71,7 @@ pub(super) fn fig2(
 ) -> Result<Vec<TrajectoryStats>> {
     let dep = &base.deployment;
     let lambda = ctx.plan.export_lambda;
-    let seed = derive_seed(ctx.o.seed, 0);
+    let seed = host_common::seeds::episode_seed(Stream::Test, ctx.o.seed, 0);
     let specs = [
         (PolicySpec::Nn, "NN"),
         (PolicySpec::Ga, "GA"),
@@ -133,7 +135,7 @@ pub(super) fn fig2(
                     c.cell_m,
                     c.cell_m / c.physics.speed_mps
                 ),
-                format!("episode seed derive_seed({}, 0)", ctx.o.seed),
+                format!("test episode 0 of seed {}, from the depots", ctx.o.seed),
                 "the episode ends when a UAV must recharge".to_string(),
                 String::new(),
                 "moves per UAV / device updates:".to_string(),
@@ -153,6 +155,15 @@ pub(super) fn metric(r: &PolicyResult, m: usize) -> f64 {
         0 => r.reward_per_episode,
         1 => r.ergodic_age,
         _ => r.ergodic_power_mw,
+    }
+}
+
+/// The 95 % half-width of [`metric`] `m`.
+pub(super) fn metric_ci(r: &PolicyResult, m: usize) -> f64 {
+    match m {
+        0 => r.ci95.reward_per_episode,
+        1 => r.ci95.ergodic_age,
+        _ => r.ci95.ergodic_power_mw,
     }
 }
 
@@ -212,14 +223,16 @@ pub(super) fn fig3(ctx: &Ctx<'_>, points: &[&PointResult], slots_note: &str) -> 
             series: POLICIES
                 .iter()
                 .map(|&pol| {
+                    let rs: Vec<(f64, &PolicyResult)> = points
+                        .iter()
+                        .filter_map(|p| p.get(pol).map(|r| (f64::from(p.lambda), r)))
+                        .collect();
                     Series::new(
                         display_name(pol),
                         fig3_style(pol),
-                        points
-                            .iter()
-                            .filter_map(|p| p.get(pol).map(|r| (f64::from(p.lambda), metric(r, m))))
-                            .collect(),
+                        rs.iter().map(|(l, r)| (*l, metric(r, m))).collect(),
                     )
+                    .with_errors(rs.iter().map(|(_, r)| (0.0, metric_ci(r, m))).collect())
                 })
                 .collect(),
             x_range: None,
@@ -242,7 +255,7 @@ pub(super) fn fig3(ctx: &Ctx<'_>, points: &[&PointResult], slots_note: &str) -> 
                 let st = fig3_style(p);
                 (
                     match p {
-                        "dqn" => "DQN (one run per λ)".to_string(),
+                        "dqn" => "DQN (one run per λ and deployment)".to_string(),
                         "tour" => "Tour (uses λ)".to_string(),
                         p => display_name(p),
                     },
@@ -251,8 +264,9 @@ pub(super) fn fig3(ctx: &Ctx<'_>, points: &[&PointResult], slots_note: &str) -> 
             })
             .collect(),
         footnote: Some(format!(
-            "{} evaluation episodes per policy and λ, seed {}, common random numbers; DQN: one run per λ, {} each ({} run)",
+            "{} randomised test episodes per policy, λ and deployment, {} deployments pooled (mean of their means), seed {}, common random numbers; error bars: 95 % stratified bootstrap intervals; DQN: one run per λ and deployment, {} each ({} run)",
             plan.eval_episodes,
+            plan.deployments,
             ctx.o.seed,
             slots_note,
             plan.fidelity.name()
@@ -290,33 +304,66 @@ pub(super) fn region_panel(
                     .map(|r| (r.ergodic_power_mw, r.ergodic_age, format!("λ={}", p.lambda)))
             })
             .collect();
+        let both = |r: &PolicyResult| (r.ci95.ergodic_power_mw, r.ci95.ergodic_age);
+        let dqn_err: Vec<(f64, f64)> = pts
+            .iter()
+            .filter_map(|p| p.dqn.as_ref().map(both))
+            .collect();
         series.push(Series {
             label: "DQN over λ".into(),
             style: SeriesStyle::line(pick("dqn"), Marker::Circle),
             points: dqn.iter().map(|d| (d.0, d.1)).collect(),
             annotations: dqn.iter().map(|d| d.2.clone()).collect(),
+            errors: dqn_err,
         });
         for pol in ["ga", "nn", "rw"] {
             // lambda does not change these baselines' behaviour: one point.
             if let Some(r) = pts.first().and_then(|p| p.get(pol)) {
-                series.push(Series::new(
-                    display_name(pol),
-                    SeriesStyle::points(pick(pol), policy_style(pol).1),
-                    vec![(r.ergodic_power_mw, r.ergodic_age)],
-                ));
+                series.push(
+                    Series::new(
+                        display_name(pol),
+                        SeriesStyle::points(pick(pol), policy_style(pol).1),
+                        vec![(r.ergodic_power_mw, r.ergodic_age)],
+                    )
+                    .with_errors(vec![both(r)]),
+                );
             }
         }
-        series.push(Series::new(
-            "Tour over λ",
-            SeriesStyle {
-                line: Line::Dashed,
-                width: 2,
-                ..SeriesStyle::line(pick("tour"), Marker::Ring)
-            },
-            pts.iter()
-                .filter_map(|p| p.get("tour").map(|r| (r.ergodic_power_mw, r.ergodic_age)))
-                .collect(),
-        ));
+        series.push(
+            Series::new(
+                "Tour over λ",
+                SeriesStyle {
+                    line: Line::Dashed,
+                    width: 2,
+                    ..SeriesStyle::line(pick("tour"), Marker::Ring)
+                },
+                pts.iter()
+                    .filter_map(|p| p.get("tour").map(|r| (r.ergodic_power_mw, r.ergodic_age)))
+                    .collect(),
+            )
+            .with_errors(pts.iter().filter_map(|p| p.get("tour").map(both)).collect()),
+        );
+        series.push(
+            Series::new(
+                "rollout over λ",
+                SeriesStyle {
+                    line: Line::Dashed,
+                    width: 2,
+                    ..SeriesStyle::line(pick("rollout"), policy_style("rollout").1)
+                },
+                pts.iter()
+                    .filter_map(|p| {
+                        p.get("rollout")
+                            .map(|r| (r.ergodic_power_mw, r.ergodic_age))
+                    })
+                    .collect(),
+            )
+            .with_errors(
+                pts.iter()
+                    .filter_map(|p| p.get("rollout").map(both))
+                    .collect(),
+            ),
+        );
     }
     ChartPanel {
         title,
@@ -419,10 +466,11 @@ pub(super) fn fig4(ctx: &Ctx<'_>, points: &[PointResult], slots_note: &str) -> R
         panel_size: if n == 1 { (1100, 800) } else { (900, 760) },
         legend,
         footnote: Some(format!(
-            "DQN: one run per λ ∈ {{{}}}, {} each; GA, NN, RW do not depend on λ (one point each); Tour uses λ; {} evaluation episodes, seed {}",
+            "DQN: one run per λ ∈ {{{}}} and deployment, {} each; GA, NN, RW do not depend on λ (one point each); Tour and rollout use λ; {} randomised test episodes x {} deployments pooled, seed {}; error bars: 95 % intervals",
             plan.lambdas.iter().map(|l| l.to_string()).collect::<Vec<_>>().join(", "),
             slots_note,
             plan.eval_episodes,
+            plan.deployments,
             ctx.o.seed
         )),
     };
@@ -438,7 +486,7 @@ pub(super) fn learning_curves(
     let (u0, k0) = ctx.plan.variants[0];
     let base_jobs: Vec<&Job> = jobs
         .iter()
-        .filter(|j| (j.uavs, j.devices) == (u0, k0))
+        .filter(|j| (j.uavs, j.devices) == (u0, k0) && j.deployment == 0)
         .collect();
     let mut data = Vec::new();
     for j in &base_jobs {
@@ -489,7 +537,7 @@ pub(super) fn learning_curves(
         .collect();
     let fig = ChartFigure {
         title: format!(
-            "Learning curves of the DQN runs (U = {u0}, K = {k0}){}",
+            "Learning curves of the DQN runs (deployment 0, U = {u0}, K = {k0}){}",
             if window > 1 {
                 format!(": moving average over {window} episodes")
             } else {

@@ -1,59 +1,62 @@
 //! `host-trainer reproduce`: the paper's results in one command.
 //!
-//! On the `paper` preset (Table I) with one seed: the scenario; the baselines RW, GA, NN and
-//! Tour evaluated in paper mode at every `lambda`; one DQN trained per `lambda`
-//! ([`crate::training::run`], two runs at a time on two cores); each DQN evaluated on the same
-//! episodes as the baselines; the `lambda = 25` policy quantised to an int8 model blob
-//! ([`crate::export::export`]) with the int8-vs-float agreement; a recharge mission of the
-//! int8 policy exactly as `firmware-sim run --model` flies it (mission-mode world, the blob's
-//! [`policy_core::policy::QNetPolicy`], the `step_slot` loop of [`crate::eval::evaluate`]);
-//! then the figures (trajectories, metrics vs `lambda`, achievable region, learning curves),
-//! `results.md` and `results.json` in the output folder.
+//! On the `paper` preset (Table I), for deployments `d = 0..N` (scenario generator seeds
+//! `seed + d`): the scenarios; the baselines RW, GA, NN, Tour and the rollout reference
+//! evaluated at every `lambda` on randomised test episodes; one DQN trained per deployment and
+//! `lambda` ([`crate::experiment`]'s runner, the one `sweep` uses, two runs at a time on two
+//! cores); each DQN evaluated on the same test episodes as the baselines; every point pooled
+//! over the deployments with 95 % intervals and paired verdicts; the `lambda = 25` policy of
+//! deployment 0 quantised to an int8 model blob ([`crate::export::export`]); recharge missions
+//! of the int8 policy exactly as `firmware-sim run --model` flies them, beside the f32 blob and
+//! the baselines; then the figures (trajectories, metrics vs `lambda` and the achievable
+//! region with error bars, learning curves), `results.md` and `results.json`.
 //!
-//! Fidelities: the default (6 `lambda`, 300 000 training slots each), `--quick` (4 `lambda`,
-//! 60 000 slots, fewer evaluation episodes: the same outputs at lower fidelity) and `--full`
-//! (the default plus the U ∈ {1, 2, 3} and K ∈ {50, 100} scenario variants of Fig. 4).
+//! Fidelities: the default (6 `lambda` x 3 deployments, 300 000 training slots each),
+//! `--quick` (3 `lambda` x 2 deployments, 60 000 slots, fewer episodes: the same outputs at
+//! lower fidelity) and `--full` (the default plus the U ∈ {1, 2, 3} and K ∈ {50, 100}
+//! scenario variants of Fig. 4).
 //!
-//! Seeds: the scenario, every training run and the evaluation episodes use `--seed`
-//! (episode `i` of an evaluation: `derive_seed(seed, i)`, the same for every policy; training
-//! runs hold out their own evaluation seeds, see [`crate::training`]).
+//! Seeds: training episodes, the validation episodes that pick `best.ckpt` and the test
+//! episodes of every reported figure come from three disjoint streams
+//! ([`host_common::seeds`]); the training and validation streams of every run take `--seed`,
+//! the test stream takes `--seed` too, and episode `i` of the test stream starts every policy
+//! from the same state (common random numbers).
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{ProgressBar, ProgressStyle};
 use policy_core::policy::{step_slot, Policy};
-use policy_core::rng::derive_seed;
-use policy_core::{Deployment, EpisodeMode, Metrics, World};
+use policy_core::{Deployment, EpisodeMode, Metrics, Starts, World};
 use serde::Serialize;
 use serde_json::{json, Value};
 
 use crate::eval::{self, EvalSettings, PolicySpec};
+use crate::experiment::{
+    self, run_name, Existing, Job, PointResult, Runner, Scenario, TrainRecord,
+};
 use crate::export::{self, ExportOutcome, ExportSettings};
 use crate::scenario::{self, Overrides, ScenarioFile};
-use crate::training::{self, RunBudget, RunOutcome, TrainOptions};
+use crate::training::{self, RunBudget, TrainOptions};
 use host_common::fsio::write_atomic;
 use host_common::plot::{
     self, ChartFigure, ChartPanel, Line, MapPanel, Marker, RGBColor, Series, SeriesStyle,
     TrajectoryFigure, UavPath, PALETTE,
 };
-use host_common::result::PolicyResult;
+use host_common::result::{Comparison, PolicyResult};
+use host_common::seeds::Stream;
 
 mod claims;
 mod figures;
 mod report;
-mod runs;
 
 pub use claims::claims;
 pub use figures::FIGURES;
 use figures::*;
 use report::*;
 pub use report::{EvaluationProtocol, Report, ScenarioEntry};
-use runs::*;
 
 /// Training slots per second per core assumed for the up-front time estimate (paper preset
 /// and network, native engine, one core of the 2-core development machine, with held-out
@@ -97,8 +100,13 @@ pub struct ReproduceOptions {
     pub seed: u64,
     /// Training runs at a time (`None`: the available cores, at most the number of runs).
     pub jobs: Option<usize>,
-    /// Keep finished training runs already in the report folder instead of retraining.
+    /// Keep finished training runs already in the report folder (and resume unfinished ones)
+    /// instead of retraining.
     pub reuse: bool,
+    /// Deployments (`None`: the fidelity's).
+    pub deployments: Option<u32>,
+    /// Where training, validation and test episodes start.
+    pub starts: Starts,
     /// Add the U and K scenario variants of Fig. 4 (always with [`Fidelity::Full`]; with
     /// [`Fidelity::Test`] it tests that path).
     pub variants: bool,
@@ -137,6 +145,13 @@ pub struct Plan {
     pub dqn_overrides: serde_json::Map<String, Value>,
     /// Scenario variants `(U, K)`; the first is the preset's own.
     pub variants: Vec<(u8, u16)>,
+    /// Deployments per variant (generator seeds `seed..seed+N-1`).
+    pub deployments: u32,
+    /// Recharge missions per policy (test episodes of `mission_slots` slots).
+    pub missions: u32,
+    /// Where every episode starts.
+    #[serde(serialize_with = "crate::eval::ser_starts")]
+    pub starts: Starts,
     /// Training runs at a time.
     pub jobs: usize,
 }
@@ -146,6 +161,18 @@ impl Plan {
     /// With `variants` (implied by [`Fidelity::Full`]) also the U ∈ {1, 2, 3} and K ∈ {50, 100}
     /// scenario variants.
     pub fn new(f: Fidelity, base: (u8, u16), jobs: Option<usize>, with_variants: bool) -> Plan {
+        Self::with_deployments(f, base, jobs, with_variants, None)
+    }
+
+    /// [`Plan::new`] with `deployments` instead of the fidelity's (2 for test and quick runs,
+    /// 3 otherwise).
+    pub fn with_deployments(
+        f: Fidelity,
+        base: (u8, u16),
+        jobs: Option<usize>,
+        with_variants: bool,
+        deployments: Option<u32>,
+    ) -> Plan {
         let paper_lambdas = vec![0.0, 5.0, 10.0, 25.0, 50.0, 100.0];
         let (lambdas, slots, cap, eval_eps, every, heldout, mission, calib, agree, hidden) = match f
         {
@@ -162,12 +189,12 @@ impl Plan {
                 Some(vec![32, 32]),
             ),
             Fidelity::Quick => (
-                vec![0.0, 10.0, 25.0, 100.0],
+                vec![0.0, 25.0, 100.0],
                 60_000,
                 1.2,
                 50,
                 10_000,
-                10,
+                20,
                 2_000,
                 20,
                 50,
@@ -179,7 +206,7 @@ impl Plan {
                 6.0,
                 200,
                 20_000,
-                20,
+                50,
                 2_000,
                 50,
                 200,
@@ -206,7 +233,18 @@ impl Plan {
                 }
             }
         }
-        let runs = variants.len() * lambdas.len();
+        let deployments = deployments
+            .unwrap_or(match f {
+                Fidelity::Test | Fidelity::Quick => 2,
+                Fidelity::Default | Fidelity::Full => 3,
+            })
+            .max(1);
+        let missions = match f {
+            Fidelity::Test => 2,
+            Fidelity::Quick => 5,
+            Fidelity::Default | Fidelity::Full => 20,
+        };
+        let runs = variants.len() * lambdas.len() * deployments as usize;
         let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         let jobs = jobs.unwrap_or(cores).clamp(1, runs.max(1));
         Plan {
@@ -224,13 +262,16 @@ impl Plan {
             hidden,
             dqn_overrides: over,
             variants,
+            deployments,
+            missions,
+            starts: Starts::Random,
             jobs,
         }
     }
 
     /// Training runs.
     pub fn runs(&self) -> usize {
-        self.variants.len() * self.lambdas.len()
+        self.variants.len() * self.lambdas.len() * self.deployments as usize
     }
 
     /// Expected wall-clock time in seconds: rounds of `jobs` parallel runs at
@@ -239,78 +280,33 @@ impl Plan {
         let rounds = self.runs().div_ceil(self.jobs) as f64;
         let per_run =
             (self.train_slots as f64 / NOMINAL_SLOTS_PER_S).min(self.train_minutes_cap * 60.0);
-        // Evaluation: ~55 slots per paper episode, ~12 000 DQN decisions per second, 5 policies.
-        let eval = self.runs() as f64 * f64::from(self.eval_episodes) * 55.0 * 2.0 / 12_000.0;
+        // Evaluation: ~20 slots per randomised paper episode, ~12 000 DQN decisions per second;
+        // the rollout reference ~35 ms per episode; missions: rollout ~5 s per mission.
+        let eval =
+            self.runs() as f64 * f64::from(self.eval_episodes) * (20.0 * 2.0 / 12_000.0 + 0.035)
+                / self.jobs as f64
+                + f64::from(self.missions) * 5.5 / self.jobs as f64;
         let export =
             f64::from(self.calib_episodes + 3 * self.agreement_episodes) * 110.0 / 20_000.0;
         rounds * per_run + eval + export + 10.0
     }
 }
 
-/// One training job.
-#[derive(Clone, Debug)]
-struct Job {
-    uavs: u8,
-    devices: u16,
-    lambda: f32,
-    scenario: PathBuf,
-    run_dir: PathBuf,
-}
-
-/// The outcome of one training job.
-#[derive(Clone, Debug, Serialize)]
-pub struct TrainRecord {
-    /// UAVs.
-    pub uavs: u8,
-    /// Devices.
-    pub devices: u16,
-    /// Reward weight.
-    pub lambda: f32,
-    /// Run folder.
-    pub run_dir: String,
-    /// Whether an existing run was reused (`--reuse`).
-    pub reused: bool,
-    /// Episodes, slots, learn steps, wall time, best held-out score.
-    pub outcome: Option<RunOutcome>,
-    /// Whether the wall-clock cap stopped the run before its slot budget.
-    pub stopped_by_cap: bool,
-}
-
-/// One evaluated point: a scenario variant at one `lambda`.
-#[derive(Clone, Debug, Serialize)]
-pub struct PointResult {
-    /// UAVs.
-    pub uavs: u8,
-    /// Devices.
-    pub devices: u16,
-    /// Reward weight.
-    pub lambda: f32,
-    /// The DQN (its `best.ckpt`).
-    pub dqn: Option<PolicyResult>,
-    /// RW, GA, NN, Tour on the same episodes.
-    pub baselines: Vec<PolicyResult>,
-}
-
-impl PointResult {
-    fn get(&self, name: &str) -> Option<&PolicyResult> {
-        if name == "dqn" {
-            return self.dqn.as_ref();
-        }
-        self.baselines.iter().find(|r| r.policy == name)
-    }
-}
-
-/// Results of the int8 mission and its references.
+/// Results of the int8 missions and their references.
 #[derive(Clone, Debug, Serialize)]
 pub struct MissionResults {
     /// Mission length (slots).
     pub mission_slots: u32,
+    /// Missions per policy (test episodes `0..missions`).
+    pub missions: u32,
     /// Reward weight.
     pub lambda: f32,
-    /// Base seed (the mission is episode 0: `derive_seed(seed, 0)`).
+    /// Base seed of the test stream.
     pub seed: u64,
-    /// int8 blob, f32 blob, then the baselines.
+    /// int8 blob, f32 blob, then the baselines (intervals over missions).
     pub results: Vec<PolicyResult>,
+    /// The int8 policy against each other policy, paired over the missions.
+    pub comparisons: Vec<Comparison>,
 }
 
 /// One trajectory panel of Fig. 2.
@@ -362,14 +358,6 @@ pub struct Timings {
     pub total_s: f64,
 }
 
-fn lambda_tag(l: f32) -> String {
-    format!("{l}").replace('.', "p")
-}
-
-fn run_name(u: u8, k: u16, l: f32) -> String {
-    format!("u{u}_k{k}_l{}", lambda_tag(l))
-}
-
 fn style(template: &str) -> ProgressStyle {
     ProgressStyle::with_template(template)
         .unwrap_or_else(|_| ProgressStyle::default_bar())
@@ -414,29 +402,32 @@ pub fn record_episode(
     Ok((paths, m))
 }
 
-const POLICIES: [&str; 5] = ["dqn", "ga", "nn", "rw", "tour"];
+const POLICIES: [&str; 6] = ["dqn", "ga", "nn", "rw", "tour", "rollout"];
 
 struct Ctx<'a> {
     o: &'a ReproduceOptions,
     plan: &'a Plan,
-    mp: MultiProgress,
+    runner: Runner,
     steps: ProgressBar,
 }
 
 impl<'a> Ctx<'a> {
-    /// The context of a run: the step display (hidden when stderr is not a terminal).
-    fn new(o: &'a ReproduceOptions, plan: &'a Plan) -> Self {
-        let mp = MultiProgress::new();
-        if !std::io::IsTerminal::is_terminal(&std::io::stderr()) {
-            mp.set_draw_target(ProgressDrawTarget::hidden());
-        }
-        let steps = mp.add(ProgressBar::new(8));
+    /// The context of a run: the runner and the step display (hidden when stderr is not a
+    /// terminal).
+    fn new(o: &'a ReproduceOptions, plan: &'a Plan, template: TrainOptions) -> Self {
+        let runner = Runner::new(plan.jobs, o.reuse, Existing::Clear, template, false);
+        let steps = runner.mp.add(ProgressBar::new(8));
         steps.set_style(style(
             "{prefix:>10} step {pos}/{len} {wide_msg} {elapsed_precise}",
         ));
         steps.set_prefix("reproduce");
         steps.enable_steady_tick(Duration::from_millis(500));
-        Ctx { o, plan, mp, steps }
+        Ctx {
+            o,
+            plan,
+            runner,
+            steps,
+        }
     }
 }
 
@@ -447,20 +438,18 @@ impl Ctx<'_> {
     }
 
     fn log(&self, line: impl AsRef<str>) {
-        if self.mp.is_hidden() {
-            eprintln!("{}", line.as_ref());
-        } else {
-            let _ = self.mp.println(line.as_ref());
-        }
+        self.runner.log(line);
     }
 
-    fn eval_bar(&self, len: u64, prefix: &str) -> ProgressBar {
-        let bar = self.mp.add(ProgressBar::new(len));
-        bar.set_style(style(
-            "  {prefix:<22} [{bar:30}] {pos}/{len} episodes {elapsed_precise}",
-        ));
-        bar.set_prefix(prefix.to_string());
-        bar
+    fn settings(&self, lambda: f32, episodes: u32, mission_slots: Option<u32>) -> EvalSettings {
+        EvalSettings {
+            episodes,
+            lambda,
+            mission_slots,
+            seed: self.o.seed,
+            starts: self.plan.starts,
+            stream: Stream::Test,
+        }
     }
 }
 
@@ -473,46 +462,53 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     let plan = plan_of(o, &base_cfg)?;
 
     let expected = announce(o, &plan);
-
-    let ctx = Ctx::new(o, &plan);
+    let template = train_template(o, &plan)?;
+    let ctx = Ctx::new(o, &plan, template.clone());
 
     // 1. Scenarios.
-    ctx.step("scenario: devices, size-constrained k-means");
+    ctx.step("scenarios: devices, size-constrained k-means, per deployment");
     let t = Instant::now();
     let scenarios = make_scenarios(&ctx, preset, base_cfg)?;
-    let base = &scenarios[0].3;
+    let base = &scenarios[0].file;
     ctx.log(base.summary());
     times.scenario_s = t.elapsed().as_secs_f64();
 
-    // 2. Baselines in paper mode at every lambda, for every variant.
-    ctx.step("baselines RW, GA, NN, Tour in paper mode at every λ");
+    // 2. Baselines at every lambda, for every deployment and variant.
+    ctx.step("baselines RW, GA, NN, Tour, rollout at every λ");
     let t = Instant::now();
     let mut points = baseline_points(&ctx, &scenarios)?;
     times.baselines_s = t.elapsed().as_secs_f64();
 
-    // 3. Training, one DQN per (variant, lambda).
+    // 3. Training, one DQN per (deployment, variant, lambda).
     ctx.step(format!(
         "training {} DQN runs, {} at a time",
         plan.runs(),
         plan.jobs
     ));
     let t = Instant::now();
-    let template = train_template(o, &plan)?;
-    let jobs = training_jobs(o, &plan, &scenarios);
-    let training = train_all(&ctx, &jobs, &template)?;
+    let jobs = experiment::jobs_of(&scenarios, &plan.lambdas, &o.out.join("runs"));
+    let training = ctx.runner.train_all(&jobs)?;
     times.training_s = t.elapsed().as_secs_f64();
 
-    // 4. Each DQN on the baselines' episodes.
+    // 4. Each DQN on the baselines' episodes; the pooled points.
     ctx.step("evaluating each DQN on the baselines' episodes");
     let t = Instant::now();
     evaluate_dqns(&ctx, &jobs, &scenarios, &mut points)?;
+    let pooled = PointResult::pooled(&points)?;
     times.dqn_eval_s = t.elapsed().as_secs_f64();
-    let base_points: Vec<&PointResult> = points
+    let base_points: Vec<&PointResult> = pooled
         .iter()
         .filter(|p| (p.uavs, p.devices) == plan.variants[0])
         .collect();
+    for p in &base_points {
+        ctx.log(format!(
+            "  λ = {:>5}, pooled: {}",
+            p.lambda,
+            crate::sweep::point_line(p)
+        ));
+    }
 
-    // 5. int8 export of the lambda = 25 policy.
+    // 5. int8 export of deployment 0's lambda = 25 policy.
     ctx.step(format!(
         "int8 export of the λ = {} policy",
         plan.export_lambda
@@ -521,10 +517,10 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     let (export_run, exported) = export_policy(&ctx, base)?;
     times.export_s = t.elapsed().as_secs_f64();
 
-    // 6. The int8 mission (as firmware-sim flies it), with the f32 blob and the baselines.
+    // 6. The int8 missions (as firmware-sim flies them), with the f32 blob and the baselines.
     ctx.step(format!(
-        "recharge mission of the int8 policy, T = {} slots",
-        plan.mission_slots
+        "{} recharge missions of T = {} slots per policy",
+        plan.missions, plan.mission_slots
     ));
     let t = Instant::now();
     let mission = missions(&ctx, base, &exported)?;
@@ -536,16 +532,16 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     let traj = fig2(&ctx, base, &export_run)?;
     let slots_note = training_note(&plan, &training);
     fig3(&ctx, &base_points, &slots_note)?;
-    fig4(&ctx, &points, &slots_note)?;
+    fig4(&ctx, &pooled, &slots_note)?;
     let dqn_config = training::build_config(&TrainOptions {
-        scenario: scenarios[0].2.clone(),
+        scenario: scenarios[0].path.clone(),
         ..template.clone()
     })?;
     learning_curves(&ctx, &jobs, &dqn_config, &slots_note)?;
 
     // 8. Report.
     ctx.step("results.md, results.json");
-    let claims = claims(&plan, &points);
+    let claims = claims(&plan, &pooled);
     times.report_s = t.elapsed().as_secs_f64();
     times.total_s = t_all.elapsed().as_secs_f64();
     let report = Report {
@@ -561,12 +557,17 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         training_budget: template.budget,
         evaluation: EvaluationProtocol {
             mode: "paper",
+            starts: eval::starts_name(plan.starts),
             episodes: plan.eval_episodes,
+            deployments: plan.deployments,
+            training_seeds_per_point: 1,
             seed: o.seed,
-            episode_seeds: "derive_seed(seed, i), the same for every policy",
+            seed_streams: host_common::seeds::describe(Some(o.seed), Some(o.seed)),
+            intervals: "95 %: Student t over episodes per deployment; stratified bootstrap (2000 resamples) over episodes within deployments for pooled figures; verdicts: paired t tests at 5 % on the same episodes",
         },
         training: &training,
         points: &points,
+        pooled: &pooled,
         export: &exported,
         mission: &mission,
         trajectories: &traj,
@@ -582,18 +583,40 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         &o.out.join("results.json"),
         serde_json::to_string_pretty(&doc)?.as_bytes(),
     )?;
+    let csv: Vec<(String, &PolicyResult)> = points
+        .iter()
+        .flat_map(|p| {
+            let tag = format!(
+                "d{}_u{}_k{}_l{}",
+                p.deployment.unwrap_or(0),
+                p.uavs,
+                p.devices,
+                p.lambda
+            );
+            p.dqn
+                .iter()
+                .chain(&p.baselines)
+                .map(move |r| (tag.clone(), r))
+        })
+        .collect();
+    write_atomic(
+        &o.out.join("episodes.csv"),
+        eval::episodes_csv(&csv).as_bytes(),
+    )?;
     ctx.steps.finish_and_clear();
     Ok(doc)
 }
 
 /// The plan of a run, checked, with the report folder made.
 fn plan_of(o: &ReproduceOptions, base_cfg: &policy_core::ScenarioConfig) -> Result<Plan> {
-    let plan = Plan::new(
+    let mut plan = Plan::with_deployments(
         o.fidelity,
         (base_cfg.uavs, base_cfg.devices),
         o.jobs,
         o.variants,
+        o.deployments,
     );
+    plan.starts = o.starts;
     if !plan.lambdas.contains(&plan.export_lambda) {
         bail!("the plan has no lambda = {} run", plan.export_lambda);
     }
@@ -606,11 +629,12 @@ fn plan_of(o: &ReproduceOptions, base_cfg: &policy_core::ScenarioConfig) -> Resu
 fn announce(o: &ReproduceOptions, plan: &Plan) -> f64 {
     let expected = plan.expected_s();
     eprintln!(
-        "reproduce ({} run): paper preset, seed {}, {} lambda x {} scenario variant(s) = {} DQN runs of {} slots, {} at a time; expect about {:.0} min on 2 cores (estimated at {:.0} training slots/s per core)",
+        "reproduce ({} run): paper preset, seed {}, {} lambda x {} scenario variant(s) x {} deployment(s) = {} DQN runs of {} slots, {} at a time; expect about {:.0} min on 2 cores (estimated at {:.0} training slots/s per core)",
         plan.fidelity.name(),
         o.seed,
         plan.lambdas.len(),
         plan.variants.len(),
+        plan.deployments,
         plan.runs(),
         plan.train_slots,
         plan.jobs,
@@ -620,78 +644,80 @@ fn announce(o: &ReproduceOptions, plan: &Plan) -> f64 {
     expected
 }
 
-/// Step 1: the base scenario and its variants, saved in the report folder.
+/// Step 1: every deployment of the base scenario and its variants, saved in the report
+/// folder (deployment 0 of the base variant as `scenario.json`).
 fn make_scenarios(
     ctx: &Ctx<'_>,
     preset: &str,
     base_cfg: policy_core::ScenarioConfig,
-) -> Result<Vec<(u8, u16, PathBuf, ScenarioFile)>> {
+) -> Result<Vec<Scenario>> {
     let (o, plan) = (ctx.o, ctx.plan);
-    let mut scenarios: Vec<(u8, u16, PathBuf, ScenarioFile)> = Vec::new();
-    for &(u, k) in &plan.variants {
-        let ov = Overrides {
-            devices: Some(k),
-            uavs: Some(u),
-            ..Overrides::default()
-        };
-        let cfg = if (u, k) == plan.variants[0] {
-            base_cfg
-        } else {
-            scenario::configure(preset, &ov)?
-        };
-        let file = scenario::generate(cfg, preset, o.seed, 8)?;
-        let path = if (u, k) == plan.variants[0] {
-            o.out.join("scenario.json")
-        } else {
-            o.out
-                .join("scenarios")
-                .join(format!("scenario_u{u}_k{k}.json"))
-        };
-        file.save(&path)?;
-        scenarios.push((u, k, path, file));
+    let mut scenarios = Vec::new();
+    for d in 0..plan.deployments {
+        for &(u, k) in &plan.variants {
+            let ov = Overrides {
+                devices: Some(k),
+                uavs: Some(u),
+                ..Overrides::default()
+            };
+            let first = (u, k) == plan.variants[0];
+            let cfg = if first {
+                base_cfg
+            } else {
+                scenario::configure(preset, &ov)?
+            };
+            let file = scenario::generate(cfg, preset, o.seed + u64::from(d), 8)?;
+            let path = if first && d == 0 {
+                o.out.join("scenario.json")
+            } else {
+                o.out
+                    .join("scenarios")
+                    .join(format!("scenario_d{d}_u{u}_k{k}.json"))
+            };
+            file.save(&path)?;
+            scenarios.push(Scenario {
+                deployment: d,
+                uavs: u,
+                devices: k,
+                path,
+                file,
+            });
+        }
     }
     Ok(scenarios)
 }
 
-/// Step 2: RW, GA, NN and Tour in paper mode at every lambda, for every variant; one point
-/// each, its DQN still to come.
-fn baseline_points(
-    ctx: &Ctx<'_>,
-    scenarios: &[(u8, u16, PathBuf, ScenarioFile)],
-) -> Result<Vec<PointResult>> {
-    let (o, plan) = (ctx.o, ctx.plan);
-    let baseline_specs = [
-        PolicySpec::Rw,
-        PolicySpec::Ga,
-        PolicySpec::Nn,
-        PolicySpec::Tour,
-    ];
-    let mut points: Vec<PointResult> = Vec::new();
-    for (u, k, _, file) in scenarios {
+/// Step 2: the baselines at every lambda, for every scenario; one point each, its DQN still
+/// to come (the points in the order of [`experiment::jobs_of`]).
+fn baseline_points(ctx: &Ctx<'_>, scenarios: &[Scenario]) -> Result<Vec<PointResult>> {
+    let plan = ctx.plan;
+    let specs = experiment::baseline_specs(true);
+    let mut keys = Vec::new();
+    for (i, _) in scenarios.iter().enumerate() {
         for &lambda in &plan.lambdas {
-            let settings = EvalSettings {
-                episodes: plan.eval_episodes,
-                lambda,
-                mission_slots: None,
-                seed: o.seed,
-            };
-            let baselines = evaluate_specs(
-                ctx,
-                &file.deployment,
-                &baseline_specs,
-                &settings,
-                &format!("baselines λ={lambda}"),
-            )?;
-            points.push(PointResult {
-                uavs: *u,
-                devices: *k,
-                lambda,
-                dqn: None,
-                baselines,
-            });
+            keys.push((i, lambda));
         }
     }
-    Ok(points)
+    ctx.runner.par_map(&keys, |&(i, lambda)| {
+        let sc = &scenarios[i];
+        let baselines = ctx.runner.evaluate(
+            &sc.file.deployment,
+            &specs,
+            &ctx.settings(lambda, plan.eval_episodes, None),
+            &format!("baselines d{} λ={lambda}", sc.deployment),
+        )?;
+        Ok(PointResult {
+            deployment: Some(sc.deployment),
+            deployments: 1,
+            uavs: sc.uavs,
+            devices: sc.devices,
+            lambda,
+            scenario_hash: Some(format!("{:08x}", sc.file.scenario_hash)),
+            dqn: None,
+            baselines,
+            verdicts: Vec::new(),
+        })
+    })
 }
 
 /// Step 3's run settings, common to every run (the plan's DQN overrides go to a file the runs
@@ -723,6 +749,7 @@ fn train_template(o: &ReproduceOptions, plan: &Plan) -> Result<TrainOptions> {
         dqn_config,
         resume: false,
         mission_slots: None,
+        starts: plan.starts,
         eval_every: plan.heldout_every,
         eval_episodes: plan.heldout_episodes,
         checkpoint_replay: false,
@@ -731,66 +758,33 @@ fn train_template(o: &ReproduceOptions, plan: &Plan) -> Result<TrainOptions> {
     })
 }
 
-/// Step 3's runs: one per (variant, lambda), in the points' order.
-fn training_jobs(
-    o: &ReproduceOptions,
-    plan: &Plan,
-    scenarios: &[(u8, u16, PathBuf, ScenarioFile)],
-) -> Vec<Job> {
-    let mut jobs = Vec::new();
-    for (u, k, path, _) in scenarios {
-        for &lambda in &plan.lambdas {
-            jobs.push(Job {
-                uavs: *u,
-                devices: *k,
-                lambda,
-                scenario: path.clone(),
-                run_dir: o.out.join("runs").join(run_name(*u, *k, lambda)),
-            });
-        }
-    }
-    jobs
-}
-
 /// Step 4: each run's `best.ckpt` on the baselines' episodes, into its point.
 fn evaluate_dqns(
     ctx: &Ctx<'_>,
     jobs: &[Job],
-    scenarios: &[(u8, u16, PathBuf, ScenarioFile)],
+    scenarios: &[Scenario],
     points: &mut [PointResult],
 ) -> Result<()> {
-    let (o, plan) = (ctx.o, ctx.plan);
-    for (job, p) in jobs.iter().zip(points.iter_mut()) {
-        let file = &scenarios
-            .iter()
-            .find(|s| s.0 == job.uavs && s.1 == job.devices)
-            .context("scenario of a job")?
-            .3;
-        let settings = EvalSettings {
-            episodes: plan.eval_episodes,
-            lambda: job.lambda,
-            mission_slots: None,
-            seed: o.seed,
-        };
-        let mut r = evaluate_specs(
-            ctx,
-            &file.deployment,
+    let plan = ctx.plan;
+    let results = ctx.runner.par_map(jobs, |job| {
+        let sc = &scenarios[job.scenario];
+        let mut r = ctx.runner.evaluate(
+            &sc.file.deployment,
             &[PolicySpec::Dqn(job.run_dir.clone())],
-            &settings,
-            &format!("DQN {}", run_name(job.uavs, job.devices, job.lambda)),
+            &ctx.settings(job.lambda, plan.eval_episodes, None),
+            &format!(
+                "DQN {}",
+                run_name(job.deployment, job.uavs, job.devices, job.lambda)
+            ),
         )?;
-        p.dqn = r.pop();
+        r.pop().context("no DQN result")
+    })?;
+    if results.len() != points.len() {
+        bail!("{} DQN results for {} points", results.len(), points.len());
     }
-    for p in points
-        .iter()
-        .filter(|p| (p.uavs, p.devices) == plan.variants[0])
-    {
-        if let Some(d) = &p.dqn {
-            ctx.log(format!(
-                "  λ = {:>5}: DQN age {:.3} power {:.4} mW reward {:.1}",
-                p.lambda, d.ergodic_age, d.ergodic_power_mw, d.reward_per_episode
-            ));
-        }
+    for (p, r) in points.iter_mut().zip(results) {
+        p.dqn = Some(r);
+        p.compare()?;
     }
     Ok(())
 }
@@ -802,10 +796,11 @@ fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile) -> Result<(PathBuf, ExportO
     let export_run = o
         .out
         .join("runs")
-        .join(run_name(u0, k0, plan.export_lambda));
-    let blob_path = o
-        .out
-        .join(format!("policy_l{}.bin", lambda_tag(plan.export_lambda)));
+        .join(run_name(0, u0, k0, plan.export_lambda));
+    let blob_path = o.out.join(format!(
+        "policy_l{}.bin",
+        experiment::lambda_tag(plan.export_lambda)
+    ));
     let exported: ExportOutcome = export::export(
         &export_run,
         &base.deployment,
@@ -833,52 +828,50 @@ fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile) -> Result<(PathBuf, ExportO
     Ok((export_run, exported))
 }
 
-/// Step 6: one recharge mission of the int8 blob (as `firmware-sim run --model` flies it), of
-/// the f32 blob and of each baseline.
+/// Step 6: `plan.missions` recharge missions of the int8 blob (as `firmware-sim run --model`
+/// flies each), of the f32 blob and of each baseline, on the same test episodes.
 fn missions(
     ctx: &Ctx<'_>,
     base: &ScenarioFile,
     exported: &ExportOutcome,
 ) -> Result<MissionResults> {
     let (o, plan) = (ctx.o, ctx.plan);
-    let mission_settings = EvalSettings {
-        episodes: 1,
-        lambda: plan.export_lambda,
-        mission_slots: Some(plan.mission_slots),
-        seed: o.seed,
-    };
-    let mission_specs = [
+    let settings = ctx.settings(plan.export_lambda, plan.missions, Some(plan.mission_slots));
+    let mut specs = vec![
         PolicySpec::Blob(exported.blob_path.clone()),
         PolicySpec::Blob(exported.f32_blob_path.clone()),
-        PolicySpec::Rw,
-        PolicySpec::Ga,
-        PolicySpec::Nn,
-        PolicySpec::Tour,
     ];
-    let mut mission_results = Vec::new();
-    let bar = ctx.eval_bar(mission_specs.len() as u64, "missions");
-    for spec in &mission_specs {
-        let mut p = eval::make_policy(spec, &base.deployment, plan.export_lambda, o.seed)?;
-        let mut r = eval::evaluate(
-            &base.deployment,
-            p.as_mut(),
-            spec.name(),
-            &mission_settings,
-            || {},
-        )?;
+    specs.extend(experiment::baseline_specs(true));
+    let results = ctx.runner.par_map(&specs, |spec| {
+        let mut r = ctx
+            .runner
+            .evaluate(
+                &base.deployment,
+                std::slice::from_ref(spec),
+                &settings,
+                "missions",
+            )?
+            .pop()
+            .context("no mission result")?;
         r.policy = match spec {
             PolicySpec::Blob(p) if p == &exported.blob_path => "dqn-int8".into(),
             PolicySpec::Blob(_) => "dqn-f32".into(),
             s => s.name(),
         };
-        mission_results.push(r);
-        bar.inc(1);
+        Ok(r)
+    })?;
+    let mut comparisons = Vec::new();
+    if let Some(int8) = results.first() {
+        for other in results.iter().skip(1) {
+            comparisons.push(Comparison::of(int8, other).map_err(anyhow::Error::msg)?);
+        }
     }
-    bar.finish_and_clear();
     Ok(MissionResults {
         mission_slots: plan.mission_slots,
+        missions: plan.missions,
         lambda: plan.export_lambda,
         seed: o.seed,
-        results: mission_results,
+        results,
+        comparisons,
     })
 }

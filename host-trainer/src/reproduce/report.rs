@@ -29,8 +29,10 @@ pub struct Report<'a> {
     pub evaluation: EvaluationProtocol,
     /// Each training run.
     pub training: &'a [TrainRecord],
-    /// Every policy's figures at every (variant, lambda).
+    /// Every policy's figures at every (deployment, variant, lambda).
     pub points: &'a [PointResult],
+    /// The points pooled over the deployments: the figures the report leads with.
+    pub pooled: &'a [PointResult],
     /// The int8 export and its agreement with the float network.
     pub export: &'a ExportOutcome,
     /// The recharge missions.
@@ -48,6 +50,8 @@ pub struct Report<'a> {
 /// One scenario of a reproduction.
 #[derive(Clone, Debug, Serialize)]
 pub struct ScenarioEntry {
+    /// Deployment index (generator seed `seed + d`).
+    pub deployment: u32,
     /// `U`.
     pub uavs: u8,
     /// `K`.
@@ -69,20 +73,30 @@ pub struct ScenarioEntry {
 pub struct EvaluationProtocol {
     /// Episode mode.
     pub mode: &'static str,
-    /// Episodes per policy and lambda.
+    /// Start distribution (`random` or `depots`).
+    pub starts: &'static str,
+    /// Test episodes per policy, lambda and deployment.
     pub episodes: u32,
-    /// Base seed.
+    /// Deployments pooled.
+    pub deployments: u32,
+    /// Training seeds behind each DQN point (one run per deployment and lambda).
+    pub training_seeds_per_point: u32,
+    /// Base seed of the test stream.
     pub seed: u64,
-    /// How episode seeds derive from it.
-    pub episode_seeds: &'static str,
+    /// The training, validation and test streams.
+    pub seed_streams: Value,
+    /// How intervals and verdicts are computed.
+    pub intervals: &'static str,
 }
 
 impl ScenarioEntry {
-    pub(super) fn of((u, k, p, f): &(u8, u16, PathBuf, ScenarioFile)) -> Self {
+    pub(super) fn of(s: &Scenario) -> Self {
+        let f = &s.file;
         ScenarioEntry {
-            uavs: *u,
-            devices: *k,
-            file: p.display().to_string(),
+            deployment: s.deployment,
+            uavs: s.uavs,
+            devices: s.devices,
+            file: s.path.display().to_string(),
             scenario_hash: format!("{:08x}", f.scenario_hash),
             generator: f.generator.clone(),
             config: f.deployment.config,
@@ -91,15 +105,31 @@ impl ScenarioEntry {
     }
 }
 
+fn pm(v: f64, h: f64, d: usize) -> String {
+    host_common::result::pm(v, h, d)
+}
+
 pub(super) fn fmt_row(label: &str, r: &PolicyResult) -> String {
     format!(
-        "| {label} | {:.3} | {:.4} | {:.2} | {:.1} | {:.3} |\n",
-        r.ergodic_age,
-        r.ergodic_power_mw,
-        r.reward_per_episode,
-        r.episode_len,
+        "| {label} | {} | {} | {} | {} | {:.3} |\n",
+        pm(r.ergodic_age, r.ci95.ergodic_age, 3),
+        pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4),
+        pm(r.reward_per_episode, r.ci95.reward_per_episode, 1),
+        pm(r.episode_len, r.ci95.episode_len, 1),
         r.energy_per_update_kj
     )
+}
+
+/// `dominates` / `tie` / ... of the DQN against `pol` at point `p`, with the age difference.
+fn verdict_cell(p: &PointResult, pol: &str) -> String {
+    p.verdict(pol).map_or("-".into(), |c| {
+        format!(
+            "{} (Δage {}, Δpower {})",
+            c.verdict.word(),
+            c.age.diff.show(3),
+            c.power_mw.diff.show(4)
+        )
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -140,67 +170,141 @@ fn md_scenario(r: &Report<'_>, s: &mut String) {
     ));
     if r.scenarios.len() > 1 {
         s.push_str(
-            "Variants (`scenarios/`):\n\n| U | K | L | hash | RR bound |\n|---|---|---|---|---|\n",
+            "Deployments and variants (`scenario.json`, `scenarios/`):\n\n| deployment | generator seed | U | K | L | hash | RR bound |\n|---|---|---|---|---|---|---|\n",
         );
         for v in &r.scenarios {
             s.push_str(&format!(
-                "| {} | {} | {} | `{}` | {:.3} |\n",
-                v.uavs, v.devices, v.config.clusters, v.scenario_hash, v.round_robin_age_bound
+                "| {} | {} | {} | {} | {} | `{}` | {:.3} |\n",
+                v.deployment,
+                v.generator.seed,
+                v.uavs,
+                v.devices,
+                v.config.clusters,
+                v.scenario_hash,
+                v.round_robin_age_bound
             ));
         }
         s.push('\n');
     }
     s.push_str(&format!(
-        "Evaluation: paper mode (episodes start at the depots with full batteries and end when a UAV must recharge), {} episodes per policy and λ; episode i uses `derive_seed({}, i)` for every policy (common random numbers).\n\n",
-        plan.eval_episodes, o_seed
+        "Evaluation protocol: paper mode (an episode ends after the slot in which a UAV must recharge), {} test episodes per policy, λ and deployment from `{}` starts (each UAV's cell uniform among the cells from which its depot is reachable, its battery uniform between what the shield needs there and full, each cluster's age uniform in 1..A_max, all drawn from the episode's seed). Episode i of the test stream (base seed {}) starts every policy from the same state (common random numbers); training and the validation episodes that pick `best.ckpt` use their own, disjoint streams. Each figure is the mean over episodes of the episode's time average, then the mean over the {} deployments, with its 95 % interval ({}). A verdict \"dominates\" needs a paired t test significant at 5 % on one of age and power and no significant loss on the other; \"tie\" means no significant difference. Each DQN point rests on {} training run(s) (one per deployment, seed {}).\n\n",
+        plan.eval_episodes,
+        r.evaluation.starts,
+        o_seed,
+        plan.deployments,
+        r.evaluation.intervals,
+        plan.deployments,
+        o_seed
     ));
 }
 
-/// The baselines and the DQN per lambda (and per variant).
+/// The baselines and the DQN per lambda (pooled, then per deployment; and per variant).
 fn md_policies(r: &Report<'_>, s: &mut String) {
     let plan = r.plan;
-    let points = r.points;
-    // Baselines.
-    let base_points: Vec<&PointResult> = points
+    let base_points: Vec<&PointResult> = r
+        .pooled
         .iter()
         .filter(|p| (p.uavs, p.devices) == plan.variants[0])
         .collect();
     let at = |l: f32| base_points.iter().find(|p| p.lambda == l).copied();
+    let row_policies = ["rw", "ga", "nn", "tour", "rollout", "dqn"];
+    let header = "| policy | ergodic age (slots) | power (mW) | reward/episode | ep. length (slots) | kJ/update |\n|---|---|---|---|---|---|\n";
     if let Some(p) = at(plan.export_lambda) {
         s.push_str(&format!(
-            "## Baselines and DQN at λ = {}\n\n| policy | ergodic age (slots) | power (mW) | reward/episode | ep. length (slots) | kJ/update |\n|---|---|---|---|---|---|\n",
-            plan.export_lambda
+            "## Baselines and DQN at λ = {}, pooled over {} deployments\n\n{header}",
+            plan.export_lambda, p.deployments
         ));
-        for pol in ["rw", "ga", "nn", "tour", "dqn"] {
+        for pol in row_policies {
             if let Some(r) = p.get(pol) {
                 s.push_str(&fmt_row(&display_name(pol), r));
             }
         }
-        s.push('\n');
+        s.push_str(&format!(
+            "\nThe DQN against each baseline (paired over the same {} episodes): {}.\n\n",
+            u64::from(plan.eval_episodes) * u64::from(p.deployments),
+            p.verdicts
+                .iter()
+                .map(|c| format!(
+                    "{}: **{}** (Δage {}, Δpower {} mW)",
+                    display_name(&c.b),
+                    c.verdict.word(),
+                    c.age.diff.show(3),
+                    c.power_mw.diff.show(4)
+                ))
+                .collect::<Vec<_>>()
+                .join("; ")
+        ));
     }
-
-    // Per lambda.
-    s.push_str("## DQN and baselines per λ (Fig. 3)\n\nErgodic age (slots) / ergodic power (mW) / reward per episode:\n\n| λ | DQN | GA | NN | RW | Tour |\n|---|---|---|---|---|---|\n");
+    s.push_str(&format!(
+        "## DQN and baselines per λ (Fig. 3), pooled over {} deployments\n\nErgodic age (slots) / ergodic power (mW), each ± its 95 % half-width:\n\n| λ | DQN | GA | NN | RW | Tour | rollout |\n|---|---|---|---|---|---|---|\n",
+        plan.deployments
+    ));
     for p in &base_points {
         s.push_str(&format!("| {} |", p.lambda));
-        for pol in POLICIES {
+        for pol in ["dqn", "ga", "nn", "rw", "tour", "rollout"] {
             match p.get(pol) {
                 Some(r) => s.push_str(&format!(
-                    " {:.3} / {:.4} / {:.1} |",
-                    r.ergodic_age, r.ergodic_power_mw, r.reward_per_episode
+                    " {} / {} |",
+                    pm(r.ergodic_age, r.ci95.ergodic_age, 3),
+                    pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4)
                 )),
                 None => s.push_str(" - |"),
             }
         }
         s.push('\n');
     }
+    s.push_str("\nThe DQN's verdicts per λ (paired tests, pooled):\n\n| λ | vs GA | vs NN | vs RW | vs Tour | vs rollout |\n|---|---|---|---|---|---|\n");
+    for p in &base_points {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            p.lambda,
+            verdict_cell(p, "ga"),
+            verdict_cell(p, "nn"),
+            verdict_cell(p, "rw"),
+            verdict_cell(p, "tour"),
+            verdict_cell(p, "rollout")
+        ));
+    }
     s.push('\n');
-    if r.scenarios.len() > 1 {
-        s.push_str("### Variants (Fig. 4)\n\nDQN ergodic age / power (mW) per λ; GA and NN (λ-independent):\n\n| U | K | λ | DQN | GA | NN | Tour |\n|---|---|---|---|---|---|---|\n");
-        for p in points {
+    if plan.deployments > 1 {
+        s.push_str("### Per deployment\n\nErgodic age / power (mW) ± 95 % half-width over the deployment's episodes:\n\n| deployment | λ | DQN | GA | Tour | rollout | DQN vs Tour |\n|---|---|---|---|---|---|---|\n");
+        for p in r
+            .points
+            .iter()
+            .filter(|p| (p.uavs, p.devices) == plan.variants[0])
+        {
             let f = |pol: &str| {
                 p.get(pol).map_or("-".to_string(), |r| {
-                    format!("{:.3} / {:.4}", r.ergodic_age, r.ergodic_power_mw)
+                    format!(
+                        "{} / {}",
+                        pm(r.ergodic_age, r.ci95.ergodic_age, 3),
+                        pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4)
+                    )
+                })
+            };
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} |\n",
+                p.deployment.unwrap_or(0),
+                p.lambda,
+                f("dqn"),
+                f("ga"),
+                f("tour"),
+                f("rollout"),
+                p.verdict("tour").map_or("-", |c| c.verdict.word())
+            ));
+        }
+        s.push('\n');
+    }
+    if plan.variants.len() > 1 {
+        s.push_str("### Variants (Fig. 4), pooled\n\nErgodic age / power (mW) ± 95 % half-width per λ:\n\n| U | K | λ | DQN | GA | NN | Tour |\n|---|---|---|---|---|---|---|\n");
+        for p in r.pooled {
+            let f = |pol: &str| {
+                p.get(pol).map_or("-".to_string(), |r| {
+                    format!(
+                        "{} / {}",
+                        pm(r.ergodic_age, r.ci95.ergodic_age, 3),
+                        pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4)
+                    )
                 })
             };
             s.push_str(&format!(
@@ -224,7 +328,7 @@ fn md_training(r: &Report<'_>, s: &mut String) {
     let training = r.training;
     // Training.
     s.push_str(&format!(
-        "## Training\n\nOne DQN per λ with the `host-trainer train` defaults (native engine, Double DQN, Adam; hidden widths {}, the paper's are [64,128,256,128,128]), budget {} slots per run (safety cap {} min), held-out greedy evaluation every {} slots over {} episodes selects `best.ckpt` (score age + λ·power); the DQN rows above evaluate `best.ckpt`.{}\n\n| run | slots | episodes | learn steps | wall (min) | best held-out score | at slot |\n|---|---|---|---|---|---|---|\n",
+        "## Training\n\nOne DQN per deployment and λ with the `host-trainer train` defaults (native engine, Double DQN, Adam; hidden widths {}, the paper's are [64,128,256,128,128]), budget {} slots per run (safety cap {} min; a run the cap stops is marked and is a failure of the run, not a result), greedy evaluation every {} slots over {} validation episodes (their own seed stream, never a test episode) selects `best.ckpt` (score age + λ·power); the DQN rows above evaluate `best.ckpt` on the test episodes.{}\n\n| run | slots | episodes | learn steps | wall (min) | best validation score | at slot |\n|---|---|---|---|---|---|---|\n",
         serde_json::to_string(&r.dqn_config.hidden).unwrap_or_default(),
         plan.train_slots,
         plan.train_minutes_cap,
@@ -237,7 +341,7 @@ fn md_training(r: &Report<'_>, s: &mut String) {
         }
     ));
     for r in training {
-        let name = run_name(r.uavs, r.devices, r.lambda);
+        let name = run_name(r.deployment, r.uavs, r.devices, r.lambda);
         match &r.outcome {
             Some(x) => s.push_str(&format!(
                 "| `runs/{name}` | {}{}{} | {} | {} | {:.2} | {} | {} |\n",
@@ -291,9 +395,11 @@ fn md_int8_mission(r: &Report<'_>, s: &mut String) {
 
     // Mission.
     s.push_str(&format!(
-        "## Recharge mission of the int8 policy (firmware-sim equivalent)\n\nMission mode, T = {} slots, λ = {}, seed `derive_seed({}, 0)`: UAVs that run low are flown home by the shield, recharge and take off again; ages carry over. The int8 row is what `firmware-sim run --model {} --mission-slots {} --lambda {} --seed {}` reports (same world, policy and loop).\n\n| policy | ergodic age (slots) | power (mW) | reward/mission | slots | kJ/update | recharges per UAV |\n|---|---|---|---|---|---|---|\n",
+        "## Recharge missions of the int8 policy (firmware-sim equivalent)\n\n{} missions per policy on deployment 0, mission mode, T = {} slots, λ = {}, test episodes 0..{} (base seed {}, random starts): UAVs that run low are flown home by the shield, recharge and take off again; ages carry over. Mission i of the int8 row is what `firmware-sim run --model {} --mission-slots {} --lambda {} --seed {} --episode i` reports (same world, policy and loop). Intervals are over missions.\n\n| policy | ergodic age (slots) | power (mW) | reward/mission | slots | kJ/update | recharges per UAV (all missions) |\n|---|---|---|---|---|---|---|\n",
+        mission.missions,
         mission.mission_slots,
         mission.lambda,
+        mission.missions,
         mission.seed,
         ex.blob_path.file_name().and_then(|f| f.to_str()).unwrap_or(""),
         mission.mission_slots,
@@ -307,13 +413,23 @@ fn md_int8_mission(r: &Report<'_>, s: &mut String) {
             p => display_name(p),
         };
         s.push_str(&format!(
-            "| {name} | {:.3} | {:.4} | {:.1} | {} | {:.3} | {:?} |\n",
-            r.ergodic_age,
-            r.ergodic_power_mw,
-            r.reward_per_episode,
+            "| {name} | {} | {} | {} | {} | {:.3} | {:?} |\n",
+            pm(r.ergodic_age, r.ci95.ergodic_age, 3),
+            pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4),
+            pm(r.reward_per_episode, r.ci95.reward_per_episode, 1),
             r.slots,
             r.energy_per_update_kj,
             r.recharges
+        ));
+    }
+    s.push_str("\nThe int8 policy against each (paired over the same missions):\n\n| vs | Δage | Δpower (mW) | verdict |\n|---|---|---|---|\n");
+    for c in &mission.comparisons {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} |\n",
+            c.b,
+            c.age.diff.show(3),
+            c.power_mw.diff.show(4),
+            c.verdict.word()
         ));
     }
     s.push('\n');
@@ -341,13 +457,13 @@ fn md_appendix(r: &Report<'_>, s: &mut String) {
     s.push_str("## Figures\n\n");
     let captions = [
         format!(
-            "Fig. 2: trajectories of NN, GA and the DQN (λ = {}) in one paper-mode episode. Episode lengths: {}.",
+            "Fig. 2: trajectories of NN, GA and the DQN (λ = {}, deployment 0) in one paper-mode episode from the paper's fixed start (depots, full batteries, ages 1). Episode lengths: {}.",
             plan.export_lambda,
             traj.iter().map(|t| format!("{} {} slots", t.policy, t.slots)).collect::<Vec<_>>().join(", ")
         ),
-        "Fig. 3: accumulated reward, ergodic age and ergodic power vs λ.".to_string(),
-        "Fig. 4: achievable region of age and power; the DQN over λ as a line, baselines as points.".to_string(),
-        "Learning curves: reward, age and power per training episode (moving average).".to_string(),
+        "Fig. 3: accumulated reward, ergodic age and ergodic power vs λ, pooled over the deployments; error bars are 95 % intervals.".to_string(),
+        "Fig. 4: achievable region of age and power, pooled over the deployments; the DQN over λ as a line, baselines as points, error bars are 95 % intervals on both axes.".to_string(),
+        "Learning curves of deployment 0: reward, age and power per training episode (moving average).".to_string(),
     ];
     for (f, cap) in FIGURES.iter().zip(captions) {
         s.push_str(&format!("{cap}\n\n![{f}]({f})\n\n"));

@@ -30,6 +30,23 @@ pub enum EpisodeMode {
     },
 }
 
+/// Where episodes start: a run-time setting of the world, not part of the scenario (and not
+/// of its hash), so a policy trained on a deployment can be evaluated under any start
+/// distribution of that deployment.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Starts {
+    /// The scenario's own start (the paper's §III-B): UAV `u` at depot `u mod D` (or a uniform
+    /// random cell in the `reference-code` preset), full batteries, every age 1.
+    #[default]
+    Depots,
+    /// A randomised start drawn from the episode's seed: each UAV's cell uniform among the cells
+    /// from which its depot is reachable on a full battery, its battery uniform between what
+    /// the shield needs there (`h_u c_move` plus the recharge threshold) and full, and each
+    /// cluster's age uniform in `1..=A_max`.
+    Random,
+}
+
 /// What a UAV is doing.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -125,6 +142,7 @@ pub struct World {
     relay_j_coef: f32,
     inv_k: f32,
     lambda: f32,
+    starts: Starts,
     clusters: Vec<ClusterInfo, MAX_CLUSTERS>,
     ages: [u16; MAX_CLUSTERS],
     uavs: Vec<UavState, MAX_UAVS>,
@@ -195,6 +213,7 @@ impl World {
                 * physics::snr_threshold(&cfg.physics),
             inv_k: 1.0 / f32::from(cfg.devices),
             lambda: 0.0,
+            starts: Starts::Depots,
             clusters,
             ages: [1; MAX_CLUSTERS],
             uavs: Vec::new(),
@@ -210,32 +229,105 @@ impl World {
         Ok(world)
     }
 
-    /// Starts a new episode: ages 1, full batteries, UAVs at their depots (or random cells,
-    /// drawn from `seed`, in the `reference-code` preset).
+    /// Starts a new episode from `seed` under the world's [`Starts`] (see
+    /// [`World::set_starts`]): with [`Starts::Depots`], ages 1, full batteries, UAVs at their
+    /// depots (or random cells, drawn from `seed`, in the `reference-code` preset).
     pub fn reset(&mut self, seed: u64) {
         self.rng = Pcg32::new(seed);
         self.ages = [1; MAX_CLUSTERS];
         self.uavs.clear();
         let n = self.cfg.grid_n;
         for u in 0..self.cfg.uavs {
-            let cell = match self.cfg.start {
-                StartMode::Depots => depot_cell(n, u.checked_rem(self.cfg.depots).unwrap_or(0)),
-                StartMode::RandomCells => [
-                    self.rng.below(u32::from(n)) as u8,
-                    self.rng.below(u32::from(n)) as u8,
-                ],
+            let (cell, battery) = match self.starts {
+                Starts::Random => self.random_cell_and_battery(),
+                Starts::Depots => {
+                    let cell = match self.cfg.start {
+                        StartMode::Depots => {
+                            depot_cell(n, u.checked_rem(self.cfg.depots).unwrap_or(0))
+                        }
+                        StartMode::RandomCells => [
+                            self.rng.below(u32::from(n)) as u8,
+                            self.rng.below(u32::from(n)) as u8,
+                        ],
+                    };
+                    (cell, i32::from(self.cfg.battery_quanta))
+                }
             };
             let _ = self.uavs.push(UavState {
                 cell,
-                battery: i32::from(self.cfg.battery_quanta),
+                battery,
                 status: UavStatus::Flying,
                 acted: false,
             });
+        }
+        if self.starts == Starts::Random {
+            let a_max = u32::from(self.cfg.age_max.max(1));
+            for l in 0..self.clusters.len() {
+                let age = 1 + self.rng.below(a_max) as u16;
+                if let Some(a) = self.ages.get_mut(l) {
+                    *a = age;
+                }
+            }
         }
         self.claimed = 0;
         self.slot = 0;
         self.done = false;
         self.clear_slot_accumulators();
+    }
+
+    /// The battery the shield needs at `cell` for the UAV to be flying there (not homing):
+    /// the way home plus the recharge threshold; 0 with the battery off.
+    pub fn battery_needed(&self, cell: [u8; 2]) -> i32 {
+        if !self.cfg.battery_enabled {
+            return 0;
+        }
+        self.depot_distance(cell) as i32 * self.costs.c_move + self.threshold
+    }
+
+    /// One UAV of a [`Starts::Random`] start: a uniform cell among those where a full battery
+    /// covers [`World::battery_needed`], then a uniform battery in `needed..=full`.
+    fn random_cell_and_battery(&mut self) -> ([u8; 2], i32) {
+        let n = self.cfg.grid_n;
+        let full = i32::from(self.cfg.battery_quanta);
+        let reachable = |w: &World, i: u8, j: u8| w.battery_needed([i, j]) <= full;
+        let mut count = 0u32;
+        for i in 0..n {
+            for j in 0..n {
+                count += u32::from(reachable(self, i, j));
+            }
+        }
+        // Validation guarantees a depot is reachable (threshold < full), so count >= 1.
+        let mut k = self.rng.below(count.max(1));
+        let mut cell = depot_cell(n, 0);
+        'found: for i in 0..n {
+            for j in 0..n {
+                if reachable(self, i, j) {
+                    if k == 0 {
+                        cell = [i, j];
+                        break 'found;
+                    }
+                    k -= 1;
+                }
+            }
+        }
+        // With the battery off it plays no part: full, as at the depots.
+        let needed = if self.cfg.battery_enabled {
+            self.battery_needed(cell).min(full)
+        } else {
+            full
+        };
+        let span = (full - needed) as u32 + 1;
+        (cell, needed + self.rng.below(span) as i32)
+    }
+
+    /// Sets where the following episodes start (from the next [`World::reset`] on).
+    pub fn set_starts(&mut self, starts: Starts) {
+        self.starts = starts;
+    }
+
+    /// Where episodes start.
+    pub fn starts(&self) -> Starts {
+        self.starts
     }
 
     fn clear_slot_accumulators(&mut self) {

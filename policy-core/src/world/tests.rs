@@ -259,3 +259,81 @@ fn observation_features_are_integers_over_their_denominators() {
     let mut short = [0u16; 3];
     assert_eq!(w.observation_denominators(&mut short), 3);
 }
+
+#[test]
+fn random_starts_are_legal_reachable_and_seeded() {
+    let (_, mut w) = paper_world();
+    w.set_starts(Starts::Random);
+    let full = i32::from(w.config().battery_quanta);
+    let a_max = w.config().age_max;
+    let mut cells = std::collections::BTreeSet::new();
+    let mut batteries = std::collections::BTreeSet::new();
+    let mut ages = std::collections::BTreeSet::new();
+    for seed in 0..400u64 {
+        w.reset(seed);
+        for u in 0..w.n_uavs() {
+            let s = *w.uav(u).unwrap();
+            assert!(
+                s.cell[0] < 11 && s.cell[1] < 11,
+                "cell {:?} off the grid",
+                s.cell
+            );
+            assert_eq!(s.status, UavStatus::Flying);
+            // Reachable: the shield's need at that cell fits a full battery, and the drawn
+            // battery covers it, so the UAV is not low (eq. of end_slot) and has a legal action.
+            let need = w.battery_needed(s.cell);
+            assert!(need <= full && s.battery >= need && s.battery <= full);
+            assert!(w.beta(u) >= w.recharge_threshold());
+            assert!(w.mask(u).count() > 0);
+            cells.insert(s.cell);
+            batteries.insert(s.battery);
+        }
+        for &a in w.ages().iter().take(w.n_clusters()) {
+            assert!((1..=a_max).contains(&a));
+            ages.insert(a);
+        }
+    }
+    // Spread: many cells, batteries and every age value appear.
+    assert!(cells.len() > 60, "{} cells", cells.len());
+    assert!(batteries.len() > 50, "{} battery levels", batteries.len());
+    assert_eq!(ages.len(), usize::from(a_max));
+    // Seeded: one seed, one start; another seed, another start.
+    w.reset(7);
+    let (u7, a7) = (w.uavs().to_vec(), w.ages().to_vec());
+    w.reset(8);
+    assert!(w.uavs() != u7.as_slice() || w.ages() != a7.as_slice());
+    w.reset(7);
+    assert_eq!((w.uavs(), w.ages()), (u7.as_slice(), a7.as_slice()));
+    // The setting persists across resets and Depots restores the paper's start.
+    w.set_starts(Starts::Depots);
+    w.reset(7);
+    assert_eq!(w.uav(0).unwrap().cell, depot_cell(11, 0));
+    assert_eq!(w.uav(0).unwrap().battery, full);
+    assert!(w.ages().iter().all(|&a| a == 1));
+}
+
+#[test]
+fn random_starts_stay_where_a_single_far_depot_is_reachable() {
+    // One depot at (0,0) and a fifth of the battery energy: the far cells cannot be reached,
+    // and are never drawn.
+    let mut cfg = ScenarioConfig::paper();
+    cfg.depots = 1;
+    cfg.physics.battery_energy /= 5.0;
+    let mut w = World::new(&simple_deployment(cfg, 1), EpisodeMode::Paper).unwrap();
+    w.set_starts(Starts::Random);
+    let full = i32::from(cfg.battery_quanta);
+    let mut far_seen = false;
+    for seed in 0..300 {
+        w.reset(seed);
+        for u in 0..w.n_uavs() {
+            let s = *w.uav(u).unwrap();
+            assert!(w.battery_needed(s.cell) <= s.battery && s.battery <= full);
+            far_seen |= w.depot_distance(s.cell) > 0;
+        }
+    }
+    assert!(far_seen, "some start away from the depot");
+    assert!(
+        w.battery_needed([10, 10]) > full,
+        "the far corner is out of reach"
+    );
+}
