@@ -3,21 +3,29 @@
 //! Bertsekas' one-agent-at-a-time rollout. Each slot, UAV `u` (in index order, after the UAVs
 //! before it have acted) scores every legal action `a` by simulating, on a copy of the
 //! [`World`], `a` for itself, the base policy for the UAVs after it in this slot, and the base
-//! policy for every UAV for `H - 1` more slots; the score is the simulated cost
-//! `sum (age + lambda power)` (minus the reward, eq. 12). It takes the cheapest action, the
-//! base policy's own on ties. The copy runs as a mission so that the horizon is always `H`
-//! slots (a paper episode ends at the first low battery; ending early must not look cheap).
+//! policy for every UAV after that. It takes the cheapest action, the base policy's own on ties.
+//! The cost is what the evaluation measures (minus the reward, eq. 12, is `age + lambda power`
+//! per slot):
+//!
+//! - paper episodes: the copy runs until its episode ends (at most `H` more slots) and the score
+//!   is the episode's average cost, the slots already flown included
+//!   (`-(R_past + R_sim) / (t_past + T_sim)`): the figure is a per-episode time average, and a
+//!   paper episode's length is the policy's doing (it ends at the first low battery), so a sum
+//!   over a fixed horizon would misjudge actions that shorten or lengthen the episode;
+//! - missions: `H` slots of the copy, the score their summed cost (the mission's length is
+//!   fixed, so its average is the sum over the `T` slots divided by `T`).
 //!
 //! Since the base policy's own action is among the candidates, the rollout is no worse than its
-//! base over the horizon it looks at; over a whole episode this is Bertsekas' cost improvement
-//! property up to the truncation at `H`.
+//! base on the simulated cost; over a whole episode this is Bertsekas' cost improvement property
+//! (exact in paper mode when `H` covers the rest of the episode: the world is deterministic given
+//! the seed, and so are Tour and GA).
 
 use anyhow::{bail, Result};
 use policy_core::policy::{step_slot, Greedy, NearestNeighbour, Policy, Tour};
 use policy_core::{Action, ActionMask, EpisodeMode, World};
 
-/// Default look-ahead in slots.
-pub const DEFAULT_HORIZON: u32 = 10;
+/// Default look-ahead in slots (a paper episode from a random start has about 19 slots).
+pub const DEFAULT_HORIZON: u32 = 30;
 
 /// The base policy simulated after each candidate action.
 #[derive(Clone, Debug)]
@@ -66,13 +74,17 @@ impl Rollout {
         }
     }
 
-    /// The cost of UAV `u` taking `a` now, then the base policy for `H` slots in all.
+    /// The cost of UAV `u` taking `a` now, then the base policy (see the module text).
     fn cost(&self, world: &World, u: usize, a: Action, mask: &ActionMask) -> f64 {
         let mut w = world.clone();
         let mut base = self.base.clone();
-        w.set_mode(EpisodeMode::Mission {
-            slots: w.slot().saturating_add(self.horizon + 1),
-        });
+        let paper = w.mode() == EpisodeMode::Paper;
+        if let EpisodeMode::Mission { slots } = w.mode() {
+            // The horizon, or the mission's own end if that comes first.
+            w.set_mode(EpisodeMode::Mission {
+                slots: slots.min(w.slot().saturating_add(self.horizon)),
+            });
+        }
         let _ = w.act_with_mask(u, a, mask);
         for v in u + 1..w.n_uavs() {
             if w.needs_decision(v) {
@@ -81,15 +93,20 @@ impl Rollout {
                 let _ = w.act_with_mask(v, m.shield(b), &m);
             }
         }
-        let mut cost = -f64::from(w.end_slot().reward);
-        for _ in 1..self.horizon {
-            let r = step_slot(&mut w, base.policy());
-            cost -= f64::from(r.reward);
-            if r.done {
-                break;
-            }
+        let past = f64::from(world.episode_reward());
+        let mut r = w.end_slot();
+        let mut sim = -f64::from(r.reward);
+        let mut slots = 1u32;
+        while !r.done && slots < self.horizon {
+            r = step_slot(&mut w, base.policy());
+            sim -= f64::from(r.reward);
+            slots += 1;
         }
-        cost
+        if paper {
+            (sim - past) / f64::from(world.slot() + slots)
+        } else {
+            sim
+        }
     }
 }
 

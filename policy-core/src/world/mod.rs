@@ -152,6 +152,8 @@ pub struct World {
     slot_power_mw: f32,
     slot_energy_j: f32,
     slot_updates: u16,
+    /// Sum of the rewards of the slots closed in this episode.
+    episode_reward: f32,
     rng: Pcg32,
 }
 
@@ -223,6 +225,7 @@ impl World {
             slot_power_mw: 0.0,
             slot_energy_j: 0.0,
             slot_updates: 0,
+            episode_reward: 0.0,
             rng: Pcg32::new(0),
         };
         world.reset(0);
@@ -272,6 +275,7 @@ impl World {
         self.claimed = 0;
         self.slot = 0;
         self.done = false;
+        self.episode_reward = 0.0;
         self.clear_slot_accumulators();
     }
 
@@ -389,6 +393,11 @@ impl World {
     /// Slot index within the episode.
     pub fn slot(&self) -> u32 {
         self.slot
+    }
+
+    /// The sum of the rewards of the slots closed so far in this episode.
+    pub fn episode_reward(&self) -> f32 {
+        self.episode_reward
     }
 
     /// Whether the episode has ended.
@@ -660,6 +669,7 @@ impl World {
         }
         let power = self.slot_power_mw * self.inv_k;
         let reward = -age - self.lambda * power;
+        self.episode_reward += reward;
 
         let mut events = SlotEvents::default();
         let mut needs_recharge = false;
