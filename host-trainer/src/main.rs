@@ -237,8 +237,8 @@ struct SweepArgs {
     /// Where training, validation and test episodes start: random (default) or depots.
     #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
     starts: policy_core::Starts,
-    /// Leave the rollout planning reference out of the baselines (it costs about 35 ms per
-    /// paper episode).
+    /// Leave the rollout planning reference out of the baselines (it costs about 40 ms per
+    /// paper episode and 8 s per 2000-slot mission on one core).
     #[arg(long)]
     no_rollout: bool,
     /// No progress bars.

@@ -114,7 +114,7 @@ fn quick_reproduction_writes_every_promised_file() {
         "| 25 |",
         "| `runs/d0_u2_k100_l0` |",
         "| `runs/d1_u2_k100_l25` |",
-        "| rollout (Tour base, H = 10) |",
+        "| rollout (Tour base, H = 30) |",
         "### Per deployment",
         "| **total** |",
     ] {

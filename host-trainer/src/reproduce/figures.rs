@@ -36,7 +36,10 @@ pub(super) fn display_name(policy: &str) -> String {
         "ga" => "GA".into(),
         "nn" => "NN".into(),
         "tour" => "Tour".into(),
-        "rollout" => "rollout (Tour base, H = 10)".into(),
+        "rollout" => format!(
+            "rollout (Tour base, H = {})",
+            crate::rollout::DEFAULT_HORIZON
+        ),
         p if p.starts_with("blob:") && p.ends_with(".f32.bin") => "DQN f32 blob".into(),
         p if p.starts_with("blob:") => "DQN int8 blob".into(),
         p => p.into(),
