@@ -237,8 +237,8 @@ struct SweepArgs {
     /// Where training, validation and test episodes start: random (default) or depots.
     #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
     starts: policy_core::Starts,
-    /// Leave the rollout planning reference out of the baselines (it costs about 40 ms per
-    /// paper episode and 8 s per 2000-slot mission on one core).
+    /// Leave the rollout planning reference out of the baselines (it costs about 80 ms per
+    /// paper episode from a random start, 1.4 ms per decision, on one core).
     #[arg(long)]
     no_rollout: bool,
     /// No progress bars.

@@ -281,9 +281,10 @@ impl Plan {
         let per_run =
             (self.train_slots as f64 / NOMINAL_SLOTS_PER_S).min(self.train_minutes_cap * 60.0);
         // Evaluation: ~20 slots per randomised paper episode, ~12 000 DQN decisions per second;
-        // the rollout reference ~40 ms per episode; missions: rollout ~8 s per mission.
+        // the rollout reference ~80 ms per episode (benches/evaluation.rs); missions: rollout
+        // ~8 s per mission.
         let eval =
-            self.runs() as f64 * f64::from(self.eval_episodes) * (20.0 * 2.0 / 12_000.0 + 0.040)
+            self.runs() as f64 * f64::from(self.eval_episodes) * (20.0 * 2.0 / 12_000.0 + 0.080)
                 / self.jobs as f64
                 + f64::from(self.missions) * 8.5 / self.jobs as f64;
         let export =
