@@ -49,7 +49,12 @@ fn main() {
         starts: Starts::Random,
         stream: Stream::Test,
     };
-    let specs = [PolicySpec::Rw, PolicySpec::Ga, PolicySpec::Nn, PolicySpec::Tour];
+    let specs = [
+        PolicySpec::Rw,
+        PolicySpec::Ga,
+        PolicySpec::Nn,
+        PolicySpec::Tour,
+    ];
     let (t0, c0) = (Instant::now(), cpu_ms());
     let r = evaluate_deployments(&refs, &specs, &settings, true).expect("eval");
     let (wall, cpu) = (t0.elapsed().as_secs_f64(), (cpu_ms() - c0) / 1000.0);

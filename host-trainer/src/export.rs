@@ -17,6 +17,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use host_common::result::Figure;
 use policy_core::blob::Blob;
 use policy_core::nn::Network;
 use policy_core::policy::{Policy, QNetPolicy};
@@ -60,6 +61,8 @@ pub struct ExportSettings {
 /// Agreement of the int8 network with the float one.
 #[derive(Clone, Debug, Serialize)]
 pub struct AgreementSummary {
+    /// Test episodes of the check (random starts, the test stream of the export's seed).
+    pub episodes: u32,
     /// Decisions compared (along the float policy's trajectories).
     pub decisions: u64,
     /// Decisions where int8 picked the same action.
@@ -78,6 +81,12 @@ pub struct AgreementSummary {
     pub rel_delta_age: f64,
     /// `(int8 - float) / float` of the ergodic power.
     pub rel_delta_power: f64,
+    /// 95 % half-widths over the agreement episodes: float age, int8 age, float power, int8
+    /// power.
+    pub ci95: [f64; 4],
+    /// int8 minus float on the same episodes (paired): age, then power, each with its interval
+    /// and whether the difference is significant at 5 %.
+    pub paired: [host_common::stats::Paired; 2],
     /// Decisions compared along held-out perturbed float trajectories (a random legal
     /// action with probability [`PERTURBED_EPSILON`]).
     pub perturbed_decisions: u64,
@@ -296,6 +305,7 @@ pub fn quantise_layers(
     let mi = crate::eval::evaluate(dep, &mut int8_only, "int8".into(), &settings, || {})?;
     let rel = |a: f64, b: f64| if b == 0.0 { 0.0 } else { (a - b) / b };
     let agreement = AgreementSummary {
+        episodes: s.eval_episodes,
         decisions: cmp.decisions,
         agreed: cmp.agreed,
         agreement: cmp.agreement(),
@@ -305,6 +315,16 @@ pub fn quantise_layers(
         int8_power_mw: mi.ergodic_power_mw,
         rel_delta_age: rel(mi.ergodic_age, mf.ergodic_age),
         rel_delta_power: rel(mi.ergodic_power_mw, mf.ergodic_power_mw),
+        ci95: [
+            mf.ci95.ergodic_age,
+            mi.ci95.ergodic_age,
+            mf.ci95.ergodic_power_mw,
+            mi.ci95.ergodic_power_mw,
+        ],
+        paired: [
+            mi.paired(&mf, Figure::Age).map_err(anyhow::Error::msg)?,
+            mi.paired(&mf, Figure::Power).map_err(anyhow::Error::msg)?,
+        ],
         perturbed_decisions: perturbed.decisions,
         perturbed_agreed: perturbed.agreed,
         perturbed_agreement: perturbed.agreement(),
@@ -451,15 +471,20 @@ pub fn summary(o: &ExportOutcome) -> String {
     }
     let a = &o.agreement;
     s.push_str(&format!(
-        "int8 vs float: {:.2}% of {} decisions agree; ergodic age {:.4} vs {:.4} ({:+.2}%), power {:.5} vs {:.5} mW ({:+.2}%)\n",
+        "int8 vs float on the {} random-start test episodes: {:.2}% of {} decisions agree; ergodic age {} vs {} ({:+.2}%; paired difference {}{}), power {} vs {} mW ({:+.2}%; paired difference {}{})\n",
+        a.episodes,
         100.0 * a.agreement,
         a.decisions,
-        a.int8_age,
-        a.float_age,
+        host_common::result::pm(a.int8_age, a.ci95[1], 4),
+        host_common::result::pm(a.float_age, a.ci95[0], 4),
         100.0 * a.rel_delta_age,
-        a.int8_power_mw,
-        a.float_power_mw,
-        100.0 * a.rel_delta_power
+        a.paired[0].diff.show(4),
+        if a.paired[0].significant { ", significant" } else { ", not significant" },
+        host_common::result::pm(a.int8_power_mw, a.ci95[3], 5),
+        host_common::result::pm(a.float_power_mw, a.ci95[2], 5),
+        100.0 * a.rel_delta_power,
+        a.paired[1].diff.show(5),
+        if a.paired[1].significant { ", significant" } else { ", not significant" },
     ));
     s.push_str(&format!(
         "int8 vs float on held-out perturbed trajectories (random action w.p. {PERTURBED_EPSILON}): {:.2}% of {} decisions agree\n",

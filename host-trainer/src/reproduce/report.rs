@@ -369,7 +369,7 @@ fn md_int8_mission(r: &Report<'_>, s: &mut String) {
     // int8.
     let a = &ex.agreement;
     s.push_str(&format!(
-        "## int8 vs float (λ = {} policy)\n\n`{}`: {} bytes ({} parameters, {:.3} bytes/parameter), calibrated on {} observations of {} episodes (float policy, random legal action w.p. {}); agreement over {} paper episodes (seeds `derive_seed({}, i)`).\n\n| network | ergodic age (slots) | power (mW) |\n|---|---|---|\n| DQN float | {:.4} | {:.5} |\n| DQN int8 | {:.4} | {:.5} |\n\nint8 picks the float network's action in {:.2}% of {} decisions; age {:+.2}%, power {:+.2}%. On held-out perturbed trajectories (random legal action w.p. {}): {:.2}% of {} decisions.\n\n",
+        "## int8 vs float (λ = {} policy)\n\n`{}`: {} bytes ({} parameters, {:.3} bytes/parameter), calibrated on {} observations of {} episodes (float policy, random legal action w.p. {}); agreement over {} random-start paper test episodes (test stream of seed {}).\n\n| network | ergodic age (slots) | power (mW) |\n|---|---|---|\n| DQN float | {} | {} |\n| DQN int8 | {} | {} |\n\nint8 picks the float network's action in {:.2}% of {} decisions; age {:+.2}% (paired int8 − float {}, {}), power {:+.2}% (paired {}, {}). On held-out perturbed trajectories (random legal action w.p. {}): {:.2}% of {} decisions.\n\n",
         plan.export_lambda,
         ex.blob_path.file_name().and_then(|f| f.to_str()).unwrap_or(""),
         ex.blob_len,
@@ -380,14 +380,18 @@ fn md_int8_mission(r: &Report<'_>, s: &mut String) {
         export::DEFAULT_CALIB_EPSILON,
         plan.agreement_episodes,
         o_seed,
-        a.float_age,
-        a.float_power_mw,
-        a.int8_age,
-        a.int8_power_mw,
+        pm(a.float_age, a.ci95[0], 4),
+        pm(a.float_power_mw, a.ci95[2], 5),
+        pm(a.int8_age, a.ci95[1], 4),
+        pm(a.int8_power_mw, a.ci95[3], 5),
         100.0 * a.agreement,
         a.decisions,
         100.0 * a.rel_delta_age,
+        a.paired[0].diff.show(4),
+        if a.paired[0].significant { "significant at 5 %" } else { "not significant" },
         100.0 * a.rel_delta_power,
+        a.paired[1].diff.show(5),
+        if a.paired[1].significant { "significant at 5 %" } else { "not significant" },
         export::PERTURBED_EPSILON,
         100.0 * a.perturbed_agreement,
         a.perturbed_decisions
