@@ -28,6 +28,8 @@ use policy_core::{Action, ActionMask, EpisodeMode, World};
 pub const DEFAULT_HORIZON: u32 = 30;
 
 /// The base policy simulated after each candidate action.
+// Cloned by value for every candidate action; boxing Tour would allocate in that loop.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum Base {
     /// [`Tour`] at the evaluation's `lambda`.
