@@ -222,8 +222,14 @@ impl PolicyResult {
 
 /// Renders the results as a text table, each figure with its 95 % interval.
 pub fn table(results: &[PolicyResult], bound: f64) -> String {
+    let w = results
+        .iter()
+        .map(|r| r.policy.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(24);
     let mut s = format!(
-        "{:<24} {:>18} {:>20} {:>22} {:>15} {:>9} {:>9}\n",
+        "{:<w$} {:>18} {:>20} {:>22} {:>15} {:>9} {:>9}\n",
         "policy",
         "ergodic age",
         "power (mW)",
@@ -234,7 +240,7 @@ pub fn table(results: &[PolicyResult], bound: f64) -> String {
     );
     for r in results {
         s.push_str(&format!(
-            "{:<24} {:>18} {:>20} {:>22} {:>15} {:>9.3} {:>9.3}\n",
+            "{:<w$} {:>18} {:>20} {:>22} {:>15} {:>9.3} {:>9.3}\n",
             r.policy,
             pm(r.ergodic_age, r.ci95.ergodic_age, 3),
             pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4),
@@ -300,14 +306,20 @@ impl Comparison {
 
 /// The comparisons as text lines: `a vs b: age diff ± ci (significant?), power ..., verdict`.
 pub fn comparison_table(c: &[Comparison]) -> String {
+    let w = c
+        .iter()
+        .map(|x| x.a.chars().count() + x.b.chars().count() + 4)
+        .max()
+        .unwrap_or(0)
+        .max(34);
     let mut s = format!(
-        "{:<34} {:>22} {:>24} {:>10}\n",
+        "{:<w$} {:>22} {:>24} {:>10}\n",
         "paired (a vs b, a - b)", "age", "power (mW)", "verdict"
     );
     for x in c {
         let star = |p: &Paired| if p.significant { "*" } else { " " };
         s.push_str(&format!(
-            "{:<34} {:>21}{} {:>23}{} {:>10}\n",
+            "{:<w$} {:>21}{} {:>23}{} {:>10}\n",
             format!("{} vs {}", x.a, x.b),
             x.age.diff.show(3),
             star(&x.age),
