@@ -157,7 +157,7 @@ pub fn run(o: &SweepOptions) -> Result<SweepOutcome> {
         }
     }
     let jobs = experiment::jobs_of(&scenarios, &o.lambdas, &o.out);
-    announce(o, &budget, jobs.len());
+    announce(o, &budget, &jobs);
     let template = TrainOptions {
         budget,
         seed: Some(o.seed),
@@ -308,26 +308,37 @@ pub fn table(points: &[PointResult]) -> String {
 }
 
 /// The up-front estimate of a sweep's time.
-fn announce(o: &SweepOptions, budget: &RunBudget, n_points: usize) {
+fn announce(o: &SweepOptions, budget: &RunBudget, jobs: &[experiment::Job]) {
+    let n_points = jobs.len();
+    // Runs whose budget is already spent are reused, not trained (with --reuse).
+    let to_train = jobs
+        .iter()
+        .filter(|j| {
+            !(o.reuse && crate::training::run_finished(&j.run_dir, budget) == Some(true))
+        })
+        .count();
     let per_point_s = match (budget.minutes, budget.slots, budget.episodes) {
         (Some(m), _, _) => m * 60.0,
         (None, Some(s), _) => s as f64 / NOMINAL_SLOTS_PER_S,
         (None, None, Some(e)) => e as f64 * 55.0 / NOMINAL_SLOTS_PER_S,
         _ => 0.0,
     };
+    // Per test episode: about 0.2 ms per policy, and 80 ms for the rollout reference
+    // (benches/evaluation.rs).
+    let eval_s = f64::from(o.episodes) * (5.0 * 0.0002 + if o.rollout { 0.08 } else { 0.0 });
     eprintln!(
-        "sweep: {n_points} training run(s) ({} deployment(s) x variants x {} lambda), {} at a time, budget {} per run: expect about {:.0} min of training{} plus about {} s of evaluation per point",
+        "sweep: {n_points} point(s) ({} deployment(s) x variants x {} lambda), {to_train} to train, {} at a time, budget {} per run: expect about {:.0} min of training{} plus about {:.0} s of evaluation per point",
         o.deployments,
         o.lambdas.len(),
         o.jobs,
         budget.describe(),
-        per_point_s * n_points.div_ceil(o.jobs.max(1)) as f64 / 60.0,
+        per_point_s * to_train.div_ceil(o.jobs.max(1)) as f64 / 60.0,
         if budget.minutes.is_some() {
             ""
         } else {
             " (estimated from a nominal rate; the first point gives the real one)"
         },
-        (f64::from(o.episodes) * 5.0 * 0.004).ceil()
+        eval_s.ceil()
     );
 }
 
