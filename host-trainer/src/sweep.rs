@@ -92,10 +92,15 @@ pub fn variant(base: &ScenarioFile, uavs: u8, devices: u16, seed: u64) -> Result
         return Ok(base.clone());
     }
     let mut cfg = c0;
-    cfg.uavs = uavs;
-    cfg.devices = devices;
-    cfg.clusters = u8::try_from(cfg.default_clusters()).unwrap_or(u8::MAX);
-    cfg.preset = Preset::Custom;
+    if c0.uavs != uavs || c0.devices != devices {
+        cfg.uavs = uavs;
+        cfg.devices = devices;
+        cfg.clusters = u8::try_from(cfg.default_clusters()).unwrap_or(u8::MAX);
+        cfg.preset = Preset::Custom;
+    }
+    // Another deployment of the same configuration keeps its preset: deployment `d` of the
+    // paper preset is `host-trainer scenario --preset paper --seed (seed + d)`, as in
+    // `reproduce`.
     cfg.validate()
         .with_context(|| format!("invalid scenario with U = {uavs}, K = {devices}"))?;
     scenario::generate(cfg, &base.generator.preset, seed, base.generator.starts)
@@ -345,3 +350,22 @@ fn announce(o: &SweepOptions, budget: &RunBudget, jobs: &[experiment::Job]) {
 /// Slots per second assumed for the up-front estimate (paper preset and network, native
 /// engine, one core of the development machine).
 pub const NOMINAL_SLOTS_PER_S: f64 = 1_000.0;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::{configure, generate, Overrides};
+
+    #[test]
+    fn another_deployment_is_the_scenario_of_its_seed() {
+        let cfg = configure("paper", &Overrides::default()).unwrap();
+        let base = generate(cfg, "paper", 1, 2).unwrap();
+        let d1 = variant(&base, 2, 100, 2).unwrap();
+        assert_eq!(d1.scenario_hash, generate(cfg, "paper", 2, 2).unwrap().scenario_hash);
+        assert_ne!(d1.scenario_hash, base.scenario_hash);
+        // A U or K change is a custom configuration.
+        let u3 = variant(&base, 3, 100, 1).unwrap();
+        assert_eq!(u3.deployment.config.preset, Preset::Custom);
+        assert_eq!(variant(&base, 2, 100, 1).unwrap().scenario_hash, base.scenario_hash);
+    }
+}
