@@ -2,9 +2,8 @@
 # The main job: reproduce the paper's results on the `paper` preset (seed 1) in one command,
 # `host-trainer reproduce --quick --out report/` (scenarios of 2 deployments, baselines with
 # the rollout planner, one DQN per deployment and lambda, int8 export, recharge missions of the
-# int8 policy, figures with 95 % error bars, report/results.md and report/results.json), then
-# the baseline tables of docs/RESULTS.md (3 deployments, paper and mission mode, with 95 %
-# intervals; tools/baselines.sh) in out/.
+# int8 policy, figures with 95 % error bars, report/results.md and report/results.json). The
+# baseline tables of docs/RESULTS.md come from tools/baselines.sh (about 10 minutes more).
 #
 # REPRODUCE_FLAGS picks the reproduction: unset = --quick; empty (REPRODUCE_FLAGS=) = the
 # default run (3 deployments x 6 lambda); --full adds the U and K variants of Fig. 4.
@@ -14,4 +13,3 @@ cargo build --release -p host-trainer
 bin=target/release/host-trainer
 # shellcheck disable=SC2086 # the flags are words on purpose
 $bin reproduce --out report/ ${REPRODUCE_FLAGS---quick}
-bash tools/baselines.sh out "$bin"

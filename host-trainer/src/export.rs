@@ -48,6 +48,8 @@ pub struct ExportSettings {
     pub calib_episodes: u32,
     /// Probability of a random legal action in a calibration rollout (0 = greedy).
     pub calib_epsilon: f64,
+    /// Where the calibration rollouts start.
+    pub calib_starts: policy_core::Starts,
     /// Episodes of the agreement check (int8 vs float).
     pub eval_episodes: u32,
     /// Reward weight (only for the reward column of the check).
@@ -268,7 +270,7 @@ pub fn quantise_layers(
             s.calib_episodes,
             |i| derive_seed(s.seed ^ CALIBRATION_STREAM, u64::from(i)),
             s.lambda,
-            policy_core::Starts::Depots,
+            s.calib_starts,
         )?;
     }
     let steps = input_steps(dep)?;

@@ -66,6 +66,10 @@ struct ExportArgs {
     /// greedy policy repeat one trajectory; 0 calibrates on exactly that).
     #[arg(long, default_value_t = host_trainer::export::DEFAULT_CALIB_EPSILON)]
     calib_epsilon: f64,
+    /// Where the calibration rollouts start: random (the evaluation's start distribution, so
+    /// the int8 ranges cover the states the policy is judged on) or depots.
+    #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
+    calib_starts: policy_core::Starts,
     /// Episodes of the int8-vs-float agreement check.
     #[arg(long, default_value_t = 200)]
     eval_episodes: u32,
@@ -424,6 +428,7 @@ fn cmd_export(a: ExportArgs) -> Result<()> {
         out,
         calib_episodes,
         calib_epsilon,
+        calib_starts,
         eval_episodes,
         lambda,
         seed,
@@ -443,6 +448,7 @@ fn cmd_export(a: ExportArgs) -> Result<()> {
     let settings = host_trainer::export::ExportSettings {
         calib_episodes,
         calib_epsilon,
+        calib_starts,
         eval_episodes,
         lambda,
         seed,
@@ -458,6 +464,7 @@ fn cmd_export(a: ExportArgs) -> Result<()> {
             "scenario_hash": format!("{:08x}", file.scenario_hash),
             "calib_episodes": calib_episodes,
             "calib_epsilon": calib_epsilon,
+            "calib_starts": eval::starts_name(calib_starts),
             "eval_episodes": eval_episodes,
             "lambda": lambda,
             "seed": seed,

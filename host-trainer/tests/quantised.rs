@@ -145,6 +145,8 @@ fn int8_tracks_float_over_evaluation_rollouts() {
     let s = ExportSettings {
         calib_episodes: 50,
         calib_epsilon: host_trainer::export::DEFAULT_CALIB_EPSILON,
+        // The committed fixture was calibrated from the depots.
+        calib_starts: policy_core::Starts::Depots,
         eval_episodes: 200,
         lambda: 25.0,
         seed: 1,

@@ -809,6 +809,7 @@ fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile) -> Result<(PathBuf, ExportO
         &ExportSettings {
             calib_episodes: plan.calib_episodes,
             calib_epsilon: export::DEFAULT_CALIB_EPSILON,
+            calib_starts: plan.starts,
             eval_episodes: plan.agreement_episodes,
             lambda: plan.export_lambda,
             seed: o.seed,
