@@ -39,10 +39,12 @@ enum Command {
     Train(TrainArgs),
     /// Train one DQN per (U, K, lambda) point and evaluate each with the baselines; one JSON.
     Sweep(SweepArgs),
-    /// Reproduce the paper's results in one command on the `paper` preset: scenario, baselines,
-    /// one DQN per lambda, int8 export, a recharge mission of the int8 policy, figures
+    /// Reproduce the paper's results in one command on the `paper` preset: scenarios of several
+    /// deployments, baselines (with the rollout planner), one DQN per deployment and lambda,
+    /// int8 export, recharge missions of the int8 policy, figures
     /// (trajectories, metrics vs lambda, achievable region, learning curves), results.md and
-    /// results.json. Default run 16-19 minutes on 2 cores; --quick under 3.
+    /// results.json, every figure with its 95 % interval over randomised test episodes of
+    /// several deployments. Default run (6 lambda x 3 deployments) 38 minutes on 2 cores.
     Reproduce(ReproduceArgs),
 }
 

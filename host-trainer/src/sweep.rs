@@ -318,9 +318,7 @@ fn announce(o: &SweepOptions, budget: &RunBudget, jobs: &[experiment::Job]) {
     // Runs whose budget is already spent are reused, not trained (with --reuse).
     let to_train = jobs
         .iter()
-        .filter(|j| {
-            !(o.reuse && crate::training::run_finished(&j.run_dir, budget) == Some(true))
-        })
+        .filter(|j| !(o.reuse && crate::training::run_finished(&j.run_dir, budget) == Some(true)))
         .count();
     let per_point_s = match (budget.minutes, budget.slots, budget.episodes) {
         (Some(m), _, _) => m * 60.0,
@@ -361,11 +359,17 @@ mod tests {
         let cfg = configure("paper", &Overrides::default()).unwrap();
         let base = generate(cfg, "paper", 1, 2).unwrap();
         let d1 = variant(&base, 2, 100, 2).unwrap();
-        assert_eq!(d1.scenario_hash, generate(cfg, "paper", 2, 2).unwrap().scenario_hash);
+        assert_eq!(
+            d1.scenario_hash,
+            generate(cfg, "paper", 2, 2).unwrap().scenario_hash
+        );
         assert_ne!(d1.scenario_hash, base.scenario_hash);
         // A U or K change is a custom configuration.
         let u3 = variant(&base, 3, 100, 1).unwrap();
         assert_eq!(u3.deployment.config.preset, Preset::Custom);
-        assert_eq!(variant(&base, 2, 100, 1).unwrap().scenario_hash, base.scenario_hash);
+        assert_eq!(
+            variant(&base, 2, 100, 1).unwrap().scenario_hash,
+            base.scenario_hash
+        );
     }
 }
