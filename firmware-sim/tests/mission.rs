@@ -417,58 +417,6 @@ fn cli_run_and_replay() {
     // firmware_sim::plot::draw: the map (1000 x 1000) and the legend (400 wide).
     assert_eq!((be(16), be(20)), (1400, 1000));
 
-    // A random start (the default): the replay takes the first positions as they are when the
-    // summary says so, and reports them as jumps when told the mission left the depots.
-    let rframes = dir.join("random.bin");
-    let rsummary = dir.join("random.json");
-    let out = Command::new(exe)
-        .args(["run", "--scenario"])
-        .arg(&scenario)
-        .args([
-            "--mission-slots",
-            "120",
-            "--seed",
-            "4",
-            "--episode",
-            "3",
-            "--out",
-        ])
-        .arg(&rframes)
-        .arg("--json")
-        .arg(&rsummary)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let doc: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&rsummary).unwrap()).unwrap();
-    assert_eq!(doc["settings"]["starts"], "random");
-    assert_eq!(doc["settings"]["episode"], 3);
-    let replay = |extra: &[&str]| {
-        Command::new(exe)
-            .arg("replay")
-            .arg(&rframes)
-            .arg("--scenario")
-            .arg(&scenario)
-            .arg("--summary")
-            .arg(&rsummary)
-            .args(extra)
-            .output()
-            .unwrap()
-    };
-    let ok = replay(&[]);
-    assert!(
-        ok.status.success(),
-        "{}",
-        String::from_utf8_lossy(&ok.stdout)
-    );
-    let forced = replay(&["--starts", "depots"]);
-    assert_eq!(forced.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&forced.stdout).contains("jump from"));
-
     // A summary of another mission does not match.
     let other = dir.join("other.json");
     let status = Command::new(exe)
@@ -529,4 +477,63 @@ fn udp_datagrams_are_frames() {
         }
     }
     assert_eq!(got, s.frames.total());
+}
+
+/// A random start (the default): the replay takes the first positions as they are when the
+/// summary says so, and reports them as jumps when told the mission left the depots.
+#[test]
+fn cli_random_start_replays_from_its_summary() {
+    let exe = env!("CARGO_BIN_EXE_firmware-sim");
+    let dir = tmp_dir("cli-random");
+    let scenario = dir.join("scenario.json");
+    paper_scenario().save(&scenario).expect("save scenario");
+    let rframes = dir.join("random.bin");
+    let rsummary = dir.join("random.json");
+    let out = Command::new(exe)
+        .args(["run", "--scenario"])
+        .arg(&scenario)
+        .args([
+            "--mission-slots",
+            "120",
+            "--seed",
+            "4",
+            "--episode",
+            "3",
+            "--out",
+        ])
+        .arg(&rframes)
+        .arg("--json")
+        .arg(&rsummary)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&rsummary).unwrap()).unwrap();
+    assert_eq!(doc["settings"]["starts"], "random");
+    assert_eq!(doc["settings"]["episode"], 3);
+    let replay = |extra: &[&str]| {
+        Command::new(exe)
+            .arg("replay")
+            .arg(&rframes)
+            .arg("--scenario")
+            .arg(&scenario)
+            .arg("--summary")
+            .arg(&rsummary)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let ok = replay(&[]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stdout)
+    );
+    let forced = replay(&["--starts", "depots"]);
+    assert_eq!(forced.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&forced.stdout).contains("jump from"));
 }

@@ -598,6 +598,37 @@ type Chart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// A series marker at data point `pt`.
+/// The 95 % error bars `(ex, ey)` of a point, with caps (an axis with 0 or NaN draws none);
+/// `span` is the panel's `(x, y)` extent, which sizes the caps.
+fn draw_error_bars(
+    chart: &mut Chart<'_, '_>,
+    (x, y): (f64, f64),
+    (ex, ey): (f64, f64),
+    (xs, ys): (f64, f64),
+    colour: RGBColor,
+) -> Result<()> {
+    let bar = colour.stroke_width(2);
+    let mut segments = Vec::new();
+    if ey.is_finite() && ey > 0.0 {
+        let cap = 0.006 * xs;
+        segments.push([(x, y - ey), (x, y + ey)]);
+        segments.push([(x - cap, y - ey), (x + cap, y - ey)]);
+        segments.push([(x - cap, y + ey), (x + cap, y + ey)]);
+    }
+    if ex.is_finite() && ex > 0.0 {
+        let cap = 0.008 * ys;
+        segments.push([(x - ex, y), (x + ex, y)]);
+        segments.push([(x - ex, y - cap), (x - ex, y + cap)]);
+        segments.push([(x + ex, y - cap), (x + ex, y + cap)]);
+    }
+    for seg in segments {
+        chart
+            .draw_series(std::iter::once(PathElement::new(seg.to_vec(), bar)))
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
 fn draw_point(chart: &mut Chart<'_, '_>, pt: (f64, f64), s: &SeriesStyle) -> Result<()> {
     let c = s.colour;
     match s.marker {
@@ -708,33 +739,9 @@ fn draw_panel(area: &Area<'_>, p: &ChartPanel) -> Result<()> {
             }
         }
         for (i, &pt) in s.points.iter().enumerate() {
-            if let Some(&(ex, ey)) = s.errors.get(i) {
-                let bar = st.colour.stroke_width(2);
-                let (xs, ys) = (x_range.1 - x_range.0, y_range.1 - y_range.0);
-                if ey.is_finite() && ey > 0.0 {
-                    let cap = 0.006 * xs;
-                    for seg in [
-                        vec![(pt.0, pt.1 - ey), (pt.0, pt.1 + ey)],
-                        vec![(pt.0 - cap, pt.1 - ey), (pt.0 + cap, pt.1 - ey)],
-                        vec![(pt.0 - cap, pt.1 + ey), (pt.0 + cap, pt.1 + ey)],
-                    ] {
-                        chart
-                            .draw_series(std::iter::once(PathElement::new(seg, bar)))
-                            .map_err(err)?;
-                    }
-                }
-                if ex.is_finite() && ex > 0.0 {
-                    let cap = 0.008 * ys;
-                    for seg in [
-                        vec![(pt.0 - ex, pt.1), (pt.0 + ex, pt.1)],
-                        vec![(pt.0 - ex, pt.1 - cap), (pt.0 - ex, pt.1 + cap)],
-                        vec![(pt.0 + ex, pt.1 - cap), (pt.0 + ex, pt.1 + cap)],
-                    ] {
-                        chart
-                            .draw_series(std::iter::once(PathElement::new(seg, bar)))
-                            .map_err(err)?;
-                    }
-                }
+            if let Some(&e) = s.errors.get(i) {
+                let span = (x_range.1 - x_range.0, y_range.1 - y_range.0);
+                draw_error_bars(&mut chart, pt, e, span, st.colour)?;
             }
             draw_point(&mut chart, pt, &st)?;
             if let Some(text) = s.annotations.get(i).filter(|t| !t.is_empty()) {
@@ -877,25 +884,4 @@ fn wrap(text: &str, width: usize) -> Vec<String> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn wrap_keeps_words_whole() {
-        assert_eq!(wrap("a bb ccc dddd", 6), ["a bb", "ccc", "dddd"]);
-        assert_eq!(wrap("", 6), Vec::<String>::new());
-        assert_eq!(wrap("abcdefgh", 4), ["abcdefgh"]);
-    }
-
-    #[test]
-    fn ranges_and_decimals() {
-        assert_eq!(data_range(std::iter::empty()), (0.0, 1.0));
-        let (lo, hi) = data_range([1.0, 3.0].into_iter());
-        assert!(lo < 1.0 && hi > 3.0);
-        let (lo, hi) = data_range([2.0, 2.0].into_iter());
-        assert!(lo < 2.0 && hi > 2.0);
-        assert_eq!(decimals(100.0), 0);
-        assert_eq!(decimals(5.0), 1);
-        assert_eq!(decimals(0.05), 3);
-    }
-}
+mod tests;

@@ -207,7 +207,41 @@ pub fn run(o: &SweepOptions) -> Result<SweepOutcome> {
         Ok(p)
     })?;
     let pooled = PointResult::pooled(&points)?;
-    let doc = json!({
+    let doc = sweep_doc(o, &base, &scenarios, &training, &points, &pooled, started);
+    let path: &Path = &o.out.join("sweep.json");
+    write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    let csv: Vec<(String, &host_common::result::PolicyResult)> = points
+        .iter()
+        .flat_map(|p| {
+            let tag = format!("d{}_l{}", p.deployment.unwrap_or(0), p.lambda);
+            p.dqn
+                .iter()
+                .chain(&p.baselines)
+                .map(move |r| (tag.clone(), r))
+        })
+        .collect();
+    write_atomic(
+        &o.out.join("episodes.csv"),
+        eval::episodes_csv(&csv).as_bytes(),
+    )?;
+    Ok(SweepOutcome {
+        doc,
+        points,
+        pooled,
+    })
+}
+
+/// The `sweep.json` document.
+fn sweep_doc(
+    o: &SweepOptions,
+    base: &ScenarioFile,
+    scenarios: &[Scenario],
+    training: &[experiment::TrainRecord],
+    points: &[PointResult],
+    pooled: &[PointResult],
+    started: Instant,
+) -> serde_json::Value {
+    json!({
         "command": "sweep",
         "command_line": o.command_line,
         "base_scenario_file": o.scenario.display().to_string(),
@@ -232,27 +266,6 @@ pub fn run(o: &SweepOptions) -> Result<SweepOutcome> {
         "pooled": pooled,
         "wall_s": started.elapsed().as_secs_f64(),
         "version": env!("CARGO_PKG_VERSION"),
-    });
-    let path: &Path = &o.out.join("sweep.json");
-    write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
-    let csv: Vec<(String, &host_common::result::PolicyResult)> = points
-        .iter()
-        .flat_map(|p| {
-            let tag = format!("d{}_l{}", p.deployment.unwrap_or(0), p.lambda);
-            p.dqn
-                .iter()
-                .chain(&p.baselines)
-                .map(move |r| (tag.clone(), r))
-        })
-        .collect();
-    write_atomic(
-        &o.out.join("episodes.csv"),
-        eval::episodes_csv(&csv).as_bytes(),
-    )?;
-    Ok(SweepOutcome {
-        doc,
-        points,
-        pooled,
     })
 }
 

@@ -556,16 +556,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         scenarios: scenarios.iter().map(ScenarioEntry::of).collect(),
         dqn_config: &dqn_config,
         training_budget: template.budget,
-        evaluation: EvaluationProtocol {
-            mode: "paper",
-            starts: eval::starts_name(plan.starts),
-            episodes: plan.eval_episodes,
-            deployments: plan.deployments,
-            training_seeds_per_point: 1,
-            seed: o.seed,
-            seed_streams: host_common::seeds::describe(Some(o.seed), Some(o.seed)),
-            intervals: "95 %: Student t over episodes per deployment; stratified bootstrap (2000 resamples) over episodes within deployments for pooled figures; verdicts: paired t tests at 5 % on the same episodes",
-        },
+        evaluation: protocol(o, &plan),
         training: &training,
         points: &points,
         pooled: &pooled,
@@ -576,9 +567,34 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         timings_s: &times,
         figures: FIGURES,
     };
+    let doc = write_report(o, &report, &points)?;
+    ctx.steps.finish_and_clear();
+    Ok(doc)
+}
+
+/// How the policies of this run were evaluated.
+fn protocol(o: &ReproduceOptions, plan: &Plan) -> EvaluationProtocol {
+    EvaluationProtocol {
+        mode: "paper",
+        starts: eval::starts_name(plan.starts),
+        episodes: plan.eval_episodes,
+        deployments: plan.deployments,
+        training_seeds_per_point: 1,
+        seed: o.seed,
+        seed_streams: host_common::seeds::describe(Some(o.seed), Some(o.seed)),
+        intervals: "95 %: Student t over episodes per deployment; stratified bootstrap (2000 resamples) over episodes within deployments for pooled figures; verdicts: paired t tests at 5 % on the same episodes",
+    }
+}
+
+/// Writes `results.md`, `results.json` and `episodes.csv`; returns the JSON document.
+fn write_report(
+    o: &ReproduceOptions,
+    report: &Report<'_>,
+    points: &[PointResult],
+) -> Result<Value> {
     // Through a JSON value, whose objects keep their keys sorted (the file's layout).
-    let doc = serde_json::to_value(&report)?;
-    let md = results_md(&report);
+    let doc = serde_json::to_value(report)?;
+    let md = results_md(report);
     write_atomic(&o.out.join("results.md"), md.as_bytes())?;
     write_atomic(
         &o.out.join("results.json"),
@@ -604,7 +620,6 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         &o.out.join("episodes.csv"),
         eval::episodes_csv(&csv).as_bytes(),
     )?;
-    ctx.steps.finish_and_clear();
     Ok(doc)
 }
 

@@ -266,6 +266,37 @@ fn md_policies(r: &Report<'_>, s: &mut String) {
         ));
     }
     s.push('\n');
+    md_per_deployment(r, s);
+    if plan.variants.len() > 1 {
+        s.push_str("### Variants (Fig. 4), pooled\n\nErgodic age / power (mW) ± 95 % half-width per λ:\n\n| U | K | λ | DQN | GA | NN | Tour |\n|---|---|---|---|---|---|---|\n");
+        for p in r.pooled {
+            let f = |pol: &str| {
+                p.get(pol).map_or("-".to_string(), |r| {
+                    format!(
+                        "{} / {}",
+                        pm(r.ergodic_age, r.ci95.ergodic_age, 3),
+                        pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4)
+                    )
+                })
+            };
+            s.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} |\n",
+                p.uavs,
+                p.devices,
+                p.lambda,
+                f("dqn"),
+                f("ga"),
+                f("nn"),
+                f("tour")
+            ));
+        }
+        s.push('\n');
+    }
+}
+
+/// Each deployment's DQN, GA, Tour and rollout at every lambda (with several deployments).
+fn md_per_deployment(r: &Report<'_>, s: &mut String) {
+    let plan = r.plan;
     if plan.deployments > 1 {
         s.push_str("### Per deployment\n\nErgodic age / power (mW) ± 95 % half-width over the deployment's episodes:\n\n| deployment | λ | DQN | GA | Tour | rollout | DQN vs Tour |\n|---|---|---|---|---|---|---|\n");
         for p in r
@@ -291,31 +322,6 @@ fn md_policies(r: &Report<'_>, s: &mut String) {
                 f("tour"),
                 f("rollout"),
                 p.verdict("tour").map_or("-", |c| c.verdict.word())
-            ));
-        }
-        s.push('\n');
-    }
-    if plan.variants.len() > 1 {
-        s.push_str("### Variants (Fig. 4), pooled\n\nErgodic age / power (mW) ± 95 % half-width per λ:\n\n| U | K | λ | DQN | GA | NN | Tour |\n|---|---|---|---|---|---|---|\n");
-        for p in r.pooled {
-            let f = |pol: &str| {
-                p.get(pol).map_or("-".to_string(), |r| {
-                    format!(
-                        "{} / {}",
-                        pm(r.ergodic_age, r.ci95.ergodic_age, 3),
-                        pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4)
-                    )
-                })
-            };
-            s.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {} |\n",
-                p.uavs,
-                p.devices,
-                p.lambda,
-                f("dqn"),
-                f("ga"),
-                f("nn"),
-                f("tour")
             ));
         }
         s.push('\n');
