@@ -69,7 +69,7 @@ struct RunArgs {
     /// Where the mission starts: random (cell, battery and ages drawn from the episode's seed,
     /// as `host-trainer eval` by default) or depots (a real take-off: full batteries, ages 1;
     /// what the MCU image flies).
-    #[arg(long, default_value = "random", value_parser = parse_starts)]
+    #[arg(long, default_value = "random", value_parser = host_common::cli::parse_starts)]
     starts: policy_core::Starts,
     /// Write the summary, seed and configuration as JSON.
     #[arg(long)]
@@ -100,19 +100,8 @@ struct ReplayArgs {
     /// How the mission started, for the check of the first positions: depots (each UAV's first
     /// position a step from its depot) or random (taken as it is). Default: the summary's
     /// `settings.starts`, else random.
-    #[arg(long, value_parser = parse_starts)]
+    #[arg(long, value_parser = host_common::cli::parse_starts)]
     starts: Option<policy_core::Starts>,
-}
-
-/// Parses `--starts depots|random`.
-fn parse_starts(s: &str) -> std::result::Result<policy_core::Starts, String> {
-    match s {
-        "depots" => Ok(policy_core::Starts::Depots),
-        "random" => Ok(policy_core::Starts::Random),
-        other => Err(format!(
-            "unknown start distribution `{other}` (expected depots or random)"
-        )),
-    }
 }
 
 fn main() -> ExitCode {

@@ -323,7 +323,7 @@ pub fn summary_json(
             "seed": spec.seed,
             "stream": "test",
             "episode": spec.episode,
-            "starts": if spec.starts == Starts::Random { "random" } else { "depots" },
+            "starts": spec.starts.name(),
             "episode_seed": spec.episode_seed(),
         },
         "mode": "mission",

@@ -2,6 +2,12 @@
 
 use std::process::ExitCode;
 
+/// Parses `--starts depots|random` (both host binaries).
+pub fn parse_starts(s: &str) -> Result<policy_core::Starts, String> {
+    policy_core::Starts::from_name(s)
+        .ok_or_else(|| format!("unknown start distribution `{s}` (expected depots or random)"))
+}
+
 /// Parses the command line. `--help` and `--version` print and succeed; a missing subcommand
 /// prints the help and fails; any other usage error is one line, `error: ... (see --help)`,
 /// with exit status 1, as every other error of the binaries.

@@ -147,35 +147,10 @@ pub struct EvalSettings {
     /// Base seed of the episodes' stream.
     pub seed: u64,
     /// Where episodes start.
-    #[serde(serialize_with = "crate::eval::ser_starts")]
     pub starts: Starts,
     /// Which stream the episodes come from: episode `i` resets with
     /// `episode_seed(stream, seed, i)` for every policy (common random numbers).
     pub stream: Stream,
-}
-
-/// `depots` / `random`, as on the command line.
-pub fn starts_name(s: Starts) -> &'static str {
-    match s {
-        Starts::Depots => "depots",
-        Starts::Random => "random",
-    }
-}
-
-/// Serialises a [`Starts`] as [`starts_name`].
-pub fn ser_starts<S: serde::Serializer>(s: &Starts, ser: S) -> Result<S::Ok, S::Error> {
-    ser.serialize_str(starts_name(*s))
-}
-
-/// Parses `--starts depots|random`.
-pub fn parse_starts(s: &str) -> std::result::Result<Starts, String> {
-    match s {
-        "depots" => Ok(Starts::Depots),
-        "random" => Ok(Starts::Random),
-        other => Err(format!(
-            "unknown start distribution `{other}` (expected depots or random)"
-        )),
-    }
 }
 
 /// Runs `policy` for the configured episodes; `tick` is called after each.

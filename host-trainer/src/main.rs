@@ -70,7 +70,7 @@ struct ExportArgs {
     calib_epsilon: f64,
     /// Where the calibration rollouts start: random (the evaluation's start distribution, so
     /// the int8 ranges cover the states the policy is judged on) or depots.
-    #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
+    #[arg(long, default_value = "random", value_parser = host_common::cli::parse_starts)]
     calib_starts: policy_core::Starts,
     /// Episodes of the int8-vs-float agreement check.
     #[arg(long, default_value_t = 200)]
@@ -136,7 +136,7 @@ struct EvalArgs {
     /// Where episodes start: `random` (cell, battery and ages drawn from each episode's seed;
     /// see the README) or `depots` (the paper's fixed start: one trajectory per deterministic
     /// policy).
-    #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
+    #[arg(long, default_value = "random", value_parser = host_common::cli::parse_starts)]
     starts: policy_core::Starts,
     /// Also write one CSV row per episode (policy, deployment, episode, age, power, reward,
     /// length).
@@ -189,7 +189,7 @@ struct TrainArgs {
     mission_slots: Option<u32>,
     /// Where training and validation episodes start: `random` (drawn from each episode's
     /// seed; see the README) or `depots` (the paper's fixed start).
-    #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
+    #[arg(long, default_value = "random", value_parser = host_common::cli::parse_starts)]
     starts: policy_core::Starts,
 }
 
@@ -241,7 +241,7 @@ struct SweepArgs {
     #[arg(long)]
     jobs: Option<usize>,
     /// Where training, validation and test episodes start: random (default) or depots.
-    #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
+    #[arg(long, default_value = "random", value_parser = host_common::cli::parse_starts)]
     starts: policy_core::Starts,
     /// Leave the rollout planning reference out of the baselines (it costs about 80 ms per
     /// paper episode from a random start, 1.4 ms per decision, on one core).
@@ -280,7 +280,7 @@ struct ReproduceArgs {
     deployments: Option<u32>,
     /// Where training, validation and test episodes start: random (default) or depots (the
     /// paper's fixed start; Fig. 2 always starts from the depots).
-    #[arg(long, default_value = "random", value_parser = eval::parse_starts)]
+    #[arg(long, default_value = "random", value_parser = host_common::cli::parse_starts)]
     starts: policy_core::Starts,
     /// The smallest run that produces every output (for tests).
     #[arg(long, hide = true)]
@@ -466,7 +466,7 @@ fn cmd_export(a: ExportArgs) -> Result<()> {
             "scenario_hash": format!("{:08x}", file.scenario_hash),
             "calib_episodes": calib_episodes,
             "calib_epsilon": calib_epsilon,
-            "calib_starts": eval::starts_name(calib_starts),
+            "calib_starts": calib_starts.name(),
             "eval_episodes": eval_episodes,
             "lambda": lambda,
             "seed": seed,
@@ -554,7 +554,7 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         println!(
             "scenario {:08x}, {mode}, {episodes} episodes ({} starts), lambda = {lambda}, test seed {seed}",
             file.scenario_hash,
-            eval::starts_name(starts)
+            starts.name()
         );
         print!("{}", host_common::result::table(results, bound));
         let cmp =

@@ -255,7 +255,7 @@ fn sweep_doc(
         })).collect::<Vec<_>>(),
         "mode": if o.mission_slots.is_some() { "mission" } else { "paper" },
         "mission_slots": o.mission_slots,
-        "starts": eval::starts_name(o.starts),
+        "starts": o.starts.name(),
         "eval_episodes": o.episodes,
         "eval_seed": o.eval_seed,
         "train_seed": o.seed,

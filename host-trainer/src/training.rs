@@ -553,7 +553,7 @@ fn resumed_state(
             o.scenario.display()
         );
     }
-    if meta.starts != crate::eval::starts_name(o.starts) {
+    if meta.starts != o.starts.name() {
         bail!(
             "--resume: the run was trained from {} starts; pass --starts {}",
             meta.starts,
@@ -616,7 +616,7 @@ fn fresh_state(
         scenario_hash: hash.to_string(),
         lambda: o.lambda,
         mission_slots: o.mission_slots,
-        starts: crate::eval::starts_name(o.starts).into(),
+        starts: o.starts.name().into(),
         elapsed_s: 0.0,
         best_score: None,
         best_slot: None,
@@ -652,7 +652,7 @@ fn run_config(
         }
         .into(),
         mission_slots: o.mission_slots,
-        starts: crate::eval::starts_name(o.starts).into(),
+        starts: o.starts.name().into(),
         seed_streams: host_common::seeds::describe(Some(cfg.seed), None),
         budget,
         eval_every: o.eval_every,

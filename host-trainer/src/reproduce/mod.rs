@@ -150,7 +150,6 @@ pub struct Plan {
     /// Recharge missions per policy (test episodes of `mission_slots` slots).
     pub missions: u32,
     /// Where every episode starts.
-    #[serde(serialize_with = "crate::eval::ser_starts")]
     pub starts: Starts,
     /// Training runs at a time.
     pub jobs: usize,
@@ -576,7 +575,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
 fn protocol(o: &ReproduceOptions, plan: &Plan) -> EvaluationProtocol {
     EvaluationProtocol {
         mode: "paper",
-        starts: eval::starts_name(plan.starts),
+        starts: plan.starts.name(),
         episodes: plan.eval_episodes,
         deployments: plan.deployments,
         training_seeds_per_point: 1,

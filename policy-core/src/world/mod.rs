@@ -33,8 +33,9 @@ pub enum EpisodeMode {
 /// Where episodes start: a run-time setting of the world, not part of the scenario (and not
 /// of its hash), so a policy trained on a deployment can be evaluated under any start
 /// distribution of that deployment.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[serde(rename_all = "lowercase")]
 pub enum Starts {
     /// The scenario's own start (the paper's §III-B): UAV `u` at depot `u mod D` (or a uniform
     /// random cell in the `reference-code` preset), full batteries, every age 1.
@@ -45,6 +46,25 @@ pub enum Starts {
     /// the shield needs there (`h_u c_move` plus the recharge threshold) and full, and each
     /// cluster's age uniform in `1..=A_max`.
     Random,
+}
+
+impl Starts {
+    /// `depots` / `random`: the command line's and the JSON's name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Starts::Depots => "depots",
+            Starts::Random => "random",
+        }
+    }
+
+    /// The start distribution named `name` ([`Starts::name`]).
+    pub fn from_name(name: &str) -> Option<Starts> {
+        match name {
+            "depots" => Some(Starts::Depots),
+            "random" => Some(Starts::Random),
+            _ => None,
+        }
+    }
 }
 
 /// What a UAV is doing.
