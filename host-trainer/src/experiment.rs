@@ -509,6 +509,22 @@ impl PointResult {
     }
 }
 
+/// `episodes.csv` of an experiment: every policy of every point, one row per test episode,
+/// labelled `d{d}_u{U}_k{K}_l{lambda}` ([`crate::eval::episodes_csv`]).
+pub fn episodes_csv(points: &[PointResult]) -> String {
+    let rows: Vec<(String, &PolicyResult)> = points
+        .iter()
+        .flat_map(|p| {
+            let tag = run_name(p.deployment.unwrap_or(0), p.uavs, p.devices, p.lambda);
+            p.dqn
+                .iter()
+                .chain(&p.baselines)
+                .map(move |r| (tag.clone(), r))
+        })
+        .collect();
+    eval::episodes_csv(&rows)
+}
+
 /// The baselines of every experiment: RW, GA, NN, Tour and the rollout reference.
 pub fn baseline_specs(rollout: bool) -> Vec<PolicySpec> {
     let mut v = vec![

@@ -18,7 +18,7 @@ use policy_core::config::Preset;
 use policy_core::Starts;
 use serde_json::json;
 
-use crate::eval::{self, EvalSettings, PolicySpec};
+use crate::eval::{EvalSettings, PolicySpec};
 use crate::experiment::{self, Existing, PointResult, Runner, Scenario};
 use crate::scenario::{self, ScenarioFile};
 use crate::training::{RunBudget, TrainOptions};
@@ -210,19 +210,9 @@ pub fn run(o: &SweepOptions) -> Result<SweepOutcome> {
     let doc = sweep_doc(o, &base, &scenarios, &training, &points, &pooled, started);
     let path: &Path = &o.out.join("sweep.json");
     write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
-    let csv: Vec<(String, &host_common::result::PolicyResult)> = points
-        .iter()
-        .flat_map(|p| {
-            let tag = format!("d{}_l{}", p.deployment.unwrap_or(0), p.lambda);
-            p.dqn
-                .iter()
-                .chain(&p.baselines)
-                .map(move |r| (tag.clone(), r))
-        })
-        .collect();
     write_atomic(
         &o.out.join("episodes.csv"),
-        eval::episodes_csv(&csv).as_bytes(),
+        experiment::episodes_csv(&points).as_bytes(),
     )?;
     Ok(SweepOutcome {
         doc,

@@ -599,25 +599,9 @@ fn write_report(
         &o.out.join("results.json"),
         serde_json::to_string_pretty(&doc)?.as_bytes(),
     )?;
-    let csv: Vec<(String, &PolicyResult)> = points
-        .iter()
-        .flat_map(|p| {
-            let tag = format!(
-                "d{}_u{}_k{}_l{}",
-                p.deployment.unwrap_or(0),
-                p.uavs,
-                p.devices,
-                p.lambda
-            );
-            p.dqn
-                .iter()
-                .chain(&p.baselines)
-                .map(move |r| (tag.clone(), r))
-        })
-        .collect();
     write_atomic(
         &o.out.join("episodes.csv"),
-        eval::episodes_csv(&csv).as_bytes(),
+        experiment::episodes_csv(points).as_bytes(),
     )?;
     Ok(doc)
 }
