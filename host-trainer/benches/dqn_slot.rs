@@ -11,7 +11,11 @@
 //! Reports wall-clock and on-CPU time (from `/proc/thread-self/schedstat`, insensitive to
 //! waiting for a core on a shared machine).
 
+mod common;
+
 use std::time::Instant;
+
+use common::cpu_ms;
 
 use host_trainer::dqn::config::{DqnConfig, Engine};
 #[cfg(feature = "burn")]
@@ -23,17 +27,6 @@ use host_trainer::dqn::train::{Budget, NoCallbacks, Trainer};
 use host_trainer::dqn::{Mlp, MultiAgentEnv, WorldEnv};
 use host_trainer::scenario::{configure, generate, Overrides};
 use policy_core::EpisodeMode;
-
-fn cpu_ms() -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| {
-            s.split_whitespace()
-                .next()
-                .and_then(|t| t.parse::<f64>().ok())
-        })
-        .map_or(f64::NAN, |ns| ns / 1e6)
-}
 
 fn main() {
     // `cargo bench` passes `--bench`; skip flags.

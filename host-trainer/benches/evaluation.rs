@@ -10,24 +10,17 @@
 //! wall-clock and on-CPU time (`/proc/thread-self/schedstat`: insensitive to waiting for a
 //! core on a shared machine).
 
+mod common;
+
 use std::time::Instant;
+
+use common::cpu_ms;
 
 use host_trainer::eval::{evaluate, evaluate_deployments, make_policy, EvalSettings, PolicySpec};
 use host_trainer::rollout::DEFAULT_HORIZON;
 use host_trainer::scenario::{configure, generate, Overrides};
 use policy_core::rng::Stream;
 use policy_core::Starts;
-
-fn cpu_ms() -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| {
-            s.split_whitespace()
-                .next()
-                .and_then(|t| t.parse::<f64>().ok())
-        })
-        .map_or(f64::NAN, |ns| ns / 1e6)
-}
 
 fn main() {
     let args: Vec<u32> = std::env::args()

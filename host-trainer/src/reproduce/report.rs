@@ -120,6 +120,17 @@ pub(super) fn fmt_row(label: &str, r: &PolicyResult) -> String {
     )
 }
 
+/// `age ± h / power ± h` of policy `pol` at point `p`, `-` without it.
+fn age_power(p: &PointResult, pol: &str) -> String {
+    p.get(pol).map_or("-".to_string(), |r| {
+        format!(
+            "{} / {}",
+            pm(r.ergodic_age, r.ci95.ergodic_age, 3),
+            pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4)
+        )
+    })
+}
+
 /// `dominates` / `tie` / ... of the DQN against `pol` at point `p`, with the age difference.
 fn verdict_cell(p: &PointResult, pol: &str) -> String {
     p.verdict(pol).map_or("-".into(), |c| {
@@ -242,14 +253,7 @@ fn md_policies(r: &Report<'_>, s: &mut String) {
     for p in &base_points {
         s.push_str(&format!("| {} |", p.lambda));
         for pol in ["dqn", "ga", "nn", "rw", "tour", "rollout"] {
-            match p.get(pol) {
-                Some(r) => s.push_str(&format!(
-                    " {} / {} |",
-                    pm(r.ergodic_age, r.ci95.ergodic_age, 3),
-                    pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4)
-                )),
-                None => s.push_str(" - |"),
-            }
+            s.push_str(&format!(" {} |", age_power(p, pol)));
         }
         s.push('\n');
     }
@@ -270,15 +274,7 @@ fn md_policies(r: &Report<'_>, s: &mut String) {
     if plan.variants.len() > 1 {
         s.push_str("### Variants (Fig. 4), pooled\n\nErgodic age / power (mW) ± 95 % half-width per λ:\n\n| U | K | λ | DQN | GA | NN | Tour |\n|---|---|---|---|---|---|---|\n");
         for p in r.pooled {
-            let f = |pol: &str| {
-                p.get(pol).map_or("-".to_string(), |r| {
-                    format!(
-                        "{} / {}",
-                        pm(r.ergodic_age, r.ci95.ergodic_age, 3),
-                        pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4)
-                    )
-                })
-            };
+            let f = |pol: &str| age_power(p, pol);
             s.push_str(&format!(
                 "| {} | {} | {} | {} | {} | {} | {} |\n",
                 p.uavs,
@@ -304,15 +300,7 @@ fn md_per_deployment(r: &Report<'_>, s: &mut String) {
             .iter()
             .filter(|p| (p.uavs, p.devices) == plan.variants[0])
         {
-            let f = |pol: &str| {
-                p.get(pol).map_or("-".to_string(), |r| {
-                    format!(
-                        "{} / {}",
-                        pm(r.ergodic_age, r.ci95.ergodic_age, 3),
-                        pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4)
-                    )
-                })
-            };
+            let f = |pol: &str| age_power(p, pol);
             s.push_str(&format!(
                 "| {} | {} | {} | {} | {} | {} | {} |\n",
                 p.deployment.unwrap_or(0),
