@@ -26,7 +26,7 @@ use policy_core::{Deployment, EpisodeMode, Metrics, World, MAX_OBS};
 use serde::Serialize;
 
 use crate::dqn_policy::load_network;
-use crate::quant::{self, QuantConfig, QuantReport};
+use crate::quant::{self, QuantConfig, QuantReport, Scheme};
 use host_common::fsio::write_atomic;
 
 /// Stream tag separating calibration episodes from evaluation episodes.
@@ -50,8 +50,16 @@ pub struct ExportSettings {
     pub calib_epsilon: f64,
     /// Where the calibration rollouts start.
     pub calib_starts: policy_core::Starts,
-    /// Episodes of the agreement check (int8 vs float).
+    /// Episodes of the agreement check (integer vs float).
     pub eval_episodes: u32,
+    /// Recharge missions of the agreement check.
+    pub mission_episodes: u32,
+    /// Slots per mission.
+    pub mission_slots: u32,
+    /// The integer scheme written (the other one is measured too).
+    pub scheme: Scheme,
+    /// What the `.f32.bin` reference holds.
+    pub reference: Reference,
     /// Reward weight (only for the reward column of the check).
     pub lambda: f32,
     /// Base seed.
@@ -60,39 +68,71 @@ pub struct ExportSettings {
     pub rust: bool,
 }
 
-/// Agreement of the int8 network with the float one.
+/// One comparison of the integer network with the float one, on one set of episodes.
 #[derive(Clone, Debug, Serialize)]
-pub struct AgreementSummary {
-    /// Test episodes of the check (random starts, the test stream of the export's seed).
+pub struct Check {
+    /// Episodes compared (random starts, the test stream of the export's seed).
     pub episodes: u32,
+    /// Slots per episode for recharge missions; `None` for paper-mode episodes.
+    pub mission_slots: Option<u32>,
     /// Decisions compared (along the float policy's trajectories).
     pub decisions: u64,
-    /// Decisions where int8 picked the same action.
+    /// Decisions where the integer network picked the same action.
     pub agreed: u64,
     /// `agreed / decisions`.
     pub agreement: f64,
+    /// The integer network's error on the float policy's top-two Q difference, 99th
+    /// percentile over the decisions: `|(q_int[a1] - q_int[a2]) - (q[a1] - q[a2])|`.
+    pub int_error_p99: f64,
+    /// Decisions whose top-two legal float gap is below `int_error_p99`: ties that the
+    /// integer network cannot resolve and that cost at most that gap.
+    pub near_ties: u64,
+    /// `near_ties / decisions`.
+    pub near_tie_share: f64,
+    /// Agreement on the other decisions.
+    pub decisive_agreement: f64,
+    /// Float Q lost by the integer network's action, `q[a_float] - q[a_int]`: mean over
+    /// all decisions.
+    pub mean_regret: f64,
+    /// The same, largest.
+    pub max_regret: f64,
     /// Ergodic age of the float policy (own trajectories).
     pub float_age: f64,
-    /// Ergodic age of the int8 policy (own trajectories).
-    pub int8_age: f64,
+    /// Ergodic age of the integer policy (own trajectories).
+    pub int_age: f64,
     /// Ergodic power of the float policy (mW).
     pub float_power_mw: f64,
-    /// Ergodic power of the int8 policy (mW).
-    pub int8_power_mw: f64,
-    /// `(int8 - float) / float` of the ergodic age.
+    /// Ergodic power of the integer policy (mW).
+    pub int_power_mw: f64,
+    /// `(int - float) / float` of the ergodic age.
     pub rel_delta_age: f64,
-    /// `(int8 - float) / float` of the ergodic power.
+    /// `(int - float) / float` of the ergodic power.
     pub rel_delta_power: f64,
-    /// 95 % half-widths over the agreement episodes: float age, int8 age, float power, int8
-    /// power.
+    /// 95 % half-widths: float age, integer age, float power, integer power.
     pub ci95: [f64; 4],
-    /// int8 minus float on the same episodes (paired): age, then power, each with its interval
-    /// and whether the difference is significant at 5 %.
+    /// Integer minus float on the same episodes (paired): age, then power, each with its
+    /// interval and whether the difference is significant at 5 %.
     pub paired: [host_common::stats::Paired; 2],
+}
+
+/// Agreement of one integer scheme's network with one float network.
+#[derive(Clone, Debug, Serialize)]
+pub struct AgreementSummary {
+    /// The scheme checked.
+    pub scheme: Scheme,
+    /// Which float network it is compared with: `reference` (the `.f32.bin` written beside
+    /// the blob) or `trained` (the checkpoint's weights before rounding).
+    pub against: &'static str,
+    /// On `host-trainer eval`'s paper-mode test episodes (random starts).
+    #[serde(flatten)]
+    pub test: Check,
+    /// On recharge missions (random starts, the same test stream), as `firmware-sim run`
+    /// flies them.
+    pub missions: Check,
     /// Decisions compared along held-out perturbed float trajectories (a random legal
     /// action with probability [`PERTURBED_EPSILON`]).
     pub perturbed_decisions: u64,
-    /// Of those, decisions where int8 picked the float network's action.
+    /// Of those, decisions where the integer network picked the float network's action.
     pub perturbed_agreed: u64,
     /// `perturbed_agreed / perturbed_decisions`.
     pub perturbed_agreement: f64,
@@ -111,8 +151,15 @@ pub struct ExportOutcome {
     pub params: usize,
     /// Quantisation details.
     pub report: QuantReport,
-    /// int8 vs float.
+    /// What the `.f32.bin` reference holds.
+    pub reference: Reference,
+    /// The written scheme against the reference.
     pub agreement: AgreementSummary,
+    /// The other scheme against the same reference (measured, not written), so one export
+    /// compares both.
+    pub other_scheme: AgreementSummary,
+    /// The written scheme against the trained weights, when the reference is the grid.
+    pub vs_trained: Option<AgreementSummary>,
 }
 
 /// With probability `epsilon`, a uniformly random legal action of `m`.
@@ -154,36 +201,89 @@ impl Policy for Recorder<'_> {
     }
 }
 
-/// Compares int8 with float on the float policy's decisions (which take a random legal
-/// action instead with probability `epsilon`).
+/// What one compared decision looked like.
+#[derive(Clone, Copy, Debug)]
+struct Decision {
+    /// Both networks chose the same action.
+    agreed: bool,
+    /// Top-two legal float gap.
+    gap: f64,
+    /// The integer network's error on that difference.
+    error: f64,
+    /// Float Q lost by the integer network's action.
+    regret: f64,
+}
+
+/// Compares the integer network with float on the float policy's decisions (which take a
+/// random legal action instead with probability `epsilon`).
 struct Comparator<'a> {
     float: QNetPolicy<'a>,
-    int8: QNetPolicy<'a>,
-    decisions: u64,
-    agreed: u64,
+    int: QNetPolicy<'a>,
+    seen: Vec<Decision>,
     epsilon: f64,
     rng: quant::SplitMix64,
 }
 
 impl<'a> Comparator<'a> {
-    fn new(float: QNetPolicy<'a>, int8: QNetPolicy<'a>, epsilon: f64, seed: u64) -> Self {
+    fn new(float: QNetPolicy<'a>, int: QNetPolicy<'a>, epsilon: f64, seed: u64) -> Self {
         Comparator {
             float,
-            int8,
-            decisions: 0,
-            agreed: 0,
+            int,
+            seen: Vec::new(),
             epsilon,
             rng: quant::SplitMix64::new(seed),
         }
     }
 
+    fn decisions(&self) -> u64 {
+        self.seen.len() as u64
+    }
+
+    fn agreed(&self) -> u64 {
+        self.seen.iter().filter(|d| d.agreed).count() as u64
+    }
+
     /// `agreed / decisions` (1.0 when nothing was compared).
     fn agreement(&self) -> f64 {
-        if self.decisions == 0 {
-            1.0
-        } else {
-            self.agreed as f64 / self.decisions as f64
-        }
+        share(self.agreed(), self.decisions())
+    }
+
+    /// Records one decision of `w`'s UAV `u`: both choices, the float gap, the integer
+    /// error on it and the regret.
+    fn record(&mut self, w: &World, u: usize, m: &policy_core::ActionMask) -> policy_core::Action {
+        let a = self.float.decide(w, u, m);
+        let b = self.int.decide(w, u, m);
+        let mut o = [0.0f32; MAX_OBS];
+        let n = w.observe(u, &mut o);
+        let na = w.n_actions();
+        let (mut qf, mut qi) = (vec![0.0f32; na], vec![0.0f32; na]);
+        let ok = self.float.network().q_values(&o[..n], &mut qf).is_ok()
+            && self.int.network().q_values(&o[..n], &mut qi).is_ok();
+        let mut legal: Vec<usize> = (0..na).filter(|&i| m.is_legal_index(i)).collect();
+        legal.sort_by(|&x, &y| qf[y].total_cmp(&qf[x]));
+        let l = w.n_clusters();
+        let q_of = |q: &[f32], act: policy_core::Action| {
+            q.get(act.index(l)).map_or(0.0, |&v| f64::from(v))
+        };
+        let (gap, error) = match (ok, legal.first(), legal.get(1)) {
+            (true, Some(&a1), Some(&a2)) => {
+                let df = f64::from(qf[a1]) - f64::from(qf[a2]);
+                let di = f64::from(qi[a1]) - f64::from(qi[a2]);
+                (df, (di - df).abs())
+            }
+            _ => (f64::INFINITY, 0.0),
+        };
+        self.seen.push(Decision {
+            agreed: a == b,
+            gap,
+            error,
+            regret: if ok {
+                (q_of(&qf, a) - q_of(&qf, b)).max(0.0)
+            } else {
+                0.0
+            },
+        });
+        explore(&mut self.rng, self.epsilon, w, m).unwrap_or(a)
     }
 }
 
@@ -192,12 +292,72 @@ impl Policy for Comparator<'_> {
         "compare"
     }
     fn decide(&mut self, w: &World, u: usize, m: &policy_core::ActionMask) -> policy_core::Action {
-        let a = self.float.decide(w, u, m);
-        let b = self.int8.decide(w, u, m);
-        self.decisions += 1;
-        self.agreed += u64::from(a == b);
-        explore(&mut self.rng, self.epsilon, w, m).unwrap_or(a)
+        self.record(w, u, m)
     }
+}
+
+/// `a / b`, 1.0 when `b` is 0.
+fn share(a: u64, b: u64) -> f64 {
+    if b == 0 {
+        1.0
+    } else {
+        a as f64 / b as f64
+    }
+}
+
+/// The [`Check`] of `float` against `int` on the episodes of `settings`: the agreement along
+/// the float policy's trajectories, then each policy on its own trajectories (through
+/// `host-trainer eval`'s code path, so its figures are `eval`'s of each blob, bit for bit).
+fn check(
+    dep: &Deployment,
+    float: QNetPolicy<'_>,
+    int: QNetPolicy<'_>,
+    settings: &crate::eval::EvalSettings,
+) -> Result<Check> {
+    let mut cmp = Comparator::new(float, int, 0.0, settings.seed);
+    let mf = crate::eval::evaluate(dep, &mut cmp, "f32".into(), settings, || {})?;
+    let mut int_only = int;
+    let mi = crate::eval::evaluate(dep, &mut int_only, "int".into(), settings, || {})?;
+    let mut errors: Vec<f64> = cmp.seen.iter().map(|d| d.error).collect();
+    errors.sort_by(f64::total_cmp);
+    let p99 = errors
+        .get((errors.len() * 99).div_ceil(100).saturating_sub(1))
+        .copied()
+        .unwrap_or(0.0);
+    let near = cmp.seen.iter().filter(|d| d.gap < p99).count() as u64;
+    let decisive: Vec<&Decision> = cmp.seen.iter().filter(|d| d.gap >= p99).collect();
+    let decisive_agreed = decisive.iter().filter(|d| d.agreed).count() as u64;
+    let regrets = cmp.seen.iter().map(|d| d.regret);
+    let rel = |a: f64, b: f64| if b == 0.0 { 0.0 } else { (a - b) / b };
+    Ok(Check {
+        episodes: settings.episodes,
+        mission_slots: settings.mission_slots,
+        decisions: cmp.decisions(),
+        agreed: cmp.agreed(),
+        agreement: cmp.agreement(),
+        int_error_p99: p99,
+        near_ties: near,
+        near_tie_share: share(near, cmp.decisions()),
+        decisive_agreement: share(decisive_agreed, decisive.len() as u64),
+        mean_regret: regrets.clone().sum::<f64>() / cmp.seen.len().max(1) as f64,
+        max_regret: regrets.fold(0.0, f64::max),
+        float_age: mf.ergodic_age,
+        int_age: mi.ergodic_age,
+        float_power_mw: mf.ergodic_power_mw,
+        int_power_mw: mi.ergodic_power_mw,
+        rel_delta_age: rel(mi.ergodic_age, mf.ergodic_age),
+        rel_delta_power: rel(mi.ergodic_power_mw, mf.ergodic_power_mw),
+        ci95: [
+            mf.ci95.ergodic_age,
+            mi.ci95.ergodic_age,
+            mf.ci95.ergodic_power_mw,
+            mi.ci95.ergodic_power_mw,
+        ],
+        paired: [
+            mi.paired(&mf, Figure::Age).map_err(anyhow::Error::msg)?,
+            mi.paired(&mf, Figure::Power).map_err(anyhow::Error::msg)?,
+        ],
+    })
 }
 
 fn rollouts(
@@ -222,13 +382,49 @@ fn rollouts(
 #[derive(Clone, Debug)]
 pub struct Quantisation {
     /// The int8 blob.
-    pub int8_blob: Vec<u8>,
+    pub int_blob: Vec<u8>,
     /// The f32 reference blob.
     pub f32_blob: Vec<u8>,
     /// Scales and sizes.
     pub report: QuantReport,
-    /// int8 vs float on rollouts.
+    /// What the f32 blob holds.
+    pub reference: Reference,
+    /// The written scheme against the reference.
     pub agreement: AgreementSummary,
+    /// The other scheme against the reference.
+    pub other_scheme: AgreementSummary,
+    /// The written scheme against the trained weights (grid reference only).
+    pub vs_trained: Option<AgreementSummary>,
+}
+
+/// What the `.f32.bin` reference blob written beside the integer blob holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Reference {
+    /// The integer blob's own weights and biases in f32 (each weight its int8 code times its
+    /// channel's scale): the float network the integer one rounds only the activations of,
+    /// so the float policy evaluated is the one that is flashed. The default.
+    Grid,
+    /// The checkpoint's weights as trained, before rounding.
+    Trained,
+}
+
+impl Reference {
+    /// `grid` or `trained`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Reference::Grid => "grid",
+            Reference::Trained => "trained",
+        }
+    }
+
+    /// The reference named `s`.
+    pub fn parse(s: &str) -> Result<Reference, String> {
+        [Reference::Grid, Reference::Trained]
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| format!("unknown reference `{s}` (expected grid or trained)"))
+    }
 }
 
 /// Quantises trained f32 `layers` for `dep`: calibration on greedy float rollouts, int8
@@ -247,19 +443,23 @@ pub fn quantise_layers(
     if s.eval_episodes == 0 {
         bail!("--eval-episodes must be at least 1 (the agreement is measured on them)");
     }
+    if s.mission_episodes == 0 || s.mission_slots == 0 {
+        bail!("--missions and --mission-slots must be at least 1 (the mission agreement is measured on them)");
+    }
     if !s.lambda.is_finite() || s.lambda < 0.0 {
         bail!("--lambda must be a finite number >= 0, got {}", s.lambda);
     }
     let fp = dep.fingerprint();
-    let f32_blob = quant::write_f32_blob(&fp, layers)
+    let trained_blob = quant::write_f32_blob(&fp, layers)
         .map_err(|e| anyhow::anyhow!("writing the f32 blob: {e}"))?;
-    let f32_parsed = Blob::parse(&f32_blob).context("re-reading the f32 blob")?;
-    let float = QNetPolicy::new(*f32_parsed.network());
+    let trained_parsed = Blob::parse(&trained_blob).context("re-reading the f32 blob")?;
+    let trained = QNetPolicy::new(*trained_parsed.network());
 
+    // Calibration rollouts of the trained policy.
     let mut calib = Vec::new();
     {
         let mut rec = Recorder {
-            inner: float,
+            inner: trained,
             obs: &mut calib,
             epsilon: s.calib_epsilon,
             rng: quant::SplitMix64::new(s.seed ^ CALIBRATION_STREAM),
@@ -274,17 +474,61 @@ pub fn quantise_layers(
         )?;
     }
     let steps = input_steps(dep)?;
-    let q = quant::quantise(&fp, layers, &calib, &steps, &QuantConfig::default())
-        .map_err(|e| anyhow::anyhow!("quantisation failed: {e}"))?;
-    let int8_parsed = Blob::parse(&q.blob).context("re-reading the int8 blob")?;
-    let int8 = QNetPolicy::new(*int8_parsed.network());
-    if !matches!(int8.network(), Network::Int8(_)) {
-        bail!("the quantiser did not produce an int8 network");
-    }
+    let quantise = |scheme: Scheme| -> Result<quant::Quantised> {
+        let cfg = QuantConfig {
+            scheme,
+            ..QuantConfig::default()
+        };
+        quant::quantise(&fp, layers, &calib, &steps, &cfg)
+            .map_err(|e| anyhow::anyhow!("{scheme} quantisation failed: {e}"))
+    };
+    let other = match s.scheme {
+        Scheme::Int8 => Scheme::Int16x8,
+        Scheme::Int16x8 => Scheme::Int8,
+    };
+    let (q, q_other) = (quantise(s.scheme)?, quantise(other)?);
+    let f32_blob = match s.reference {
+        Reference::Trained => trained_blob.clone(),
+        Reference::Grid => quant::write_f32_blob(&fp, &q.dequantised)
+            .map_err(|e| anyhow::anyhow!("writing the f32 reference blob: {e}"))?,
+    };
+    let f32_parsed = Blob::parse(&f32_blob).context("re-reading the f32 reference blob")?;
+    let float = QNetPolicy::new(*f32_parsed.network());
+    let agreement = agreement_of(dep, float, &q.blob, "reference", s)?;
+    let other_scheme = agreement_of(dep, float, &q_other.blob, "reference", s)?;
+    let vs_trained = match s.reference {
+        Reference::Trained => None,
+        Reference::Grid => Some(agreement_of(dep, trained, &q.blob, "trained", s)?),
+    };
+    Ok(Quantisation {
+        int_blob: q.blob,
+        f32_blob,
+        report: q.report,
+        reference: s.reference,
+        agreement,
+        other_scheme,
+        vs_trained,
+    })
+}
 
-    // The agreement runs on `host-trainer eval`'s test episodes (random starts, test stream of
-    // `seed`), through its code path: its figures are `eval`'s of each blob, bit for bit.
-    let settings = crate::eval::EvalSettings {
+/// The agreement of the integer blob `int_blob` with `float` (see [`AgreementSummary`]).
+fn agreement_of(
+    dep: &Deployment,
+    float: QNetPolicy<'_>,
+    int_blob: &[u8],
+    against: &'static str,
+    s: &ExportSettings,
+) -> Result<AgreementSummary> {
+    let parsed = Blob::parse(int_blob).context("re-reading the integer blob")?;
+    let scheme = match parsed.network() {
+        Network::Int8(_) => Scheme::Int8,
+        Network::Int16x8(_) => Scheme::Int16x8,
+        Network::F32(_) => bail!("the quantiser did not produce an integer network"),
+    };
+    let int = QNetPolicy::new(*parsed.network());
+    // The check runs on `host-trainer eval`'s test episodes (random starts, test stream of
+    // `seed`), paper mode and missions.
+    let mut settings = crate::eval::EvalSettings {
         episodes: s.eval_episodes,
         lambda: s.lambda,
         mission_slots: None,
@@ -292,9 +536,11 @@ pub fn quantise_layers(
         starts: policy_core::Starts::Random,
         stream: host_common::seeds::Stream::Test,
     };
-    let mut cmp = Comparator::new(float, int8, 0.0, s.seed);
-    let mf = crate::eval::evaluate(dep, &mut cmp, "f32".into(), &settings, || {})?;
-    let mut perturbed = Comparator::new(float, int8, PERTURBED_EPSILON, s.seed ^ PERTURBED_STREAM);
+    let test = check(dep, float, int, &settings)?;
+    settings.episodes = s.mission_episodes;
+    settings.mission_slots = Some(s.mission_slots);
+    let missions = check(dep, float, int, &settings)?;
+    let mut perturbed = Comparator::new(float, int, PERTURBED_EPSILON, s.seed ^ PERTURBED_STREAM);
     rollouts(
         dep,
         &mut perturbed,
@@ -303,39 +549,14 @@ pub fn quantise_layers(
         s.lambda,
         policy_core::Starts::Random,
     )?;
-    let mut int8_only = int8;
-    let mi = crate::eval::evaluate(dep, &mut int8_only, "int8".into(), &settings, || {})?;
-    let rel = |a: f64, b: f64| if b == 0.0 { 0.0 } else { (a - b) / b };
-    let agreement = AgreementSummary {
-        episodes: s.eval_episodes,
-        decisions: cmp.decisions,
-        agreed: cmp.agreed,
-        agreement: cmp.agreement(),
-        float_age: mf.ergodic_age,
-        int8_age: mi.ergodic_age,
-        float_power_mw: mf.ergodic_power_mw,
-        int8_power_mw: mi.ergodic_power_mw,
-        rel_delta_age: rel(mi.ergodic_age, mf.ergodic_age),
-        rel_delta_power: rel(mi.ergodic_power_mw, mf.ergodic_power_mw),
-        ci95: [
-            mf.ci95.ergodic_age,
-            mi.ci95.ergodic_age,
-            mf.ci95.ergodic_power_mw,
-            mi.ci95.ergodic_power_mw,
-        ],
-        paired: [
-            mi.paired(&mf, Figure::Age).map_err(anyhow::Error::msg)?,
-            mi.paired(&mf, Figure::Power).map_err(anyhow::Error::msg)?,
-        ],
-        perturbed_decisions: perturbed.decisions,
-        perturbed_agreed: perturbed.agreed,
+    Ok(AgreementSummary {
+        scheme,
+        against,
+        test,
+        missions,
+        perturbed_decisions: perturbed.decisions(),
+        perturbed_agreed: perturbed.agreed(),
         perturbed_agreement: perturbed.agreement(),
-    };
-    Ok(Quantisation {
-        int8_blob: q.blob,
-        f32_blob,
-        report: q.report,
-        agreement,
     })
 }
 
@@ -367,22 +588,25 @@ pub fn export(
 ) -> Result<ExportOutcome> {
     let (mlp, _meta) = load_network(checkpoint, dep)?;
     let q = quantise_layers(&mlp.to_layers(), dep, s)?;
-    write_atomic(out, &q.int8_blob)?;
+    write_atomic(out, &q.int_blob)?;
     let f32_path = out.with_extension("f32.bin");
     write_atomic(&f32_path, &q.f32_blob)?;
     if s.rust {
         write_atomic(
             &out.with_extension("rs"),
-            rust_source(&q.int8_blob, out).as_bytes(),
+            rust_source(&q.int_blob, out).as_bytes(),
         )?;
     }
     Ok(ExportOutcome {
         blob_path: out.to_path_buf(),
         f32_blob_path: f32_path,
-        blob_len: q.int8_blob.len(),
+        blob_len: q.int_blob.len(),
         params: q.report.n_params,
         report: q.report,
+        reference: q.reference,
         agreement: q.agreement,
+        other_scheme: q.other_scheme,
+        vs_trained: q.vs_trained,
     })
 }
 
@@ -471,25 +695,77 @@ pub fn summary(o: &ExportOutcome) -> String {
             l.shift_range.1
         ));
     }
-    let a = &o.agreement;
     s.push_str(&format!(
-        "int8 vs float on the {} random-start test episodes: {:.2}% of {} decisions agree; ergodic age {} vs {} ({:+.2}%; paired difference {}{}), power {} vs {} mW ({:+.2}%; paired difference {}{})\n",
-        a.episodes,
-        100.0 * a.agreement,
-        a.decisions,
-        host_common::result::pm(a.int8_age, a.ci95[1], 4),
-        host_common::result::pm(a.float_age, a.ci95[0], 4),
-        100.0 * a.rel_delta_age,
-        a.paired[0].diff.show(4),
-        if a.paired[0].significant { ", significant" } else { ", not significant" },
-        host_common::result::pm(a.int8_power_mw, a.ci95[3], 5),
-        host_common::result::pm(a.float_power_mw, a.ci95[2], 5),
-        100.0 * a.rel_delta_power,
-        a.paired[1].diff.show(5),
-        if a.paired[1].significant { ", significant" } else { ", not significant" },
+        "the f32 reference ({}) holds {}\n",
+        o.f32_blob_path.display(),
+        match o.reference {
+            Reference::Grid => "the integer blob's weights and biases (grid), so the two differ only in activation rounding",
+            Reference::Trained => "the trained weights before rounding",
+        }
     ));
+    for (a, written) in [(&o.agreement, true), (&o.other_scheme, false)] {
+        s.push_str(&agreement_lines(a, written));
+    }
+    if let Some(a) = &o.vs_trained {
+        s.push_str(&agreement_lines(a, true));
+    }
+    s
+}
+
+/// The summary lines of one scheme's agreement.
+fn agreement_lines(a: &AgreementSummary, written: bool) -> String {
+    let pm = host_common::result::pm;
+    let sig = |p: &host_common::stats::Paired| {
+        if p.significant {
+            ", significant"
+        } else {
+            ", not significant"
+        }
+    };
+    let mut s = format!(
+        "{} ({}) vs the {} float network:\n",
+        a.scheme,
+        if written {
+            "written"
+        } else {
+            "measured, not written"
+        },
+        a.against
+    );
+    for (what, c) in [
+        ("paper-mode test episodes", &a.test),
+        ("missions", &a.missions),
+    ] {
+        let slots = c
+            .mission_slots
+            .map_or(String::new(), |t| format!(" of {t} slots"));
+        s.push_str(&format!(
+            "  {} {what}{slots} (random starts): {:.2}% of {} decisions agree; {:.2}% are near ties (top-two gap below the integer error {:.2e}, p99), {:.2}% of the rest agree; regret mean {:.2e}, max {:.2e}\n",
+            c.episodes,
+            100.0 * c.agreement,
+            c.decisions,
+            100.0 * c.near_tie_share,
+            c.int_error_p99,
+            100.0 * c.decisive_agreement,
+            c.mean_regret,
+            c.max_regret,
+        ));
+        s.push_str(&format!(
+            "    ergodic age {} vs {} ({:+.2}%; paired {}{}), power {} vs {} mW ({:+.2}%; paired {}{})\n",
+            pm(c.int_age, c.ci95[1], 4),
+            pm(c.float_age, c.ci95[0], 4),
+            100.0 * c.rel_delta_age,
+            c.paired[0].diff.show(4),
+            sig(&c.paired[0]),
+            pm(c.int_power_mw, c.ci95[3], 5),
+            pm(c.float_power_mw, c.ci95[2], 5),
+            100.0 * c.rel_delta_power,
+            c.paired[1].diff.show(5),
+            sig(&c.paired[1]),
+        ));
+    }
     s.push_str(&format!(
-        "int8 vs float on held-out perturbed trajectories (random action w.p. {PERTURBED_EPSILON}): {:.2}% of {} decisions agree\n",
+        "  held-out perturbed trajectories (random action w.p. {PERTURBED_EPSILON}): {:.2}% of {} decisions agree\n",
         100.0 * a.perturbed_agreement,
         a.perturbed_decisions
     ));

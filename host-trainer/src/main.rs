@@ -57,7 +57,7 @@ struct ExportArgs {
     /// Scenario file the checkpoint was trained on (default: the run's `scenario_file`).
     #[arg(long)]
     scenario: Option<PathBuf>,
-    /// Output int8 blob; the f32 reference blob goes beside it as `*.f32.bin`.
+    /// Output integer blob; the f32 reference blob goes beside it as `*.f32.bin`.
     #[arg(long)]
     out: PathBuf,
     /// Paper-mode episodes of float-policy rollouts whose observations calibrate the
@@ -72,7 +72,24 @@ struct ExportArgs {
     /// the int8 ranges cover the states the policy is judged on) or depots.
     #[arg(long, default_value = "random", value_parser = host_common::cli::parse_starts)]
     calib_starts: policy_core::Starts,
-    /// Episodes of the int8-vs-float agreement check.
+    /// Integer scheme of the written blob: `16x8` (int8 weights, 16-bit activations; the
+    /// default: it follows the float network's decisions far more closely) or `int8` (int8
+    /// activations). The other scheme is measured too and reported beside it.
+    #[arg(long, default_value = "16x8", value_parser = host_trainer::quant::Scheme::parse)]
+    scheme: host_trainer::quant::Scheme,
+    /// What the `.f32.bin` reference holds: `grid` (the integer blob's own weights in f32,
+    /// so the float policy evaluated is the one flashed; the default) or `trained` (the
+    /// checkpoint's weights before rounding). With `grid` the blob is also checked against
+    /// the trained weights.
+    #[arg(long, default_value = "grid", value_parser = host_trainer::export::Reference::parse)]
+    reference: host_trainer::export::Reference,
+    /// Recharge missions of the agreement check (random starts, the test stream).
+    #[arg(long, default_value_t = 5)]
+    missions: u32,
+    /// Slots per mission of the agreement check.
+    #[arg(long, default_value_t = 2000)]
+    mission_slots: u32,
+    /// Paper-mode episodes of the integer-vs-float agreement check.
     #[arg(long, default_value_t = 200)]
     eval_episodes: u32,
     /// Reward weight used in the check's rollouts.
@@ -432,6 +449,10 @@ fn cmd_export(a: ExportArgs) -> Result<()> {
         calib_epsilon,
         calib_starts,
         eval_episodes,
+        scheme,
+        reference,
+        missions,
+        mission_slots,
         lambda,
         seed,
         format,
@@ -452,6 +473,10 @@ fn cmd_export(a: ExportArgs) -> Result<()> {
         calib_epsilon,
         calib_starts,
         eval_episodes,
+        mission_episodes: missions,
+        mission_slots,
+        scheme,
+        reference,
         lambda,
         seed,
         rust,
@@ -468,6 +493,10 @@ fn cmd_export(a: ExportArgs) -> Result<()> {
             "calib_epsilon": calib_epsilon,
             "calib_starts": calib_starts.name(),
             "eval_episodes": eval_episodes,
+            "scheme": scheme,
+            "reference": reference,
+            "missions": missions,
+            "mission_slots": mission_slots,
             "lambda": lambda,
             "seed": seed,
             "outcome": outcome,

@@ -137,82 +137,194 @@ mod burn_reference {
     }
 }
 
+/// The committed fixtures' export, for both schemes: int8 against the trained weights
+/// (`fixture-h32.bin`, which the MCU image embeds by default) and 16x8 with the grid reference
+/// (`fixture-h32-16x8.bin` and its `.f32.bin`).
 #[test]
-fn int8_tracks_float_over_evaluation_rollouts() {
+fn integer_blobs_track_float_over_evaluation_rollouts() {
+    use host_trainer::export::Reference;
+    use host_trainer::quant::Scheme;
     let file = scenario();
     let bytes = std::fs::read(fixture("fixture-h32.f32.bin")).unwrap();
     let layers = layers_of_f32_blob(&bytes).unwrap();
-    let s = ExportSettings {
+    let base = ExportSettings {
         calib_episodes: 50,
         calib_epsilon: host_trainer::export::DEFAULT_CALIB_EPSILON,
-        // The committed fixture was calibrated from the depots.
         calib_starts: policy_core::Starts::Depots,
         eval_episodes: 200,
+        mission_episodes: 3,
+        mission_slots: 2000,
+        scheme: Scheme::Int8,
+        reference: Reference::Trained,
         lambda: 25.0,
         seed: 1,
         rust: false,
     };
-    let q = quantise_layers(&layers, &file.deployment, &s).unwrap();
-    let a = &q.agreement;
-    eprintln!(
-        "fixture int8 vs f32: agreement {:.4} over {} decisions, d_age {:+.4}, d_power {:+.4}",
-        a.agreement, a.decisions, a.rel_delta_age, a.rel_delta_power
-    );
-    // (1) Exact: the check's rollouts are `host-trainer eval` of each blob, bit for bit.
-    let settings = EvalSettings {
-        episodes: s.eval_episodes,
-        lambda: s.lambda,
-        mission_slots: None,
-        seed: s.seed,
-        starts: policy_core::Starts::Random,
-        stream: host_common::seeds::Stream::Test,
-    };
-    let dep = &file.deployment;
-    let mut float = Watched::new(QNetPolicy::from_blob(&q.f32_blob, dep).unwrap());
-    let rf = evaluate(dep, &mut float, "f32".into(), &settings, || {}).unwrap();
-    let mut int8 = Watched::new(QNetPolicy::from_blob(&q.int8_blob, dep).unwrap());
-    let ri = evaluate(dep, &mut int8, "int8".into(), &settings, || {}).unwrap();
-    assert!(a.agreed <= a.decisions && a.perturbed_agreed <= a.perturbed_decisions);
-    assert_eq!(rf.ergodic_age.to_bits(), a.float_age.to_bits());
-    assert_eq!(rf.ergodic_power_mw.to_bits(), a.float_power_mw.to_bits());
-    assert_eq!(ri.ergodic_age.to_bits(), a.int8_age.to_bits());
-    assert_eq!(ri.ergodic_power_mw.to_bits(), a.int8_power_mw.to_bits());
-    // (2) Invariant (asserted inside `Watched`): neither network ever picks an illegal action,
-    // and no forward pass failed.
-    assert_eq!((float.inner.failures, int8.inner.failures), (0, 0));
-    assert!(float.decisions > 0 && int8.decisions > 0);
-    // (3) Regression: every count and ratio equals the committed summary, regenerated with
-    // the blob (`UPDATE_FIXTURES=1`, see tests/fixtures/README.md).
-    golden("fixture-h32.agreement.json", a);
+    // The int8 fixture keeps the calibration it was made with (from the depots); the 16x8
+    // one has export's defaults (random starts).
+    for (scheme, reference, calib_starts, stem) in [
+        (
+            Scheme::Int8,
+            Reference::Trained,
+            policy_core::Starts::Depots,
+            "fixture-h32",
+        ),
+        (
+            Scheme::Int16x8,
+            Reference::Grid,
+            policy_core::Starts::Random,
+            "fixture-h32-16x8",
+        ),
+    ] {
+        let s = ExportSettings {
+            scheme,
+            reference,
+            calib_starts,
+            ..base.clone()
+        };
+        let q = quantise_layers(&layers, &file.deployment, &s).unwrap();
+        let a = &q.agreement;
+        eprintln!(
+            "fixture {scheme} vs f32 ({}): agreement {:.4} over {} decisions, missions {:.4}, d_age {:+.4}, d_power {:+.4}",
+            reference.name(),
+            a.test.agreement,
+            a.test.decisions,
+            a.missions.agreement,
+            a.test.rel_delta_age,
+            a.test.rel_delta_power
+        );
+        assert_eq!(a.scheme, scheme);
+        assert_ne!(q.other_scheme.scheme, scheme);
+        assert_eq!(q.vs_trained.is_some(), reference == Reference::Grid);
+        // (1) Exact: the check's rollouts are `host-trainer eval` of each blob, bit for bit.
+        let settings = EvalSettings {
+            episodes: s.eval_episodes,
+            lambda: s.lambda,
+            mission_slots: None,
+            seed: s.seed,
+            starts: policy_core::Starts::Random,
+            stream: host_common::seeds::Stream::Test,
+        };
+        let dep = &file.deployment;
+        let mut float = Watched::new(QNetPolicy::from_blob(&q.f32_blob, dep).unwrap());
+        let rf = evaluate(dep, &mut float, "f32".into(), &settings, || {}).unwrap();
+        let mut int = Watched::new(QNetPolicy::from_blob(&q.int_blob, dep).unwrap());
+        let ri = evaluate(dep, &mut int, "int".into(), &settings, || {}).unwrap();
+        let t = &a.test;
+        assert!(t.agreed <= t.decisions && a.perturbed_agreed <= a.perturbed_decisions);
+        assert!(t.near_ties <= t.decisions && t.mean_regret <= t.max_regret);
+        assert_eq!(rf.ergodic_age.to_bits(), t.float_age.to_bits());
+        assert_eq!(rf.ergodic_power_mw.to_bits(), t.float_power_mw.to_bits());
+        assert_eq!(ri.ergodic_age.to_bits(), t.int_age.to_bits());
+        assert_eq!(ri.ergodic_power_mw.to_bits(), t.int_power_mw.to_bits());
+        // (2) Invariant (asserted inside `Watched`): neither network ever picks an illegal
+        // action, and no forward pass failed.
+        assert_eq!((float.inner.failures, int.inner.failures), (0, 0));
+        assert!(float.decisions > 0 && int.decisions > 0);
+        // (3) Regression: every count and ratio equals the committed summary, regenerated
+        // with the blob (`UPDATE_FIXTURES=1`, see tests/fixtures/README.md).
+        let summary = serde_json::json!({
+            "agreement": a,
+            "other_scheme": q.other_scheme,
+            "vs_trained": q.vs_trained,
+        });
+        golden(&format!("{stem}.agreement.json"), &summary);
+        // The export is deterministic: it reproduces the shipped blobs byte for byte.
+        let blob_path = fixture(&format!("{stem}.bin"));
+        let f32_path = fixture(&format!("{stem}.f32.bin"));
+        if std::env::var("UPDATE_FIXTURES").is_ok_and(|v| v == "1") {
+            std::fs::write(&blob_path, &q.int_blob).unwrap();
+            std::fs::write(&f32_path, &q.f32_blob).unwrap();
+        }
+        let shipped = std::fs::read(&blob_path).unwrap();
+        assert_eq!(
+            q.int_blob,
+            shipped,
+            "re-export differs from {}",
+            blob_path.display()
+        );
+        assert_eq!(q.f32_blob, std::fs::read(&f32_path).unwrap());
+        if reference == Reference::Trained {
+            assert_eq!(q.f32_blob, bytes);
+        }
+    }
     // Out-of-range settings are refused with a message, not a panic.
     for bad in [
         ExportSettings {
             calib_epsilon: 1.5,
-            ..s.clone()
+            ..base.clone()
         },
         ExportSettings {
             calib_episodes: 0,
-            ..s.clone()
+            ..base.clone()
         },
         ExportSettings {
             eval_episodes: 0,
-            ..s.clone()
+            ..base.clone()
+        },
+        ExportSettings {
+            mission_episodes: 0,
+            ..base.clone()
         },
         ExportSettings {
             lambda: f32::NAN,
-            ..s.clone()
+            ..base.clone()
         },
     ] {
         let err = quantise_layers(&layers, &file.deployment, &bad).unwrap_err();
         assert!(err.to_string().contains("must"), "{err}");
     }
-    // The export is deterministic: it reproduces the shipped int8 blob byte for byte.
-    let shipped = std::fs::read(fixture("fixture-h32.bin")).unwrap();
-    assert_eq!(
-        q.int8_blob, shipped,
-        "re-export differs from tests/fixtures/fixture-h32.bin"
+}
+
+/// The grid reference holds the integer blob's own weights: the 16x8 network follows it at
+/// least as closely as it follows the trained weights, and more closely than int8 does.
+#[test]
+fn grid_reference_is_the_integer_network() {
+    use host_trainer::export::Reference;
+    use host_trainer::quant::Scheme;
+    let file = scenario();
+    let bytes = std::fs::read(fixture("fixture-h32.f32.bin")).unwrap();
+    let layers = layers_of_f32_blob(&bytes).unwrap();
+    let s = ExportSettings {
+        calib_episodes: 20,
+        calib_epsilon: host_trainer::export::DEFAULT_CALIB_EPSILON,
+        calib_starts: policy_core::Starts::Random,
+        eval_episodes: 50,
+        mission_episodes: 1,
+        mission_slots: 500,
+        scheme: Scheme::Int16x8,
+        reference: Reference::Grid,
+        lambda: 25.0,
+        seed: 3,
+        rust: false,
+    };
+    let q = quantise_layers(&layers, &file.deployment, &s).unwrap();
+    let grid = layers_of_f32_blob(&q.f32_blob).unwrap();
+    assert_eq!(grid.len(), layers.len());
+    assert!(grid
+        .iter()
+        .flat_map(|(w, b)| w.iter().chain(b))
+        .all(|v| v.is_finite()));
+    assert_ne!(
+        grid, layers,
+        "the grid reference is not the trained weights"
     );
-    assert_eq!(q.f32_blob, bytes);
+    let a = &q.agreement;
+    // 16x8 follows its own weights more closely than int8 follows them.
+    assert!(
+        a.test.agreed >= q.other_scheme.test.agreed,
+        "16x8 {} vs int8 {}",
+        a.test.agreement,
+        q.other_scheme.test.agreement
+    );
+    let vt = q.vs_trained.as_ref().unwrap();
+    assert_eq!(vt.against, "trained");
+    assert!(
+        a.test.agreement >= vt.test.agreement,
+        "{} vs {}",
+        a.test.agreement,
+        vt.test.agreement
+    );
 }
 
 #[test]

@@ -106,9 +106,9 @@ fn quick_reproduction_writes_every_promised_file() {
         "| NN |",
         "| Tour |",
         "| DQN |",
-        "| DQN float |",
-        "| DQN int8 |",
-        "| DQN int8 (flight controller) |",
+        "| 16x8 | paper |",
+        "| int8 | missions |",
+        "| DQN 16x8 (flight controller) |",
         "| DQN f32 blob |",
         "| 0 |",
         "| 25 |",
@@ -163,7 +163,7 @@ fn quick_reproduction_writes_every_promised_file() {
     let agree = doc["export"]["agreement"]["agreement"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&agree));
     let mission = doc["mission"]["results"].as_array().unwrap();
-    assert_eq!(mission[0]["policy"], "dqn-int8");
+    assert_eq!(mission[0]["policy"], "dqn-16x8");
     assert_eq!(mission.len(), 7);
     assert_eq!(doc["mission"]["missions"], 2);
     assert_eq!(mission[0]["episodes"], 2);

@@ -347,23 +347,12 @@ fn fixture_blob() -> Vec<u8> {
 /// The `MODEL` and `LAYER` lines the image prints for `bytes`.
 fn model_lines(bytes: &[u8]) -> Vec<String> {
     let blob = Blob::parse(bytes).expect("model blob parses");
-    let dims: Vec<(usize, usize)> = match blob.network() {
-        Network::Int8(n) => n
-            .layers()
-            .iter()
-            .map(|l| (l.in_dim(), l.out_dim()))
-            .collect(),
-        Network::F32(n) => n
-            .layers()
-            .iter()
-            .map(|l| (l.in_dim(), l.out_dim()))
-            .collect(),
-    };
+    let net = blob.network();
+    let dims: Vec<(usize, usize)> = (0..net.n_layers())
+        .filter_map(|i| net.layer_dims(i))
+        .collect();
     let crc = u32::from_le_bytes(bytes[bytes.len() - 4..].try_into().unwrap());
-    let kind = match blob.kind() {
-        ModelKind::Int8 => "int8",
-        ModelKind::F32 => "f32",
-    };
+    let kind = blob.kind().name();
     let macs: usize = dims.iter().map(|(i, o)| i * o).sum();
     let mut lines = vec![format!(
         "MODEL kind={kind} bytes={} crc={crc:x} layers={} macs={macs}",
@@ -506,7 +495,11 @@ fn compare(test: &str, policy: Fly<'_>, slots: u32, seed: u64, lambda: u32) {
     if !tools_present(test) {
         return;
     }
-    let elf = image();
+    compare_on(image(), policy, slots, seed, lambda);
+}
+
+/// [`compare`] on the image `elf`.
+fn compare_on(elf: &Path, policy: Fly<'_>, slots: u32, seed: u64, lambda: u32) {
     let dep = deployment();
     let append = format!(
         "policy={} slots={slots} seed={seed} lambda={lambda}",
@@ -597,6 +590,30 @@ fn mcu_int8_qnet_mission_matches_host() {
         9,
         40,
     );
+}
+
+/// The 16x8 Q-network (int8 weights, 16-bit activations: the `SXTB16` + `PKHBT`/`PKHTB` +
+/// `SMLAD` kernel) decides and frames exactly as on the host: an image embedding the committed
+/// 16x8 fixture.
+#[test]
+fn mcu_16x8_qnet_mission_matches_host() {
+    let test = "mcu_16x8_qnet_mission_matches_host";
+    if !tools_present(test) {
+        return;
+    }
+    let path = repo().join("host-trainer/tests/fixtures/fixture-h32-16x8.bin");
+    let blob = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(matches!(
+        Blob::parse(&blob).map(|b| b.kind()),
+        Ok(ModelKind::Int16x8)
+    ));
+    let variant = Variant {
+        blob: Some(&path),
+        ..Variant::TEXT
+    };
+    let elf = build_variant("16x8", &variant).unwrap_or_else(|e| panic!("{e}"));
+    compare_on(&elf, Fly::Dqn(&blob), 2000, 1, 25);
+    compare_on(&elf, Fly::Dqn(&blob), 500, 9, 40);
 }
 
 #[test]

@@ -10,8 +10,7 @@
 //! another scenario, or a damaged one, is refused with the reason, and the image exits with
 //! status 1.
 
-use policy_core::blob::{Blob, BlobError, Fingerprint, ModelKind};
-use policy_core::nn::Network;
+use policy_core::blob::{Blob, BlobError, Fingerprint};
 use policy_core::policy::QNetPolicy;
 
 /// The model blob (`$OUT_DIR/model.bin`, written by `build.rs`).
@@ -42,7 +41,7 @@ pub const fn error_str(e: BlobError) -> &'static str {
 /// What the report says about the model.
 #[derive(Clone, Copy, Debug)]
 pub struct ModelInfo {
-    /// `int8` or `f32`.
+    /// `int8`, `16x8` or `f32`.
     pub kind: &'static str,
     /// Blob size in bytes, CRC included.
     pub bytes: usize,
@@ -60,25 +59,13 @@ pub fn load(fingerprint: &Fingerprint) -> Result<(QNetPolicy<'static>, ModelInfo
     let blob = Blob::parse(MODEL)?;
     blob.check_fingerprint(fingerprint)?;
     let policy = QNetPolicy::new(*blob.network());
-    let (layers, macs) = match policy.network() {
-        Network::Int8(n) => (
-            n.layers().len(),
-            n.layers().iter().map(|l| l.in_dim() * l.out_dim()).sum(),
-        ),
-        Network::F32(n) => (
-            n.layers().len(),
-            n.layers().iter().map(|l| l.in_dim() * l.out_dim()).sum(),
-        ),
-    };
+    let (layers, macs) = (policy.network().n_layers(), policy.network().macs());
     let crc = match MODEL.last_chunk::<4>() {
         Some(c) => u32::from_le_bytes(*c),
         None => 0,
     };
     let info = ModelInfo {
-        kind: match blob.kind() {
-            ModelKind::Int8 => "int8",
-            ModelKind::F32 => "f32",
-        },
+        kind: blob.kind().name(),
         bytes: blob.byte_len(),
         crc,
         layers,
@@ -89,8 +76,5 @@ pub fn load(fingerprint: &Fingerprint) -> Result<(QNetPolicy<'static>, ModelInfo
 
 /// The dims `(in, out)` of layer `i` of the loaded network, for the report.
 pub fn layer_dims(policy: &QNetPolicy<'_>, i: usize) -> Option<(usize, usize)> {
-    match policy.network() {
-        Network::Int8(n) => n.layers().get(i).map(|l| (l.in_dim(), l.out_dim())),
-        Network::F32(n) => n.layers().get(i).map(|l| (l.in_dim(), l.out_dim())),
-    }
+    policy.network().layer_dims(i)
 }

@@ -38,12 +38,129 @@ use std::fmt;
 
 use policy_core::blob::{Blob, BlobError, BlobRepr, Fingerprint, LayerRecord, ModelKind};
 use policy_core::nn::{
-    quantize_input, Activation, LayerF32View, LayerI8View, Network, NnError, ACT_ZERO_POINT,
-    SHIFT_MAX, SHIFT_MIN,
+    quantize_input_code, Activation, Code, LayerF32View, LayerQView, Network, NnError, SHIFT_MAX,
+    SHIFT_MIN,
 };
 
 /// One trained f32 layer: weights row-major `[out][in]`, biases `[out]`.
 pub type FloatLayer = (Vec<f32>, Vec<f32>);
+
+/// The integer scheme of the blob: int8 weights with int8 or 16-bit activations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+pub enum Scheme {
+    /// int8 activations, zero point -128 ([`policy_core::nn::MlpI8View`]).
+    #[serde(rename = "int8")]
+    Int8,
+    /// 16-bit activations, zero point 0 ([`policy_core::nn::MlpI16x8View`]).
+    #[serde(rename = "16x8")]
+    Int16x8,
+}
+
+impl Scheme {
+    /// Both schemes, int8 first.
+    pub const ALL: [Scheme; 2] = [Scheme::Int8, Scheme::Int16x8];
+
+    /// `int8` or `16x8` (what `--scheme` takes and the blob's kind prints).
+    pub fn name(self) -> &'static str {
+        self.kind().name()
+    }
+
+    /// The blob kind.
+    pub fn kind(self) -> ModelKind {
+        match self {
+            Scheme::Int8 => ModelKind::Int8,
+            Scheme::Int16x8 => ModelKind::Int16x8,
+        }
+    }
+
+    /// The scheme named `s`.
+    pub fn parse(s: &str) -> Result<Scheme, String> {
+        Scheme::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("unknown scheme `{s}` (expected int8 or 16x8)"))
+    }
+
+    /// Largest activation value (codes above the zero point): 255 or 32767.
+    fn max_value(self) -> f64 {
+        f64::from(match self {
+            Scheme::Int8 => <i8 as Code>::MAX_VALUE,
+            Scheme::Int16x8 => <i16 as Code>::MAX_VALUE,
+        })
+    }
+
+    /// The code of real 0: -128 or 0.
+    fn zero_point(self) -> i32 {
+        match self {
+            Scheme::Int8 => <i8 as Code>::ZERO_POINT,
+            Scheme::Int16x8 => <i16 as Code>::ZERO_POINT,
+        }
+    }
+
+    /// Input codes per unit per input step: 1 or 128.
+    fn input_factor(self) -> f64 {
+        f64::from(match self {
+            Scheme::Int8 => <i8 as Code>::INPUT_FACTOR,
+            Scheme::Int16x8 => <i16 as Code>::INPUT_FACTOR,
+        })
+    }
+
+    /// Largest magnitude of an activation code: 128 or 32767.
+    fn max_code_abs(self) -> i64 {
+        let zp = i64::from(self.zero_point());
+        zp.abs().max(self.max_value() as i64 + zp)
+    }
+
+    /// The activation value (code less the zero point) of observation feature `x` with
+    /// `steps` codes per unit.
+    fn input_value(self, x: f32, steps: u8) -> i32 {
+        let k = f32::from(steps);
+        match self {
+            Scheme::Int8 => quantize_input_code::<i8>(x, k).value(),
+            Scheme::Int16x8 => quantize_input_code::<i16>(x, k).value(),
+        }
+    }
+
+    /// Runs the hidden layer `layer` of this scheme on activation values `xs` in place.
+    fn forward_hidden(self, layer: &OwnedLayer, xs: &mut [Vec<i32>]) -> Result<(), QuantError> {
+        match self {
+            Scheme::Int8 => forward_hidden_values::<i8>(layer, xs),
+            Scheme::Int16x8 => forward_hidden_values::<i16>(layer, xs),
+        }
+    }
+}
+
+impl std::fmt::Display for Scheme {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// [`Scheme::forward_hidden`] for codes `C`: values to codes, the device's layer kernel,
+/// codes back to values.
+fn forward_hidden_values<C: Code>(
+    layer: &OwnedLayer,
+    xs: &mut [Vec<i32>],
+) -> Result<(), QuantError> {
+    let view = LayerQView::<C>::new(
+        layer.in_dim,
+        layer.out_dim,
+        &layer.weights,
+        &layer.bias,
+        &layer.multiplier,
+        &layer.shift,
+    )?;
+    let mut codes = vec![C::default(); layer.in_dim];
+    let mut out = vec![C::default(); layer.out_dim];
+    for x in xs.iter_mut() {
+        for (c, &v) in codes.iter_mut().zip(x.iter()) {
+            *c = C::from_value(i64::from(v));
+        }
+        view.forward_hidden(&codes, &mut out)?;
+        *x = out.iter().map(|c| c.value()).collect();
+    }
+    Ok(())
+}
 
 mod rounding;
 use rounding::{gptq, input_gram, round_nearest};
@@ -127,6 +244,9 @@ pub struct QuantConfig {
     /// Diagonal damping of the error-feedback rounding, relative to the mean diagonal of
     /// the inputs' second moments. Default 0.01.
     pub damping: f64,
+    /// The integer scheme. Default 16x8: int8 activations cannot reach 99.5 % decision
+    /// agreement on near-ties (docs/RESULTS.md, "int8 and 16x8").
+    pub scheme: Scheme,
 }
 
 impl Default for QuantConfig {
@@ -137,6 +257,7 @@ impl Default for QuantConfig {
             act_channel_alpha: 0.5,
             error_feedback: true,
             damping: 0.01,
+            scheme: Scheme::Int16x8,
         }
     }
 }
@@ -207,11 +328,16 @@ impl QuantReport {
     }
 }
 
-/// An int8 blob and how it was made.
+/// An integer blob and how it was made.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Quantised {
     /// The blob bytes.
     pub blob: Vec<u8>,
+    /// The blob's own weights and biases as f32 layers (each weight its int8 code times
+    /// its channel's accumulator scale over its input's scale; each bias its i32 less the
+    /// zero point's term, times the accumulator scale): the float network the integer one
+    /// computes up to activation rounding.
+    pub dequantised: Vec<FloatLayer>,
     /// The choices made.
     pub report: QuantReport,
 }
@@ -487,22 +613,28 @@ pub fn quantise(
         return Err(QuantError::NonFinite);
     }
     let stats = calibrate(fingerprint, layers, calibration, cfg.act_percentile)?;
+    let scheme = cfg.scheme;
     let last = layers.len() - 1;
     // Scale of each input feature of the current layer (real value of one code).
-    let mut s_in: Vec<f64> = input_steps.iter().map(|&k| 1.0 / f64::from(k)).collect();
-    // The calibration set as the current layer of the int8 network sees it (the quantised
-    // layers so far run by the device kernels), for the error-feedback rounding.
-    let mut x_q: Vec<Vec<i8>> = calibration
+    let mut s_in: Vec<f64> = input_steps
+        .iter()
+        .map(|&k| 1.0 / (f64::from(k) * scheme.input_factor()))
+        .collect();
+    // The calibration set as the current layer of the integer network sees it (the
+    // quantised layers so far run by the device kernels), as activation values (codes less
+    // the zero point), for the error-feedback rounding.
+    let mut x_q: Vec<Vec<i32>> = calibration
         .iter()
         .map(|o| {
             o.iter()
                 .zip(&input_steps)
-                .map(|(&v, &k)| quantize_input(v, f32::from(k)))
+                .map(|(&v, &k)| scheme.input_value(v, k))
                 .collect()
         })
         .collect();
     let mut owned = Vec::with_capacity(layers.len());
     let mut reports = Vec::with_capacity(layers.len());
+    let mut dequantised = Vec::with_capacity(layers.len());
     let mut output_scale = 1.0f64;
     for (l, ((w, b), &(in_dim, out_dim))) in layers.iter().zip(&dims).enumerate() {
         let mean = &stats.input_mean[l];
@@ -518,6 +650,7 @@ pub fn quantise(
             &s_out,
             &shift,
         ));
+        dequantised.push(dequantise(&q, &s_in, in_dim, scheme));
         let QuantisedWeights { w_q, b_q, .. } = q;
         owned.push(OwnedLayer {
             in_dim,
@@ -531,19 +664,7 @@ pub fn quantise(
             output_scale = s_out[0];
         } else if cfg.error_feedback {
             let layer = owned.last().ok_or(QuantError::ShapeMismatch)?;
-            let view = LayerI8View::new(
-                in_dim,
-                out_dim,
-                &layer.weights,
-                &layer.bias,
-                &layer.multiplier,
-                &layer.shift,
-            )?;
-            for xq in x_q.iter_mut() {
-                let mut yq = vec![0i8; out_dim];
-                view.forward_hidden(xq, &mut yq)?;
-                *xq = yq;
-            }
+            scheme.forward_hidden(layer, &mut x_q)?;
         }
         s_in = s_out;
     }
@@ -553,13 +674,14 @@ pub fn quantise(
     }
     let blob = write_blob(
         fingerprint,
-        ModelKind::Int8,
+        scheme.kind(),
         &input_steps,
         output_scale,
         &owned,
     )?;
     let n_params = dims.iter().map(|&(i, o)| i * o + o).sum();
     Ok(Quantised {
+        dequantised,
         report: QuantReport {
             input_steps,
             output_scale,
@@ -594,7 +716,7 @@ fn quantise_weights(
     (in_dim, out_dim): (usize, usize),
     s_in: &[f64],
     mean: &[f64],
-    x_q: &[Vec<i8>],
+    x_q: &[Vec<i32>],
     cfg: &QuantConfig,
 ) -> QuantisedWeights {
     let mut w_q = Vec::with_capacity(w.len());
@@ -647,15 +769,16 @@ fn quantise_weights(
         } else {
             f64::from(bias)
         };
-        // The inputs are codes `x_q = x / s - 128`: `sum_i w_q x / s = sum_i w_q x_q +
-        // 128 sum_i w_q`, the zero point's term, folded into the bias.
+        // The inputs are codes `x_q = x / s + zp`: `sum_i w_q x / s = sum_i w_q x_q -
+        // zp sum_i w_q`, the zero point's term (int8: zp = -128; 16x8: 0), folded into the
+        // bias.
         let zero_point_term =
-            -f64::from(ACT_ZERO_POINT) * q_row.iter().map(|&q| f64::from(q)).sum::<f64>();
+            -f64::from(cfg.scheme.zero_point()) * q_row.iter().map(|&q| f64::from(q)).sum::<f64>();
         let bq = (corrected / acc_scale + zero_point_term)
             .round()
             .clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32;
-        // |x_q| <= 128.
-        bound.push(i64::from(bq).abs() + 128 * abs_sum);
+        // |x_q| <= 128 (int8) or 32767 (16x8).
+        bound.push(i64::from(bq).abs() + cfg.scheme.max_code_abs() * abs_sum);
         s_acc.push(acc_scale);
         b_q.push(bq);
     }
@@ -665,6 +788,23 @@ fn quantise_weights(
         b_q,
         bound,
     }
+}
+
+/// The real weights and biases of one quantised layer (see [`Quantised::dequantised`]).
+fn dequantise(q: &QuantisedWeights, s_in: &[f64], in_dim: usize, scheme: Scheme) -> FloatLayer {
+    let zp = f64::from(scheme.zero_point());
+    let mut w = Vec::with_capacity(q.w_q.len());
+    let mut b = Vec::with_capacity(q.b_q.len());
+    for ((row, &sa), &bq) in q.w_q.chunks_exact(in_dim).zip(&q.s_acc).zip(&q.b_q) {
+        w.extend(
+            row.iter()
+                .zip(s_in)
+                .map(|(&c, &si)| (f64::from(c) * sa / si) as f32),
+        );
+        let sum: f64 = row.iter().map(|&c| f64::from(c)).sum();
+        b.push(((f64::from(bq) + zp * sum) * sa) as f32);
+    }
+    (w, b)
 }
 
 /// The output scale of every channel of a layer: one scale for all Q-values (the last layer,
@@ -700,10 +840,11 @@ fn output_scales(
                 // A channel never active in calibration keeps the layer's scale.
                 let c = if c > 0.0 { c.min(layer_max) } else { layer_max };
                 let m = layer_max.powf(1.0 - alpha) * c.powf(alpha);
+                let levels = cfg.scheme.max_value();
                 if m > 0.0 {
-                    m / 255.0
+                    m / levels
                 } else {
-                    1.0 / 255.0
+                    1.0 / levels
                 }
             })
             .collect();

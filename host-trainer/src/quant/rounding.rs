@@ -1,8 +1,6 @@
 //! Weight rounding of the quantiser: round to nearest, and error-feedback (GPTQ) rounding
 //! over the calibration inputs' Gram matrix, with its Cholesky helpers.
 
-use policy_core::nn::ACT_ZERO_POINT;
-
 pub(super) fn round_i8(v: f64) -> i8 {
     v.round().clamp(-127.0, 127.0) as i8
 }
@@ -15,15 +13,12 @@ pub(super) fn round_nearest(w: &[f64], step: &[f64], dim: usize) -> Vec<i8> {
         .collect()
 }
 
-/// `X^T X / n` of the int8 inputs `x` (n rows of `dim`) as the non-negative values they
-/// stand for (codes less the zero point), row-major `dim x dim`.
-pub(super) fn input_gram(x: &[Vec<i8>], dim: usize) -> Vec<f64> {
+/// `X^T X / n` of the integer inputs `x` (n rows of `dim` activation values: codes less the
+/// zero point, non-negative), row-major `dim x dim`.
+pub(super) fn input_gram(x: &[Vec<i32>], dim: usize) -> Vec<f64> {
     let mut h = vec![0.0f64; dim * dim];
     for row in x {
-        let v: Vec<f64> = row
-            .iter()
-            .map(|&q| f64::from(i32::from(q) - ACT_ZERO_POINT))
-            .collect();
+        let v: Vec<f64> = row.iter().map(|&q| f64::from(q)).collect();
         for (i, &a) in v.iter().enumerate() {
             if a == 0.0 {
                 continue;

@@ -131,6 +131,7 @@ fn test_quantise_tiny_by_hand() {
         bias_correction: false,
         act_channel_alpha: 0.0,
         error_feedback: false,
+        scheme: Scheme::Int8,
         ..QuantConfig::default()
     };
     let q = quantise(&fp, &layers, &calib, &[1, 1], &cfg).unwrap();
@@ -185,6 +186,34 @@ fn test_quantise_tiny_by_hand() {
         ..cfg
     };
     assert!(quantise(&fp, &layers, &calib, &[1, 1], &bad).is_err());
+
+    // The same net in 16x8: the same weight codes, inputs coded 128 per unit with no zero
+    // point, so the biases carry no zero-point term: b_q = round(0.5 / (1/127 * 1/128)) =
+    // 8128 and 0. obs [1, 0] = codes [128, 0]: acc_0 = 8128 + 127 * 128 = 24384, i.e.
+    // 24384 / 16256 = 1.5 exactly.
+    let cfg16 = QuantConfig {
+        scheme: Scheme::Int16x8,
+        ..cfg
+    };
+    let q = quantise(&fp, &layers, &calib, &[1, 1], &cfg16).unwrap();
+    let blob = Blob::parse(&q.blob).unwrap();
+    let Network::Int16x8(net) = blob.network() else {
+        panic!("kind")
+    };
+    let l0 = net.layers()[0];
+    assert_eq!(l0.weights(), &[127, (-64i8) as u8, 64, 127]);
+    assert_eq!(&l0.bias()[..4], &8128i32.to_le_bytes());
+    assert_eq!(&l0.bias()[4..], &0i32.to_le_bytes());
+    assert_eq!(l0.accumulator(&[128, 0], 0), Some(24384));
+    // The hidden scale is 1.5 / 32767: channel 0 of [1, 0] is 1.5, code 32767.
+    let mut h = [0i16; 2];
+    l0.forward_hidden(&[128, 0], &mut h).unwrap();
+    assert_eq!(h[0], 32767);
+    // One scale per layer (alpha 0): [1, 1] gives h = [1, 0.75] unclipped.
+    for (x, want) in [([1.0, 0.0], 1.75), ([0.0, 1.0], 0.5), ([1.0, 1.0], 1.75)] {
+        net.q_values_f32(&x, &mut qf).unwrap();
+        assert!((qf[0] - want).abs() < 0.002, "{x:?}: {}", qf[0]);
+    }
 }
 
 /// Error-feedback rounding gives smaller Q errors than rounding to nearest on held-out
@@ -235,10 +264,16 @@ fn test_error_feedback_reduces_q_error() {
 fn test_agreement_paper_net() {
     let net = random_mlp(&PAPER_DIMS, 42);
     let calib = observations(1000, 57, 7);
-    let q = quantise(&FP, &net, &calib, &[], &QuantConfig::default()).unwrap();
+    let int8 = QuantConfig {
+        scheme: Scheme::Int8,
+        ..QuantConfig::default()
+    };
+    let q = quantise(&FP, &net, &calib, &[], &int8).unwrap();
+    let q16 = quantise(&FP, &net, &calib, &[], &QuantConfig::default()).unwrap();
     let f = write_f32_blob(&FP, &net).unwrap();
     let fb = Blob::parse(&f).unwrap();
     let ib = Blob::parse(&q.blob).unwrap();
+    let ib16 = Blob::parse(&q16.blob).unwrap();
     let obs = observations(5000, 57, 11);
     let mut rng = SplitMix64::new(13);
     let masks: Vec<Vec<bool>> = (0..obs.len())
@@ -248,7 +283,7 @@ fn test_agreement_paper_net() {
     let plain_cfg = QuantConfig {
         error_feedback: false,
         act_channel_alpha: 0.0,
-        ..QuantConfig::default()
+        ..int8
     };
     let plain = quantise(&FP, &net, &calib, &[], &plain_cfg).unwrap();
     let pb = Blob::parse(&plain.blob).unwrap();
@@ -268,6 +303,17 @@ fn test_agreement_paper_net() {
         let p = argmax_agreement(fb.network(), pb.network(), &obs, m, 0.01).unwrap();
         println!("{name}: plain quantiser exact {:.4}", p.fraction());
         assert!(a.agreed >= p.agreed, "{name}: default {a:?} vs plain {p:?}");
+        // 16x8: activations 128 times finer, the same weights' rounding. Its disagreements
+        // are near ties too, and it agrees at least as often as int8.
+        let a16 = argmax_agreement(fb.network(), ib16.network(), &obs, m, 0.01).unwrap();
+        println!(
+            "{name}: 16x8 exact {:.4}, regret max {:.4}",
+            a16.fraction(),
+            a16.max_rel_regret
+        );
+        let n16 = disagreements_are_within_the_q_error(fb.network(), ib16.network(), &obs, m);
+        assert_eq!(n16, a16.compared - a16.agreed, "{name}: 16x8 count");
+        assert!(a16.agreed >= a.agreed, "{name}: 16x8 {a16:?} vs int8 {a:?}");
     }
     println!(
         "blob {} B for {} parameters: {:.4} B/param",

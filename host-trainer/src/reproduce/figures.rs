@@ -41,7 +41,7 @@ pub(super) fn display_name(policy: &str) -> String {
             crate::rollout::DEFAULT_HORIZON
         ),
         p if p.starts_with("blob:") && p.ends_with(".f32.bin") => "DQN f32 blob".into(),
-        p if p.starts_with("blob:") => "DQN int8 blob".into(),
+        p if p.starts_with("blob:") => "DQN blob".into(),
         p => p.into(),
     }
 }

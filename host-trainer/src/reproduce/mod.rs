@@ -6,8 +6,9 @@
 //! `lambda` ([`crate::experiment`]'s runner, the one `sweep` uses, two runs at a time on two
 //! cores); each DQN evaluated on the same test episodes as the baselines; every point pooled
 //! over the deployments with 95 % intervals and paired verdicts; the `lambda = 25` policy of
-//! deployment 0 quantised to an int8 model blob ([`crate::export::export`]); recharge missions
-//! of the int8 policy exactly as `firmware-sim run --model` flies them, beside the f32 blob and
+//! deployment 0 quantised to an integer model blob ([`crate::export::export`], 16x8 by
+//! default); recharge missions of that blob exactly as `firmware-sim run --model` flies them,
+//! beside the f32 blob and
 //! the baselines; then the figures (trajectories, metrics vs `lambda` and the achievable
 //! region with error bars, learning curves), `results.md` and `results.json`.
 //!
@@ -133,12 +134,16 @@ pub struct Plan {
     pub heldout_every: u64,
     /// ...over this many episodes.
     pub heldout_episodes: u32,
-    /// Mission length of the int8 mission (slots).
+    /// Mission length of the recharge missions (slots).
     pub mission_slots: u32,
-    /// Calibration episodes of the int8 export.
+    /// Calibration episodes of the integer export.
     pub calib_episodes: u32,
-    /// Episodes of the int8-vs-float agreement check.
+    /// Episodes of the integer-vs-float agreement check.
     pub agreement_episodes: u32,
+    /// Recharge missions of the agreement check (at most 5, from `missions`).
+    pub agreement_missions: u32,
+    /// Integer scheme of the exported blob.
+    pub scheme: crate::quant::Scheme,
     /// Hidden widths (`None`: the trainer's default, the paper's).
     pub hidden: Option<Vec<usize>>,
     /// DQN settings that replace the trainer's defaults (written to `dqn_overrides.json`).
@@ -258,6 +263,8 @@ impl Plan {
             mission_slots: mission,
             calib_episodes: calib,
             agreement_episodes: agree,
+            agreement_missions: missions.min(5),
+            scheme: crate::quant::QuantConfig::default().scheme,
             hidden,
             dqn_overrides: over,
             variants,
@@ -286,13 +293,17 @@ impl Plan {
             self.runs() as f64 * f64::from(self.eval_episodes) * (20.0 * 2.0 / 12_000.0 + 0.080)
                 / self.jobs as f64
                 + f64::from(self.missions) * 8.5 / self.jobs as f64;
-        let export =
-            f64::from(self.calib_episodes + 3 * self.agreement_episodes) * 110.0 / 20_000.0;
+        // Both schemes against the reference and the written one against the trained
+        // weights: 3 x 3 passes over the test and perturbed episodes, 3 x 2 over the
+        // missions (~4000 decisions each).
+        let export = f64::from(self.calib_episodes + 9 * self.agreement_episodes) * 110.0
+            / 20_000.0
+            + f64::from(6 * self.agreement_missions) * 4000.0 / 20_000.0;
         rounds * per_run + eval + export + 10.0
     }
 }
 
-/// Results of the int8 missions and their references.
+/// Results of the integer blob's missions and their references.
 #[derive(Clone, Debug, Serialize)]
 pub struct MissionResults {
     /// Mission length (slots).
@@ -303,9 +314,9 @@ pub struct MissionResults {
     pub lambda: f32,
     /// Base seed of the test stream.
     pub seed: u64,
-    /// int8 blob, f32 blob, then the baselines (intervals over missions).
+    /// Integer blob, f32 blob, then the baselines (intervals over missions).
     pub results: Vec<PolicyResult>,
-    /// The int8 policy against each other policy, paired over the missions.
+    /// The integer policy against each other policy, paired over the missions.
     pub comparisons: Vec<Comparison>,
 }
 
@@ -348,7 +359,7 @@ pub struct Timings {
     pub training_s: f64,
     /// DQN evaluations.
     pub dqn_eval_s: f64,
-    /// int8 export and agreement check.
+    /// Integer export and agreement check.
     pub export_s: f64,
     /// Missions.
     pub mission_s: f64,
@@ -508,16 +519,17 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         ));
     }
 
-    // 5. int8 export of deployment 0's lambda = 25 policy.
+    // 5. Integer export of deployment 0's lambda = 25 policy.
     ctx.step(format!(
-        "int8 export of the λ = {} policy",
+        "integer export of the λ = {} policy",
         plan.export_lambda
     ));
     let t = Instant::now();
     let (export_run, exported) = export_policy(&ctx, base)?;
     times.export_s = t.elapsed().as_secs_f64();
 
-    // 6. The int8 missions (as firmware-sim flies them), with the f32 blob and the baselines.
+    // 6. The integer blob's missions (as firmware-sim flies them), with the f32 blob and the
+    // baselines.
     ctx.step(format!(
         "{} recharge missions of T = {} slots per policy",
         plan.missions, plan.mission_slots
@@ -788,7 +800,7 @@ fn evaluate_dqns(
     Ok(())
 }
 
-/// Step 5: the int8 export of the export lambda's policy; its run folder and the outcome.
+/// Step 5: the integer export of the export lambda's policy; its run folder and the outcome.
 fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile) -> Result<(PathBuf, ExportOutcome)> {
     let (o, plan) = (ctx.o, ctx.plan);
     let (u0, k0) = plan.variants[0];
@@ -809,6 +821,10 @@ fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile) -> Result<(PathBuf, ExportO
             calib_epsilon: export::DEFAULT_CALIB_EPSILON,
             calib_starts: plan.starts,
             eval_episodes: plan.agreement_episodes,
+            mission_episodes: plan.agreement_missions,
+            mission_slots: plan.mission_slots,
+            scheme: plan.scheme,
+            reference: export::Reference::Grid,
             lambda: plan.export_lambda,
             seed: o.seed,
             rust: false,
@@ -816,19 +832,22 @@ fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile) -> Result<(PathBuf, ExportO
     )?;
     let a = &exported.agreement;
     ctx.log(format!(
-        "  int8 blob {} bytes; {:.2}% of {} decisions agree with float; age {:.3} vs {:.3}, power {:.4} vs {:.4} mW",
+        "  {} blob {} bytes; {:.2}% of {} test decisions and {:.2}% of {} mission decisions agree with the f32 reference; mission age {:.3} vs {:.3}, power {:.4} vs {:.4} mW",
+        a.scheme,
         exported.blob_len,
-        100.0 * a.agreement,
-        a.decisions,
-        a.int8_age,
-        a.float_age,
-        a.int8_power_mw,
-        a.float_power_mw
+        100.0 * a.test.agreement,
+        a.test.decisions,
+        100.0 * a.missions.agreement,
+        a.missions.decisions,
+        a.missions.int_age,
+        a.missions.float_age,
+        a.missions.int_power_mw,
+        a.missions.float_power_mw,
     ));
     Ok((export_run, exported))
 }
 
-/// Step 6: `plan.missions` recharge missions of the int8 blob (as `firmware-sim run --model`
+/// Step 6: `plan.missions` recharge missions of the integer blob (as `firmware-sim run --model`
 /// flies each), of the f32 blob and of each baseline, on the same test episodes.
 fn missions(
     ctx: &Ctx<'_>,
@@ -854,16 +873,18 @@ fn missions(
             .pop()
             .context("no mission result")?;
         r.policy = match spec {
-            PolicySpec::Blob(p) if p == &exported.blob_path => "dqn-int8".into(),
+            PolicySpec::Blob(p) if p == &exported.blob_path => {
+                format!("dqn-{}", exported.agreement.scheme)
+            }
             PolicySpec::Blob(_) => "dqn-f32".into(),
             s => s.name(),
         };
         Ok(r)
     })?;
     let mut comparisons = Vec::new();
-    if let Some(int8) = results.first() {
+    if let Some(int) = results.first() {
         for other in results.iter().skip(1) {
-            comparisons.push(Comparison::of(int8, other).map_err(anyhow::Error::msg)?);
+            comparisons.push(Comparison::of(int, other).map_err(anyhow::Error::msg)?);
         }
     }
     Ok(MissionResults {

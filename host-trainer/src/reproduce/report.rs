@@ -33,7 +33,7 @@ pub struct Report<'a> {
     pub points: &'a [PointResult],
     /// The points pooled over the deployments: the figures the report leads with.
     pub pooled: &'a [PointResult],
-    /// The int8 export and its agreement with the float network.
+    /// The integer export and its agreement with the float network.
     pub export: &'a ExportOutcome,
     /// The recharge missions.
     pub mission: &'a MissionResults,
@@ -149,7 +149,7 @@ pub(super) fn results_md(r: &Report<'_>) -> String {
     md_scenario(r, &mut s);
     md_policies(r, &mut s);
     md_training(r, &mut s);
-    md_int8_mission(r, &mut s);
+    md_integer_mission(r, &mut s);
     md_appendix(r, &mut s);
     s
 }
@@ -354,46 +354,64 @@ fn md_training(r: &Report<'_>, s: &mut String) {
     s.push('\n');
 }
 
-/// int8 against float, and the recharge missions.
-fn md_int8_mission(r: &Report<'_>, s: &mut String) {
+/// The integer networks against float, and the recharge missions.
+fn md_integer_mission(r: &Report<'_>, s: &mut String) {
     let o_seed = r.seed;
     let plan = r.plan;
     let ex = r.export;
     let mission = r.mission;
-    // int8.
-    let a = &ex.agreement;
+    // Integer vs float, both schemes.
     s.push_str(&format!(
-        "## int8 vs float (λ = {} policy)\n\n`{}`: {} bytes ({} parameters, {:.3} bytes/parameter), calibrated on {} observations of {} episodes (float policy, random legal action w.p. {}); agreement over {} random-start paper test episodes (test stream of seed {}).\n\n| network | ergodic age (slots) | power (mW) |\n|---|---|---|\n| DQN float | {} | {} |\n| DQN int8 | {} | {} |\n\nint8 picks the float network's action in {:.2}% of {} decisions; age {:+.2}% (paired int8 − float {}, {}), power {:+.2}% (paired {}, {}). On held-out perturbed trajectories (random legal action w.p. {}): {:.2}% of {} decisions.\n\n",
+        "## Integer network vs float (λ = {} policy)\n\n`{}`: {} bytes ({} parameters, {:.3} bytes/parameter), scheme {}, calibrated on {} observations of {} episodes (float policy, random legal action w.p. {}). Both schemes are measured on the same random-start test episodes (test stream of seed {}): {} paper-mode episodes and {} recharge missions of {} slots; the written blob is the first row. A near tie is a decision whose top-two float Q gap is below the integer network's error on that difference (99th percentile); regret is the float Q lost by the integer action.\n\n| scheme | episodes | decisions agree | near ties | agree outside near ties | regret mean / max | integer age | float age | integer power (mW) | float power (mW) |\n|---|---|---|---|---|---|---|---|---|---|\n",
         plan.export_lambda,
         ex.blob_path.file_name().and_then(|f| f.to_str()).unwrap_or(""),
         ex.blob_len,
         ex.params,
         ex.blob_len as f64 / ex.params.max(1) as f64,
+        ex.agreement.scheme,
         ex.report.calibration_len,
         plan.calib_episodes,
         export::DEFAULT_CALIB_EPSILON,
-        plan.agreement_episodes,
         o_seed,
-        pm(a.float_age, a.ci95[0], 4),
-        pm(a.float_power_mw, a.ci95[2], 5),
-        pm(a.int8_age, a.ci95[1], 4),
-        pm(a.int8_power_mw, a.ci95[3], 5),
-        100.0 * a.agreement,
-        a.decisions,
-        100.0 * a.rel_delta_age,
-        a.paired[0].diff.show(4),
-        if a.paired[0].significant { "significant at 5 %" } else { "not significant" },
-        100.0 * a.rel_delta_power,
-        a.paired[1].diff.show(5),
-        if a.paired[1].significant { "significant at 5 %" } else { "not significant" },
+        ex.agreement.test.episodes,
+        ex.agreement.missions.episodes,
+        ex.agreement.missions.mission_slots.unwrap_or(0),
+    ));
+    for a in [&ex.agreement, &ex.other_scheme] {
+        for (what, c) in [("paper", &a.test), ("missions", &a.missions)] {
+            s.push_str(&format!(
+                "| {} | {what} | {:.2}% of {} | {:.2}% | {:.2}% | {:.1e} / {:.1e} | {} | {} | {} | {} |\n",
+                a.scheme,
+                100.0 * c.agreement,
+                c.decisions,
+                100.0 * c.near_tie_share,
+                100.0 * c.decisive_agreement,
+                c.mean_regret,
+                c.max_regret,
+                pm(c.int_age, c.ci95[1], 4),
+                pm(c.float_age, c.ci95[0], 4),
+                pm(c.int_power_mw, c.ci95[3], 5),
+                pm(c.float_power_mw, c.ci95[2], 5),
+            ));
+        }
+    }
+    let m = &ex.agreement.missions;
+    s.push_str(&format!(
+        "\nIn missions the written blob's age differs from float by {:+.2}% (paired {}, {}), its power by {:+.2}% (paired {}, {}). On held-out perturbed trajectories (random legal action w.p. {}): {:.2}% of {} decisions agree.\n\n",
+        100.0 * m.rel_delta_age,
+        m.paired[0].diff.show(4),
+        if m.paired[0].significant { "significant at 5 %" } else { "not significant" },
+        100.0 * m.rel_delta_power,
+        m.paired[1].diff.show(5),
+        if m.paired[1].significant { "significant at 5 %" } else { "not significant" },
         export::PERTURBED_EPSILON,
-        100.0 * a.perturbed_agreement,
-        a.perturbed_decisions
+        100.0 * ex.agreement.perturbed_agreement,
+        ex.agreement.perturbed_decisions
     ));
 
     // Mission.
     s.push_str(&format!(
-        "## Recharge missions of the int8 policy (firmware-sim equivalent)\n\n{} missions per policy on deployment 0, mission mode, T = {} slots, λ = {}, test episodes 0..{} (base seed {}, random starts): UAVs that run low are flown home by the shield, recharge and take off again; ages carry over. Mission i of the int8 row is what `firmware-sim run --model {} --mission-slots {} --lambda {} --seed {} --episode i` reports (same world, policy and loop). Intervals are over missions.\n\n| policy | ergodic age (slots) | power (mW) | reward/mission | slots | kJ/update | recharges per UAV (all missions) |\n|---|---|---|---|---|---|---|\n",
+        "## Recharge missions of the flashed policy (firmware-sim equivalent)\n\n{} missions per policy on deployment 0, mission mode, T = {} slots, λ = {}, test episodes 0..{} (base seed {}, random starts): UAVs that run low are flown home by the shield, recharge and take off again; ages carry over. Mission i of the first row (the integer blob) is what `firmware-sim run --model {} --mission-slots {} --lambda {} --seed {} --episode i` reports (same world, policy and loop). Intervals are over missions.\n\n| policy | ergodic age (slots) | power (mW) | reward/mission | slots | kJ/update | recharges per UAV (all missions) |\n|---|---|---|---|---|---|---|\n",
         mission.missions,
         mission.mission_slots,
         mission.lambda,
@@ -406,7 +424,9 @@ fn md_int8_mission(r: &Report<'_>, s: &mut String) {
     ));
     for r in &mission.results {
         let name = match r.policy.as_str() {
-            "dqn-int8" => "DQN int8 (flight controller)".to_string(),
+            p @ ("dqn-int8" | "dqn-16x8") => {
+                format!("DQN {} (flight controller)", p.trim_start_matches("dqn-"))
+            }
             "dqn-f32" => "DQN f32 blob".to_string(),
             p => display_name(p),
         };
@@ -420,7 +440,7 @@ fn md_int8_mission(r: &Report<'_>, s: &mut String) {
             r.recharges
         ));
     }
-    s.push_str("\nThe int8 policy against each (paired over the same missions):\n\n| vs | Δage | Δpower (mW) | verdict |\n|---|---|---|---|\n");
+    s.push_str("\nThe flashed policy against each (paired over the same missions):\n\n| vs | Δage | Δpower (mW) | verdict |\n|---|---|---|---|\n");
     for c in &mission.comparisons {
         s.push_str(&format!(
             "| {} | {} | {} | {} |\n",
@@ -469,7 +489,7 @@ fn md_appendix(r: &Report<'_>, s: &mut String) {
 
     // Times.
     s.push_str(&format!(
-        "## Wall times\n\n| step | s |\n|---|---|\n| scenario | {:.1} |\n| baselines | {:.1} |\n| training ({} runs, {} at a time) | {:.1} |\n| DQN evaluation | {:.1} |\n| int8 export + agreement | {:.1} |\n| missions | {:.1} |\n| figures + report | {:.1} |\n| **total** | **{:.1}** |\n\n",
+        "## Wall times\n\n| step | s |\n|---|---|\n| scenario | {:.1} |\n| baselines | {:.1} |\n| training ({} runs, {} at a time) | {:.1} |\n| DQN evaluation | {:.1} |\n| integer export + agreement | {:.1} |\n| missions | {:.1} |\n| figures + report | {:.1} |\n| **total** | **{:.1}** |\n\n",
         t.scenario_s, t.baselines_s, plan.runs(), plan.jobs, t.training_s, t.dqn_eval_s, t.export_s, t.mission_s, t.report_s, t.total_s
     ));
 

@@ -1,11 +1,11 @@
 //! The model blob: the flashable, versioned, zero-copy network artefact (docs/DESIGN.md §6).
 //!
-//! # Layout (format version 2)
+//! # Layout (format version 3)
 //!
 //! ```text
 //! offset  size  field
 //! 0       4     magic b"UAVQ"
-//! 4       2     format version, u16 little-endian (= 2)
+//! 4       2     format version, u16 little-endian (= 3)
 //! 6       ..    postcard(Header)                     fingerprint, kind, layer count, scales
 //! ..      ..    postcard(LayerRecord) x n_layers     dims, then four borrowed byte slices
 //! len-4   4     CRC-32/IEEE of bytes [0, len-4), u32 little-endian
@@ -19,13 +19,17 @@
 //! | kind | `weights` | `bias` | `multiplier` | `shift` |
 //! |---|---|---|---|---|
 //! | F32 | `out*in` f32 `[out][in]` | `out` f32 | empty | empty |
-//! | Int8 | `out*in` i8 `[out][in]` | `out` i32 (accumulator scale) | `out` i32 Q31 | `out` i8 |
+//! | Int8, Int16x8 | `out*in` i8 `[out][in]` | `out` i32 (accumulator scale) | `out` i32 Q31 | `out` i8 |
 //!
-//! The header's `input_steps` (Int8: one byte per observation feature, the feature's codes
-//! per unit; F32: empty) is borrowed the same way. Version 2 (this one) has int8
-//! activations with zero point -128 and per-feature input steps; version 1 had zero-point-0
-//! activations in [0, 127] and one input scale, and is refused as
-//! [`BlobError::UnsupportedVersion`] (re-export the checkpoint).
+//! The header's `input_steps` (Int8 and Int16x8: one byte per observation feature, the
+//! feature's codes per unit, times 128 for 16x8; F32: empty) is borrowed the same way.
+//!
+//! Versions: 3 (this one) added the 16x8 kind ([`ModelKind::Int16x8`]: int8 weights, 16-bit
+//! activations with zero point 0). Version 2 had int8 activations with zero point -128 and
+//! per-feature input steps (as the Int8 kind still does); version 1 zero-point-0
+//! activations in [0, 127] and one input scale. Older and newer blobs are refused as
+//! [`BlobError::UnsupportedVersion`], whose message says which (re-export the checkpoint
+//! with this build's `host-trainer export`).
 //!
 //! [`Blob::parse`] checks, in order: magic, version, length, CRC, postcard decoding, layer
 //! count, trailing bytes, each layer's capacity, byte lengths and quantisation parameters,
@@ -41,13 +45,15 @@ use core::fmt;
 use serde::{Deserialize, Serialize};
 
 use crate::deployment::Deployment;
-use crate::nn::{LayerF32View, LayerI8View, MlpF32View, MlpI8View, Network, NnError, MAX_LAYERS};
+use crate::nn::{
+    Code, LayerF32View, LayerQView, MlpF32View, MlpQView, Network, NnError, MAX_LAYERS,
+};
 
 /// The first four bytes of every blob.
 pub const MAGIC: [u8; 4] = *b"UAVQ";
 
 /// The format version this crate reads and writes.
-pub const VERSION: u16 = 2;
+pub const VERSION: u16 = 3;
 
 /// Bytes before the postcard payload: magic and version.
 const PREFIX_LEN: usize = 6;
@@ -97,8 +103,22 @@ impl Deployment {
 pub enum ModelKind {
     /// f32 weights and biases ([`MlpF32View`]).
     F32,
-    /// int8 weights, i32 biases, fixed-point requantisation ([`MlpI8View`]).
+    /// int8 weights, i32 biases, fixed-point requantisation, int8 activations
+    /// ([`MlpI8View`]).
     Int8,
+    /// The same with 16-bit activations, zero point 0 ([`crate::nn::MlpI16x8View`]).
+    Int16x8,
+}
+
+impl ModelKind {
+    /// The name the tools print and `--scheme` takes: `f32`, `int8`, `16x8`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::F32 => "f32",
+            ModelKind::Int8 => "int8",
+            ModelKind::Int16x8 => "16x8",
+        }
+    }
 }
 
 /// The fixed part of the payload, right after magic and version.
@@ -186,12 +206,14 @@ impl fmt::Display for BlobError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             BlobError::BadMagic => f.write_str("bad magic (not a UAVQ model blob)"),
-            BlobError::UnsupportedVersion(v) => {
-                write!(
-                    f,
-                    "unsupported blob format version {v} (expected {VERSION})"
-                )
-            }
+            BlobError::UnsupportedVersion(v) if *v < VERSION => write!(
+                f,
+                "blob format version {v} is older than this build's {VERSION}: re-export the checkpoint with this build's `host-trainer export`"
+            ),
+            BlobError::UnsupportedVersion(v) => write!(
+                f,
+                "blob format version {v} is newer than this build's {VERSION}: update the software that reads it"
+            ),
             BlobError::Truncated => f.write_str("blob truncated"),
             BlobError::ChecksumMismatch => f.write_str("blob CRC-32 mismatch"),
             BlobError::Malformed => f.write_str("blob payload malformed"),
@@ -359,28 +381,35 @@ fn build_network<'a>(
                 .ok_or(BlobError::CapacityExceeded)?;
             Ok(Network::F32(MlpF32View::new(layers)?))
         }
-        ModelKind::Int8 => {
-            let mut layers = [LayerI8View::EMPTY; MAX_LAYERS];
-            for (slot, r) in layers.iter_mut().zip(records) {
-                *slot = LayerI8View::new(
-                    r.in_dim.into(),
-                    r.out_dim.into(),
-                    r.weights,
-                    r.bias,
-                    r.multiplier,
-                    r.shift,
-                )?;
-            }
-            let layers = layers
-                .get(..records.len())
-                .ok_or(BlobError::CapacityExceeded)?;
-            Ok(Network::Int8(MlpI8View::new(
-                layers,
-                header.input_steps,
-                header.output_scale,
-            )?))
-        }
+        ModelKind::Int8 => Ok(Network::Int8(integer_network::<i8>(header, records)?)),
+        ModelKind::Int16x8 => Ok(Network::Int16x8(integer_network::<i16>(header, records)?)),
     }
+}
+
+/// The integer network of scheme `C` from decoded records.
+fn integer_network<'a, C: Code>(
+    header: &Header<'a>,
+    records: &[LayerRecord<'a>],
+) -> Result<MlpQView<'a, C>, BlobError> {
+    let mut layers = [LayerQView::<C>::EMPTY; MAX_LAYERS];
+    for (slot, r) in layers.iter_mut().zip(records) {
+        *slot = LayerQView::new(
+            r.in_dim.into(),
+            r.out_dim.into(),
+            r.weights,
+            r.bias,
+            r.multiplier,
+            r.shift,
+        )?;
+    }
+    let layers = layers
+        .get(..records.len())
+        .ok_or(BlobError::CapacityExceeded)?;
+    Ok(MlpQView::new(
+        layers,
+        header.input_steps,
+        header.output_scale,
+    )?)
 }
 
 /// What to write into a blob: the emitting side (smoltcp's `Repr`). [`BlobRepr::emit`]

@@ -137,7 +137,7 @@ fn small_f32_blob() -> Vec<u8> {
 fn test_emit_layout() {
     let b = small_i8_blob();
     assert_eq!(&b[..4], b"UAVQ");
-    assert_eq!(&b[4..6], &[2, 0]);
+    assert_eq!(&b[4..6], &[3, 0]);
     // Fingerprint: grid_n 11, devices 100, uavs 2, clusters 25, obs 4, actions 2,
     // preset_hash 0xDEADBEEF as a 5-byte varint; kind Int8 = variant 1; n_layers 2;
     // output_scale 0.25 as f32 LE; input_steps: length 4, then the bytes.
@@ -182,6 +182,43 @@ fn test_round_trip_i8() {
     assert_eq!(emit(&i8_repr(&i8_records(&n))), bytes);
 }
 
+/// The same records as a 16x8 blob: kind variant 2, the 16x8 network (the tiny int8 net's
+/// weights, now read against 16-bit codes), zero copy, and emitted back byte for byte.
+#[test]
+fn test_round_trip_16x8() {
+    let n = i8_net();
+    let records = i8_records(&n);
+    let repr = BlobRepr {
+        kind: ModelKind::Int16x8,
+        ..i8_repr(&records)
+    };
+    let bytes = emit(&repr);
+    let blob = Blob::parse(&bytes).unwrap();
+    assert_eq!(blob.kind(), ModelKind::Int16x8);
+    assert_eq!(blob.kind().name(), "16x8");
+    let Network::Int16x8(mlp) = blob.network() else {
+        panic!("kind")
+    };
+    assert_eq!(blob.network().scheme(), "16x8");
+    assert!(bytes
+        .as_ptr_range()
+        .contains(&mlp.layers()[0].weights().as_ptr()));
+    // The observation is coded 128 per step, with no zero point.
+    let mut x = [0i16; 4];
+    mlp.quantize_obs(&OBS, &mut x).unwrap();
+    for ((&c, &o), &k) in x.iter().zip(&OBS).zip(&STEPS) {
+        assert_eq!(c, crate::nn::quantize_input_i16(o, f32::from(k)));
+    }
+    assert!(blob.network().decide(&OBS, |_| true).unwrap().is_some());
+    // The kind byte is the only difference from the int8 blob before the layers.
+    let i8b = small_i8_blob();
+    assert_eq!(bytes.len(), i8b.len());
+    let differ: Vec<usize> = (0..bytes.len() - 4)
+        .filter(|&i| bytes[i] != i8b[i])
+        .collect();
+    assert_eq!(differ, [6 + 11]);
+}
+
 #[test]
 fn test_round_trip_f32() {
     let bytes = small_f32_blob();
@@ -201,17 +238,22 @@ fn test_header_errors() {
     let good = small_i8_blob();
     assert_eq!(Blob::parse(&[]), Err(BlobError::Truncated));
     assert_eq!(Blob::parse(b"UAV"), Err(BlobError::Truncated));
-    assert_eq!(Blob::parse(b"UAVX\x02\x00"), Err(BlobError::BadMagic));
-    assert_eq!(Blob::parse(b"UAVQ\x02"), Err(BlobError::Truncated));
+    assert_eq!(Blob::parse(b"UAVX\x03\x00"), Err(BlobError::BadMagic));
+    assert_eq!(Blob::parse(b"UAVQ\x03"), Err(BlobError::Truncated));
     assert_eq!(
-        Blob::parse(b"UAVQ\x03\x00rest"),
-        Err(BlobError::UnsupportedVersion(3))
+        Blob::parse(b"UAVQ\x04\x00rest"),
+        Err(BlobError::UnsupportedVersion(4))
     );
-    // Version 1 (zero-point-0 activations) is refused, not misread.
-    let mut v1 = good.clone();
-    v1[4] = 1;
-    assert_eq!(Blob::parse(&v1), Err(BlobError::UnsupportedVersion(1)));
-    assert_eq!(Blob::parse(b"UAVQ\x02\x00abc"), Err(BlobError::Truncated));
+    // Versions 1 (zero-point-0 activations) and 2 (no 16x8 kind) are refused, not misread.
+    for old in [1u8, 2] {
+        let mut v = good.clone();
+        v[4] = old;
+        assert_eq!(
+            Blob::parse(&v),
+            Err(BlobError::UnsupportedVersion(u16::from(old)))
+        );
+    }
+    assert_eq!(Blob::parse(b"UAVQ\x03\x00abc"), Err(BlobError::Truncated));
     let mut bad = good.clone();
     bad[0] = b'X';
     assert_eq!(Blob::parse(&bad), Err(BlobError::BadMagic));
@@ -222,7 +264,7 @@ fn test_header_errors() {
     bad[20] ^= 0x40;
     assert_eq!(Blob::parse(&bad), Err(BlobError::ChecksumMismatch));
     // A valid CRC over an empty payload.
-    let mut empty = b"UAVQ\x02\x00".to_vec();
+    let mut empty = b"UAVQ\x03\x00".to_vec();
     let crc = crc32(&empty);
     empty.extend(crc.to_le_bytes());
     assert_eq!(Blob::parse(&empty), Err(BlobError::Truncated));
@@ -492,8 +534,15 @@ fn test_error_display() {
     use std::string::ToString;
     assert_eq!(
         BlobError::UnsupportedVersion(7).to_string(),
-        "unsupported blob format version 7 (expected 2)"
+        "blob format version 7 is newer than this build's 3: update the software that reads it"
     );
+    // An older blob is refused by name, with what to do.
+    let old = BlobError::UnsupportedVersion(2).to_string();
+    assert!(
+        old.starts_with("blob format version 2 is older than this build's 3"),
+        "{old}"
+    );
+    assert!(old.contains("re-export"), "{old}");
     let e: &dyn core::error::Error = &BlobError::ScenarioMismatch;
     assert!(e.to_string().contains("scenario"));
     assert_eq!(BlobError::from(NnError::NoLayers), BlobError::ShapeMismatch);

@@ -6,9 +6,10 @@
 //! - [`MlpF32View`]: the f32 reference. Weights row-major `[out][in]` as little-endian f32
 //!   bytes, biases little-endian f32. Only IEEE basic operations in a fixed order, so x86-64
 //!   and a Cortex-M4F compute the same bits.
-//! - [`MlpI8View`]: integer-only inference. Per-output-channel symmetric int8 weights, i32
-//!   biases in accumulator scale, fixed-point requantisation between layers; the only float
-//!   operation is quantising the observation.
+//! - [`MlpI8View`] and [`MlpI16x8View`]: integer-only inference. Per-output-channel
+//!   symmetric int8 weights, i32 biases in accumulator scale, fixed-point requantisation
+//!   between layers; int8 activations (zero point -128) or 16-bit ones (the 16x8 scheme,
+//!   128 times finer); the only float operation is quantising the observation.
 //!
 //! Both views borrow their bytes (a model runs straight from flash), are validated once when
 //! built, and keep their activations in two stack arrays of [`MAX_WIDTH`]. Nothing here
@@ -21,8 +22,10 @@ mod int8;
 pub use argmax::{masked_argmax_f32, masked_argmax_i32};
 pub use float::{dot_f32, LayerF32View, MlpF32View};
 pub use int8::{
-    dot_i8, quantize_input, requantize, requantize_i32, requantize_relu_i8, Int8, LayerI8View,
-    MlpI8View, ACT_ZERO_POINT, SHIFT_MAX, SHIFT_MIN,
+    dot_i16, dot_i8, quantize_input, quantize_input_code, quantize_input_i16, requantize,
+    requantize_i32, requantize_relu, requantize_relu_i8, Code, Int8, LayerI16View, LayerI8View,
+    LayerQView, MlpI16x8View, MlpI8View, MlpQView, ACT16_MAX, ACT_ZERO_POINT, MAX_IN_16X8,
+    SHIFT_MAX, SHIFT_MIN,
 };
 
 use core::fmt;
@@ -89,6 +92,8 @@ pub enum Network<'a> {
     F32(MlpF32View<'a>),
     /// The integer-only int8 network.
     Int8(MlpI8View<'a>),
+    /// The integer-only 16x8 network (int8 weights, 16-bit activations).
+    Int16x8(MlpI16x8View<'a>),
 }
 
 impl<'a> Network<'a> {
@@ -97,6 +102,7 @@ impl<'a> Network<'a> {
         match self {
             Network::F32(n) => n.input_dim(),
             Network::Int8(n) => n.input_dim(),
+            Network::Int16x8(n) => n.input_dim(),
         }
     }
 
@@ -105,6 +111,7 @@ impl<'a> Network<'a> {
         match self {
             Network::F32(n) => n.output_dim(),
             Network::Int8(n) => n.output_dim(),
+            Network::Int16x8(n) => n.output_dim(),
         }
     }
 
@@ -113,12 +120,13 @@ impl<'a> Network<'a> {
         match self {
             Network::F32(n) => n.forward(obs, q_out),
             Network::Int8(n) => n.q_values_f32(obs, q_out),
+            Network::Int16x8(n) => n.q_values_f32(obs, q_out),
         }
     }
 
     /// The action with the highest Q-value among those `legal` accepts (ties to the lowest
     /// index), or `Ok(None)` when no action is legal. The int8 network decides on its
-    /// integer Q-values.
+    /// integer Q-values (so does the 16x8 one).
     pub fn decide(
         &self,
         obs: &[f32],
@@ -127,6 +135,7 @@ impl<'a> Network<'a> {
         match self {
             Network::F32(n) => n.decide(obs, legal),
             Network::Int8(n) => n.decide(obs, legal),
+            Network::Int16x8(n) => n.decide(obs, legal),
         }
     }
 }
@@ -140,6 +149,57 @@ impl<'a> From<MlpF32View<'a>> for Network<'a> {
 impl<'a> From<MlpI8View<'a>> for Network<'a> {
     fn from(n: MlpI8View<'a>) -> Self {
         Network::Int8(n)
+    }
+}
+
+impl<'a> From<MlpI16x8View<'a>> for Network<'a> {
+    fn from(n: MlpI16x8View<'a>) -> Self {
+        Network::Int16x8(n)
+    }
+}
+
+impl Network<'_> {
+    /// Number of layers (hidden plus output).
+    pub fn n_layers(&self) -> usize {
+        match self {
+            Network::F32(n) => n.layers().len(),
+            Network::Int8(n) => n.layers().len(),
+            Network::Int16x8(n) => n.layers().len(),
+        }
+    }
+
+    /// `(in, out)` of layer `i`, input first; `None` past the last.
+    pub fn layer_dims(&self, i: usize) -> Option<(usize, usize)> {
+        match self {
+            Network::F32(n) => n.layers().get(i).map(|l| (l.in_dim(), l.out_dim())),
+            Network::Int8(n) => n.layers().get(i).map(|l| (l.in_dim(), l.out_dim())),
+            Network::Int16x8(n) => n.layers().get(i).map(|l| (l.in_dim(), l.out_dim())),
+        }
+    }
+
+    /// Multiply-accumulates per forward pass, `sum in * out`.
+    pub fn macs(&self) -> usize {
+        (0..self.n_layers())
+            .filter_map(|i| self.layer_dims(i))
+            .map(|(i, o)| i * o)
+            .sum()
+    }
+
+    /// Weights plus biases.
+    pub fn params(&self) -> usize {
+        (0..self.n_layers())
+            .filter_map(|i| self.layer_dims(i))
+            .map(|(i, o)| i * o + o)
+            .sum()
+    }
+
+    /// The scheme's name: `f32`, `int8` or `16x8`.
+    pub fn scheme(&self) -> &'static str {
+        match self {
+            Network::F32(_) => "f32",
+            Network::Int8(_) => <i8 as Code>::SCHEME,
+            Network::Int16x8(_) => <i16 as Code>::SCHEME,
+        }
     }
 }
 

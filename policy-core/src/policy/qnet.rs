@@ -41,6 +41,7 @@ impl Policy for QNetPolicy<'_> {
         match self.net {
             Network::F32(_) => "dqn",
             Network::Int8(_) => "dqn-int8",
+            Network::Int16x8(_) => "dqn-16x8",
         }
     }
 

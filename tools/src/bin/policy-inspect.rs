@@ -4,7 +4,6 @@
 use std::process::ExitCode;
 
 use policy_core::blob::{crc32, Blob, BlobError, ModelKind, MAGIC, VERSION};
-use policy_core::nn::Network;
 
 const USAGE: &str = "usage: policy-inspect POLICY.bin\n\nPrints the header, layer dimensions, scenario fingerprint, CRC status and size of a\nmodel blob written by `host-trainer export`, or explains what is wrong with the file.";
 
@@ -95,7 +94,8 @@ fn print_blob(blob: &Blob<'_>, bytes: &[u8]) {
     let fp = blob.fingerprint();
     let kind = match blob.kind() {
         ModelKind::F32 => "f32 (reference)",
-        ModelKind::Int8 => "int8 (integer-only hidden layers)",
+        ModelKind::Int8 => "int8 (integer-only hidden layers, int8 activations)",
+        ModelKind::Int16x8 => "16x8 (integer-only hidden layers, int8 weights, 16-bit activations)",
     };
     println!("format       UAVQ version {VERSION}");
     println!("kind         {kind}");
@@ -104,9 +104,13 @@ fn print_blob(blob: &Blob<'_>, bytes: &[u8]) {
         "fingerprint  grid {}x{}, K = {} devices, U = {} UAVs, L = {} clusters, obs {} -> actions {}, scenario hash {:08x}",
         fp.grid_n, fp.grid_n, fp.devices, fp.uavs, fp.clusters, fp.obs_dim, fp.n_actions, fp.preset_hash
     );
-    if matches!(blob.kind(), ModelKind::Int8) {
+    if blob.kind() != ModelKind::F32 {
+        let (times, zero) = match blob.kind() {
+            ModelKind::Int16x8 => (" x 128", "0"),
+            _ => ("", "-128"),
+        };
         println!(
-            "input        {} codes per unit of each feature (zero point -128)",
+            "input        {}{times} codes per unit of each feature (zero point {zero})",
             steps_summary(h.input_steps)
         );
         println!(
@@ -114,22 +118,11 @@ fn print_blob(blob: &Blob<'_>, bytes: &[u8]) {
             h.output_scale
         );
     }
-    let mut params = 0usize;
-    let mut dims = Vec::new();
-    match blob.network() {
-        Network::F32(n) => {
-            for l in n.layers() {
-                params += l.in_dim() * l.out_dim() + l.out_dim();
-                dims.push((l.in_dim(), l.out_dim()));
-            }
-        }
-        Network::Int8(n) => {
-            for l in n.layers() {
-                params += l.in_dim() * l.out_dim() + l.out_dim();
-                dims.push((l.in_dim(), l.out_dim()));
-            }
-        }
-    }
+    let net = blob.network();
+    let params = net.params();
+    let dims: Vec<(usize, usize)> = (0..net.n_layers())
+        .filter_map(|i| net.layer_dims(i))
+        .collect();
     println!("layers       {}", dims.len());
     for (i, (a, b)) in dims.iter().enumerate() {
         let act = if i + 1 == dims.len() {

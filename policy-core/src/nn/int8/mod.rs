@@ -1,21 +1,31 @@
-//! Integer-only int8 inference.
+//! Integer-only inference with int8 weights: two activation schemes.
 //!
-//! Quantisation scheme (all constants folded on the host, see `quant.rs`):
+//! Quantisation scheme (all constants folded on the host, see host-trainer's `quant`):
 //!
-//! - Weights: per-output-channel symmetric int8, `w ≈ s_w[o] * w_q`, row-major `[out][in]`.
-//! - Activations: int8 with zero point [`ACT_ZERO_POINT`] (-128), so the 256 codes cover
-//!   the non-negative range: `x ≈ s * (x_q + 128)`. The observation (features in [0, 1])
-//!   is quantised per feature by [`quantize_input`], the only float operation: feature `i`
-//!   has `steps[i]` (1..=255) codes per unit, `x_q = round(x * steps[i]) - 128`. A feature
-//!   that is an integer over a denominator up to 255 (a cell index, a battery level, an age,
-//!   a flag) is then represented exactly. Hidden activations follow a ReLU, so the
-//!   requantised value is clamped to `[0, 255]` and offset to `[-128, 127]`.
+//! - Weights (both schemes): per-output-channel symmetric int8, `w ≈ s_w[o] * w_q`,
+//!   row-major `[out][in]`.
+//! - Activations, by scheme ([`Code`]):
+//!   - **int8** (`i8` codes): zero point [`ACT_ZERO_POINT`] (-128), so the 256 codes cover
+//!     the non-negative range: `x ≈ s * (x_q + 128)`.
+//!   - **16x8** (`i16` codes): zero point 0 and codes `0..=32767`, `x ≈ s * x_q`: 128 times
+//!     finer than int8 (the TFLite / CMSIS-NN 16x8 scheme, with the sign bit unused because
+//!     every activation follows a ReLU). With `|w_q| <= 128`, `x_q <= 32767` and at most
+//!     [`MAX_IN_16X8`] inputs, every dot product is exact in i32.
+//! - The observation (features in [0, 1]) is quantised per feature by [`quantize_input`] /
+//!   [`quantize_input_i16`], the only float operation: feature `i` has `steps[i]` (1..=255)
+//!   codes per unit in int8, `128 * steps[i]` in 16x8. A feature that is an integer over a
+//!   denominator up to 255 (a cell index, a battery level, an age, a flag) is then
+//!   represented exactly. Hidden activations follow a ReLU, so the requantised value is
+//!   clamped to `[0, max]` (255 or 32767) and offset by the zero point.
 //! - Accumulator: `acc[o] = b_q[o] + sum_i w_q[o][i] * x_q[i]` in i32, with the bias in
-//!   accumulator scale and the zero point's term `128 * sum_i w_q[o][i]` folded into it.
+//!   accumulator scale and (int8) the zero point's term `128 * sum_i w_q[o][i]` folded in.
 //! - Requantisation: `round(acc * m * 2^-(31 + shift))` with a Q31 mantissa `m` and a shift
 //!   per output channel ([`requantize`], TFLite's single-rounding form with an i64 product).
 //!   Hidden layers clamp it as above (the ReLU); the output layer saturates it to i32 on
 //!   one scale common to all actions, so the masked argmax compares integers.
+//!
+//! One generic implementation ([`LayerQView`], [`MlpQView`]) serves both schemes; the
+//! aliases [`LayerI8View`] / [`MlpI8View`] and [`LayerI16View`] / [`MlpI16x8View`] name them.
 
 #[cfg(policy_core_dsp)]
 #[allow(unsafe_code)]
@@ -24,6 +34,8 @@ mod portable;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 #[allow(unsafe_code)]
 mod x86;
+
+use core::marker::PhantomData;
 
 use super::{
     check_chain, check_dims, check_len, masked_argmax_i32, rows, words, NnError, MAX_LAYERS,
@@ -36,11 +48,17 @@ pub const SHIFT_MIN: i8 = -30;
 pub const SHIFT_MAX: i8 = 31;
 /// Zero point of every int8 activation (observation and hidden layers): code -128 is 0.
 pub const ACT_ZERO_POINT: i32 = -128;
+/// Largest code of a 16x8 activation (zero point 0): 2^15 - 1.
+pub const ACT16_MAX: i32 = 32_767;
+/// Most inputs a 16x8 layer may have: `512 * 128 * 32767 < 2^31`, so its dot products are
+/// exact in i32 whatever the build's `MAX_WIDTH`.
+pub const MAX_IN_16X8: usize = 512;
 
 mod sealed {
     pub trait Sealed {}
     impl Sealed for i8 {}
     impl Sealed for u8 {}
+    impl Sealed for i16 {}
 }
 
 /// An int8 weight as stored: `i8`, or its two's-complement byte (`u8`), which is what a
@@ -64,10 +82,98 @@ impl Int8 for u8 {
     }
 }
 
+/// An activation code of one integer scheme: `i8` (int8, zero point -128) or `i16` (16x8,
+/// zero point 0). Sealed: the two schemes are the only ones, and each brings its kernels.
+pub trait Code: Copy + Default + PartialEq + core::fmt::Debug + sealed::Sealed + 'static {
+    /// The scheme's name as the blob and the tools print it (`int8`, `16x8`).
+    const SCHEME: &'static str;
+    /// The code of the real value 0.
+    const ZERO_POINT: i32;
+    /// Largest activation value (`code - ZERO_POINT`): 255 or 32767.
+    const MAX_VALUE: i32;
+    /// Input codes per unit for each input step: 1 (int8) or 128 (16x8).
+    const INPUT_FACTOR: f32;
+    /// Most inputs a layer may have (the i32 accumulator stays exact).
+    const MAX_IN: usize;
+    /// The code of an activation value, clamped to `[0, MAX_VALUE]`.
+    fn from_value(v: i64) -> Self;
+    /// The activation value of a code, `code - ZERO_POINT`.
+    fn value(self) -> i32;
+    /// `sum_i w[i] * x[i]` over the common length, in i32 (exact for valid layers).
+    fn dot<W: Int8>(w: &[W], x: &[Self]) -> i32;
+    /// `acc[o] = dot(w[o], x)` with the x86-64 AVX2 kernel; false if the CPU lacks AVX2.
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    fn dots_x86(w: &[u8], n: usize, x: &[Self], acc: &mut [i32; MAX_WIDTH]) -> bool;
+    /// The dot products of the two rows `pair[..n]`, `pair[n..2n]` with `x` (DSP kernel).
+    #[cfg(policy_core_dsp)]
+    fn dot2(pair: &[u8], n: usize, x: &[Self]) -> (i32, i32);
+}
+
+impl Code for i8 {
+    const SCHEME: &'static str = "int8";
+    const ZERO_POINT: i32 = ACT_ZERO_POINT;
+    const MAX_VALUE: i32 = 255;
+    const INPUT_FACTOR: f32 = 1.0;
+    const MAX_IN: usize = 1 << 17;
+    #[inline(always)]
+    fn from_value(v: i64) -> Self {
+        // clamp(0, 255) - 128 is in [-128, 127].
+        (v.clamp(0, 255) as i32 + ACT_ZERO_POINT) as i8
+    }
+    #[inline(always)]
+    fn value(self) -> i32 {
+        i32::from(self) - ACT_ZERO_POINT
+    }
+    #[inline(always)]
+    fn dot<W: Int8>(w: &[W], x: &[Self]) -> i32 {
+        dot_i8(w, x)
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[inline(always)]
+    fn dots_x86(w: &[u8], n: usize, x: &[Self], acc: &mut [i32; MAX_WIDTH]) -> bool {
+        x86::dots_i8(w, n, x, acc)
+    }
+    #[cfg(policy_core_dsp)]
+    #[inline(always)]
+    fn dot2(pair: &[u8], n: usize, x: &[Self]) -> (i32, i32) {
+        dsp::dot2_i8(pair, n, x)
+    }
+}
+
+impl Code for i16 {
+    const SCHEME: &'static str = "16x8";
+    const ZERO_POINT: i32 = 0;
+    const MAX_VALUE: i32 = ACT16_MAX;
+    const INPUT_FACTOR: f32 = 128.0;
+    const MAX_IN: usize = MAX_IN_16X8;
+    #[inline(always)]
+    fn from_value(v: i64) -> Self {
+        v.clamp(0, i64::from(ACT16_MAX)) as i16
+    }
+    #[inline(always)]
+    fn value(self) -> i32 {
+        i32::from(self)
+    }
+    #[inline(always)]
+    fn dot<W: Int8>(w: &[W], x: &[Self]) -> i32 {
+        dot_i16(w, x)
+    }
+    #[cfg(all(feature = "std", target_arch = "x86_64"))]
+    #[inline(always)]
+    fn dots_x86(w: &[u8], n: usize, x: &[Self], acc: &mut [i32; MAX_WIDTH]) -> bool {
+        x86::dots_i16(w, n, x, acc)
+    }
+    #[cfg(policy_core_dsp)]
+    #[inline(always)]
+    fn dot2(pair: &[u8], n: usize, x: &[Self]) -> (i32, i32) {
+        dsp::dot2_i16(pair, n, x)
+    }
+}
+
 /// `sum_i w[i] * x[i]` over `min(w.len(), x.len())` terms, in i32 (wrapping; it cannot
 /// overflow below 2^17 terms, far above [`MAX_WIDTH`]).
 ///
-/// The one inner kernel of the int8 network. Each product of two int8 values fits an i16;
+/// The inner kernel of the int8 network. Each product of two int8 values fits an i16;
 /// blocks of 32 are summed in i32, which x86-64 vectorises (`pmaddwd`-style widening
 /// multiply-add). On ARMv7E-M (`cfg(policy_core_dsp)`, set by `build.rs` for
 /// `thumbv7em-*`) the body is the DSP kernel `dsp::dot_i8` (`SXTB16` + `SMLAD`, two
@@ -82,6 +188,23 @@ pub fn dot_i8<W: Int8>(w: &[W], x: &[i8]) -> i32 {
     #[cfg(not(policy_core_dsp))]
     {
         portable::dot_i8(w, x)
+    }
+}
+
+/// `sum_i w[i] * x[i]` of int8 weights and 16-bit activations over `min(w.len(), x.len())`
+/// terms, in i32 (wrapping; exact for activations in `0..=32767` and up to
+/// [`MAX_IN_16X8`] terms). The inner kernel of the 16x8 network: portable, AVX2 on x86-64
+/// (`vpmaddwd` on the activations as they are) and `SXTB16` + `PKHBT`/`PKHTB` + `SMLAD` on
+/// ARMv7E-M. Every body gives the same result for every input.
+#[inline]
+pub fn dot_i16<W: Int8>(w: &[W], x: &[i16]) -> i32 {
+    #[cfg(policy_core_dsp)]
+    {
+        dsp::dot_i16(w, x)
+    }
+    #[cfg(not(policy_core_dsp))]
+    {
+        portable::dot_i16(w, x)
     }
 }
 
@@ -101,17 +224,23 @@ pub fn requantize(acc: i32, multiplier: i32, shift: i8) -> i64 {
     ((prod >> (total - 1)) + 1) >> 1
 }
 
-/// [`requantize`] clamped to `[0, 255]` and offset by [`ACT_ZERO_POINT`]: a hidden
-/// layer's int8 activation after its ReLU.
+/// [`requantize`] clamped to `[0, C::MAX_VALUE]` and offset by the zero point: a hidden
+/// layer's activation code after its ReLU.
 #[inline(always)]
-pub fn requantize_relu_i8(acc: i32, multiplier: i32, shift: i8) -> i8 {
+pub fn requantize_relu<C: Code>(acc: i32, multiplier: i32, shift: i8) -> C {
     // A product <= 0 requantises to <= 0, which the ReLU clamps to 0 (about half the
     // channels of a hidden layer).
     if acc == 0 || (acc < 0) != (multiplier < 0) {
-        return i8::MIN;
+        return C::from_value(0);
     }
-    let v = requantize_fast(acc, multiplier, shift).clamp(0, 255) + i64::from(ACT_ZERO_POINT);
-    i8::try_from(v).unwrap_or(i8::MAX)
+    C::from_value(requantize_fast(acc, multiplier, shift))
+}
+
+/// [`requantize_relu`] for the int8 scheme: clamped to `[0, 255]`, offset by
+/// [`ACT_ZERO_POINT`].
+#[inline(always)]
+pub fn requantize_relu_i8(acc: i32, multiplier: i32, shift: i8) -> i8 {
+    requantize_relu::<i8>(acc, multiplier, shift)
 }
 
 /// [`requantize`] with the usual case in 32-bit arithmetic: for a total shift of 33 or more
@@ -137,50 +266,86 @@ pub fn requantize_i32(acc: i32, multiplier: i32, shift: i8) -> i32 {
     i32::try_from(v).unwrap_or(0)
 }
 
-/// One observation feature to int8: `x * steps` rounded to nearest (ties to even),
-/// clamped to `[0, 255]`, offset by [`ACT_ZERO_POINT`]; NaN gives 0 (code -128).
+/// `x * codes` rounded to nearest (ties to even) and clamped to `[0, max]`; NaN gives 0.
 ///
 /// One f32 multiply, compares, and an add/subtract of `1.5 * 2^23` that rounds to an
 /// integer under IEEE round-to-nearest-even: the same bits on every target, soft-float
-/// included.
+/// included (exact for results below 2^22).
 #[inline(always)]
-pub fn quantize_input(x: f32, steps: f32) -> i8 {
+fn round_code(x: f32, codes: f32, max: f32) -> i32 {
     const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23
-    let v = x * steps;
+    let v = x * codes;
     // Constant, ordered bounds: `clamp` cannot panic here.
-    let c = if v.is_nan() { 0.0 } else { v.clamp(0.0, 255.0) };
+    let c = if v.is_nan() { 0.0 } else { v.clamp(0.0, max) };
     // `as` from f32 saturates and is exact here: (c + ROUND) - ROUND is an integer in
-    // [0, 255], so the difference to 128 fits an i8.
-    (((c + ROUND) - ROUND) as i32 + ACT_ZERO_POINT) as i8
+    // [0, max].
+    ((c + ROUND) - ROUND) as i32
 }
 
-/// One fully connected int8 layer over borrowed bytes.
+/// One observation feature to int8: `x * steps` rounded to nearest (ties to even),
+/// clamped to `[0, 255]`, offset by [`ACT_ZERO_POINT`]; NaN gives 0 (code -128).
+#[inline(always)]
+pub fn quantize_input(x: f32, steps: f32) -> i8 {
+    // round_code is in [0, 255], so the difference to 128 fits an i8.
+    (round_code(x, steps, 255.0) + ACT_ZERO_POINT) as i8
+}
+
+/// One observation feature to a 16x8 code: `x * 128 * steps` rounded to nearest (ties to
+/// even), clamped to `[0, 32767]`; NaN gives 0. `128 * steps` is exact in f32, so a feature
+/// that is an integer over `steps` is coded exactly, 128 codes per step.
+#[inline(always)]
+pub fn quantize_input_i16(x: f32, steps: f32) -> i16 {
+    // round_code is in [0, 32767].
+    round_code(x, steps * 128.0, ACT16_MAX as f32) as i16
+}
+
+/// One observation feature as scheme `C` codes it ([`quantize_input`] or
+/// [`quantize_input_i16`]).
+#[inline(always)]
+pub fn quantize_input_code<C: Code>(x: f32, steps: f32) -> C {
+    C::from_value(i64::from(round_code(
+        x,
+        steps * C::INPUT_FACTOR,
+        C::MAX_VALUE as f32,
+    )))
+}
+
+/// One fully connected layer with int8 weights over borrowed bytes, reading activation
+/// codes `C` (see [`Code`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct LayerI8View<'a> {
+pub struct LayerQView<'a, C: Code> {
     in_dim: usize,
     out_dim: usize,
     weights: &'a [u8],
     bias: &'a [u8],
     multiplier: &'a [u8],
     shift: &'a [u8],
+    code: PhantomData<C>,
 }
 
-impl<'a> LayerI8View<'a> {
+/// A layer of the int8 scheme.
+pub type LayerI8View<'a> = LayerQView<'a, i8>;
+/// A layer of the 16x8 scheme.
+pub type LayerI16View<'a> = LayerQView<'a, i16>;
+
+impl<'a, C: Code> LayerQView<'a, C> {
     /// A zero-sized placeholder (fills unused slots of a network).
-    pub const EMPTY: LayerI8View<'static> = LayerI8View {
+    pub const EMPTY: LayerQView<'static, C> = LayerQView {
         in_dim: 0,
         out_dim: 0,
         weights: &[],
         bias: &[],
         multiplier: &[],
         shift: &[],
+        code: PhantomData,
     };
 
     /// Checks and wraps a layer. `weights`: `out_dim * in_dim` int8 bytes, row-major
     /// `[out][in]`; `bias`: `out_dim` little-endian i32 in accumulator scale; `multiplier`:
     /// `out_dim` little-endian i32 Q31 mantissas, each `>= 0`; `shift`: `out_dim` i8 bytes,
-    /// each in [`SHIFT_MIN`]..=[`SHIFT_MAX`].
+    /// each in [`SHIFT_MIN`]..=[`SHIFT_MAX`]. A 16x8 layer has at most [`MAX_IN_16X8`]
+    /// inputs ([`NnError::CapacityExceeded`]).
     pub fn new(
         in_dim: usize,
         out_dim: usize,
@@ -190,6 +355,9 @@ impl<'a> LayerI8View<'a> {
         shift: &'a [u8],
     ) -> Result<Self, NnError> {
         check_dims(in_dim, out_dim)?;
+        if in_dim > C::MAX_IN {
+            return Err(NnError::CapacityExceeded);
+        }
         check_len(weights, in_dim * out_dim, 1)?;
         check_len(bias, out_dim, 4)?;
         check_len(multiplier, out_dim, 4)?;
@@ -204,13 +372,14 @@ impl<'a> LayerI8View<'a> {
         {
             return Err(NnError::BadQuantParam);
         }
-        Ok(LayerI8View {
+        Ok(LayerQView {
             in_dim,
             out_dim,
             weights,
             bias,
             multiplier,
             shift,
+            code: PhantomData,
         })
     }
 
@@ -246,21 +415,21 @@ impl<'a> LayerI8View<'a> {
 
     /// Accumulator of output channel `o`: `b_q[o] + dot(w_q[o], x)` (saturating add).
     /// `None` if `o >= out_dim`.
-    pub fn accumulator(&self, x: &[i8], o: usize) -> Option<i32> {
+    pub fn accumulator(&self, x: &[C], o: usize) -> Option<i32> {
         let row = rows(self.weights, self.in_dim).nth(o)?;
         let b = i32::from_le_bytes(words(self.bias).nth(o)?);
-        Some(b.saturating_add(dot_i8(row, x)))
+        Some(b.saturating_add(C::dot(row, x)))
     }
 
-    /// A hidden layer: `y[o] = requantize_relu_i8(acc[o], m[o], shift[o])`.
-    pub fn forward_hidden(&self, x: &[i8], y: &mut [i8]) -> Result<(), NnError> {
+    /// A hidden layer: `y[o] = requantize_relu(acc[o], m[o], shift[o])`.
+    pub fn forward_hidden(&self, x: &[C], y: &mut [C]) -> Result<(), NnError> {
         self.check_io(x.len(), y.len())?;
         self.run_hidden(x, y);
         Ok(())
     }
 
     /// The output layer: `y[o] = requantize_i32(acc[o], m[o], shift[o])`.
-    pub fn forward_output(&self, x: &[i8], y: &mut [i32]) -> Result<(), NnError> {
+    pub fn forward_output(&self, x: &[C], y: &mut [i32]) -> Result<(), NnError> {
         self.check_io(x.len(), y.len())?;
         self.run_output(x, y);
         Ok(())
@@ -276,18 +445,18 @@ impl<'a> LayerI8View<'a> {
         Ok(())
     }
 
-    /// `acc[o] = dot_i8(w_q[o], x)` for every output channel (bias not yet added). One
+    /// `acc[o] = dot(w_q[o], x)` for every output channel (bias not yet added). One
     /// tight loop of kernel calls, then one of requantisation: faster than interleaving
     /// (on x86-64; the DSP build interleaves, two channels at a time).
     #[cfg(not(policy_core_dsp))]
     #[inline(always)]
-    fn dots(&self, x: &[i8], acc: &mut [i32; MAX_WIDTH]) {
+    fn dots(&self, x: &[C], acc: &mut [i32; MAX_WIDTH]) {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
-        if x86::dots(self.weights, self.in_dim, x, acc) {
+        if C::dots_x86(self.weights, self.in_dim, x, acc) {
             return;
         }
         for (a, row) in acc.iter_mut().zip(rows(self.weights, self.in_dim)) {
-            *a = dot_i8(row, x);
+            *a = C::dot(row, x);
         }
     }
 
@@ -309,17 +478,17 @@ impl<'a> LayerI8View<'a> {
 
     #[cfg(not(policy_core_dsp))]
     #[inline]
-    fn run_hidden(&self, x: &[i8], y: &mut [i8]) {
+    fn run_hidden(&self, x: &[C], y: &mut [C]) {
         let mut acc = [0i32; MAX_WIDTH];
         self.dots(x, &mut acc);
         for ((yo, &a), (b, m, s)) in y.iter_mut().zip(acc.iter()).zip(self.params()) {
-            *yo = requantize_relu_i8(b.saturating_add(a), m, s);
+            *yo = requantize_relu::<C>(b.saturating_add(a), m, s);
         }
     }
 
     #[cfg(not(policy_core_dsp))]
     #[inline]
-    fn run_output(&self, x: &[i8], y: &mut [i32]) {
+    fn run_output(&self, x: &[C], y: &mut [i32]) {
         let mut acc = [0i32; MAX_WIDTH];
         self.dots(x, &mut acc);
         for ((yo, &a), (b, m, s)) in y.iter_mut().zip(acc.iter()).zip(self.params()) {
@@ -331,22 +500,22 @@ impl<'a> LayerI8View<'a> {
     /// (2 KiB less stack, no clearing it per layer). Same values as the two-pass form.
     #[cfg(policy_core_dsp)]
     #[inline]
-    fn run_hidden(&self, x: &[i8], y: &mut [i8]) {
-        self.each_acc(x, y, requantize_relu_i8);
+    fn run_hidden(&self, x: &[C], y: &mut [C]) {
+        self.each_acc(x, y, requantize_relu::<C>);
     }
 
-    /// See the `policy_core_dsp` [`LayerI8View::run_hidden`].
+    /// See the `policy_core_dsp` [`LayerQView::run_hidden`].
     #[cfg(policy_core_dsp)]
     #[inline]
-    fn run_output(&self, x: &[i8], y: &mut [i32]) {
+    fn run_output(&self, x: &[C], y: &mut [i32]) {
         self.each_acc(x, y, requantize_i32);
     }
 
     /// `y[o] = f(b[o] + dot(w[o], x), m[o], shift[o])`, two channels per pass over `x`
-    /// ([`dsp::dot2_i8`]), then a last odd channel.
+    /// ([`Code::dot2`]), then a last odd channel.
     #[cfg(policy_core_dsp)]
     #[inline(always)]
-    fn each_acc<T>(&self, x: &[i8], y: &mut [T], f: impl Fn(i32, i32, i8) -> T) {
+    fn each_acc<T>(&self, x: &[C], y: &mut [T], f: impl Fn(i32, i32, i8) -> T) {
         let n = self.in_dim;
         let mut params = self.params();
         let mut ys = y.iter_mut();
@@ -357,35 +526,40 @@ impl<'a> LayerI8View<'a> {
         };
         let pairs = self.out_dim / 2;
         for pair in rows(self.weights, 2 * n).take(pairs) {
-            let (d0, d1) = dsp::dot2_i8(pair, n, x);
+            let (d0, d1) = C::dot2(pair, n, x);
             put(d0);
             put(d1);
         }
         if self.out_dim % 2 == 1 {
             let last = self.weights.get(2 * pairs * n..).unwrap_or(&[]);
-            put(dot_i8(last, x));
+            put(C::dot(last, x));
         }
     }
 }
 
-/// An int8 multilayer perceptron: integer-only hidden layers (ReLU as a clamp), i32
-/// Q-values on one common scale.
+/// A multilayer perceptron with int8 weights and activation codes `C`: integer-only hidden
+/// layers (ReLU as a clamp), i32 Q-values on one common scale.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct MlpI8View<'a> {
-    layers: [LayerI8View<'a>; MAX_LAYERS],
+pub struct MlpQView<'a, C: Code> {
+    layers: [LayerQView<'a, C>; MAX_LAYERS],
     n_layers: usize,
     input_steps: &'a [u8],
     output_scale: f32,
 }
 
-impl<'a> MlpI8View<'a> {
+/// The int8 network: int8 weights, int8 activations (zero point -128).
+pub type MlpI8View<'a> = MlpQView<'a, i8>;
+/// The 16x8 network: int8 weights, 16-bit activations (zero point 0).
+pub type MlpI16x8View<'a> = MlpQView<'a, i16>;
+
+impl<'a, C: Code> MlpQView<'a, C> {
     /// Checks the layer count (1..=[`MAX_LAYERS`]), that the widths chain, that
     /// `input_steps` has one non-zero byte per input feature (codes per unit of the feature,
     /// see [`quantize_input`]) and that `output_scale` (the real value of one step of the
     /// i32 Q-values, for diagnostics: the decision never uses it) is finite and positive.
     pub fn new(
-        layers: &[LayerI8View<'a>],
+        layers: &[LayerQView<'a, C>],
         input_steps: &'a [u8],
         output_scale: f32,
     ) -> Result<Self, NnError> {
@@ -397,11 +571,11 @@ impl<'a> MlpI8View<'a> {
         if input_steps.contains(&0) || !(output_scale.is_finite() && output_scale > 0.0) {
             return Err(NnError::BadQuantParam);
         }
-        let mut slots = [LayerI8View::EMPTY; MAX_LAYERS];
+        let mut slots = [LayerQView::<C>::EMPTY; MAX_LAYERS];
         for (s, l) in slots.iter_mut().zip(layers) {
             *s = *l;
         }
-        Ok(MlpI8View {
+        Ok(MlpQView {
             layers: slots,
             n_layers: layers.len(),
             input_steps,
@@ -410,7 +584,7 @@ impl<'a> MlpI8View<'a> {
     }
 
     /// The layers, input first.
-    pub fn layers(&self) -> &[LayerI8View<'a>] {
+    pub fn layers(&self) -> &[LayerQView<'a, C>] {
         self.layers.get(..self.n_layers).unwrap_or(&[])
     }
 
@@ -424,8 +598,8 @@ impl<'a> MlpI8View<'a> {
         self.layers().last().map_or(0, |l| l.out_dim)
     }
 
-    /// Codes per unit of each observation feature (feature `i` has the scale
-    /// `1 / input_steps()[i]`).
+    /// Codes per unit of each observation feature, per [`Code::INPUT_FACTOR`] (feature `i`
+    /// has the scale `1 / (input_steps()[i] * INPUT_FACTOR)`).
     pub fn input_steps(&self) -> &'a [u8] {
         self.input_steps
     }
@@ -436,7 +610,7 @@ impl<'a> MlpI8View<'a> {
     }
 
     /// The quantised observation (`obs.len()` = `x.len()` = `input_dim`).
-    pub fn quantize_obs(&self, obs: &[f32], x: &mut [i8]) -> Result<(), NnError> {
+    pub fn quantize_obs(&self, obs: &[f32], x: &mut [C]) -> Result<(), NnError> {
         if obs.len() != self.input_dim() {
             return Err(NnError::InputLength);
         }
@@ -444,7 +618,7 @@ impl<'a> MlpI8View<'a> {
             return Err(NnError::OutputLength);
         }
         for ((d, &o), &k) in x.iter_mut().zip(obs).zip(self.input_steps) {
-            *d = quantize_input(o, f32::from(k));
+            *d = quantize_input_code::<C>(o, f32::from(k));
         }
         Ok(())
     }
@@ -454,8 +628,8 @@ impl<'a> MlpI8View<'a> {
         if q_out.len() != self.output_dim() {
             return Err(NnError::OutputLength);
         }
-        let mut p = [0i8; MAX_WIDTH];
-        let mut q = [0i8; MAX_WIDTH];
+        let mut p = [C::default(); MAX_WIDTH];
+        let mut q = [C::default(); MAX_WIDTH];
         let x0 = p.get_mut(..obs.len()).ok_or(NnError::InputLength)?;
         self.quantize_obs(obs, x0)?;
         let last = self.n_layers.saturating_sub(1);
@@ -478,7 +652,7 @@ impl<'a> MlpI8View<'a> {
     }
 
     /// Approximate f32 Q-values (`q_i32 * output_scale`), for diagnostics and comparison with
-    /// the f32 network; decisions use [`MlpI8View::decide`].
+    /// the f32 network; decisions use [`MlpQView::decide`].
     pub fn q_values_f32(&self, obs: &[f32], q_out: &mut [f32]) -> Result<(), NnError> {
         let mut q = [0i32; MAX_WIDTH];
         let qi = q.get_mut(..q_out.len()).ok_or(NnError::OutputLength)?;
@@ -490,7 +664,7 @@ impl<'a> MlpI8View<'a> {
     }
 
     /// The highest-Q legal action on the integer Q-values (see [`masked_argmax_i32`]).
-    // Not inlined: the f32 and int8 paths' buffers then never share one frame (the stack
+    // Not inlined: the f32 and integer paths' buffers then never share one frame (the stack
     // high-water mark is the larger of the two, not their sum).
     #[inline(never)]
     pub fn decide(

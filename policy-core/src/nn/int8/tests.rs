@@ -43,7 +43,7 @@ fn test_avx2_layer_kernel_equals_portable() {
             x.fill(-128);
         }
         let mut acc = [0i32; MAX_WIDTH];
-        if !x86::dots(&w, n, &x, &mut acc) {
+        if !x86::dots_i8(&w, n, &x, &mut acc) {
             // No AVX2 on this CPU: the portable kernel is the only one.
             let var = "POLICY_CORE_AVX2_REQUIRED";
             assert!(
@@ -312,4 +312,175 @@ fn test_mlp_tiny() {
         MlpI8View::new(&[l1, l1], &steps, 1.0),
         Err(NnError::ShapeMismatch)
     );
+}
+
+// ---- The 16x8 scheme ----
+
+#[test]
+fn test_dot_i16_extremes_and_lengths() {
+    assert_eq!(dot_i16::<i8>(&[], &[]), 0);
+    assert_eq!(
+        dot_i16(&[1i8, -2, 3], &[4i16, 5, 32767]),
+        4 - 10 + 3 * 32767
+    );
+    assert_eq!(dot_i16(&[0xffu8, 0x80], &[3i16, 1]), -3 - 128);
+    // The worst case of the widest 16x8 layer is exact in i32: 512 * (-128) * 32767.
+    let w = [-128i8; MAX_IN_16X8];
+    let x = [ACT16_MAX as i16; MAX_IN_16X8];
+    assert_eq!(
+        i64::from(dot_i16(&w, &x)),
+        -(MAX_IN_16X8 as i64) * 128 * i64::from(ACT16_MAX)
+    );
+    for n in [1usize, 3, 4, 5, 15, 16, 17, 31, 33, 64, 65, 130] {
+        let w: Vec<i8> = (0..n).map(|i| (i as i32 * 37 % 255 - 127) as i8).collect();
+        let x: Vec<i16> = (0..n).map(|i| (i as i32 * 9173 % 32768) as i16).collect();
+        let naive: i64 = w
+            .iter()
+            .zip(&x)
+            .map(|(&a, &b)| i64::from(a) * i64::from(b))
+            .sum();
+        assert_eq!(i64::from(dot_i16(&w, &x)), naive, "n = {n}");
+        assert_eq!(portable::dot_i16(&w, &x), dot_i16(&w, &x), "n = {n}");
+    }
+}
+
+/// The AVX2 16x8 layer kernel equals the portable one (skipped, said so, without AVX2).
+#[cfg(all(feature = "std", target_arch = "x86_64"))]
+#[test]
+fn test_avx2_16x8_kernel_equals_portable() {
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut next = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    for n in [1usize, 15, 16, 17, 31, 32, 33, 57, 64, 130, MAX_IN_16X8] {
+        let out = 7;
+        let mut w: Vec<u8> = (0..n * out).map(|_| (next() >> 24) as u8).collect();
+        let mut x: Vec<i16> = (0..n).map(|_| ((next() >> 20) & 0x7fff) as i16).collect();
+        if n == MAX_IN_16X8 {
+            w.fill(0x80);
+            x.fill(ACT16_MAX as i16);
+        }
+        let mut acc = [0i32; MAX_WIDTH];
+        if !x86::dots_i16(&w, n, &x, &mut acc) {
+            use std::io::Write as _;
+            let _ = writeln!(
+                std::io::stderr().lock(),
+                "SKIPPED: test_avx2_16x8_kernel_equals_portable because the CPU has no AVX2"
+            );
+            return;
+        }
+        for (o, row) in w.chunks(n).enumerate() {
+            assert_eq!(acc[o], portable::dot_i16(row, &x), "n {n} row {o}");
+        }
+    }
+}
+
+#[test]
+fn test_quantize_input_i16() {
+    assert_eq!(quantize_input_i16(0.0, 255.0), 0);
+    assert_eq!(quantize_input_i16(1.0, 255.0), 255 * 128);
+    assert_eq!(quantize_input_i16(2.0, 255.0), ACT16_MAX as i16); // clamp
+    assert_eq!(quantize_input_i16(-1.0, 255.0), 0);
+    assert_eq!(quantize_input_i16(f32::NAN, 255.0), 0);
+    assert_eq!(quantize_input_i16(f32::INFINITY, 1.0), ACT16_MAX as i16);
+    // 128 codes per step: finer than int8 between the steps.
+    assert_eq!(quantize_input_i16(0.5 / 255.0, 255.0), 64);
+    // A feature k / d comes back as exactly 128 k, for every d <= 255.
+    for d in 1..=255u16 {
+        for k in 0..=d {
+            let x = f32::from(k) / f32::from(d);
+            let q = quantize_input_i16(x, f32::from(d));
+            assert_eq!(i32::from(q), 128 * i32::from(k), "{k} / {d}");
+        }
+    }
+    // The generic form is each scheme's own.
+    for x in [0.0f32, 0.1, 0.37, 0.5, 0.999, 1.0, 3.0, f32::NAN] {
+        assert_eq!(
+            quantize_input_code::<i8>(x, 200.0),
+            quantize_input(x, 200.0)
+        );
+        assert_eq!(
+            quantize_input_code::<i16>(x, 200.0),
+            quantize_input_i16(x, 200.0)
+        );
+    }
+}
+
+#[test]
+fn test_requantize_relu_16x8() {
+    assert_eq!(requantize_relu::<i16>(0, 1 << 30, 0), 0);
+    assert_eq!(requantize_relu::<i16>(-5, 1 << 30, 0), 0);
+    assert_eq!(requantize_relu::<i16>(3, 1 << 30, 0), 2); // 1.5 -> 2
+    assert_eq!(requantize_relu::<i16>(65_534, 1 << 30, 0), ACT16_MAX as i16);
+    assert_eq!(
+        requantize_relu::<i16>(1 << 20, 1 << 30, 0),
+        ACT16_MAX as i16
+    ); // clamp
+    assert_eq!(requantize_relu::<i16>(1000, 1 << 30, 2), 125); // 1000 / 8
+}
+
+/// The int8 fixture run as 16x8: the same weights on codes 128 times finer give the same
+/// accumulators times 128 (inputs without the zero point), and the layer refuses widths
+/// above [`MAX_IN_16X8`].
+#[test]
+fn test_layer_16x8() {
+    let f = fixture();
+    let l = LayerI16View::new(4, 3, &f.w, &f.b, &f.m, &f.s).unwrap();
+    let x: [i16; 4] = [100, 2000, 0, 32767];
+    // Rows [1, -2, 3, 127], [-127, 0, 5, -1], [10, 20, 30, 40]; dots: 100 - 4000 + 0 +
+    // 127 * 32767 = 4157509; -12700 + 0 + 0 - 32767 = -45467; 1000 + 40000 + 0 + 40 * 32767
+    // = 1351680; plus b = [3, 100, 1000].
+    assert_eq!(l.accumulator(&x, 0), Some(4_157_512));
+    assert_eq!(l.accumulator(&x, 1), Some(-45_367));
+    assert_eq!(l.accumulator(&x, 2), Some(1_352_680));
+    let mut h = [0i16; 3];
+    l.forward_hidden(&x, &mut h).unwrap();
+    // 4157512 / 8 = 519689 -> clamp 32767; ReLU 0; 1352680 -> clamp.
+    assert_eq!(h, [32767, 0, 32767]);
+    let mut q = [0i32; 3];
+    l.forward_output(&x, &mut q).unwrap();
+    assert_eq!(q, [519_689, -45_367, 1_352_680]);
+    let wide = vec![0u8; MAX_IN_16X8 + 1];
+    let one = le(&[0]);
+    let m1 = le(&[1 << 30]);
+    if MAX_IN_16X8 < MAX_WIDTH {
+        assert_eq!(
+            LayerI16View::new(MAX_IN_16X8 + 1, 1, &wide, &one, &m1, &[0]),
+            Err(NnError::CapacityExceeded)
+        );
+    }
+    assert!(LayerI16View::new(MAX_IN_16X8, 1, &wide[1..], &one, &m1, &[0]).is_ok());
+}
+
+/// A 16x8 network end to end: observation codes 128 per step, hidden ReLU clamp, i32 out.
+#[test]
+fn test_mlp_16x8_tiny() {
+    // 2 -> 2 -> 1: W1 = [[1, 0], [0, -1]], W2 = [[1, 2]], unit multipliers.
+    let w1 = i8b(&[1, 0, 0, -1]);
+    let b1 = le(&[0, 1000]);
+    let m = le(&[1 << 30, 1 << 30]);
+    let s = i8b(&[-1, -1]);
+    let l1 = LayerI16View::new(2, 2, &w1, &b1, &m, &s).unwrap();
+    let w2 = i8b(&[1, 2]);
+    let (b2, m2, s2) = (le(&[7]), le(&[1 << 30]), i8b(&[-1]));
+    let l2 = LayerI16View::new(2, 1, &w2, &b2, &m2, &s2).unwrap();
+    let steps = [4u8, 2];
+    let net = MlpI16x8View::new(&[l1, l2], &steps, 0.5).unwrap();
+    // obs [0.75, 0.5] -> codes [3 * 128, 1 * 128] = [384, 128].
+    let mut x = [0i16; 2];
+    net.quantize_obs(&[0.75, 0.5], &mut x).unwrap();
+    assert_eq!(x, [384, 128]);
+    // h = [384, 1000 - 128 = 872]; q = 384 + 1744 + 7 = 2135.
+    let mut q = [0i32; 1];
+    net.forward(&[0.75, 0.5], &mut q).unwrap();
+    assert_eq!(q, [2135]);
+    let mut qf = [0.0f32; 1];
+    net.q_values_f32(&[0.75, 0.5], &mut qf).unwrap();
+    assert_eq!(qf, [1067.5]);
+    let n: crate::nn::Network = net.into();
+    assert_eq!(n.scheme(), "16x8");
+    assert_eq!(n.decide(&[0.75, 0.5], |_| true), Ok(Some(0)));
 }
