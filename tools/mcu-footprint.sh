@@ -7,27 +7,30 @@
 #
 #   default        the image as the suite builds it (baselines + the committed int8 fixture,
 #                  hidden 32,32): every policy;
-#   paper          + the paper-size int8 network (57-64-128-256-128-128-130), policy=dqn;
-#   compact        + a compact int8 network (hidden 128,128), policy=dqn;
-#   small          + a small int8 network (hidden 64,64), policy=dqn (against the compact
+#   paper-S        + the paper-size network (57-64-128-256-128-128-130) of scheme S, policy=dqn;
+#   compact-S      + a compact network (hidden 128,128), policy=dqn;
+#   small-S        + a small network (hidden 64,64), policy=dqn (against the compact
 #                  targets: the network that fits a 64 KiB flash part);
-#   *-dqn-only     the same without the baselines (--no-default-features): the flight image.
+#   *-dqn-only     the same without the baselines (--no-default-features): the flight image;
 #
-# The two network blobs are `host-trainer export` files for the image's scenario
+# for each integer scheme S in SCHEMES (default "int8 16x8": int8 weights with int8 or 16-bit
+# activations).
+#
+# The network blobs are `host-trainer export` files for the image's scenario
 # (firmware-sim/mcu/scenarios/paper-seed1.json = host-trainer/tests/fixtures/paper-seed1.json);
-# their weights' quality does not matter for size and instruction counts. Missing ones are
-# made (about a minute each on 2 cores) with
+# their weights' quality does not matter for size and instruction counts. A missing run is
+# trained (about a minute each on 2 cores) with
 #   cargo run --release -p host-trainer -- train --scenario host-trainer/tests/fixtures/paper-seed1.json \
 #       --lambda 25 --out runs/mcu-paper --slots 20000 --seed 1 --no-replay-checkpoint
-#   cargo run --release -p host-trainer -- export --checkpoint runs/mcu-paper --out runs/mcu-paper.bin \
-#       --calib-episodes 5 --eval-episodes 5
-# and the same with `--hidden 128,128` into runs/mcu-compact(.bin), `--hidden 64,64` into
-# runs/mcu-small(.bin).
+# (and `--hidden 128,128` into runs/mcu-compact, `--hidden 64,64` into runs/mcu-small), and
+# a missing blob exported from it with
+#   cargo run --release -p host-trainer -- export --checkpoint runs/mcu-paper --scheme S \
+#       --out runs/mcu-paper-S.bin --calib-episodes 5 --eval-episodes 5 --missions 1
 #
 # Writes target/mcu-footprint.json and target/mcu-footprint.md (the tables, also printed).
 #
 #   tools/mcu-footprint.sh                      # default mission: 2000 slots, seed 1, lambda 25
-#   PAPER_BLOB=x.bin COMPACT_BLOB=y.bin SMALL_BLOB=z.bin tools/mcu-footprint.sh
+#   SCHEMES=16x8 tools/mcu-footprint.sh        # one scheme only
 #   NETWORKS=none tools/mcu-footprint.sh        # the default image only (no blobs needed)
 #   MCU_FEATURES=panic-report tools/mcu-footprint.sh   # measure the reporting-panic build
 #   SLOTS=500 SEED=3 tools/mcu-footprint.sh
@@ -49,9 +52,7 @@ seed="${SEED:-1}"
 lambda="${LAMBDA:-25}"
 networks="${NETWORKS:-paper compact small}"
 [ "$networks" = none ] && networks=""
-paper_blob="${PAPER_BLOB:-runs/mcu-paper.bin}"
-compact_blob="${COMPACT_BLOB:-runs/mcu-compact.bin}"
-small_blob="${SMALL_BLOB:-runs/mcu-small.bin}"
+schemes="${SCHEMES:-int8 16x8}"
 baselines="tour ga nn rw"
 work="$mcu/target/footprint"
 json=target/mcu-footprint.json
@@ -66,16 +67,20 @@ done
 mkdir -p "$work" target
 rm -f "$work"/*.json "$work"/*.txt "$work"/images.list
 
-# make_blob NAME HIDDEN OUT: trains and exports a blob for the image's scenario.
+# make_blob NAME HIDDEN SCHEME OUT: trains runs/mcu-NAME if it is missing and exports its
+# blob of SCHEME to OUT.
 make_blob() {
-    local name="$1" hidden="$2" out="$3"
-    echo "==> $out missing: training and exporting it (hidden ${hidden:-paper size})" >&2
-    cargo run --release --quiet -p host-trainer -- train \
-        --scenario host-trainer/tests/fixtures/paper-seed1.json --lambda 25 \
-        --out "runs/mcu-$name" --slots 20000 --seed 1 --no-replay-checkpoint \
-        ${hidden:+--hidden "$hidden"} >&2
+    local name="$1" hidden="$2" scheme="$3" out="$4"
+    if [ ! -d "runs/mcu-$name" ]; then
+        echo "==> runs/mcu-$name missing: training it (hidden ${hidden:-paper size})" >&2
+        cargo run --release --quiet -p host-trainer -- train \
+            --scenario host-trainer/tests/fixtures/paper-seed1.json --lambda 25 \
+            --out "runs/mcu-$name" --slots 20000 --seed 1 --no-replay-checkpoint \
+            ${hidden:+--hidden "$hidden"} >&2
+    fi
+    echo "==> exporting $out ($scheme)" >&2
     cargo run --release --quiet -p host-trainer -- export --checkpoint "runs/mcu-$name" \
-        --out "$out" --calib-episodes 5 --eval-episodes 5 >&2
+        --scheme "$scheme" --out "$out" --calib-episodes 5 --eval-episodes 5 --missions 1 >&2
 }
 
 # build NAME BLOB FEATURES...: the release image with BLOB embedded, copied to $work/NAME.elf.
@@ -163,29 +168,29 @@ qemu "$work/default.elf" "policy=tour slots=$slots seed=$seed lambda=$lambda tra
 
 for net in $networks; do
     case "$net" in
-        paper) blob="$paper_blob" hidden="" ;;
-        compact) blob="$compact_blob" hidden="128,128" ;;
-        small) blob="$small_blob" hidden="64,64" ;;
+        paper) hidden="" ;;
+        compact) hidden="128,128" ;;
+        small) hidden="64,64" ;;
         *) echo "error: unknown network $net (paper, compact, small)" >&2; exit 1 ;;
     esac
-    if [ -f "$blob" ] && ! cargo run --release --quiet -p tools --bin policy-inspect -- "$blob" \
-        >/dev/null 2>&1; then
-        # A blob of an older format (or damaged): re-export it from its run if there is one.
-        if [ -d "runs/mcu-$net" ] && [ "$blob" = "runs/mcu-$net.bin" ]; then
-            echo "==> $blob is not readable by this build: re-exporting runs/mcu-$net" >&2
-            cargo run --release --quiet -p host-trainer -- export --checkpoint "runs/mcu-$net" \
-                --out "$blob" --calib-episodes 5 --eval-episodes 5 >&2
-        else
-            echo "error: $blob is not a model blob this build reads:" >&2
-            cargo run --release --quiet -p tools --bin policy-inspect -- "$blob" >&2 || true
-            exit 1
+    for scheme in $schemes; do
+        case "$scheme" in
+            int8 | 16x8) ;;
+            *) echo "error: unknown scheme $scheme (int8, 16x8)" >&2; exit 1 ;;
+        esac
+        blob="runs/mcu-$net-$scheme.bin"
+        if [ -f "$blob" ] && ! cargo run --release --quiet -p tools --bin policy-inspect -- "$blob" \
+            >/dev/null 2>&1; then
+            # A blob of an older format (or damaged): export it again.
+            echo "==> $blob is not readable by this build: exporting it again" >&2
+            rm -f "$blob"
         fi
-    fi
-    [ -f "$blob" ] || make_blob "$net" "$hidden" "$blob"
-    build "$net" "$blob"
-    measure "$net" dqn
-    NO_DEFAULT=1 build "$net-dqn-only" "$blob"
-    measure "$net-dqn-only" dqn
+        [ -f "$blob" ] || make_blob "$net" "$hidden" "$scheme" "$blob"
+        build "$net-$scheme" "$blob"
+        measure "$net-$scheme" dqn
+        NO_DEFAULT=1 build "$net-$scheme-dqn-only" "$blob"
+        measure "$net-$scheme-dqn-only" dqn
+    done
 done
 
 python3 - "$work" "$json" "$md" "$features" "$slots" "$seed" "$lambda" <<'EOF'
@@ -277,10 +282,11 @@ repeatable = all(repeat[k] == base[k] for k in ("windows", "total", "min", "max"
 
 networks = {}
 for net, (flash_t, ram_t) in TARGETS.items():
-    if net not in images:
+    variants = [n for n in images if n.split("-")[0] == net]
+    if not variants:
         continue
     networks[net] = {}
-    for variant in (net, f"{net}-dqn-only"):
+    for variant in variants:
         img = images[variant]
         d = img["policies"]["dqn"]
         networks[net][variant] = {

@@ -1,5 +1,5 @@
 //! Host decision latency of the paper-size network (57 -> 64,128,256,128,128 -> 130):
-//! observation encoding + network + masked argmax per UAV decision, int8 and f32 through
+//! observation encoding + network + masked argmax per UAV decision, int8, 16x8 and f32 through
 //! `policy_core::policy::QNetPolicy`, against burn's f32 forward of the same network (one row).
 //!
 //! `cargo bench -p host-trainer --bench decision` (a bench binary, not a timed test). The
@@ -12,7 +12,7 @@ use std::time::Instant;
 use burn::tensor::{Device, Tensor, TensorData};
 #[cfg(feature = "burn")]
 use host_trainer::dqn::QNet;
-use host_trainer::quant::{quantise, random_mlp, write_f32_blob, QuantConfig};
+use host_trainer::quant::{quantise, random_mlp, write_f32_blob, QuantConfig, Scheme};
 use host_trainer::scenario::{configure, generate, Overrides};
 use policy_core::blob::Blob;
 use policy_core::policy::{Policy, QNetPolicy};
@@ -57,15 +57,24 @@ fn main() {
         }
     }
     let steps = host_trainer::export::input_steps(dep).expect("input steps");
-    let int8 = quantise(&fp, &layers, &calib, &steps, &QuantConfig::default())
-        .expect("quantise")
-        .blob;
+    let blob_of = |scheme| {
+        let cfg = QuantConfig {
+            scheme,
+            ..QuantConfig::default()
+        };
+        quantise(&fp, &layers, &calib, &steps, &cfg)
+            .expect("quantise")
+            .blob
+    };
+    let (int8, i16x8) = (blob_of(Scheme::Int8), blob_of(Scheme::Int16x8));
     let f32b = write_f32_blob(&fp, &layers).expect("f32 blob");
-    let (bi, bf) = (
+    let (bi, b16, bf) = (
         Blob::parse(&int8).expect("int8"),
+        Blob::parse(&i16x8).expect("16x8"),
         Blob::parse(&f32b).expect("f32"),
     );
     let mut pi = QNetPolicy::new(*bi.network());
+    let mut p16 = QNetPolicy::new(*b16.network());
     let mut pf = QNetPolicy::new(*bf.network());
     world.reset(3);
     let mask = world.mask(0);
@@ -73,6 +82,12 @@ fn main() {
     let t_int8 = time_per_call(
         || {
             black_box(pi.decide(black_box(&world), 0, &mask));
+        },
+        n,
+    );
+    let t_16x8 = time_per_call(
+        || {
+            black_box(p16.decide(black_box(&world), 0, &mask));
         },
         n,
     );
@@ -114,6 +129,10 @@ fn main() {
         t_int8 * 1e6
     );
     println!(
+        "  16x8 decision (obs + net + argmax) {:>8.2} us",
+        t_16x8 * 1e6
+    );
+    println!(
         "  f32 decision (obs + net + argmax)  {:>8.2} us",
         t_f32 * 1e6
     );
@@ -124,14 +143,12 @@ fn main() {
     );
     #[cfg(not(feature = "burn"))]
     println!("  burn f32 forward, 1 row (flex)     not built (--features burn)");
-    println!(
-        "  int8 blob {} bytes for {} parameters ({:.3} bytes/parameter)",
-        int8.len(),
-        layers.iter().map(|(w, b)| w.len() + b.len()).sum::<usize>(),
-        int8.len() as f64
-            / layers
-                .iter()
-                .map(|(w, b)| (w.len() + b.len()) as f64)
-                .sum::<f64>()
-    );
+    let params = layers.iter().map(|(w, b)| w.len() + b.len()).sum::<usize>();
+    for (name, blob) in [("int8", &int8), ("16x8", &i16x8)] {
+        println!(
+            "  {name} blob {} bytes for {params} parameters ({:.3} bytes/parameter)",
+            blob.len(),
+            blob.len() as f64 / params as f64
+        );
+    }
 }

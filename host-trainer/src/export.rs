@@ -120,8 +120,8 @@ pub struct Check {
 pub struct AgreementSummary {
     /// The scheme checked.
     pub scheme: Scheme,
-    /// Which float network it is compared with: `reference` (the `.f32.bin` written beside
-    /// the blob) or `trained` (the checkpoint's weights before rounding).
+    /// Which f32 network it is compared with: `grid` (its own weights in f32, what the grid
+    /// reference `.f32.bin` holds) or `trained` (the checkpoint's weights before rounding).
     pub against: &'static str,
     /// On `host-trainer eval`'s paper-mode test episodes (random starts).
     #[serde(flatten)]
@@ -155,11 +155,11 @@ pub struct ExportOutcome {
     pub reference: Reference,
     /// The written scheme against the reference.
     pub agreement: AgreementSummary,
-    /// The other scheme against the same reference (measured, not written), so one export
-    /// compares both.
-    pub other_scheme: AgreementSummary,
-    /// The written scheme against the trained weights, when the reference is the grid.
-    pub vs_trained: Option<AgreementSummary>,
+    /// The other comparisons, so one export compares both schemes: with the grid reference,
+    /// the written scheme against the trained weights, then the other scheme (measured, not
+    /// written) against its own grid and against the trained weights; with the trained
+    /// reference, the other scheme against the trained weights.
+    pub others: Vec<AgreementSummary>,
 }
 
 /// With probability `epsilon`, a uniformly random legal action of `m`.
@@ -391,10 +391,8 @@ pub struct Quantisation {
     pub reference: Reference,
     /// The written scheme against the reference.
     pub agreement: AgreementSummary,
-    /// The other scheme against the reference.
-    pub other_scheme: AgreementSummary,
-    /// The written scheme against the trained weights (grid reference only).
-    pub vs_trained: Option<AgreementSummary>,
+    /// The other comparisons ([`ExportOutcome::others`]).
+    pub others: Vec<AgreementSummary>,
 }
 
 /// What the `.f32.bin` reference blob written beside the integer blob holds.
@@ -487,28 +485,49 @@ pub fn quantise_layers(
         Scheme::Int16x8 => Scheme::Int8,
     };
     let (q, q_other) = (quantise(s.scheme)?, quantise(other)?);
-    let f32_blob = match s.reference {
-        Reference::Trained => trained_blob.clone(),
-        Reference::Grid => quant::write_f32_blob(&fp, &q.dequantised)
-            .map_err(|e| anyhow::anyhow!("writing the f32 reference blob: {e}"))?,
-    };
+    let f32_blob = reference_blob(&fp, &trained_blob, &q, s.reference)?;
     let f32_parsed = Blob::parse(&f32_blob).context("re-reading the f32 reference blob")?;
     let float = QNetPolicy::new(*f32_parsed.network());
-    let agreement = agreement_of(dep, float, &q.blob, "reference", s)?;
-    let other_scheme = agreement_of(dep, float, &q_other.blob, "reference", s)?;
-    let vs_trained = match s.reference {
-        Reference::Trained => None,
-        Reference::Grid => Some(agreement_of(dep, trained, &q.blob, "trained", s)?),
-    };
+    let agreement = agreement_of(dep, float, &q.blob, s.reference.name(), s)?;
+    let mut others = Vec::new();
+    if s.reference == Reference::Grid {
+        others.push(agreement_of(dep, trained, &q.blob, "trained", s)?);
+    }
+    let other_blob = reference_blob(&fp, &trained_blob, &q_other, s.reference)?;
+    let other_parsed = Blob::parse(&other_blob).context("re-reading the f32 reference blob")?;
+    let other_float = QNetPolicy::new(*other_parsed.network());
+    others.push(agreement_of(
+        dep,
+        other_float,
+        &q_other.blob,
+        s.reference.name(),
+        s,
+    )?);
+    if s.reference == Reference::Grid {
+        others.push(agreement_of(dep, trained, &q_other.blob, "trained", s)?);
+    }
     Ok(Quantisation {
         int_blob: q.blob,
         f32_blob,
         report: q.report,
         reference: s.reference,
         agreement,
-        other_scheme,
-        vs_trained,
+        others,
     })
+}
+
+/// The f32 reference blob of quantisation `q`: its own weights (grid) or the trained ones.
+fn reference_blob(
+    fp: &policy_core::blob::Fingerprint,
+    trained: &[u8],
+    q: &quant::Quantised,
+    reference: Reference,
+) -> Result<Vec<u8>> {
+    match reference {
+        Reference::Trained => Ok(trained.to_vec()),
+        Reference::Grid => quant::write_f32_blob(fp, &q.dequantised)
+            .map_err(|e| anyhow::anyhow!("writing the f32 reference blob: {e}")),
+    }
 }
 
 /// The agreement of the integer blob `int_blob` with `float` (see [`AgreementSummary`]).
@@ -605,8 +624,7 @@ pub fn export(
         report: q.report,
         reference: q.reference,
         agreement: q.agreement,
-        other_scheme: q.other_scheme,
-        vs_trained: q.vs_trained,
+        others: q.others,
     })
 }
 
@@ -703,11 +721,9 @@ pub fn summary(o: &ExportOutcome) -> String {
             Reference::Trained => "the trained weights before rounding",
         }
     ));
-    for (a, written) in [(&o.agreement, true), (&o.other_scheme, false)] {
-        s.push_str(&agreement_lines(a, written));
-    }
-    if let Some(a) = &o.vs_trained {
-        s.push_str(&agreement_lines(a, true));
+    s.push_str(&agreement_lines(&o.agreement, true));
+    for a in &o.others {
+        s.push_str(&agreement_lines(a, a.scheme == o.agreement.scheme));
     }
     s
 }
@@ -723,7 +739,7 @@ fn agreement_lines(a: &AgreementSummary, written: bool) -> String {
         }
     };
     let mut s = format!(
-        "{} ({}) vs the {} float network:\n",
+        "{} ({}) vs the {} f32 network:\n",
         a.scheme,
         if written {
             "written"

@@ -194,8 +194,21 @@ fn integer_blobs_track_float_over_evaluation_rollouts() {
             a.test.rel_delta_power
         );
         assert_eq!(a.scheme, scheme);
-        assert_ne!(q.other_scheme.scheme, scheme);
-        assert_eq!(q.vs_trained.is_some(), reference == Reference::Grid);
+        // The other scheme against its own reference, and with the grid both against the
+        // trained weights too.
+        let against: Vec<(Scheme, &str)> = q.others.iter().map(|o| (o.scheme, o.against)).collect();
+        let other = if scheme == Scheme::Int8 {
+            Scheme::Int16x8
+        } else {
+            Scheme::Int8
+        };
+        match reference {
+            Reference::Trained => assert_eq!(against, [(other, "trained")]),
+            Reference::Grid => assert_eq!(
+                against,
+                [(scheme, "trained"), (other, "grid"), (other, "trained")]
+            ),
+        }
         // (1) Exact: the check's rollouts are `host-trainer eval` of each blob, bit for bit.
         let settings = EvalSettings {
             episodes: s.eval_episodes,
@@ -225,8 +238,7 @@ fn integer_blobs_track_float_over_evaluation_rollouts() {
         // with the blob (`UPDATE_FIXTURES=1`, see tests/fixtures/README.md).
         let summary = serde_json::json!({
             "agreement": a,
-            "other_scheme": q.other_scheme,
-            "vs_trained": q.vs_trained,
+            "others": q.others,
         });
         golden(&format!("{stem}.agreement.json"), &summary);
         // The export is deterministic: it reproduces the shipped blobs byte for byte.
@@ -277,7 +289,8 @@ fn integer_blobs_track_float_over_evaluation_rollouts() {
 }
 
 /// The grid reference holds the integer blob's own weights: the 16x8 network follows it at
-/// least as closely as it follows the trained weights, and more closely than int8 does.
+/// least as closely as it follows the trained weights, and more closely than int8 follows its
+/// own.
 #[test]
 fn grid_reference_is_the_integer_network() {
     use host_trainer::export::Reference;
@@ -310,14 +323,19 @@ fn grid_reference_is_the_integer_network() {
         "the grid reference is not the trained weights"
     );
     let a = &q.agreement;
-    // 16x8 follows its own weights more closely than int8 follows them.
+    // 16x8 follows its own grid more closely than int8 follows its own.
+    let int8_grid = &q.others[1];
+    assert_eq!(
+        (int8_grid.scheme, int8_grid.against),
+        (Scheme::Int8, "grid")
+    );
     assert!(
-        a.test.agreed >= q.other_scheme.test.agreed,
+        a.test.agreed >= int8_grid.test.agreed,
         "16x8 {} vs int8 {}",
         a.test.agreement,
-        q.other_scheme.test.agreement
+        int8_grid.test.agreement
     );
-    let vt = q.vs_trained.as_ref().unwrap();
+    let vt = &q.others[0];
     assert_eq!(vt.against, "trained");
     assert!(
         a.test.agreement >= vt.test.agreement,

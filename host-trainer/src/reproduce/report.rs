@@ -362,7 +362,7 @@ fn md_integer_mission(r: &Report<'_>, s: &mut String) {
     let mission = r.mission;
     // Integer vs float, both schemes.
     s.push_str(&format!(
-        "## Integer network vs float (λ = {} policy)\n\n`{}`: {} bytes ({} parameters, {:.3} bytes/parameter), scheme {}, calibrated on {} observations of {} episodes (float policy, random legal action w.p. {}). Both schemes are measured on the same random-start test episodes (test stream of seed {}): {} paper-mode episodes and {} recharge missions of {} slots; the written blob is the first row. A near tie is a decision whose top-two float Q gap is below the integer network's error on that difference (99th percentile); regret is the float Q lost by the integer action.\n\n| scheme | episodes | decisions agree | near ties | agree outside near ties | regret mean / max | integer age | float age | integer power (mW) | float power (mW) |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "## Integer network vs float (λ = {} policy)\n\n`{}`: {} bytes ({} parameters, {:.3} bytes/parameter), scheme {}, calibrated on {} observations of {} episodes (float policy, random legal action w.p. {}). Both schemes are measured on the same random-start test episodes (test stream of seed {}): {} paper-mode episodes and {} recharge missions of {} slots; the written blob is the first row. Each scheme is compared with its own grid (the f32 network of its own weights: what it rounds only the activations of) and with the trained weights. A near tie is a decision whose top-two float Q gap is below the integer network's error on that difference (99th percentile); regret is the float Q lost by the integer action.\n\n| scheme | vs f32 | episodes | decisions agree | near ties | agree outside near ties | regret mean / max | integer age | float age | integer power (mW) | float power (mW) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
         plan.export_lambda,
         ex.blob_path.file_name().and_then(|f| f.to_str()).unwrap_or(""),
         ex.blob_len,
@@ -377,11 +377,12 @@ fn md_integer_mission(r: &Report<'_>, s: &mut String) {
         ex.agreement.missions.episodes,
         ex.agreement.missions.mission_slots.unwrap_or(0),
     ));
-    for a in [&ex.agreement, &ex.other_scheme] {
+    for a in std::iter::once(&ex.agreement).chain(&ex.others) {
         for (what, c) in [("paper", &a.test), ("missions", &a.missions)] {
             s.push_str(&format!(
-                "| {} | {what} | {:.2}% of {} | {:.2}% | {:.2}% | {:.1e} / {:.1e} | {} | {} | {} | {} |\n",
+                "| {} | {} | {what} | {:.2}% of {} | {:.2}% | {:.2}% | {:.1e} / {:.1e} | {} | {} | {} | {} |\n",
                 a.scheme,
+                a.against,
                 100.0 * c.agreement,
                 c.decisions,
                 100.0 * c.near_tie_share,
