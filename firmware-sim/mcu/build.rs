@@ -114,6 +114,12 @@ fn main() {
     println!("cargo:rerun-if-changed={}", model.display());
     let blob = fs::read(&model)
         .unwrap_or_else(|e| panic!("cannot read model blob {}: {e}", model.display()));
+    // The blob's kind selects the network type the image decides with (`model::Net`), so
+    // the image links that kind's kernels only; a blob that does not parse keeps every kind
+    // (the image then refuses it at start).
+    println!("cargo::rustc-check-cfg=cfg(mcu_model, values(\"f32\", \"int8\", \"16x8\", \"any\"))");
+    let kind = Blob::parse(&blob).map_or("any", |b| b.kind().name());
+    println!("cargo::rustc-cfg=mcu_model=\"{kind}\"");
     match Blob::parse(&blob) {
         Ok(b) if b.check_fingerprint(&dep.fingerprint()).is_err() => println!(
             "cargo:warning=model blob {} was made for another scenario than {}; \

@@ -119,7 +119,7 @@ fn run() -> bool {
         st.world.n_uavs(),
         st.world.n_clusters()
     );
-    if let (Some(m), FleetPolicy::QNet(q)) = (&model, &policy) {
+    if let (Some(m), FleetPolicy::QNet(_)) = (&model, &policy) {
         report!(
             "MODEL kind={} bytes={} crc={:x} layers={} macs={}",
             m.kind,
@@ -129,7 +129,7 @@ fn run() -> bool {
             m.macs
         );
         for i in 0..m.layers {
-            if let Some((n_in, n_out)) = model::layer_dims(q, i) {
+            if let Some((n_in, n_out)) = model::layer_dims(m, i) {
                 report!("LAYER {} in={} out={}", i, n_in, n_out);
             }
         }

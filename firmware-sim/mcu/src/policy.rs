@@ -9,7 +9,7 @@
 
 #[cfg(feature = "baselines")]
 use firmware_sim::baseline::{Baseline, BaselineKind};
-use policy_core::policy::{Policy, QNetPolicy};
+use policy_core::policy::Policy;
 use policy_core::shield::{Action, ActionMask};
 use policy_core::world::World;
 use policy_core::MAX_CLUSTERS;
@@ -25,7 +25,7 @@ pub enum FleetPolicy {
     #[cfg(feature = "baselines")]
     Baseline(Baseline),
     /// The Q-network of the model blob in flash.
-    QNet(QNetPolicy<'static>),
+    QNet(crate::model::ModelPolicy),
 }
 
 impl FleetPolicy {

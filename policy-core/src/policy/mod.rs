@@ -9,7 +9,7 @@ mod tour;
 
 pub use ga::Greedy;
 pub use nearest::NearestNeighbour;
-pub use qnet::QNetPolicy;
+pub use qnet::{QNetPolicy, QNetwork};
 pub use rw::RandomWalk;
 pub use tour::Tour;
 

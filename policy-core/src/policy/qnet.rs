@@ -1,48 +1,112 @@
-//! A trained Q-network as a policy: observe, run the network (f32 or int8), masked argmax.
-//! This is the decision path of the flight controller and of `host-trainer eval`.
+//! A trained Q-network as a policy: observe, run the network (f32, int8 or 16x8), masked
+//! argmax. This is the decision path of the flight controller and of `host-trainer eval`.
 
 use super::Policy;
 use crate::blob::{Blob, BlobError};
 use crate::deployment::Deployment;
-use crate::nn::Network;
+use crate::nn::{Code, MlpF32View, MlpQView, Network, NnError};
 use crate::shield::{Action, ActionMask};
 use crate::world::World;
 use crate::MAX_OBS;
 
-/// A Q-network policy over borrowed weights (zero copy from flash or a file buffer).
+/// A network a [`QNetPolicy`] can decide with: any [`Network`], or one concrete kind. A flight
+/// image that knows its blob's kind holds the concrete view, so only that kind's kernels are
+/// linked.
+pub trait QNetwork: Copy {
+    /// The policy's name: `dqn` (f32), `dqn-int8` or `dqn-16x8`.
+    fn policy_name(&self) -> &'static str;
+    /// The highest-Q legal action, `Ok(None)` when none is legal.
+    fn decide_legal(
+        &self,
+        obs: &[f32],
+        legal: impl Fn(usize) -> bool,
+    ) -> Result<Option<usize>, NnError>;
+}
+
+impl QNetwork for Network<'_> {
+    fn policy_name(&self) -> &'static str {
+        match self {
+            Network::F32(n) => n.policy_name(),
+            Network::Int8(n) => n.policy_name(),
+            Network::Int16x8(n) => n.policy_name(),
+        }
+    }
+    fn decide_legal(
+        &self,
+        obs: &[f32],
+        legal: impl Fn(usize) -> bool,
+    ) -> Result<Option<usize>, NnError> {
+        self.decide(obs, legal)
+    }
+}
+
+impl QNetwork for MlpF32View<'_> {
+    fn policy_name(&self) -> &'static str {
+        "dqn"
+    }
+    fn decide_legal(
+        &self,
+        obs: &[f32],
+        legal: impl Fn(usize) -> bool,
+    ) -> Result<Option<usize>, NnError> {
+        self.decide(obs, legal)
+    }
+}
+
+impl<C: Code> QNetwork for MlpQView<'_, C> {
+    fn policy_name(&self) -> &'static str {
+        match C::SCHEME {
+            "16x8" => "dqn-16x8",
+            _ => "dqn-int8",
+        }
+    }
+    fn decide_legal(
+        &self,
+        obs: &[f32],
+        legal: impl Fn(usize) -> bool,
+    ) -> Result<Option<usize>, NnError> {
+        self.decide(obs, legal)
+    }
+}
+
+/// A Q-network policy over borrowed weights (zero copy from flash or a file buffer); `N` is
+/// [`Network`] (any kind) unless the caller fixes the kind.
 #[derive(Clone, Copy, Debug)]
-pub struct QNetPolicy<'a> {
-    net: Network<'a>,
+pub struct QNetPolicy<'a, N: QNetwork = Network<'a>> {
+    net: N,
     /// Decisions whose network evaluation failed (shape error) and fell back to the shield.
     pub failures: u32,
+    _borrow: core::marker::PhantomData<&'a ()>,
+}
+
+impl<'a, N: QNetwork> QNetPolicy<'a, N> {
+    /// A policy for `net`, which must take `obs_dim` inputs and give `n_actions` outputs.
+    pub fn new(net: N) -> Self {
+        Self {
+            net,
+            failures: 0,
+            _borrow: core::marker::PhantomData,
+        }
+    }
+
+    /// The network.
+    pub fn network(&self) -> &N {
+        &self.net
+    }
 }
 
 impl<'a> QNetPolicy<'a> {
-    /// A policy for `net`, which must take `obs_dim` inputs and give `n_actions` outputs.
-    pub fn new(net: Network<'a>) -> Self {
-        Self { net, failures: 0 }
-    }
-
     /// Parses a model blob and checks that it was made for `dep`.
     pub fn from_blob(bytes: &'a [u8], dep: &Deployment) -> Result<Self, BlobError> {
         let blob = Blob::parse(bytes)?;
         blob.check_fingerprint(&dep.fingerprint())?;
         Ok(Self::new(*blob.network()))
     }
-
-    /// The network.
-    pub fn network(&self) -> &Network<'a> {
-        &self.net
-    }
 }
 
-impl Policy for QNetPolicy<'_> {
+impl<N: QNetwork> Policy for QNetPolicy<'_, N> {
     fn name(&self) -> &'static str {
-        match self.net {
-            Network::F32(_) => "dqn",
-            Network::Int8(_) => "dqn-int8",
-            Network::Int16x8(_) => "dqn-16x8",
-        }
+        self.net.policy_name()
     }
 
     fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action {
@@ -52,7 +116,7 @@ impl Policy for QNetPolicy<'_> {
         let choice = obs
             .get(..n)
             .ok_or(crate::nn::NnError::InputLength)
-            .and_then(|o| self.net.decide(o, |a| mask.is_legal_index(a)));
+            .and_then(|o| self.net.decide_legal(o, |a| mask.is_legal_index(a)));
         match choice {
             Ok(Some(a)) => Action::from_index(a, l).unwrap_or_else(|| mask.fallback()),
             Ok(None) => mask.fallback(),
