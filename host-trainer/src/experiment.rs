@@ -390,6 +390,24 @@ impl Runner {
     }
 }
 
+/// Trains `jobs` with `executor`: here (`--jobs` at a time), or as Slurm array tasks whose
+/// plan and logs go under `out/slurm/` ([`crate::slurm`]).
+pub fn train_with(
+    runner: &Runner,
+    executor: &crate::slurm::Executor,
+    jobs: &[Job],
+    out: &Path,
+) -> Result<crate::slurm::Gathered> {
+    match executor {
+        crate::slurm::Executor::Local => Ok(crate::slurm::Gathered {
+            records: runner.train_all(jobs)?.into_iter().map(Some).collect(),
+            missing: Vec::new(),
+            in_flight: false,
+        }),
+        crate::slurm::Executor::Slurm(s) => crate::slurm::train_all(runner, jobs, out, s),
+    }
+}
+
 /// What a finished run folder says about its training (from `metrics.csv` and `eval.csv`).
 pub fn outcome_of_run_dir(dir: &Path) -> Option<RunOutcome> {
     let last: MetricsRow = rows::last_row(&dir.join("metrics.csv"))?;

@@ -21,5 +21,6 @@ pub mod reproduce;
 pub mod rollout;
 pub mod rows;
 pub mod scenario;
+pub mod slurm;
 pub mod sweep;
 pub mod training;

@@ -46,6 +46,65 @@ enum Command {
     /// results.json, every figure with its 95 % interval over randomised test episodes of
     /// several deployments. Default run (6 lambda x 3 deployments) 38 minutes on 2 cores.
     Reproduce(ReproduceArgs),
+    /// One point of a Slurm plan (what each array task of `--executor slurm` runs): skips a
+    /// finished point, resumes an unfinished one from its latest.ckpt, else trains it.
+    RunPoint(RunPointArgs),
+}
+
+/// The arguments of `host-trainer run-point`.
+#[derive(clap::Args, Debug)]
+struct RunPointArgs {
+    /// The plan written by `--executor slurm` (`OUT/slurm/plan.jsonl`).
+    #[arg(long)]
+    plan: PathBuf,
+    /// The point's index (`$SLURM_ARRAY_TASK_ID`).
+    #[arg(long)]
+    index: usize,
+}
+
+/// Where the training points run.
+#[derive(clap::Args, Debug)]
+struct ExecutorArgs {
+    /// `local` (threads of this process, `--jobs` at a time) or `slurm` (one job-array task per
+    /// point, `sbatch --array --requeue`; OUT must be on a filesystem the nodes share).
+    #[arg(long, default_value = "local")]
+    executor: String,
+    /// With slurm: poll the queue, show points done, running, pending and failed, and gather
+    /// the results when every task has left the queue. Without it the command submits and
+    /// exits; run it again with --reuse (and --wait) to gather.
+    #[arg(long)]
+    wait: bool,
+    /// With slurm: extra sbatch options, e.g. "--partition=cpu --time=02:00:00".
+    #[arg(long, allow_hyphen_values = true)]
+    slurm_args: Option<String>,
+    /// With slurm: at most this many tasks at a time (`--array=...%N`).
+    #[arg(long)]
+    slurm_parallel: Option<usize>,
+    /// With slurm: submit nothing; gather the finished points and list the others.
+    #[arg(long)]
+    gather: bool,
+}
+
+impl ExecutorArgs {
+    fn to_executor(&self) -> Result<host_trainer::slurm::Executor> {
+        if self.slurm_parallel == Some(0) {
+            anyhow::bail!("--slurm-parallel must be at least 1");
+        }
+        let s = host_trainer::slurm::SlurmOptions {
+            wait: self.wait,
+            sbatch_args: self
+                .slurm_args
+                .as_deref()
+                .map(|a| a.split_whitespace().map(str::to_string).collect())
+                .unwrap_or_default(),
+            parallel: self.slurm_parallel,
+            gather_only: self.gather,
+        };
+        if self.gather && self.executor != "slurm" {
+            anyhow::bail!("--gather needs --executor slurm");
+        }
+        host_trainer::slurm::Executor::parse(&self.executor, s)
+    }
 }
 
 /// The arguments of `host-trainer export`.
@@ -267,6 +326,8 @@ struct SweepArgs {
     /// No progress bars.
     #[arg(long)]
     quiet: bool,
+    #[command(flatten)]
+    executor: ExecutorArgs,
 }
 
 /// The arguments of `host-trainer reproduce`.
@@ -302,6 +363,8 @@ struct ReproduceArgs {
     /// The smallest run that produces every output (for tests).
     #[arg(long, hide = true)]
     test_size: bool,
+    #[command(flatten)]
+    executor: ExecutorArgs,
 }
 
 /// Training budget; the first limit reached stops (checked between episodes). Without any,
@@ -437,6 +500,10 @@ fn run(cli: Cli) -> Result<()> {
         Command::Train(a) => cmd_train(a),
         Command::Sweep(a) => cmd_sweep(a),
         Command::Reproduce(a) => cmd_reproduce(a),
+        Command::RunPoint(a) => {
+            training::stop_on_ctrl_c();
+            host_trainer::slurm::run_point(&a.plan, a.index)
+        }
     }
 }
 
@@ -719,7 +786,9 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
         starts,
         no_rollout,
         quiet,
+        executor,
     } = a;
+    let executor = executor.to_executor()?;
     if eval_episodes == 0 {
         anyhow::bail!("--eval-episodes must be at least 1");
     }
@@ -764,8 +833,20 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
         rollout: !no_rollout,
         quiet,
         command_line: std::env::args().collect(),
+        executor,
     };
-    let sweep::SweepOutcome { points, pooled, .. } = sweep::run(&opts)?;
+    let sweep::SweepOutcome {
+        points,
+        pooled,
+        in_flight,
+        ..
+    } = sweep::run(&opts)?;
+    if in_flight {
+        println!(
+            "submitted to Slurm; follow with squeue, and gather with the same command plus --reuse --wait (or --reuse --gather once the tasks are done)"
+        );
+        return Ok(());
+    }
     if deployments > 1 {
         print!("{}", sweep::table(&points));
     }
@@ -790,7 +871,9 @@ fn cmd_reproduce(a: ReproduceArgs) -> Result<()> {
         deployments,
         starts,
         test_size,
+        executor,
     } = a;
+    let executor = executor.to_executor()?;
     if deployments == Some(0) {
         anyhow::bail!("--deployments must be at least 1");
     }
@@ -814,8 +897,12 @@ fn cmd_reproduce(a: ReproduceArgs) -> Result<()> {
         starts,
         variants: full,
         command_line: std::env::args().collect(),
+        executor,
     };
     let doc = reproduce::run(&opts)?;
+    if doc["in_flight"] == true {
+        return Ok(());
+    }
     println!(
         "reproduce: done in {:.1} min; report in {}",
         doc["timings_s"]["total_s"].as_f64().unwrap_or(0.0) / 60.0,

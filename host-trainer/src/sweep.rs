@@ -64,6 +64,8 @@ pub struct SweepOptions {
     pub quiet: bool,
     /// Command line, for the JSON.
     pub command_line: Vec<String>,
+    /// Where the training runs: here, or as Slurm array tasks.
+    pub executor: crate::slurm::Executor,
 }
 
 /// Parses a comma-separated list.
@@ -115,6 +117,8 @@ pub struct SweepOutcome {
     pub points: Vec<PointResult>,
     /// The points pooled over the deployments.
     pub pooled: Vec<PointResult>,
+    /// Slurm tasks were submitted and left running (no `--wait`): nothing evaluated yet.
+    pub in_flight: bool,
 }
 
 /// Runs the sweep; writes `OUT/sweep.json` and `OUT/episodes.csv`.
@@ -172,7 +176,24 @@ pub fn run(o: &SweepOptions) -> Result<SweepOutcome> {
         ..o.train_template.clone()
     };
     let runner = Runner::new(o.jobs, o.reuse, Existing::Refuse, template, o.quiet);
-    let training = runner.train_all(&jobs)?;
+    let gathered = experiment::train_with(&runner, &o.executor, &jobs, &o.out)?;
+    if gathered.in_flight {
+        return Ok(SweepOutcome {
+            doc: json!({"command": "sweep", "in_flight": true}),
+            points: Vec::new(),
+            pooled: Vec::new(),
+            in_flight: true,
+        });
+    }
+    // Only finished points are evaluated; the others are listed in sweep.json and the error.
+    let training: Vec<experiment::TrainRecord> =
+        gathered.records.iter().flatten().cloned().collect();
+    let jobs: Vec<experiment::Job> = jobs
+        .iter()
+        .zip(&gathered.records)
+        .filter(|(_, r)| r.is_some())
+        .map(|(j, _)| j.clone())
+        .collect();
     let specs_of = |job: &experiment::Job| {
         let mut v = vec![PolicySpec::Dqn(job.run_dir.clone())];
         v.extend(experiment::baseline_specs(o.rollout));
@@ -207,17 +228,29 @@ pub fn run(o: &SweepOptions) -> Result<SweepOutcome> {
         Ok(p)
     })?;
     let pooled = PointResult::pooled(&points)?;
-    let doc = sweep_doc(o, &base, &scenarios, &training, &points, &pooled, started);
+    let mut doc = sweep_doc(o, &base, &scenarios, &training, &points, &pooled, started);
+    if !gathered.missing.is_empty() {
+        doc["missing"] = serde_json::to_value(&gathered.missing)?;
+    }
     let path: &Path = &o.out.join("sweep.json");
     write_atomic(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
     write_atomic(
         &o.out.join("episodes.csv"),
         experiment::episodes_csv(&points).as_bytes(),
     )?;
+    if !gathered.missing.is_empty() {
+        bail!(
+            "wrote {} with the {} finished point(s); {}",
+            path.display(),
+            points.len(),
+            crate::slurm::missing_message(&gathered.missing)
+        );
+    }
     Ok(SweepOutcome {
         doc,
         points,
         pooled,
+        in_flight: false,
     })
 }
 

@@ -113,6 +113,8 @@ pub struct ReproduceOptions {
     pub variants: bool,
     /// The command line, for the report.
     pub command_line: Vec<String>,
+    /// Where the training runs: here, or as Slurm array tasks.
+    pub executor: crate::slurm::Executor,
 }
 
 /// The settings a fidelity stands for.
@@ -498,7 +500,22 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     ));
     let t = Instant::now();
     let jobs = experiment::jobs_of(&scenarios, &plan.lambdas, &o.out.join("runs"));
-    let training = ctx.runner.train_all(&jobs)?;
+    let gathered = experiment::train_with(&ctx.runner, &o.executor, &jobs, &o.out.join("runs"))?;
+    if gathered.in_flight {
+        ctx.steps.finish_and_clear();
+        ctx.log(format!(
+            "reproduce: training submitted to Slurm; run the same command with --reuse --wait (or --reuse alone once `squeue` is empty) to gather the report into {}",
+            o.out.display()
+        ));
+        return Ok(serde_json::json!({"command": "reproduce", "in_flight": true}));
+    }
+    if !gathered.missing.is_empty() {
+        bail!(
+            "the report needs every point; {}",
+            crate::slurm::missing_message(&gathered.missing)
+        );
+    }
+    let training: Vec<experiment::TrainRecord> = gathered.records.into_iter().flatten().collect();
     times.training_s = t.elapsed().as_secs_f64();
 
     // 4. Each DQN on the baselines' episodes; the pooled points.
@@ -652,6 +669,19 @@ fn announce(o: &ReproduceOptions, plan: &Plan) -> f64 {
         (expected / 60.0).ceil(),
         NOMINAL_SLOTS_PER_S
     );
+    if let crate::slurm::Executor::Slurm(s) = &o.executor {
+        let per_point_h = (plan.train_slots as f64 / NOMINAL_SLOTS_PER_S)
+            .min(plan.train_minutes_cap * 60.0)
+            / 3600.0;
+        let points = plan.runs();
+        let at_once = s.parallel.unwrap_or(points).clamp(1, points.max(1));
+        eprintln!(
+            "slurm plan: {points} points (array tasks of one core each), {:.1} CPU-hours of training; expected wall time {:.1} h with {at_once} task(s) at a time (--slurm-parallel; that many cores over the nodes), {:.1} h on one 16-core node; then the evaluation here",
+            points as f64 * per_point_h,
+            points.div_ceil(at_once) as f64 * per_point_h,
+            points.div_ceil(16) as f64 * per_point_h,
+        );
+    }
     expected
 }
 
