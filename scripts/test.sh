@@ -33,6 +33,17 @@ rustup target list --installed | grep -qx thumbv7em-none-eabihf \
 # Missing MCU tools now fail the MCU tests instead of skipping them.
 export MCU_TESTS_REQUIRED=1
 
+step "Slurm: slurm-wlm and munge (host-trainer/tests/slurm.rs runs a one-node cluster on localhost)"
+# A no-op when installed (about 40 s otherwise). The cluster runs as root (tools/slurm/cluster.sh).
+if ! command -v sbatch >/dev/null || [ ! -x /usr/sbin/munged ]; then
+    sudo=""
+    [ "$(id -u)" -eq 0 ] || sudo="sudo"
+    $sudo apt-get update -qq
+    $sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq slurm-wlm munge >/dev/null
+fi
+# Missing Slurm (or not running as root) now fails the Slurm test instead of skipping it.
+export SLURM_TESTS_REQUIRED=1
+
 step "defmt-print (decodes the defmt variant of the MCU image in tests/tests/mcu_qemu.rs)"
 # A no-op when installed; otherwise built from crates.io (a few minutes on 2 cores). defmt-print 1.x
 # reads the defmt 1 wire format of the image (firmware-sim/mcu/Cargo.lock).
@@ -75,7 +86,7 @@ cargo test --workspace --release --features host-trainer/burn 2>&1 | tee target/
 # variables above none may remain, except the AVX2 test on a CPU without AVX2.
 skipped=$(grep '^SKIPPED: ' target/test.log || true)
 if [ -z "${POLICY_CORE_AVX2_REQUIRED:-}" ]; then
-    skipped=$(printf '%s\n' "$skipped" | grep -v 'test_avx2_layer_kernel_equals_portable' || true)
+    skipped=$(printf '%s\n' "$skipped" | grep -v 'test_avx2_.*_equals_portable' || true)
 fi
 if [ -n "$skipped" ]; then
     printf 'error: tests were skipped:\n%s\n' "$skipped" >&2

@@ -267,6 +267,13 @@ fn sweep_doc(
     json!({
         "command": "sweep",
         "command_line": o.command_line,
+        "executor": match &o.executor {
+            crate::slurm::Executor::Local => json!({"kind": "local", "jobs": o.jobs}),
+            crate::slurm::Executor::Slurm(s) => json!({
+                "kind": "slurm", "sbatch_args": s.sbatch_args, "parallel": s.parallel,
+                "plan": crate::slurm::slurm_dir(&o.out).join("plan.jsonl").display().to_string(),
+            }),
+        },
         "base_scenario_file": o.scenario.display().to_string(),
         "base_scenario_hash": format!("{:08x}", base.scenario_hash),
         "deployments": o.deployments,

@@ -114,7 +114,12 @@ fn slurm_sweep_matches_local_resumes_requeued_and_reruns_cancelled() {
             !std::env::var(var).is_ok_and(|v| v == "1"),
             "{var}=1 but Slurm cannot run: {why}"
         );
-        eprintln!("SKIPPED: slurm test because {why}; set {var}=1 to require it");
+        // Straight to stderr (libtest does not capture it): the test command fails on skips.
+        use std::io::Write as _;
+        let _ = writeln!(
+            std::io::stderr().lock(),
+            "SKIPPED: slurm_sweep_matches_local_resumes_requeued_and_reruns_cancelled because {why}; set {var}=1 to require it"
+        );
         return;
     }
     let root = std::env::temp_dir().join(format!("ht-slurm-{}", std::process::id()));

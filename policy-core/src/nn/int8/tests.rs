@@ -365,10 +365,15 @@ fn test_avx2_16x8_kernel_equals_portable() {
         }
         let mut acc = [0i32; MAX_WIDTH];
         if !x86::dots_i16(&w, n, &x, &mut acc) {
+            let var = "POLICY_CORE_AVX2_REQUIRED";
+            assert!(
+                !std::env::var(var).is_ok_and(|v| v == "1"),
+                "test_avx2_16x8_kernel_equals_portable: {var}=1 but the CPU has no AVX2"
+            );
             use std::io::Write as _;
             let _ = writeln!(
                 std::io::stderr().lock(),
-                "SKIPPED: test_avx2_16x8_kernel_equals_portable because the CPU has no AVX2"
+                "SKIPPED: test_avx2_16x8_kernel_equals_portable because the CPU has no AVX2; set {var}=1 to require it"
             );
             return;
         }
