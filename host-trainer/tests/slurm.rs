@@ -18,11 +18,10 @@ fn repo() -> PathBuf {
 
 /// Why Slurm cannot run here, if it cannot.
 fn unavailable() -> Option<String> {
+    // On PATH (running them would need a slurm.conf, which the cluster writes later).
+    let path = std::env::var_os("PATH").unwrap_or_default();
     for tool in ["sbatch", "squeue", "scontrol", "scancel", "sinfo"] {
-        let found = Command::new(tool)
-            .arg("--version")
-            .output()
-            .is_ok_and(|o| o.status.success());
+        let found = std::env::split_paths(&path).any(|d| d.join(tool).is_file());
         if !found {
             return Some(format!(
                 "{tool} is not installed (apt-get install slurm-wlm munge)"
