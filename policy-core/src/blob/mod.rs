@@ -104,7 +104,7 @@ pub enum ModelKind {
     /// f32 weights and biases ([`MlpF32View`]).
     F32,
     /// int8 weights, i32 biases, fixed-point requantisation, int8 activations
-    /// ([`MlpI8View`]).
+    /// ([`crate::nn::MlpI8View`]).
     Int8,
     /// The same with 16-bit activations, zero point 0 ([`crate::nn::MlpI16x8View`]).
     Int16x8,
