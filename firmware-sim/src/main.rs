@@ -127,6 +127,12 @@ fn run(cli: Cli) -> Result<bool> {
 }
 
 fn cmd_run(a: RunArgs) -> Result<bool> {
+    // Ctrl-C stops the run without leaving the frame file's temporary behind.
+    let _ = ctrlc::set_handler(|| {
+        firmware_sim::mission::remove_pending();
+        eprintln!("\ninterrupted: no frame file written");
+        std::process::exit(130);
+    });
     let RunArgs {
         scenario,
         policy,
@@ -271,9 +277,18 @@ fn cmd_replay(a: ReplayArgs) -> Result<bool> {
             .as_ref()
             .is_some_and(|d| d["settings"]["starts"] == "depots"),
     };
-    // Frames of a mission of 10^6 slots of 8 UAVs are far below this.
-    let bytes = host_common::fsio::read_capped(&frames, 4 << 30, "frame file")?;
-    let r = Replay::decode(&bytes);
+    // Streamed: the frames are decoded as they are read, never held whole. Frames of a
+    // mission of 10^6 slots of 8 UAVs are far below the cap.
+    let mut jsonl_text = jsonl.as_ref().map(|_| String::new());
+    let input = std::fs::File::open(&frames)
+        .with_context(|| format!("cannot read frame file {}", frames.display()))?;
+    let r = Replay::decode_reader(std::io::BufReader::new(input), 4 << 30, |f| {
+        if let Some(t) = jsonl_text.as_mut() {
+            t.push_str(&firmware_sim::jsonl::line(f, f.msg.payload_len()));
+            t.push('\n');
+        }
+    })
+    .with_context(|| format!("reading frame file {}", frames.display()))?;
     let file = scenario.as_deref().map(ScenarioFile::load).transpose()?;
     let checked = file
         .as_ref()
@@ -294,13 +309,7 @@ fn cmd_replay(a: ReplayArgs) -> Result<bool> {
         }
         problems.extend(replay::check_summary(&r, doc));
     }
-    if let Some(path) = &jsonl {
-        let mut text = String::new();
-        let mut d = policy_core::wire::Decoder::new();
-        for f in d.decode(&bytes).flatten() {
-            text.push_str(&firmware_sim::jsonl::line(&f, f.msg.payload_len()));
-            text.push('\n');
-        }
+    if let (Some(path), Some(text)) = (&jsonl, &jsonl_text) {
         write_atomic(path, text.as_bytes())
             .with_context(|| format!("writing {}", path.display()))?;
         println!("wrote {}", path.display());

@@ -153,8 +153,12 @@ impl FrameFile {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("cannot create {}", dir.display()))?;
         }
+        remove_stale_temporaries(path);
         let tmp = path.with_extension(format!("tmp{}", std::process::id()));
         let f = File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        if let Ok(mut t) = PENDING.lock() {
+            *t = Some(tmp.clone());
+        }
         Ok(FrameFile {
             path: path.to_path_buf(),
             tmp,
@@ -188,7 +192,67 @@ impl FrameFile {
         if result.is_err() {
             let _ = std::fs::remove_file(&self.tmp);
         }
+        if let Ok(mut t) = PENDING.lock() {
+            *t = None;
+        }
         result.with_context(|| format!("cannot write {}", self.path.display()))
+    }
+}
+
+impl Drop for FrameFile {
+    /// An unfinished file (an error or a panic before [`FrameFile::finish`]) leaves no
+    /// temporary behind.
+    fn drop(&mut self) {
+        if self.out.is_some() || self.error.is_some() {
+            self.out = None;
+            let _ = std::fs::remove_file(&self.tmp);
+            if let Ok(mut t) = PENDING.lock() {
+                *t = None;
+            }
+        }
+    }
+}
+
+/// The temporary frame file being written, for the Ctrl-C handler ([`remove_pending`]).
+static PENDING: std::sync::Mutex<Option<PathBuf>> = std::sync::Mutex::new(None);
+
+/// Removes the temporary of the frame file being written (the Ctrl-C handler's job: the
+/// process exits without unwinding).
+pub fn remove_pending() {
+    if let Ok(t) = PENDING.lock() {
+        if let Some(p) = t.as_ref() {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
+/// Removes `STEM.tmpPID` files beside `path` left by a `run` that was killed (its process
+/// `PID` no longer exists), so a killed run costs no disk space once the next one starts.
+fn remove_stale_temporaries(path: &Path) {
+    let proc_fs = Path::new("/proc/self");
+    if !proc_fs.exists() {
+        return;
+    }
+    let (Some(stem), dir) = (
+        path.file_stem().and_then(|s| s.to_str()),
+        path.parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new(".")),
+    ) else {
+        return;
+    };
+    let prefix = format!("{stem}.tmp");
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name.to_str().and_then(|n| n.strip_prefix(&prefix)) else {
+            continue;
+        };
+        if pid.parse::<u32>().is_ok() && !Path::new("/proc").join(pid).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
     }
 }
 

@@ -121,31 +121,79 @@ pub struct Replay {
 }
 
 impl Replay {
-    /// Decodes a frame stream.
+    /// Decodes a frame stream held in memory.
     pub fn decode(bytes: &[u8]) -> Replay {
         let mut r = Replay::default();
         let mut d = Decoder::new();
+        r.feed(&mut d, bytes, |_| {});
+        r.finish(&mut d, |_| {});
+        r
+    }
+
+    /// Decodes a frame stream from `input` in chunks of 64 KiB, reading at most `max`
+    /// bytes (more is an error): memory stays at the decoder's buffer and the replay's
+    /// tracks, whatever the input's size. `each` sees every decoded frame (for the JSONL
+    /// export).
+    pub fn decode_reader(
+        mut input: impl std::io::Read,
+        max: u64,
+        mut each: impl FnMut(&FrameRepr),
+    ) -> std::io::Result<Replay> {
+        let mut r = Replay::default();
+        let mut d = Decoder::new();
+        let mut buf = vec![0u8; 64 * 1024];
+        let mut total = 0u64;
+        loop {
+            let n = match input.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => n,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(e) => return Err(e),
+            };
+            total += n as u64;
+            if total > max {
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    format!("more than {max} bytes: not a frame file of this tool"),
+                ));
+            }
+            r.feed(&mut d, &buf[..n], &mut each);
+        }
+        r.finish(&mut d, &mut each);
+        Ok(r)
+    }
+
+    fn feed(&mut self, d: &mut Decoder, bytes: &[u8], mut each: impl FnMut(&FrameRepr)) {
         for item in d.decode(bytes) {
             match item {
-                Ok(f) => r.add(&f),
-                Err(e) => {
-                    r.decode_errors += 1;
-                    if r.first_errors.len() < 10 {
-                        r.first_errors.push(e.to_string());
-                    }
+                Ok(f) => {
+                    each(&f);
+                    self.add(&f);
                 }
+                Err(e) => self.error(e.to_string()),
             }
         }
-        let tail: Vec<_> = std::iter::from_fn(|| d.poll()).collect();
-        for item in tail {
+    }
+
+    fn finish(&mut self, d: &mut Decoder, mut each: impl FnMut(&FrameRepr)) {
+        while let Some(item) = d.poll() {
             match item {
-                Ok(f) => r.add(&f),
-                Err(_) => r.decode_errors += 1,
+                Ok(f) => {
+                    each(&f);
+                    self.add(&f);
+                }
+                Err(e) => self.error(e.to_string()),
             }
         }
-        r.skipped_bytes = d.skipped();
-        r.trailing_bytes = d.buffered();
-        r
+        self.skipped_bytes = d.skipped();
+        self.trailing_bytes = d.buffered();
+    }
+
+    fn error(&mut self, e: String) {
+        self.decode_errors += 1;
+        if self.first_errors.len() < 10 {
+            self.first_errors.push(e);
+        }
     }
 
     /// Adds one decoded frame.
