@@ -328,7 +328,7 @@ impl FlightController {
             let Some(s) = world.uav(u).copied() else {
                 continue;
             };
-            self.send(u, heartbeat(&s).into(), sink);
+            self.send(u, heartbeat(&s, world.scenario_hash()).into(), sink);
             if t == 0 && !on_ground(&s) {
                 if let Some(link) = self.links.get_mut(u) {
                     link.energy_j = 0.0;
@@ -487,15 +487,15 @@ fn on_ground(s: &UavState) -> bool {
 }
 
 /// The heartbeat of a UAV in state `s`: ACTIVE and armed in flight, CRITICAL while the
-/// shield flies it home, STANDBY and disarmed while it charges on a depot.
-fn heartbeat(s: &UavState) -> Heartbeat {
-    match s.status {
-        UavStatus::Flying => Heartbeat::quadrotor(BASE_MODE_AIRBORNE, consts::MAV_STATE_ACTIVE),
-        UavStatus::Homing => Heartbeat::quadrotor(BASE_MODE_AIRBORNE, consts::MAV_STATE_CRITICAL),
-        UavStatus::Charging { .. } => {
-            Heartbeat::quadrotor(BASE_MODE_GROUND, consts::MAV_STATE_STANDBY)
-        }
-    }
+/// shield flies it home, STANDBY and disarmed while it charges on a depot; `custom_mode` is
+/// the scenario hash (the frame file names its scenario).
+fn heartbeat(s: &UavState, scenario_hash: u32) -> Heartbeat {
+    let (base, state) = match s.status {
+        UavStatus::Flying => (BASE_MODE_AIRBORNE, consts::MAV_STATE_ACTIVE),
+        UavStatus::Homing => (BASE_MODE_AIRBORNE, consts::MAV_STATE_CRITICAL),
+        UavStatus::Charging { .. } => (BASE_MODE_GROUND, consts::MAV_STATE_STANDBY),
+    };
+    Heartbeat::quadrotor(base, state, scenario_hash)
 }
 
 /// Starts a mission (or episode) the way `policy_core::policy::run_episode` does: the world,

@@ -229,30 +229,12 @@ pub fn remove_pending() {
 /// Removes `STEM.tmpPID` files beside `path` left by a `run` that was killed (its process
 /// `PID` no longer exists), so a killed run costs no disk space once the next one starts.
 fn remove_stale_temporaries(path: &Path) {
-    let proc_fs = Path::new("/proc/self");
-    if !proc_fs.exists() {
-        return;
-    }
-    let (Some(stem), dir) = (
-        path.file_stem().and_then(|s| s.to_str()),
-        path.parent()
+    if let Some(stem) = path.file_stem().and_then(|s| s.to_str()) {
+        let dir = path
+            .parent()
             .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new(".")),
-    ) else {
-        return;
-    };
-    let prefix = format!("{stem}.tmp");
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let name = e.file_name();
-        let Some(pid) = name.to_str().and_then(|n| n.strip_prefix(&prefix)) else {
-            continue;
-        };
-        if pid.parse::<u32>().is_ok() && !Path::new("/proc").join(pid).exists() {
-            let _ = std::fs::remove_file(e.path());
-        }
+            .unwrap_or(Path::new("."));
+        host_common::fsio::remove_stale_temporaries(dir, &format!("{stem}.tmp"));
     }
 }
 

@@ -62,6 +62,9 @@ pub struct UavTrack {
     pub slots: u32,
     /// `system_status` of each heartbeat.
     pub statuses: Vec<u8>,
+    /// The distinct `custom_mode`s of the heartbeats: the scenario hashes the UAV said it
+    /// flies (one, for a frame file of this tool).
+    pub scenario_hashes: Vec<u32>,
     /// Position set-points, in order.
     pub waypoints: Vec<Waypoint>,
     /// Uplink grants, in order.
@@ -218,6 +221,9 @@ impl Replay {
             Message::Heartbeat(h) => {
                 t.slots += 1;
                 t.statuses.push(h.system_status);
+                if !t.scenario_hashes.contains(&h.custom_mode) {
+                    t.scenario_hashes.push(h.custom_mode);
+                }
             }
             Message::CommandLong(c) => {
                 if !mine(c.target_system, c.target_component) {
@@ -364,6 +370,15 @@ pub fn check(replay: &Replay, dep: &Deployment, from_depots: bool) -> Checked {
         if uav_index(*id).is_none_or(|u| u >= uavs) {
             p.push(format!(
                 "system {id} is not a UAV of the scenario (1..={uavs})"
+            ));
+        }
+    }
+    // The heartbeats name the scenario the frames were flown in.
+    let hash = dep.scenario_hash();
+    for (id, t) in &replay.uavs {
+        for &h in t.scenario_hashes.iter().filter(|&&h| h != hash) {
+            p.push(format!(
+                "system {id}: the frames were flown in scenario {h:08x} (HEARTBEAT custom_mode), not {hash:08x}"
             ));
         }
     }

@@ -176,3 +176,45 @@ fn interrupted_and_killed_runs_leave_no_temporary() {
     assert!(left.is_empty(), "left behind: {left:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The frames name their scenario (HEARTBEAT `custom_mode`): checked against their own
+/// scenario they are consistent on that count; against another one of the same sizes
+/// (another device layout) replay says which scenario they were flown in.
+#[test]
+fn frames_of_another_scenario_are_named() {
+    use host_trainer::scenario::{configure, generate, Overrides};
+    let own = host_common::scenario::ScenarioFile::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../host-trainer/tests/fixtures/paper-seed1.json"),
+    )
+    .unwrap();
+    let r = Replay::decode(frames());
+    let hashes: Vec<u32> = r
+        .uavs
+        .values()
+        .flat_map(|t| t.scenario_hashes.clone())
+        .collect();
+    assert!(
+        !hashes.is_empty() && hashes.iter().all(|&h| h == own.scenario_hash),
+        "{hashes:x?}"
+    );
+    let ok = replay::check(&r, &own.deployment, false);
+    assert!(
+        !ok.problems.iter().any(|p| p.contains("flown in scenario")),
+        "{:?}",
+        ok.problems
+    );
+    let cfg = configure("paper", &Overrides::default()).unwrap();
+    let other = generate(cfg, "paper", 2, 2).unwrap();
+    assert_ne!(other.scenario_hash, own.scenario_hash);
+    let bad = replay::check(&r, &other.deployment, false);
+    let want = format!(
+        "flown in scenario {:08x} (HEARTBEAT custom_mode), not {:08x}",
+        own.scenario_hash, other.scenario_hash
+    );
+    assert!(
+        bad.problems.iter().any(|p| p.contains(&want)),
+        "{:?}",
+        bad.problems
+    );
+}

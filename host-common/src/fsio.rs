@@ -41,6 +41,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .filter(|d| !d.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    if let Some(n) = name.to_str() {
+        remove_stale_temporaries(dir, &format!(".{n}.tmp"));
+    }
     let mut tmp_name = std::ffi::OsString::from(".");
     tmp_name.push(name);
     tmp_name.push(format!(".tmp{}", std::process::id()));
@@ -54,6 +57,29 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     fs::rename(&tmp.0, &target).with_context(|| format!("cannot write {}", path.display()))?;
     std::mem::forget(tmp);
     Ok(())
+}
+
+/// Removes the files `PREFIXPID` in `dir` whose process `PID` no longer exists: temporaries
+/// of a writer that was killed before it could rename or remove them (a `latest.ckpt` of
+/// 50 MB, a frame file). Live writers' temporaries are left alone. Linux only (`/proc`);
+/// elsewhere nothing is removed.
+pub fn remove_stale_temporaries(dir: &Path, prefix: &str) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(entries) = fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name.to_str().and_then(|n| n.strip_prefix(prefix)) else {
+            continue;
+        };
+        let dead = pid.parse::<u32>().is_ok() && !Path::new("/proc").join(pid).exists();
+        if dead && e.file_type().is_ok_and(|t| t.is_file()) {
+            let _ = fs::remove_file(e.path());
+        }
+    }
 }
 
 /// The largest model blob the host tools read: about twice the largest the format holds (8 f32
@@ -217,6 +243,26 @@ mod tests {
         assert!(fs::metadata(&fifo).unwrap().file_type().is_fifo());
         assert!(leftovers(&d).is_empty());
         fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn temporaries_of_dead_writers_are_removed() {
+        let d = std::env::temp_dir().join(format!("fsio-stale-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&d);
+        fs::create_dir_all(&d).unwrap();
+        // Above any pid_max: never a live process. PID 1 always is.
+        let dead = d.join(".latest.ckpt.tmp4194305");
+        let live = d.join(".latest.ckpt.tmp1");
+        let other = d.join(".other.tmp4194305");
+        for p in [&dead, &live, &other] {
+            fs::write(p, b"x").unwrap();
+        }
+        write_atomic(&d.join("latest.ckpt"), b"new").unwrap();
+        assert!(!dead.exists(), "a dead writer's temporary is removed");
+        assert!(live.exists(), "a live writer's temporary is left alone");
+        assert!(other.exists(), "another file's temporary is not touched");
+        assert_eq!(fs::read(d.join("latest.ckpt")).unwrap(), b"new");
+        let _ = fs::remove_dir_all(&d);
     }
 
     #[test]

@@ -191,8 +191,8 @@ pub fn last_row<R: DeserializeOwned>(path: &Path) -> Option<R> {
 }
 
 /// Rewrites `path` as `header` plus the rows of its old contents that `keep` accepts (a fresh
-/// file when there is none or its header differs). A damaged old row is an error: a resumed
-/// run never silently drops episodes.
+/// file when there is none). A damaged header or row is an error: a resumed run never
+/// silently drops episodes.
 pub fn keep_rows<R: DeserializeOwned>(
     path: &Path,
     header: &str,
@@ -201,7 +201,14 @@ pub fn keep_rows<R: DeserializeOwned>(
     let mut text = format!("{header}\n");
     if let Ok(old) = std::fs::read_to_string(path) {
         let mut lines = old.lines();
-        if lines.next().is_some_and(|h| h == header) {
+        let first = lines.next();
+        if first.is_some_and(|h| h != header) {
+            bail!(
+                "{} does not start with its header (`{header}`): the file is damaged or of another version; repair it or delete the run to start again",
+                path.display()
+            );
+        }
+        {
             for (i, l) in lines.enumerate() {
                 let row: R = parse_line(l).with_context(|| {
                     format!(

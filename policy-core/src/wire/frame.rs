@@ -404,10 +404,7 @@ pub(crate) mod tests {
             seq: 7,
             sysid: 3,
             compid: 1,
-            msg: Message::Heartbeat(Heartbeat {
-                custom_mode: 0x1234_5678,
-                ..Heartbeat::quadrotor(0x59, MAV_STATE_ACTIVE)
-            }),
+            msg: Message::Heartbeat(Heartbeat::quadrotor(0x59, MAV_STATE_ACTIVE, 0x1234_5678)),
         }
     }
 

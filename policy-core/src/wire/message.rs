@@ -84,10 +84,12 @@ impl Heartbeat {
         len: 9,
     };
 
-    /// The heartbeat of one of the project's UAVs: a generic quadrotor.
-    pub const fn quadrotor(base_mode: u8, system_status: u8) -> Self {
+    /// The heartbeat of one of the project's UAVs: a generic quadrotor whose `custom_mode`
+    /// (free for `MAV_AUTOPILOT_GENERIC`) carries the scenario hash it flies, so a frame file
+    /// names its scenario.
+    pub const fn quadrotor(base_mode: u8, system_status: u8, scenario_hash: u32) -> Self {
         Heartbeat {
-            custom_mode: 0,
+            custom_mode: scenario_hash,
             mav_type: consts::MAV_TYPE_QUADROTOR,
             autopilot: consts::MAV_AUTOPILOT_GENERIC,
             base_mode,
@@ -761,11 +763,7 @@ pub(crate) mod tests {
 
     #[test]
     fn test_heartbeat_layout() {
-        let hb = Heartbeat::quadrotor(0x59, consts::MAV_STATE_ACTIVE);
-        let hb = Heartbeat {
-            custom_mode: 0x1234_5678,
-            ..hb
-        };
+        let hb = Heartbeat::quadrotor(0x59, consts::MAV_STATE_ACTIVE, 0x1234_5678);
         assert_eq!(
             hb.encode(),
             [0x78, 0x56, 0x34, 0x12, 0x02, 0x00, 0x59, 0x04, 0x03]

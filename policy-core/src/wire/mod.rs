@@ -38,7 +38,7 @@
 //! use policy_core::wire::{consts, Decoder, Heartbeat, Sequencer};
 //!
 //! let mut uav = Sequencer::new(1, consts::MAV_COMP_ID_AUTOPILOT1);
-//! let frame = uav.frame(Heartbeat::quadrotor(0, consts::MAV_STATE_ACTIVE));
+//! let frame = uav.frame(Heartbeat::quadrotor(0, consts::MAV_STATE_ACTIVE, 0));
 //! let mut buf = [0u8; 64];
 //! let n = frame.emit(&mut buf).unwrap();
 //!
@@ -90,7 +90,7 @@ mod tests {
     #[test]
     fn test_example() {
         let mut uav = Sequencer::new(1, consts::MAV_COMP_ID_AUTOPILOT1);
-        let frame = uav.frame(Heartbeat::quadrotor(0, consts::MAV_STATE_ACTIVE));
+        let frame = uav.frame(Heartbeat::quadrotor(0, consts::MAV_STATE_ACTIVE, 0));
         let mut buf = [0u8; 64];
         let n = frame.emit(&mut buf).unwrap();
 

@@ -151,6 +151,8 @@ pub struct SlotReport {
 #[derive(Clone, Debug)]
 pub struct World {
     cfg: ScenarioConfig,
+    /// `Deployment::scenario_hash` of the deployment the world was built from.
+    scenario_hash: u32,
     mode: EpisodeMode,
     costs: EnergyCosts,
     threshold: i32,
@@ -178,6 +180,12 @@ pub struct World {
 }
 
 impl World {
+    /// `Deployment::scenario_hash` of the deployment this world was built from (what model
+    /// blobs and frame files are bound to).
+    pub fn scenario_hash(&self) -> u32 {
+        self.scenario_hash
+    }
+
     /// A world for a validated deployment, reset with seed 0.
     pub fn new(dep: &Deployment, mode: EpisodeMode) -> Result<World, ConfigError> {
         dep.validate()?;
@@ -224,6 +232,7 @@ impl World {
         let h = cfg.physics.uav_height_m;
         let mut world = World {
             cfg,
+            scenario_hash: dep.scenario_hash(),
             mode,
             costs,
             threshold: costs.recharge_threshold(),
