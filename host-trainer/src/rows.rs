@@ -313,6 +313,15 @@ mod tests {
         );
         keep_rows::<MetricsRow>(&p, &h, |_| false).unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), format!("{h}\n"));
+        // A damaged header is an error too, and the rows stay where they are.
+        let damaged = format!("{}\n{good}", h.replace("episode", "episdoe"));
+        std::fs::write(&p, &damaged).unwrap();
+        let err = format!(
+            "{:#}",
+            keep_rows::<MetricsRow>(&p, &h, |_| true).unwrap_err()
+        );
+        assert!(err.contains("header"), "{err}");
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), damaged);
         // A growing file: the half-written last line is not a row.
         std::fs::write(&p, format!("{h}\n{good}4,500,3")).unwrap();
         let last: MetricsRow = last_row(&p).unwrap();
