@@ -245,7 +245,7 @@ impl<'a> Comparator<'a> {
 
     /// `agreed / decisions` (1.0 when nothing was compared).
     fn agreement(&self) -> f64 {
-        share(self.agreed(), self.decisions())
+        quant::ratio(self.agreed(), self.decisions())
     }
 
     /// Records one decision of `w`'s UAV `u`: both choices, the float gap, the integer
@@ -296,15 +296,6 @@ impl Policy for Comparator<'_> {
     }
 }
 
-/// `a / b`, 1.0 when `b` is 0.
-fn share(a: u64, b: u64) -> f64 {
-    if b == 0 {
-        1.0
-    } else {
-        a as f64 / b as f64
-    }
-}
-
 /// The [`Check`] of `float` against `int` on the episodes of `settings`: the agreement along
 /// the float policy's trajectories, then each policy on its own trajectories (through
 /// `host-trainer eval`'s code path, so its figures are `eval`'s of each blob, bit for bit).
@@ -337,8 +328,8 @@ fn check(
         agreement: cmp.agreement(),
         int_error_p99: p99,
         near_ties: near,
-        near_tie_share: share(near, cmp.decisions()),
-        decisive_agreement: share(decisive_agreed, decisive.len() as u64),
+        near_tie_share: quant::ratio(near, cmp.decisions()),
+        decisive_agreement: quant::ratio(decisive_agreed, decisive.len() as u64),
         mean_regret: regrets.clone().sum::<f64>() / cmp.seen.len().max(1) as f64,
         max_regret: regrets.fold(0.0, f64::max),
         float_age: mf.ergodic_age,

@@ -364,16 +364,17 @@ pub struct Agreement {
 impl Agreement {
     /// `agreed / compared` (1.0 when nothing was compared).
     pub fn fraction(&self) -> f64 {
-        ratio(self.agreed, self.compared)
+        ratio(self.agreed as u64, self.compared as u64)
     }
 
     /// `decisive_agreed / decisive` (1.0 when no decision was decisive).
     pub fn decisive_fraction(&self) -> f64 {
-        ratio(self.decisive_agreed, self.decisive)
+        ratio(self.decisive_agreed as u64, self.decisive as u64)
     }
 }
 
-fn ratio(a: usize, b: usize) -> f64 {
+/// `a / b`, 1.0 when `b` is 0 (nothing compared agrees vacuously).
+pub(crate) fn ratio(a: u64, b: u64) -> f64 {
     if b == 0 {
         1.0
     } else {
