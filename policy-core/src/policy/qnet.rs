@@ -55,10 +55,7 @@ impl QNetwork for MlpF32View<'_> {
 
 impl<C: Code> QNetwork for MlpQView<'_, C> {
     fn policy_name(&self) -> &'static str {
-        match C::SCHEME {
-            "16x8" => "dqn-16x8",
-            _ => "dqn-int8",
-        }
+        C::POLICY_NAME
     }
     fn decide_legal(
         &self,

@@ -87,6 +87,8 @@ impl Int8 for u8 {
 pub trait Code: Copy + Default + PartialEq + core::fmt::Debug + sealed::Sealed + 'static {
     /// The scheme's name as the blob and the tools print it (`int8`, `16x8`).
     const SCHEME: &'static str;
+    /// The name of a Q-network policy of this scheme (`dqn-int8`, `dqn-16x8`).
+    const POLICY_NAME: &'static str;
     /// The code of the real value 0.
     const ZERO_POINT: i32;
     /// Largest activation value (`code - ZERO_POINT`): 255 or 32767.
@@ -111,6 +113,7 @@ pub trait Code: Copy + Default + PartialEq + core::fmt::Debug + sealed::Sealed +
 
 impl Code for i8 {
     const SCHEME: &'static str = "int8";
+    const POLICY_NAME: &'static str = "dqn-int8";
     const ZERO_POINT: i32 = ACT_ZERO_POINT;
     const MAX_VALUE: i32 = 255;
     const INPUT_FACTOR: f32 = 1.0;
@@ -142,6 +145,7 @@ impl Code for i8 {
 
 impl Code for i16 {
     const SCHEME: &'static str = "16x8";
+    const POLICY_NAME: &'static str = "dqn-16x8";
     const ZERO_POINT: i32 = 0;
     const MAX_VALUE: i32 = ACT16_MAX;
     const INPUT_FACTOR: f32 = 128.0;
