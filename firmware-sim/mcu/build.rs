@@ -28,10 +28,19 @@ fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").expect("OUT_DIR"));
 
     // Memory layout and linker scripts (only when linking for a Cortex-M target).
+    // One board per core: the Cortex-M4F (thumbv7em-none-eabihf, the default) is the
+    // STM32F405 of QEMU `netduinoplus2`, the Cortex-M0 (thumbv6m-none-eabi) the nRF51822 of
+    // QEMU `microbit`, the Cortex-M3 (thumbv7m-none-eabi) QEMU `mps2-an385`.
     let target = env::var("TARGET").unwrap_or_default();
-    fs::copy(manifest.join("memory.x"), out.join("memory.x")).expect("copy memory.x");
+    let board = match target.as_str() {
+        "thumbv6m-none-eabi" => "nrf51822",
+        "thumbv7m-none-eabi" => "an385",
+        _ => "stm32f405",
+    };
+    let layout = manifest.join("memory").join(format!("{board}.x"));
+    fs::copy(&layout, out.join("memory.x")).expect("copy the board's memory layout");
     println!("cargo:rustc-link-search={}", out.display());
-    println!("cargo:rerun-if-changed=memory.x");
+    println!("cargo:rerun-if-changed={}", layout.display());
     if target.starts_with("thumb") {
         println!("cargo:rustc-link-arg-bins=-Tlink.x");
         if env::var_os("CARGO_FEATURE_DEFMT").is_some() {

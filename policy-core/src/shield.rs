@@ -101,6 +101,39 @@ impl Action {
     }
 }
 
+/// Words of a [`LegalSet`]: every flat index below [`crate::MAX_ACTIONS`], and the 64 bits a
+/// move's schedules can span past it.
+const LEGAL_WORDS: usize = (crate::MAX_ACTIONS + 64).div_ceil(32);
+
+/// The legal flat action indices of an [`ActionMask`] ([`ActionMask::legal_set`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LegalSet {
+    words: [u32; LEGAL_WORDS],
+}
+
+impl LegalSet {
+    /// Whether flat index `a` is legal (false past the mask's actions).
+    #[inline]
+    pub fn contains(&self, a: usize) -> bool {
+        self.words
+            .get(a / 32)
+            .is_some_and(|w| (w >> (a % 32)) & 1 == 1)
+    }
+
+    /// ORs the 32 bits of `bits` in at bit offset `at` (bits past the set are dropped).
+    fn or_at(&mut self, at: usize, bits: u32) {
+        let (i, sh) = (at / 32, at % 32);
+        if let Some(w) = self.words.get_mut(i) {
+            *w |= bits << sh;
+        }
+        if sh != 0 {
+            if let Some(w) = self.words.get_mut(i + 1) {
+                *w |= bits >> (32 - sh);
+            }
+        }
+    }
+}
+
 /// Which actions one UAV may take now. Legality factorises: a move may be legal without a
 /// schedule and/or with one (scheduling adds relay energy), and a cluster is free or claimed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -146,6 +179,29 @@ impl ActionMask {
     /// Whether the action with flat index `a` is legal (false for out-of-range indices).
     pub fn is_legal_index(&self, a: usize) -> bool {
         Action::from_index(a, usize::from(self.n_clusters)).is_some_and(|act| self.is_legal(act))
+    }
+
+    /// The legal flat indices as a bit set: [`LegalSet::contains`] is
+    /// [`ActionMask::is_legal_index`] without its division by `L + 1`, for a decision that
+    /// tests every index (the masked argmax).
+    pub fn legal_set(&self) -> LegalSet {
+        let mut set = LegalSet {
+            words: [0; LEGAL_WORDS],
+        };
+        let per = usize::from(self.n_clusters) + 1;
+        let free = self.free_clusters();
+        let halves = [free as u32, (free >> 32) as u32];
+        for m in 0..Move::ALL.len() {
+            let base = m * per;
+            if self.moves_plain & (1 << m) != 0 {
+                set.or_at(base, 1);
+            }
+            if self.moves_sched & (1 << m) != 0 {
+                set.or_at(base + 1, halves[0]);
+                set.or_at(base + 33, halves[1]);
+            }
+        }
+        set
     }
 
     /// Whether move `m` is legal with or without a schedule.
@@ -370,6 +426,25 @@ mod tests {
         let mut flags = [false; 45];
         assert_eq!(mask.write_flags(&mut flags), 45);
         assert_eq!(flags.iter().filter(|&&f| f).count() as u32, mask.count());
+    }
+
+    proptest::proptest! {
+        /// The bit set answers exactly as `is_legal_index`, for every index of every mask
+        /// shape (any moves, any cluster set, clusters bits past `L` included), and past
+        /// the last action.
+        #[test]
+        fn legal_set_is_is_legal_index(
+            plain in 0u8..32,
+            sched in 0u8..32,
+            clusters in proptest::prelude::any::<u64>(),
+            l in 1u8..=(crate::MAX_CLUSTERS as u8),
+        ) {
+            let mask = ActionMask { moves_plain: plain, moves_sched: sched, clusters, n_clusters: l };
+            let set = mask.legal_set();
+            for a in 0..mask.n_actions() + 70 {
+                proptest::prop_assert_eq!(set.contains(a), mask.is_legal_index(a), "index {}", a);
+            }
+        }
     }
 
     #[test]

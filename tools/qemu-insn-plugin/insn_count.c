@@ -8,6 +8,10 @@
  *
  * Arguments: begin=ADDR, end=ADDR (hex or decimal; a Thumb bit is ignored), out=FILE
  * (default: QEMU's log, i.e. stderr), label=NAME (copied into the output).
+ * profile=FILE (optional): also writes, per guest instruction address executed inside a
+ * window, "ADDR COUNT" lines (hex address, decimal count), for a per-function profile
+ * (tools/qemu-insn-plugin/profile.py maps the addresses to symbols). Slower: every
+ * instruction then gets a callback.
  * Output: one JSON object {"label", "windows", "mean", "min", "max", "total", "unmatched"}.
  *
  * Every instruction adds 1 to a counter (an inline TCG op, no helper call); the marker
@@ -32,6 +36,63 @@ static int inside;
 static uint64_t windows, total, min_count = UINT64_MAX, max_count, unmatched;
 static const char *out_path;
 static const char *label = "window";
+static const char *profile_path;
+
+/* One translated guest instruction's count inside windows (profile= only). Translation
+ * blocks can be retranslated: entries are kept per address in a growing table. */
+struct site {
+    uint64_t pc;
+    uint64_t count;
+};
+static struct site *sites;
+static size_t n_sites, cap_sites;
+
+static struct site *site_for(uint64_t pc)
+{
+    /* Linear probe of an open-addressed table keyed by pc (pc 0 is a valid address: keys are
+     * stored as pc + 1). */
+    if (2 * (n_sites + 1) > cap_sites) {
+        size_t cap = cap_sites ? 2 * cap_sites : 4096;
+        struct site *t = calloc(cap, sizeof *t);
+        if (!t) {
+            return NULL;
+        }
+        for (size_t i = 0; i < cap_sites; i++) {
+            if (sites[i].pc) {
+                size_t j = (sites[i].pc * 0x9E3779B97F4A7C15ull) & (cap - 1);
+                while (t[j].pc) {
+                    j = (j + 1) & (cap - 1);
+                }
+                t[j] = sites[i];
+            }
+        }
+        free(sites);
+        sites = t;
+        cap_sites = cap;
+    }
+    uint64_t key = pc + 1;
+    size_t j = (key * 0x9E3779B97F4A7C15ull) & (cap_sites - 1);
+    while (sites[j].pc && sites[j].pc != key) {
+        j = (j + 1) & (cap_sites - 1);
+    }
+    if (!sites[j].pc) {
+        sites[j].pc = key;
+        n_sites++;
+    }
+    return &sites[j];
+}
+
+static void on_insn(unsigned int vcpu, void *udata)
+{
+    (void)vcpu;
+    uint64_t pc = (uint64_t)(uintptr_t)udata;
+    if (inside) {
+        struct site *s = site_for(pc);
+        if (s) {
+            s->count++;
+        }
+    }
+}
 
 static void on_begin(unsigned int vcpu, void *udata)
 {
@@ -78,6 +139,10 @@ static void on_tb_trans(qemu_plugin_id_t id, struct qemu_plugin_tb *tb)
             qemu_plugin_register_vcpu_insn_exec_cb(insn, on_end, QEMU_PLUGIN_CB_NO_REGS, NULL);
         }
         qemu_plugin_register_vcpu_insn_exec_inline(insn, QEMU_PLUGIN_INLINE_ADD_U64, &executed, 1);
+        if (profile_path) {
+            qemu_plugin_register_vcpu_insn_exec_cb(insn, on_insn, QEMU_PLUGIN_CB_NO_REGS,
+                                                   (void *)(uintptr_t)pc);
+        }
     }
 }
 
@@ -91,6 +156,17 @@ static void on_qemu_exit(qemu_plugin_id_t id, void *udata)
              "{\"label\": \"%s\", \"windows\": %" PRIu64 ", \"mean\": %.1f, \"min\": %" PRIu64
              ", \"max\": %" PRIu64 ", \"total\": %" PRIu64 ", \"unmatched\": %" PRIu64 "}\n",
              label, windows, mean, windows ? min_count : 0, max_count, total, unmatched);
+    if (profile_path) {
+        FILE *p = fopen(profile_path, "w");
+        if (p) {
+            for (size_t i = 0; i < cap_sites; i++) {
+                if (sites[i].pc) {
+                    fprintf(p, "%" PRIx64 " %" PRIu64 "\n", sites[i].pc - 1, sites[i].count);
+                }
+            }
+            fclose(p);
+        }
+    }
     FILE *f = out_path ? fopen(out_path, "w") : NULL;
     if (f) {
         fputs(buf, f);
@@ -124,13 +200,15 @@ QEMU_PLUGIN_EXPORT int qemu_plugin_install(qemu_plugin_id_t id, const qemu_info_
             bad = parse_addr(a + 4, &end_addr);
         } else if (strncmp(a, "out=", 4) == 0) {
             out_path = a + 4;
+        } else if (strncmp(a, "profile=", 8) == 0) {
+            profile_path = a + 8;
         } else if (strncmp(a, "label=", 6) == 0) {
             label = a + 6;
         } else {
             bad = 1;
         }
         if (bad) {
-            fprintf(stderr, "insn_count: bad argument '%s' (use begin=, end=, out=, label=)\n", a);
+            fprintf(stderr, "insn_count: bad argument '%s' (use begin=, end=, out=, label=, profile=)\n", a);
             return -1;
         }
     }

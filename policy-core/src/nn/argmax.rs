@@ -18,15 +18,19 @@ pub fn masked_argmax_f32(q: &[f32], legal: impl Fn(usize) -> bool) -> Option<usi
 
 /// Index of the highest `q[i]` with `legal(i)`, ties to the lowest index; `None` when no
 /// index is legal. The decision step of the int8 network: integer only.
+///
+/// `legal` is asked only about an index that would win (the first one, or a strictly
+/// higher value): on a core without an FPU most of a decision's 130 indices then cost a
+/// compare and no mask lookup.
 pub fn masked_argmax_i32(q: &[i32], legal: impl Fn(usize) -> bool) -> Option<usize> {
     let mut best: Option<(usize, i32)> = None;
     for (i, &v) in q.iter().enumerate() {
-        if !legal(i) {
-            continue;
-        }
-        match best {
-            Some((_, b)) if v <= b => {}
-            _ => best = Some((i, v)),
+        let wins = match best {
+            Some((_, b)) => v > b,
+            None => true,
+        };
+        if wins && legal(i) {
+            best = Some((i, v));
         }
     }
     best.map(|(i, _)| i)

@@ -110,10 +110,11 @@ impl<N: QNetwork> Policy for QNetPolicy<'_, N> {
         let mut obs = [0.0f32; MAX_OBS];
         let n = world.observe(u, &mut obs);
         let l = world.n_clusters();
+        let legal = mask.legal_set();
         let choice = obs
             .get(..n)
             .ok_or(crate::nn::NnError::InputLength)
-            .and_then(|o| self.net.decide_legal(o, |a| mask.is_legal_index(a)));
+            .and_then(|o| self.net.decide_legal(o, |a| legal.contains(a)));
         match choice {
             Ok(Some(a)) => Action::from_index(a, l).unwrap_or_else(|| mask.fallback()),
             Ok(None) => mask.fallback(),

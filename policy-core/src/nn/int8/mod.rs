@@ -31,6 +31,9 @@
 #[allow(unsafe_code)]
 mod dsp;
 mod portable;
+#[cfg(any(policy_core_small, test))]
+#[cfg_attr(policy_core_small, allow(unsafe_code))]
+mod small;
 #[cfg(all(feature = "std", target_arch = "x86_64"))]
 #[allow(unsafe_code)]
 mod x86;
@@ -106,9 +109,17 @@ pub trait Code: Copy + Default + PartialEq + core::fmt::Debug + sealed::Sealed +
     /// `acc[o] = dot(w[o], x)` with the x86-64 AVX2 kernel; false if the CPU lacks AVX2.
     #[cfg(all(feature = "std", target_arch = "x86_64"))]
     fn dots_x86(w: &[u8], n: usize, x: &[Self], acc: &mut [i32; MAX_WIDTH]) -> bool;
-    /// The dot products of the two rows `pair[..n]`, `pair[n..2n]` with `x` (DSP kernel).
-    #[cfg(policy_core_dsp)]
+    /// The dot products of the two rows `pair[..n]`, `pair[n..2n]` with `x` (the DSP
+    /// kernel, or the small cores' one).
+    #[cfg(policy_core_mcu)]
     fn dot2(pair: &[u8], n: usize, x: &[Self]) -> (i32, i32);
+    /// The dot products of the four rows `quad[k n..(k + 1) n]` with `x` (ARMv7-M).
+    #[cfg(policy_core_isa = "v7m")]
+    fn dot4(quad: &[u8], n: usize, x: &[Self]) -> [i32; 4] {
+        let (a, b) = quad.split_at_checked(2 * n).unwrap_or((quad, &[]));
+        let ((d0, d1), (d2, d3)) = (Self::dot2(a, n, x), Self::dot2(b, n, x));
+        [d0, d1, d2, d3]
+    }
 }
 
 impl Code for i8 {
@@ -141,6 +152,16 @@ impl Code for i8 {
     fn dot2(pair: &[u8], n: usize, x: &[Self]) -> (i32, i32) {
         dsp::dot2_i8(pair, n, x)
     }
+    #[cfg(policy_core_small)]
+    #[inline(always)]
+    fn dot2(pair: &[u8], n: usize, x: &[Self]) -> (i32, i32) {
+        small::dot2_i8(pair, n, x)
+    }
+    #[cfg(policy_core_isa = "v7m")]
+    #[inline(always)]
+    fn dot4(quad: &[u8], n: usize, x: &[Self]) -> [i32; 4] {
+        small::dot4_i8(quad, n, x)
+    }
 }
 
 impl Code for i16 {
@@ -172,6 +193,11 @@ impl Code for i16 {
     fn dot2(pair: &[u8], n: usize, x: &[Self]) -> (i32, i32) {
         dsp::dot2_i16(pair, n, x)
     }
+    #[cfg(policy_core_small)]
+    #[inline(always)]
+    fn dot2(pair: &[u8], n: usize, x: &[Self]) -> (i32, i32) {
+        small::dot2(pair, n, x)
+    }
 }
 
 /// `sum_i w[i] * x[i]` over `min(w.len(), x.len())` terms, in i32 (wrapping; it cannot
@@ -189,7 +215,11 @@ pub fn dot_i8<W: Int8>(w: &[W], x: &[i8]) -> i32 {
     {
         dsp::dot_i8(w, x)
     }
-    #[cfg(not(policy_core_dsp))]
+    #[cfg(policy_core_small)]
+    {
+        small::dot(w, x)
+    }
+    #[cfg(not(policy_core_mcu))]
     {
         portable::dot_i8(w, x)
     }
@@ -206,7 +236,11 @@ pub fn dot_i16<W: Int8>(w: &[W], x: &[i16]) -> i32 {
     {
         dsp::dot_i16(w, x)
     }
-    #[cfg(not(policy_core_dsp))]
+    #[cfg(policy_core_small)]
+    {
+        small::dot(w, x)
+    }
+    #[cfg(not(policy_core_mcu))]
     {
         portable::dot_i16(w, x)
     }
@@ -253,6 +287,12 @@ pub fn requantize_relu_i8(acc: i32, multiplier: i32, shift: i8) -> i8 {
 #[inline(always)]
 fn requantize_fast(acc: i32, multiplier: i32, shift: i8) -> i64 {
     let total = (31 + i32::from(shift)).clamp(1, 62).unsigned_abs();
+    // ARMv6-M has no 32 x 32 -> 64 multiply: the high word from four 16-bit products.
+    #[cfg(policy_core_isa = "v6m")]
+    if total >= 33 {
+        let hi = mul_hi_i32(acc, multiplier);
+        return i64::from(((hi >> (total - 33)) + 1) >> 1);
+    }
     let prod = i64::from(acc) * i64::from(multiplier);
     if total >= 33 {
         // |prod| <= 2^62, so the high word is within +-2^30 and `+ 1` cannot overflow.
@@ -261,6 +301,27 @@ fn requantize_fast(acc: i32, multiplier: i32, shift: i8) -> i64 {
     } else {
         ((prod >> (total - 1)) + 1) >> 1
     }
+}
+
+/// The high word of the 64-bit product `a * b`, `((a as i64 * b as i64) >> 32) as i32`, from
+/// four 32-bit multiplies of 16-bit halves (for cores without `SMULL`, where the i64 product
+/// is a library call). With `a = ah 2^16 + al` (`al` unsigned): `ab = ah bh 2^32 +
+/// (ah bl + al bh) 2^16 + al bl`; each cross product fits an i32, and the carry out of the
+/// low 32 bits comes from their low halves and the top half of `al bl`.
+#[inline(always)]
+#[cfg_attr(not(policy_core_isa = "v6m"), allow(dead_code))]
+fn mul_hi_i32(a: i32, b: i32) -> i32 {
+    let (ah, al) = (a >> 16, a & 0xFFFF);
+    let (bh, bl) = (b >> 16, b & 0xFFFF);
+    // |ah| <= 2^15 and bl < 2^16: each cross product is within (-2^31, 2^31).
+    let hl = ah * bl;
+    let lh = al * bh;
+    let ll = (al as u32).wrapping_mul(bl as u32);
+    let carry = ((hl & 0xFFFF) + (lh & 0xFFFF) + (ll >> 16) as i32) >> 16;
+    (ah * bh)
+        .wrapping_add(hl >> 16)
+        .wrapping_add(lh >> 16)
+        .wrapping_add(carry)
 }
 
 /// [`requantize`] saturated to i32: an output Q-value on the common output scale.
@@ -272,17 +333,49 @@ pub fn requantize_i32(acc: i32, multiplier: i32, shift: i8) -> i32 {
 
 /// `x * codes` rounded to nearest (ties to even) and clamped to `[0, max]`; NaN gives 0.
 ///
-/// One f32 multiply, compares, and an add/subtract of `1.5 * 2^23` that rounds to an
-/// integer under IEEE round-to-nearest-even: the same bits on every target, soft-float
-/// included (exact for results below 2^22).
+/// One f32 multiply, then the rounding on the product's bits in integer arithmetic
+/// ([`round_clamp_bits`]): the same value as clamping in f32 and adding and subtracting
+/// `1.5 * 2^23`, on every target, without the soft-float compares and adds that cost a core
+/// without an FPU about 400 instructions per feature.
 #[inline(always)]
 fn round_code(x: f32, codes: f32, max: f32) -> i32 {
+    round_clamp_bits(x * codes, max)
+}
+
+/// `v` clamped to `[0, max]` and rounded to the nearest integer, ties to even; NaN and every
+/// negative value (-0 included) give 0. `max` must be a whole number in `[0, 2^22)`.
+///
+/// Ordered as integers, the bits of non-negative floats follow their values, so the clamp is
+/// a compare of bit patterns; below `max` (under 2^22) the value is `m * 2^(e - 23)` with the
+/// 24-bit significand `m`, and rounding is a shift with the dropped bits against half.
+#[inline(always)]
+fn round_clamp_bits(v: f32, max: f32) -> i32 {
+    let bits = v.to_bits();
+    if bits >> 31 != 0 || bits > 0x7F80_0000 {
+        return 0; // negative (or -0, or a NaN with the sign set), or a positive NaN
+    }
+    if bits >= max.to_bits() {
+        return max as i32; // `max` itself, above it, or +inf
+    }
+    let exp = (bits >> 23) as i32 - 127;
+    if exp < -1 {
+        return 0; // below 0.5 (subnormals and 0 included)
+    }
+    // 0.5 <= v < max < 2^22: exp in -1..=21, so the shift is 2..=24.
+    let m = (bits & 0x007F_FFFF) | 0x0080_0000;
+    let shift = (23 - exp) as u32;
+    let int = m >> shift;
+    let rest = m & ((1 << shift) - 1);
+    let half = 1 << (shift - 1);
+    let up = rest > half || (rest == half && int & 1 == 1);
+    (int + u32::from(up)) as i32
+}
+
+/// The f32 form of [`round_clamp_bits`] (what it replaced), for its tests.
+#[cfg(test)]
+fn round_clamp_float(v: f32, max: f32) -> i32 {
     const ROUND: f32 = 12_582_912.0; // 1.5 * 2^23
-    let v = x * codes;
-    // Constant, ordered bounds: `clamp` cannot panic here.
     let c = if v.is_nan() { 0.0 } else { v.clamp(0.0, max) };
-    // `as` from f32 saturates and is exact here: (c + ROUND) - ROUND is an integer in
-    // [0, max].
     ((c + ROUND) - ROUND) as i32
 }
 
@@ -452,7 +545,7 @@ impl<'a, C: Code> LayerQView<'a, C> {
     /// `acc[o] = dot(w_q[o], x)` for every output channel (bias not yet added). One
     /// tight loop of kernel calls, then one of requantisation: faster than interleaving
     /// (on x86-64; the DSP build interleaves, two channels at a time).
-    #[cfg(not(policy_core_dsp))]
+    #[cfg(not(policy_core_mcu))]
     #[inline(always)]
     fn dots(&self, x: &[C], acc: &mut [i32; MAX_WIDTH]) {
         #[cfg(all(feature = "std", target_arch = "x86_64"))]
@@ -480,7 +573,7 @@ impl<'a, C: Code> LayerQView<'a, C> {
             })
     }
 
-    #[cfg(not(policy_core_dsp))]
+    #[cfg(not(policy_core_mcu))]
     #[inline]
     fn run_hidden(&self, x: &[C], y: &mut [C]) {
         let mut acc = [0i32; MAX_WIDTH];
@@ -490,7 +583,7 @@ impl<'a, C: Code> LayerQView<'a, C> {
         }
     }
 
-    #[cfg(not(policy_core_dsp))]
+    #[cfg(not(policy_core_mcu))]
     #[inline]
     fn run_output(&self, x: &[C], y: &mut [i32]) {
         let mut acc = [0i32; MAX_WIDTH];
@@ -502,14 +595,14 @@ impl<'a, C: Code> LayerQView<'a, C> {
 
     /// The MCU form: each channel's dot product requantised at once, no accumulator array
     /// (2 KiB less stack, no clearing it per layer). Same values as the two-pass form.
-    #[cfg(policy_core_dsp)]
+    #[cfg(policy_core_mcu)]
     #[inline]
     fn run_hidden(&self, x: &[C], y: &mut [C]) {
         self.each_acc(x, y, requantize_relu::<C>);
     }
 
-    /// See the `policy_core_dsp` [`LayerQView::run_hidden`].
-    #[cfg(policy_core_dsp)]
+    /// See the `policy_core_mcu` [`LayerQView::run_hidden`].
+    #[cfg(policy_core_mcu)]
     #[inline]
     fn run_output(&self, x: &[C], y: &mut [i32]) {
         self.each_acc(x, y, requantize_i32);
@@ -517,7 +610,7 @@ impl<'a, C: Code> LayerQView<'a, C> {
 
     /// `y[o] = f(b[o] + dot(w[o], x), m[o], shift[o])`, two channels per pass over `x`
     /// ([`Code::dot2`]), then a last odd channel.
-    #[cfg(policy_core_dsp)]
+    #[cfg(policy_core_mcu)]
     #[inline(always)]
     fn each_acc<T>(&self, x: &[C], y: &mut [T], f: impl Fn(i32, i32, i8) -> T) {
         let n = self.in_dim;
@@ -528,14 +621,30 @@ impl<'a, C: Code> LayerQView<'a, C> {
                 *yo = f(b.saturating_add(acc), m, s);
             }
         };
-        let pairs = self.out_dim / 2;
-        for pair in rows(self.weights, 2 * n).take(pairs) {
+        // ARMv7-M: four channels per pass first.
+        #[cfg(policy_core_isa = "v7m")]
+        let (weights, left) = {
+            let quads = self.out_dim / 4;
+            for quad in rows(self.weights, 4 * n).take(quads) {
+                for d in C::dot4(quad, n, x) {
+                    put(d);
+                }
+            }
+            (
+                self.weights.get(4 * quads * n..).unwrap_or(&[]),
+                self.out_dim % 4,
+            )
+        };
+        #[cfg(not(policy_core_isa = "v7m"))]
+        let (weights, left) = (self.weights, self.out_dim);
+        let pairs = left / 2;
+        for pair in rows(weights, 2 * n).take(pairs) {
             let (d0, d1) = C::dot2(pair, n, x);
             put(d0);
             put(d1);
         }
-        if self.out_dim % 2 == 1 {
-            let last = self.weights.get(2 * pairs * n..).unwrap_or(&[]);
+        if left % 2 == 1 {
+            let last = weights.get(2 * pairs * n..).unwrap_or(&[]);
             put(C::dot(last, x));
         }
     }

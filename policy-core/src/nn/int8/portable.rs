@@ -6,7 +6,7 @@ use super::Int8;
 
 /// The portable body of [`super::dot_i8`].
 #[inline]
-#[cfg_attr(policy_core_dsp, allow(dead_code))]
+#[cfg_attr(policy_core_mcu, allow(dead_code))]
 pub(super) fn dot_i8<W: Int8>(w: &[W], x: &[i8]) -> i32 {
     const BLOCK: usize = 32;
     let (mut w, mut x) = (w, x);
@@ -31,7 +31,7 @@ pub(super) fn dot_i8<W: Int8>(w: &[W], x: &[i8]) -> i32 {
 /// The portable body of [`super::dot_i16`]: each product of an int8 weight and a 16-bit
 /// activation fits 23 bits, summed in i32 (wrapping, exact for valid 16x8 layers).
 #[inline]
-#[cfg_attr(policy_core_dsp, allow(dead_code))]
+#[cfg_attr(policy_core_mcu, allow(dead_code))]
 pub(super) fn dot_i16<W: Int8>(w: &[W], x: &[i16]) -> i32 {
     w.iter().zip(x).fold(0i32, |acc, (&a, &b)| {
         acc.wrapping_add(i32::from(a.to_i8()) * i32::from(b))

@@ -489,3 +489,93 @@ fn test_mlp_16x8_tiny() {
     assert_eq!(n.scheme(), "16x8");
     assert_eq!(n.decide(&[0.75, 0.5], |_| true), Ok(Some(0)));
 }
+
+/// The integer rounding of the input codes equals the f32 clamp-and-round it replaced, for
+/// both schemes' `max`: every bit pattern at a stride of 127 (all signs, exponents, NaNs,
+/// infinities), every pattern in the range that rounds to the codes of int8 and near the
+/// ties and bounds of both.
+#[test]
+fn test_round_clamp_bits_equals_float() {
+    let maxes = [255.0f32, ACT16_MAX as f32, 1.0, 0.0];
+    let check = |v: f32| {
+        for &max in &maxes {
+            assert_eq!(
+                round_clamp_bits(v, max),
+                round_clamp_float(v, max),
+                "v = {v:e} ({:#010x}), max = {max}",
+                v.to_bits()
+            );
+        }
+    };
+    let mut b: u32 = 0;
+    while let Some(next) = b.checked_add(127) {
+        check(f32::from_bits(b));
+        b = next;
+    }
+    // Every pattern from 0 up to 256.0 (the int8 codes), at a stride of 13.
+    for b in (0..=256.0f32.to_bits()).step_by(13) {
+        check(f32::from_bits(b));
+    }
+    for k in 0..=40_000u32 {
+        let c = k as f32;
+        for v in [c, c + 0.5, c - 0.5, c + 0.25, c - 0.25] {
+            check(v);
+            check(f32::from_bits(v.to_bits().wrapping_add(1)));
+            check(f32::from_bits(v.to_bits().wrapping_sub(1)));
+        }
+    }
+    for v in [
+        f32::NAN,
+        -f32::NAN,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        -0.0,
+        0.0,
+        f32::MIN_POSITIVE,
+        f32::MAX,
+        f32::MIN,
+        0.5,
+        1.5,
+        2.5,
+        254.5,
+        255.5,
+        32766.5,
+        32767.5,
+    ] {
+        check(v);
+    }
+}
+
+/// The small cores' high word of a product equals the i64 product's, at the extremes and
+/// for random operands.
+#[test]
+fn test_mul_hi_i32_equals_i64() {
+    let hi = |a: i32, b: i32| ((i64::from(a) * i64::from(b)) >> 32) as i32;
+    let edges = [
+        0,
+        1,
+        -1,
+        2,
+        -2,
+        0xFFFF,
+        0x1_0000,
+        -0x1_0000,
+        0x7FFF_FFFF,
+        i32::MIN,
+        i32::MIN + 1,
+        0x4000_0000,
+        -0x4000_0000,
+        0x1234_5678,
+        -0x1234_5678,
+    ];
+    for &a in &edges {
+        for &b in &edges {
+            assert_eq!(mul_hi_i32(a, b), hi(a, b), "{a} * {b}");
+        }
+    }
+    let mut rng = crate::rng::Pcg32::new(19);
+    for _ in 0..200_000 {
+        let (a, b) = (rng.next_u32() as i32, rng.next_u32() as i32);
+        assert_eq!(mul_hi_i32(a, b), hi(a, b), "{a} * {b}");
+    }
+}
