@@ -37,7 +37,32 @@ use policy_core::shield::Action;
 use policy_core::wire::FrameRepr;
 use policy_core::Deployment;
 
-const TARGET: &str = "thumbv7em-none-eabihf";
+/// A core the image is built for, and the QEMU board that runs it.
+#[derive(Debug)]
+struct Core {
+    target: &'static str,
+    machine: &'static str,
+    cpu: &'static str,
+}
+
+/// The flight image's core: STM32F405 (Cortex-M4F) on `netduinoplus2`.
+const M4F: Core = Core {
+    target: "thumbv7em-none-eabihf",
+    machine: "netduinoplus2",
+    cpu: "cortex-m4",
+};
+/// nRF51822 (Cortex-M0: no FPU, no DSP, no divide) on `microbit`.
+const M0: Core = Core {
+    target: "thumbv6m-none-eabi",
+    machine: "microbit",
+    cpu: "cortex-m0",
+};
+/// Cortex-M3 (no FPU, no DSP) on `mps2-an385`.
+const M3: Core = Core {
+    target: "thumbv7m-none-eabi",
+    machine: "mps2-an385",
+    cpu: "cortex-m3",
+};
 /// QEMU's wall-clock limit per mission (a 2000-slot Tour mission takes about half a second).
 const QEMU_TIMEOUT: Duration = Duration::from_secs(60);
 
@@ -78,16 +103,18 @@ fn missing_tools() -> Option<String> {
         return Some("qemu-system-arm is not installed (apt-get install qemu-system-arm)".into());
     }
     let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
-    let libdir = Command::new(rustc)
-        .args(["--print", "target-libdir", "--target", TARGET])
-        .output();
-    let installed = libdir.is_ok_and(|o| {
-        o.status.success() && Path::new(String::from_utf8_lossy(&o.stdout).trim()).is_dir()
-    });
-    if !installed {
-        return Some(format!(
-            "the {TARGET} target is not installed (rustup target add {TARGET})"
-        ));
+    for target in [M4F.target, M0.target, M3.target] {
+        let libdir = Command::new(&rustc)
+            .args(["--print", "target-libdir", "--target", target])
+            .output();
+        let installed = libdir.is_ok_and(|o| {
+            o.status.success() && Path::new(String::from_utf8_lossy(&o.stdout).trim()).is_dir()
+        });
+        if !installed {
+            return Some(format!(
+                "the {target} target is not installed (rustup target add {target})"
+            ));
+        }
     }
     None
 }
@@ -108,6 +135,7 @@ fn tools_present(test: &str) -> bool {
 /// stay on, and the model blob to embed (`None`: the committed fixture).
 #[derive(Clone, Copy)]
 struct Variant<'a> {
+    core: &'a Core,
     features: &'a [&'a str],
     default_features: bool,
     blob: Option<&'a Path>,
@@ -116,6 +144,7 @@ struct Variant<'a> {
 impl Variant<'_> {
     /// The suite's image: default features, the fixture blob.
     const TEXT: Variant<'static> = Variant {
+        core: &M4F,
         features: &[],
         default_features: true,
         blob: None,
@@ -131,7 +160,7 @@ fn cargo_mcu(v: &Variant<'_>, extra: &[&str]) -> Result<(), String> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut cmd = Command::new(cargo);
     cmd.current_dir(&dir)
-        .args(["build", "--release", "--target", TARGET])
+        .args(["build", "--release", "--target", v.core.target])
         .env("CARGO_TARGET_DIR", dir.join("target"))
         .env_remove("RUSTFLAGS")
         .env_remove("CARGO_ENCODED_RUSTFLAGS")
@@ -156,8 +185,8 @@ fn cargo_mcu(v: &Variant<'_>, extra: &[&str]) -> Result<(), String> {
     }
 }
 
-fn elf() -> PathBuf {
-    mcu_dir().join(format!("target/{TARGET}/release/uav-fc-mcu"))
+fn elf(core: &Core) -> PathBuf {
+    mcu_dir().join(format!("target/{}/release/uav-fc-mcu", core.target))
 }
 
 /// Builds the release image `v` and copies it to `uav-fc-mcu-<name>` beside the cargo
@@ -168,8 +197,8 @@ fn build_variant(name: &str, v: &Variant<'_>) -> Result<PathBuf, String> {
     let _guard = BUILD.lock().unwrap_or_else(|e| e.into_inner());
     match cargo_mcu(v, &[]) {
         Ok(()) => {
-            let copy = elf().with_file_name(format!("uav-fc-mcu-{name}"));
-            std::fs::copy(elf(), &copy).map_err(|e| format!("copy the image: {e}"))?;
+            let copy = elf(v.core).with_file_name(format!("uav-fc-mcu-{name}"));
+            std::fs::copy(elf(v.core), &copy).map_err(|e| format!("copy the image: {e}"))?;
             Ok(copy)
         }
         Err(log) if log.contains("mcu_panic_is_reachable") => Err(panic_diagnosis(v)),
@@ -199,7 +228,7 @@ fn panic_diagnosis(v: &Variant<'_>) -> String {
     }
     let sites = Command::new("python3")
         .arg(repo().join("tools/mcu-panic-sites.py"))
-        .arg(elf())
+        .arg(elf(v.core))
         .current_dir(repo())
         .output();
     match sites {
@@ -212,15 +241,15 @@ fn panic_diagnosis(v: &Variant<'_>) -> String {
 }
 
 /// Runs the image under QEMU with `append` as its command line; exit status and stdout.
-fn qemu(elf: &Path, append: &str) -> (Option<i32>, String) {
-    let (status, out) = qemu_bytes(elf, append);
+fn qemu(core: &Core, elf: &Path, append: &str) -> (Option<i32>, String) {
+    let (status, out) = qemu_bytes(core, elf, append);
     (status, String::from_utf8_lossy(&out).into_owned())
 }
 
 /// [`qemu`] with stdout as bytes (the defmt variant writes binary frames).
-fn qemu_bytes(elf: &Path, append: &str) -> (Option<i32>, Vec<u8>) {
+fn qemu_bytes(core: &Core, elf: &Path, append: &str) -> (Option<i32>, Vec<u8>) {
     let mut child = Command::new("qemu-system-arm")
-        .args(["-machine", "netduinoplus2", "-cpu", "cortex-m4"])
+        .args(["-machine", core.machine, "-cpu", core.cpu])
         .args(["-display", "none", "-monitor", "none", "-serial", "null"])
         .args(["-semihosting-config", "enable=on,target=native"])
         .arg("-kernel")
@@ -495,17 +524,17 @@ fn compare(test: &str, policy: Fly<'_>, slots: u32, seed: u64, lambda: u32) {
     if !tools_present(test) {
         return;
     }
-    compare_on(image(), policy, slots, seed, lambda);
+    compare_on(&M4F, image(), policy, slots, seed, lambda);
 }
 
 /// [`compare`] on the image `elf`.
-fn compare_on(elf: &Path, policy: Fly<'_>, slots: u32, seed: u64, lambda: u32) {
+fn compare_on(core: &Core, elf: &Path, policy: Fly<'_>, slots: u32, seed: u64, lambda: u32) {
     let dep = deployment();
     let append = format!(
         "policy={} slots={slots} seed={seed} lambda={lambda}",
         policy.name()
     );
-    let (status, out) = qemu(elf, &append);
+    let (status, out) = qemu(core, elf, &append);
     let mcu: Vec<&str> = out.lines().collect();
     let tail = mcu[mcu.len().saturating_sub(4)..].join("\n");
     assert_eq!(
@@ -612,8 +641,101 @@ fn mcu_16x8_qnet_mission_matches_host() {
         ..Variant::TEXT
     };
     let elf = build_variant("16x8", &variant).unwrap_or_else(|e| panic!("{e}"));
-    compare_on(&elf, Fly::Dqn(&blob), 2000, 1, 25);
-    compare_on(&elf, Fly::Dqn(&blob), 500, 9, 40);
+    compare_on(&M4F, &elf, Fly::Dqn(&blob), 2000, 1, 25);
+    compare_on(&M4F, &elf, Fly::Dqn(&blob), 500, 9, 40);
+}
+
+/// Flash (`.text + .data`) and static RAM (`.data + .bss`) of an image, from
+/// `arm-none-eabi-size` (Berkeley format).
+fn image_sizes(elf: &Path) -> (u64, u64) {
+    let out = Command::new("arm-none-eabi-size")
+        .arg(elf)
+        .output()
+        .expect("run arm-none-eabi-size (apt-get install binutils-arm-none-eabi)");
+    assert!(out.status.success(), "arm-none-eabi-size {}", elf.display());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let row: Vec<u64> = text
+        .lines()
+        .nth(1)
+        .expect("a size row")
+        .split_whitespace()
+        .take(3)
+        .map(|v| v.parse().expect("a number"))
+        .collect();
+    (row[0] + row[1], row[1] + row[2])
+}
+
+/// The painted-stack high-water mark of a run's report (`STACK used=N ...`).
+fn stack_used(report: &str) -> u64 {
+    report
+        .lines()
+        .find_map(|l| l.strip_prefix("STACK used="))
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .expect("a STACK line")
+}
+
+/// A small core's image with the (64,64) int8 fixture (`fixture-h64.bin`) flies the
+/// 2000-slot mission with the Q-network and with Tour exactly as the host does, and fits the
+/// part: `flash` and `ram` bytes at most (RAM = static data + the stack high-water mark).
+fn small_core_flies_h64(test: &str, core: &Core, flash: u64, ram: u64) {
+    if !tools_present(test) {
+        return;
+    }
+    let path = repo().join("host-trainer/tests/fixtures/fixture-h64.bin");
+    let blob = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let variant = Variant {
+        core,
+        blob: Some(&path),
+        ..Variant::TEXT
+    };
+    let name = format!("h64-{}", core.target);
+    let elf = build_variant(&name, &variant).unwrap_or_else(|e| panic!("{e}"));
+    compare_on(core, &elf, Fly::Dqn(&blob), 2000, 1, 25);
+    compare_on(core, &elf, Fly::Baseline(BaselineKind::Tour), 2000, 1, 25);
+    compare_on(core, &elf, Fly::Dqn(&blob), 300, 5, 60);
+    let (flash_used, static_ram) = image_sizes(&elf);
+    let mut deepest = 0;
+    for policy in ["dqn", "tour", "ga"] {
+        let (status, out) = qemu(core, &elf, &format!("policy={policy} slots=300 trace=0"));
+        assert_eq!(status, Some(0), "{policy}: {out}");
+        deepest = deepest.max(stack_used(&out));
+    }
+    eprintln!(
+        "{}: flash {flash_used} B (<= {flash}), RAM {} B = {static_ram} static + {deepest} stack (<= {ram})",
+        core.machine,
+        static_ram + deepest
+    );
+    assert!(flash_used <= flash, "{}: flash {flash_used} B over {flash}", core.machine);
+    assert!(
+        static_ram + deepest <= ram,
+        "{}: RAM {} B over {ram}",
+        core.machine,
+        static_ram + deepest
+    );
+}
+
+/// micro:bit (nRF51822, Cortex-M0): the part budget, 128 KiB flash and 12 KiB RAM
+/// including the stack, of its 256 KiB and 16 KiB.
+#[test]
+fn mcu_m0_microbit_h64_int8_and_tour_match_host() {
+    small_core_flies_h64(
+        "mcu_m0_microbit_h64_int8_and_tour_match_host",
+        &M0,
+        128 * 1024,
+        12 * 1024,
+    );
+}
+
+/// MPS2 AN385 (Cortex-M3), with the same part budget as the micro:bit.
+#[test]
+fn mcu_m3_an385_h64_int8_and_tour_match_host() {
+    small_core_flies_h64(
+        "mcu_m3_an385_h64_int8_and_tour_match_host",
+        &M3,
+        128 * 1024,
+        12 * 1024,
+    );
 }
 
 #[test]
@@ -621,7 +743,7 @@ fn mcu_rejects_a_bad_command_line_with_status_1() {
     if !tools_present("mcu_rejects_a_bad_command_line_with_status_1") {
         return;
     }
-    let (status, out) = qemu(image(), "policy=sac");
+    let (status, out) = qemu(&M4F, image(), "policy=sac");
     assert_eq!(status, Some(1), "{out}");
     assert!(out.contains("ERROR arguments: unknown policy"), "{out}");
 }
@@ -681,6 +803,7 @@ fn mcu_refuses_a_blob_for_another_scenario_with_status_1() {
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();
     std::fs::write(&path, &blob).unwrap();
     let variant = Variant {
+        core: &M4F,
         features: &[],
         default_features: false,
         blob: Some(&path),
@@ -690,7 +813,7 @@ fn mcu_refuses_a_blob_for_another_scenario_with_status_1() {
         Err(e) => panic!("{e}"),
     };
     for append in ["policy=dqn slots=10", "slots=10"] {
-        let (status, out) = qemu(&elf, append);
+        let (status, out) = qemu(&M4F, &elf, append);
         assert_eq!(status, Some(1), "{append}: {out}");
         assert!(
             out.contains("ERROR model: blob was trained for another scenario"),
@@ -698,7 +821,7 @@ fn mcu_refuses_a_blob_for_another_scenario_with_status_1() {
         );
         assert!(!out.contains("END ok"), "{out}");
     }
-    let (status, out) = qemu(&elf, "policy=tour slots=10");
+    let (status, out) = qemu(&M4F, &elf, "policy=tour slots=10");
     assert_eq!(status, Some(1), "{out}");
     assert!(
         out.contains("ERROR arguments: unknown policy (this image flies dqn only)"),
@@ -739,9 +862,9 @@ fn mcu_defmt_variant_decodes_to_the_text_report() {
         Err(e) => panic!("{e}"),
     };
     let append = "policy=tour slots=300 seed=1 lambda=25";
-    let (status, text) = qemu(text_elf, append);
+    let (status, text) = qemu(&M4F, text_elf, append);
     assert_eq!(status, Some(0), "{text}");
-    let (status, frames) = qemu_bytes(&defmt_elf, append);
+    let (status, frames) = qemu_bytes(&M4F, &defmt_elf, append);
     assert_eq!(status, Some(0));
     let mut child = Command::new("defmt-print")
         .arg("-e")
