@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 step() { printf '\n==> %s\n' "$*"; }
 
 step "toolchain: bare-metal targets, rustfmt, clippy"
-rustup target add thumbv7em-none-eabihf thumbv6m-none-eabi >/dev/null
+rustup target add thumbv7em-none-eabihf thumbv7m-none-eabi thumbv6m-none-eabi >/dev/null
 rustup component add rustfmt clippy >/dev/null 2>&1 || true
 
 step "python referee venv (pymavlink)"
@@ -57,7 +57,10 @@ fi
 step "MCU image (firmware-sim/mcu, its own workspace): cargo fmt --check, clippy -D warnings"
 (cd firmware-sim/mcu && cargo fmt -- --check \
     && cargo clippy --release -- -D warnings \
-    && cargo clippy --release --features defmt -- -D warnings)
+    && cargo clippy --release --features defmt -- -D warnings \
+    && cargo clippy --release --features fast-math -- -D warnings \
+    && cargo clippy --release --target thumbv7m-none-eabi -- -D warnings \
+    && cargo clippy --release --target thumbv6m-none-eabi -- -D warnings)
 
 step "cargo fmt --check"
 cargo fmt --all -- --check
@@ -74,6 +77,8 @@ fi
 
 step "clippy -D warnings (policy-core on thumbv7em-none-eabihf)"
 cargo clippy -p policy-core --release --target thumbv7em-none-eabihf -- -D warnings
+cargo clippy -p policy-core --release --target thumbv7m-none-eabi -- -D warnings
+cargo clippy -p policy-core --release --target thumbv6m-none-eabi -- -D warnings
 
 step "policy-core builds for thumbv7em-none-eabihf and thumbv6m-none-eabi (no_std)"
 cargo build -p policy-core --release --target thumbv7em-none-eabihf

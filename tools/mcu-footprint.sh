@@ -14,7 +14,13 @@
 #   *-dqn-only     the same without the baselines (--no-default-features): the flight image;
 #
 # for each integer scheme S in SCHEMES (default "int8 16x8": int8 weights with int8 or 16-bit
-# activations).
+# activations); and on the two cores without an FPU, each with the committed (64,64) int8
+# fixture (host-trainer/tests/fixtures/fixture-h64.bin) and every policy:
+#
+#   m3-h64-int8    Cortex-M3 (thumbv7m-none-eabi), QEMU mps2-an385;
+#   m0-h64-int8    Cortex-M0 (thumbv6m-none-eabi), QEMU microbit (nRF51822);
+#
+# (SMALL_CORES=none leaves them out).
 #
 # The network blobs are `host-trainer export` files for the image's scenario
 # (firmware-sim/mcu/scenarios/paper-seed1.json = host-trainer/tests/fixtures/paper-seed1.json);
@@ -51,6 +57,12 @@ slots="${SLOTS:-2000}"
 seed="${SEED:-1}"
 lambda="${LAMBDA:-25}"
 networks="${NETWORKS:-paper compact small}"
+small_cores="${SMALL_CORES:-m3 m0}"
+[ "$small_cores" = none ] && small_cores=""
+# The core of the images built next (target, QEMU machine and cpu): the Cortex-M4F unless set.
+core_target=thumbv7em-none-eabihf
+core_machine=netduinoplus2
+core_cpu=cortex-m4
 [ "$networks" = none ] && networks=""
 schemes="${SCHEMES:-int8 16x8}"
 baselines="tour ga nn rw"
@@ -91,7 +103,7 @@ build() {
     feats="${feats:+$feats${features:+,}}$features"
     echo "==> building image $name (blob $blob${feats:+, features $feats})" >&2
     local log="$work/build-$name.log"
-    local args=(build --release --quiet)
+    local args=(build --release --quiet --target "$core_target")
     [ -n "$feats" ] && args+=(--features "$feats")
     [ "${NO_DEFAULT:-0}" = 1 ] && args+=(--no-default-features)
     if ! (cd "$mcu" && env -u RUSTFLAGS -u CARGO_ENCODED_RUSTFLAGS -u UAV_MCU_SCENARIO \
@@ -99,19 +111,20 @@ build() {
         cargo "${args[@]}") 2>"$log"; then
         if grep -q mcu_panic_is_reachable "$log"; then
             echo "error: the panic-never image $name does not link: a panic is reachable. The call sites:" >&2
-            local rep=(build --release --quiet --features "${feats:+$feats,}panic-report")
+            local rep=(build --release --quiet --target "$core_target" --features "${feats:+$feats,}panic-report")
             [ "${NO_DEFAULT:-0}" = 1 ] && rep+=(--no-default-features)
             (cd "$mcu" && env -u RUSTFLAGS -u CARGO_ENCODED_RUSTFLAGS -u UAV_MCU_SCENARIO \
                 MCU_MODEL_BLOB="$root/$blob" CARGO_TARGET_DIR="$root/$mcu/target" \
                 cargo "${rep[@]}") >&2
-            python3 tools/mcu-panic-sites.py "$mcu/target/thumbv7em-none-eabihf/release/uav-fc-mcu" >&2 || true
+            python3 tools/mcu-panic-sites.py "$mcu/target/$core_target/release/uav-fc-mcu" >&2 || true
         else
             cat "$log" >&2
             echo "error: the image $name did not build" >&2
         fi
         exit 1
     fi
-    cp "$mcu/target/thumbv7em-none-eabihf/release/uav-fc-mcu" "$work/$name.elf"
+    cp "$mcu/target/$core_target/release/uav-fc-mcu" "$work/$name.elf"
+    echo "$core_target $core_machine" >"$work/core-$name.txt"
     arm-none-eabi-size "$work/$name.elf" >"$work/size-$name.txt"
     arm-none-eabi-size -A "$work/$name.elf" >"$work/size-A-$name.txt"
     arm-none-eabi-objdump -d --no-show-raw-insn -C "$work/$name.elf" >"$work/disasm-$name.txt"
@@ -121,7 +134,7 @@ qemu() {
     # qemu ELF APPEND [QEMU ARGS...]: runs the image with the mission's command line.
     local elf="$1" append="$2"
     shift 2
-    timeout 300 qemu-system-arm -machine netduinoplus2 -cpu cortex-m4 \
+    timeout 300 qemu-system-arm -machine "$core_machine" -cpu "$core_cpu" \
         -display none -monitor none -serial null \
         -semihosting-config enable=on,target=native \
         -kernel "$elf" -append "$append" "$@"
@@ -193,6 +206,16 @@ for net in $networks; do
     done
 done
 
+for c in $small_cores; do
+    case "$c" in
+        m3) core_target=thumbv7m-none-eabi core_machine=mps2-an385 core_cpu=cortex-m3 ;;
+        m0) core_target=thumbv6m-none-eabi core_machine=microbit core_cpu=cortex-m0 ;;
+        *) echo "error: unknown small core $c (m3, m0)" >&2; exit 1 ;;
+    esac
+    build "$c-h64-int8" host-trainer/tests/fixtures/fixture-h64.bin
+    measure "$c-h64-int8" $baselines dqn
+done
+
 python3 - "$work" "$json" "$md" "$features" "$slots" "$seed" "$lambda" <<'EOF'
 import json, re, sys
 work, out_json, out_md, features, slots, seed, lam = sys.argv[1:]
@@ -201,7 +224,8 @@ KIB = 1024
 # The issue's targets: flash and RAM (.data + .bss + stack) per network.
 # "small" (hidden 64,64) is measured against the compact targets: what fits a 64 KiB part.
 TARGETS = {"paper": (192 * KIB, 24 * KIB), "compact": (64 * KIB, 8 * KIB),
-           "small": (64 * KIB, 8 * KIB)}
+           "small": (64 * KIB, 8 * KIB), "m0": (128 * KIB, 12 * KIB),
+           "m3": (128 * KIB, 12 * KIB)}
 
 def fields(line):
     return dict(kv.split("=", 1) for kv in line.split()[1:] if "=" in kv)
@@ -245,7 +269,10 @@ for entry in open(f"{work}/images.list").read().splitlines():
         parts = l.split()
         if len(parts) == 3 and parts[0].startswith(".") and not parts[0].startswith(".debug"):
             sections[parts[0]] = int(parts[1])
+    target, machine = open(f"{work}/core-{name}.txt").read().split()
     img = {
+        "target": target,
+        "machine": machine,
         "size": {"text": text, "data": data, "bss": bss, "sections": sections},
         "flash_bytes": text + data,
         "static_ram_bytes": data + bss,
@@ -296,8 +323,8 @@ for net, (flash_t, ram_t) in TARGETS.items():
         }
 
 doc = {
-    "target": "thumbv7em-none-eabihf",
-    "machine": "qemu-system-arm -machine netduinoplus2 (STM32F405, Cortex-M4F)",
+    "target": "thumbv7em-none-eabihf (the m0-/m3- images: their own, see images)",
+    "machine": "qemu-system-arm -machine netduinoplus2 (STM32F405, Cortex-M4F); microbit, mps2-an385",
     "features": features,
     "mission": {"slots": int(slots), "seed": int(seed), "lambda": int(lam)},
     "images": images,
@@ -307,11 +334,11 @@ doc = {
 json.dump(doc, open(out_json, "w"), indent=2)
 
 md = []
-md.append(f"MCU image footprint (release, {features or 'panic-never'}; QEMU netduinoplus2; "
+md.append(f"MCU image footprint (release, {features or 'panic-never'}; QEMU netduinoplus2 unless named; "
           f"mission {slots} slots, seed {seed}, lambda {lam}). RAM = .data + .bss + stack "
           "high-water mark (painted stack).\n")
-md.append("| image | .text | .data | .bss | flash | blob | stack | RAM | flash target | RAM target |")
-md.append("|---|---:|---:|---:|---:|---:|---:|---:|---|---|")
+md.append("| image | machine | .text | .data | .bss | flash | blob | stack | RAM | flash target | RAM target |")
+md.append("|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|")
 for name, img in images.items():
     s = img["size"]
     dqn = img["policies"].get("dqn")
@@ -324,7 +351,7 @@ for name, img in images.items():
         ft, rt = TARGETS[net]
         tf = f"{'ok' if img['flash_bytes'] <= ft else 'MISSED'} (<= {ft // KIB} KiB)"
         tr = f"{'ok' if ram <= rt else 'MISSED'} (<= {rt // KIB} KiB)"
-    md.append(f"| {name} | {s['text']} | {s['data']} | {s['bss']} | {img['flash_bytes']} | "
+    md.append(f"| {name} | {img['machine']} | {s['text']} | {s['data']} | {s['bss']} | {img['flash_bytes']} | "
               f"{blob} | {stack} | {ram} | {tf} | {tr} |")
 md.append("")
 md.append("| image | policy | instructions / decision: mean | min | max | MACs | instructions / MAC | "

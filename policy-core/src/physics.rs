@@ -6,7 +6,7 @@ use crate::config::{ConfigError, Param, Physics, ScenarioConfig, StartMode};
 /// `2^(M/B) - 1`: the SNR needed to deliver `M` bits in one second over bandwidth `B`
 /// (Shannon, eq. 1 solved for the SNR).
 pub fn snr_threshold(p: &Physics) -> f32 {
-    libm::exp2f(p.update_bits / p.bandwidth_hz) - 1.0
+    fmath::exp2f(p.update_bits / p.bandwidth_hz) - 1.0
 }
 
 /// Eq. (2): transmit power of a device at horizontal distance² `d2` (m²) from the serving UAV,
@@ -41,8 +41,8 @@ pub fn relay_energy(p: &Physics, c2: f32) -> f32 {
 pub fn propulsion_power_w(p: &Physics, v: f32) -> f32 {
     let blade = p.p0_w * (1.0 + 3.0 * v * v / (p.tip_speed_mps * p.tip_speed_mps));
     let x = v * v / (2.0 * p.induced_velocity_mps * p.induced_velocity_mps);
-    let bracket = 1.0 / (libm::sqrtf(1.0 + x * x) + x);
-    let induced = p.p1_w * libm::sqrtf(bracket);
+    let bracket = 1.0 / (fmath::sqrtf(1.0 + x * x) + x);
+    let induced = p.p1_w * fmath::sqrtf(bracket);
     let parasite =
         0.5 * p.drag_ratio * p.air_density * p.rotor_solidity * p.rotor_area_m2 * v * v * v;
     blade + induced + parasite
@@ -176,6 +176,28 @@ impl ScenarioConfig {
             }
         }
         Ok(())
+    }
+}
+
+/// The physics' float functions: `libm` (the default: the same bits on every target), or
+/// `micromath`'s approximations with the `fast-math` feature. `ceil` and `round` stay on
+/// `libm` either way: they are exact, and cheap in integer arithmetic.
+mod fmath {
+    #[cfg(not(feature = "fast-math"))]
+    pub(super) fn sqrtf(x: f32) -> f32 {
+        libm::sqrtf(x)
+    }
+    #[cfg(not(feature = "fast-math"))]
+    pub(super) fn exp2f(x: f32) -> f32 {
+        libm::exp2f(x)
+    }
+    #[cfg(feature = "fast-math")]
+    pub(super) fn sqrtf(x: f32) -> f32 {
+        micromath::F32Ext::sqrt(x)
+    }
+    #[cfg(feature = "fast-math")]
+    pub(super) fn exp2f(x: f32) -> f32 {
+        micromath::F32Ext::exp(x * core::f32::consts::LN_2)
     }
 }
 

@@ -706,7 +706,11 @@ fn small_core_flies_h64(test: &str, core: &Core, flash: u64, ram: u64) {
         core.machine,
         static_ram + deepest
     );
-    assert!(flash_used <= flash, "{}: flash {flash_used} B over {flash}", core.machine);
+    assert!(
+        flash_used <= flash,
+        "{}: flash {flash_used} B over {flash}",
+        core.machine
+    );
     assert!(
         static_ram + deepest <= ram,
         "{}: RAM {} B over {ram}",

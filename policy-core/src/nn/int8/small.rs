@@ -107,7 +107,11 @@ fn asm_dot2_i8(r0: *const u8, r1: *const u8, x: *const i8, blocks: usize) -> (i3
     let len = 4 * blocks;
     // The pointers one past the columns, and the index from -len up to 0. `wrapping_add`:
     // no pointer arithmetic is assumed in bounds by the compiler; the loads are.
-    let (e0, e1, ex) = (r0.wrapping_add(len), r1.wrapping_add(len), x.wrapping_add(len));
+    let (e0, e1, ex) = (
+        r0.wrapping_add(len),
+        r1.wrapping_add(len),
+        x.wrapping_add(len),
+    );
     let j = (len as isize).wrapping_neg();
     let (s0, s1): (i32, i32);
     macro_rules! column {
@@ -221,7 +225,12 @@ pub(super) fn dot4_i8(quad: &[u8], n: usize, x: &[i8]) -> [i32; 4] {
     let (r0, rest) = quad.split_at_checked(n).unwrap_or((quad, &[]));
     let (r1, rest) = rest.split_at_checked(n).unwrap_or((rest, &[]));
     let (r2, r3) = rest.split_at_checked(n).unwrap_or((rest, &[]));
-    let m = r0.len().min(r1.len()).min(r2.len()).min(r3.len()).min(x.len());
+    let m = r0
+        .len()
+        .min(r1.len())
+        .min(r2.len())
+        .min(r3.len())
+        .min(x.len());
     let head = m % 4;
     let mut acc = [0i32; 4];
     for j in 0..head {

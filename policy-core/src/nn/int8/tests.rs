@@ -579,3 +579,28 @@ fn test_mul_hi_i32_equals_i64() {
         assert_eq!(mul_hi_i32(a, b), hi(a, b), "{a} * {b}");
     }
 }
+
+/// The small cores' Rust kernel bodies (16x8, and the odd last row) equal the portable ones
+/// for every length around the four-column blocks.
+#[test]
+fn test_small_core_rust_kernels_equal_portable() {
+    let mut rng = crate::rng::Pcg32::new(29);
+    for n in 0..40usize {
+        let pair: Vec<u8> = (0..2 * n).map(|_| rng.next_u32() as u8).collect();
+        let x8: Vec<i8> = (0..n).map(|_| rng.next_u32() as i8).collect();
+        let x16: Vec<i16> = (0..n).map(|_| (rng.next_u32() % 32768) as i16).collect();
+        let (r0, r1) = pair.split_at(n);
+        assert_eq!(small::dot(r0, &x8), portable::dot_i8(r0, &x8), "n = {n}");
+        assert_eq!(small::dot(r0, &x16), portable::dot_i16(r0, &x16), "n = {n}");
+        assert_eq!(
+            small::dot2(&pair, n, &x16),
+            (portable::dot_i16(r0, &x16), portable::dot_i16(r1, &x16)),
+            "n = {n}"
+        );
+        assert_eq!(
+            small::dot2(&pair, n, &x8),
+            (portable::dot_i8(r0, &x8), portable::dot_i8(r1, &x8)),
+            "n = {n}"
+        );
+    }
+}
