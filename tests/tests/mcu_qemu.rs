@@ -1,6 +1,8 @@
 //! Host vs MCU: the Cortex-M4F image (`firmware-sim/mcu`, release, panic-never) flies the
 //! same recharge mission under `qemu-system-arm -machine netduinoplus2` as the host
-//! simulator (`firmware_sim::mission`, policy-core on x86-64), and both must agree exactly:
+//! simulator (`firmware_sim::mission`, policy-core on x86-64), and so do the Cortex-M0
+//! (`microbit`) and Cortex-M3 (`mps2-an385`) builds of the same crate with the (64,64) int8
+//! fixture, each within a 128 KiB flash and 12 KiB RAM budget. All must agree exactly:
 //! every decision `(slot, uav, action index)`, the FNV-1a digest, count and size of all
 //! MAVLink frame bytes, the frame counts per kind, and the mission metrics to the bit.
 //!
@@ -10,8 +12,8 @@
 //! and flies with `QNetPolicy::from_blob`, as `simulate_model` does). A blob made for
 //! another scenario is refused by the image with exit status 1.
 //!
-//! Needs `qemu-system-arm` and the `thumbv7em-none-eabihf` target (`scripts/test.sh`
-//! installs both). Without them the tests print a `SKIPPED:` line and pass, unless
+//! Needs `qemu-system-arm`, `arm-none-eabi-size` and the `thumbv7em-none-eabihf`,
+//! `thumbv7m-none-eabi` and `thumbv6m-none-eabi` targets (`scripts/test.sh` installs them). Without them the tests print a `SKIPPED:` line and pass, unless
 //! `MCU_TESTS_REQUIRED=1`, which turns a missing tool into a failure (the defmt test also
 //! needs `defmt-print`: `MCU_DEFMT_REQUIRED=1`). `scripts/test.sh` sets both and fails on any
 //! `SKIPPED:` line.
