@@ -66,6 +66,57 @@ impl World {
         w.n
     }
 
+    /// Writes UAV `u`'s observation as integer numerators: feature `i` of [`World::observe`]
+    /// is exactly `num[i] as f32 / den[i] as f32` with the denominators of
+    /// [`World::observation_denominators`] (margins and batteries clamped to `[0, e_max]` as
+    /// the f32 features are clamped to `[0, 1]`; 1 over 1 with the battery off). Returns the
+    /// number written, as [`World::observe`]. The integer network decides from these without
+    /// a float division ([`crate::nn::MlpQView::decide_fractions`]).
+    pub fn observe_fractions(&self, u: usize, out: &mut [u16]) -> usize {
+        if u >= self.n_uavs() {
+            return 0;
+        }
+        let cfg = self.config();
+        let e_max = i32::from(cfg.battery_quanta);
+        let battery_on = cfg.battery_enabled;
+        let frac = |v: i32| -> u16 {
+            if !battery_on {
+                return 1;
+            }
+            v.clamp(0, e_max) as u16
+        };
+        let mut n = 0;
+        let mut push = |v: u16| {
+            if let Some(slot) = out.get_mut(n) {
+                *slot = v;
+                n += 1;
+            }
+        };
+        let uavs = self.uavs();
+        if let Some(me) = uavs.get(u) {
+            push(u16::from(me.cell[0]));
+            push(u16::from(me.cell[1]));
+            push(frac(self.beta(u)));
+            push(frac(me.battery));
+        }
+        for (v, other) in uavs.iter().enumerate() {
+            if v == u {
+                continue;
+            }
+            push(u16::from(other.cell[0]));
+            push(u16::from(other.cell[1]));
+            push(frac(self.beta(v)));
+        }
+        for &a in self.ages() {
+            push(a);
+        }
+        let claimed = self.claimed();
+        for l in 0..self.n_clusters() {
+            push(((claimed >> l) & 1) as u16);
+        }
+        n
+    }
+
     /// Writes, for each feature of [`World::observe`], the denominator `d` such that the
     /// feature is always `k / d` for an integer `k` in `[0, d]`; returns the number written
     /// (as [`World::observe`]; 0 for a world without UAVs).

@@ -21,6 +21,38 @@ pub trait QNetwork: Copy {
         obs: &[f32],
         legal: impl Fn(usize) -> bool,
     ) -> Result<Option<usize>, NnError>;
+
+    /// [`QNetwork::decide_legal`] on UAV `u`'s observation of `world`. The f32 network reads
+    /// [`World::observe`]; the integer networks read the same features as integer fractions
+    /// ([`World::observe_fractions`]), the same action without float divisions.
+    fn decide_world(
+        &self,
+        world: &World,
+        u: usize,
+        legal: impl Fn(usize) -> bool,
+    ) -> Result<Option<usize>, NnError> {
+        let mut obs = [0.0f32; MAX_OBS];
+        let n = world.observe(u, &mut obs);
+        let o = obs.get(..n).ok_or(NnError::InputLength)?;
+        self.decide_legal(o, legal)
+    }
+}
+
+/// [`QNetwork::decide_world`] of an integer network: the observation as fractions.
+fn decide_fractions<C: Code>(
+    net: &MlpQView<'_, C>,
+    world: &World,
+    u: usize,
+    legal: impl Fn(usize) -> bool,
+) -> Result<Option<usize>, NnError> {
+    let mut num = [0u16; MAX_OBS];
+    let mut den = [0u16; MAX_OBS];
+    let n = world.observe_fractions(u, &mut num);
+    let m = world.observation_denominators(&mut den);
+    match (num.get(..n), den.get(..m)) {
+        (Some(num), Some(den)) if n == m => net.decide_fractions(num, den, legal),
+        _ => Err(NnError::InputLength),
+    }
 }
 
 impl QNetwork for Network<'_> {
@@ -37,6 +69,18 @@ impl QNetwork for Network<'_> {
         legal: impl Fn(usize) -> bool,
     ) -> Result<Option<usize>, NnError> {
         self.decide(obs, legal)
+    }
+    fn decide_world(
+        &self,
+        world: &World,
+        u: usize,
+        legal: impl Fn(usize) -> bool,
+    ) -> Result<Option<usize>, NnError> {
+        match self {
+            Network::F32(n) => n.decide_world(world, u, legal),
+            Network::Int8(n) => decide_fractions(n, world, u, legal),
+            Network::Int16x8(n) => decide_fractions(n, world, u, legal),
+        }
     }
 }
 
@@ -63,6 +107,14 @@ impl<C: Code> QNetwork for MlpQView<'_, C> {
         legal: impl Fn(usize) -> bool,
     ) -> Result<Option<usize>, NnError> {
         self.decide(obs, legal)
+    }
+    fn decide_world(
+        &self,
+        world: &World,
+        u: usize,
+        legal: impl Fn(usize) -> bool,
+    ) -> Result<Option<usize>, NnError> {
+        decide_fractions(self, world, u, legal)
     }
 }
 
@@ -107,14 +159,9 @@ impl<N: QNetwork> Policy for QNetPolicy<'_, N> {
     }
 
     fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action {
-        let mut obs = [0.0f32; MAX_OBS];
-        let n = world.observe(u, &mut obs);
         let l = world.n_clusters();
         let legal = mask.legal_set();
-        let choice = obs
-            .get(..n)
-            .ok_or(crate::nn::NnError::InputLength)
-            .and_then(|o| self.net.decide_legal(o, |a| legal.contains(a)));
+        let choice = self.net.decide_world(world, u, |a| legal.contains(a));
         match choice {
             Ok(Some(a)) => Action::from_index(a, l).unwrap_or_else(|| mask.fallback()),
             Ok(None) => mask.fallback(),

@@ -260,6 +260,69 @@ fn observation_features_are_integers_over_their_denominators() {
     assert_eq!(w.observation_denominators(&mut short), 3);
 }
 
+/// `observe_fractions` over `observation_denominators` is exactly `observe`, feature for
+/// feature, and the integer networks' input codes from the fractions equal those from the f32
+/// features: for the exporter's steps (multiples of the denominators), for steps that are not
+/// multiples (the float fallback), in both schemes, in paper episodes and recharge missions
+/// (margins that go negative, batteries that refill).
+#[test]
+fn observe_fractions_are_observe_and_code_alike() {
+    use crate::nn::{MlpI16x8View, MlpI8View};
+    let mut den = [0u16; crate::MAX_OBS];
+    let mut num = [0u16; crate::MAX_OBS];
+    let mut obs = [0.0f32; crate::MAX_OBS];
+    for mode in [EpisodeMode::Paper, EpisodeMode::Mission { slots: 400 }] {
+        let dep = simple_deployment(ScenarioConfig::paper(), 11);
+        let mut w = World::new(&dep, mode).unwrap();
+        let n = w.observation_denominators(&mut den);
+        let exporter: std::vec::Vec<u8> = den[..n].iter().map(|&d| (255 / d * d) as u8).collect();
+        let odd: std::vec::Vec<u8> = (0..n).map(|i| [7u8, 255, 1, 99, 200][i % 5]).collect();
+        // One-layer networks, only for their input quantisation.
+        let (weights, bias, mult, shift) = (std::vec![0u8; n], [0u8; 4], [0u8, 0, 0, 64], [0u8]);
+        let mut p = RandomWalk::new(9);
+        w.reset(4);
+        let mut checked = 0;
+        for _ in 0..400 {
+            for u in 0..w.n_uavs() {
+                assert_eq!(w.observe_fractions(u, &mut num), n);
+                assert_eq!(w.observe(u, &mut obs), n);
+                for i in 0..n {
+                    assert_eq!(
+                        (f32::from(num[i]) / f32::from(den[i])).to_bits(),
+                        obs[i].to_bits(),
+                        "feature {i}"
+                    );
+                }
+                for steps in [&exporter, &odd] {
+                    let layer =
+                        crate::nn::LayerI8View::new(n, 1, &weights, &bias, &mult, &shift).unwrap();
+                    let net8 = MlpI8View::new(&[layer], steps, 1.0).unwrap();
+                    let (mut a, mut b) = ([0i8; crate::MAX_OBS], [0i8; crate::MAX_OBS]);
+                    net8.quantize_obs(&obs[..n], &mut a[..n]).unwrap();
+                    net8.quantize_fractions(&num[..n], &den[..n], &mut b[..n])
+                        .unwrap();
+                    assert_eq!(a[..n], b[..n]);
+                    let layer =
+                        crate::nn::LayerI16View::new(n, 1, &weights, &bias, &mult, &shift).unwrap();
+                    let net16 = MlpI16x8View::new(&[layer], steps, 1.0).unwrap();
+                    let (mut a, mut b) = ([0i16; crate::MAX_OBS], [0i16; crate::MAX_OBS]);
+                    net16.quantize_obs(&obs[..n], &mut a[..n]).unwrap();
+                    net16
+                        .quantize_fractions(&num[..n], &den[..n], &mut b[..n])
+                        .unwrap();
+                    assert_eq!(a[..n], b[..n]);
+                    checked += n;
+                }
+            }
+            if step_slot(&mut w, &mut p).done {
+                w.reset(7);
+                p.reset(&w, 7);
+            }
+        }
+        assert!(checked > 50_000);
+    }
+}
+
 #[test]
 fn random_starts_are_legal_reachable_and_seeded() {
     let (_, mut w) = paper_world();

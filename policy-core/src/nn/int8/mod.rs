@@ -113,8 +113,8 @@ pub trait Code: Copy + Default + PartialEq + core::fmt::Debug + sealed::Sealed +
     /// kernel, or the small cores' one).
     #[cfg(policy_core_mcu)]
     fn dot2(pair: &[u8], n: usize, x: &[Self]) -> (i32, i32);
-    /// The dot products of the four rows `quad[k n..(k + 1) n]` with `x` (ARMv7-M).
-    #[cfg(policy_core_isa = "v7m")]
+    /// The dot products of the four rows `quad[k n..(k + 1) n]` with `x` (small cores).
+    #[cfg(policy_core_small)]
     fn dot4(quad: &[u8], n: usize, x: &[Self]) -> [i32; 4] {
         let (a, b) = quad.split_at_checked(2 * n).unwrap_or((quad, &[]));
         let ((d0, d1), (d2, d3)) = (Self::dot2(a, n, x), Self::dot2(b, n, x));
@@ -157,7 +157,7 @@ impl Code for i8 {
     fn dot2(pair: &[u8], n: usize, x: &[Self]) -> (i32, i32) {
         small::dot2_i8(pair, n, x)
     }
-    #[cfg(policy_core_isa = "v7m")]
+    #[cfg(policy_core_small)]
     #[inline(always)]
     fn dot4(quad: &[u8], n: usize, x: &[Self]) -> [i32; 4] {
         small::dot4_i8(quad, n, x)
@@ -621,8 +621,8 @@ impl<'a, C: Code> LayerQView<'a, C> {
                 *yo = f(b.saturating_add(acc), m, s);
             }
         };
-        // ARMv7-M: four channels per pass first.
-        #[cfg(policy_core_isa = "v7m")]
+        // The small cores: four channels per pass first.
+        #[cfg(policy_core_small)]
         let (weights, left) = {
             let quads = self.out_dim / 4;
             for quad in rows(self.weights, 4 * n).take(quads) {
@@ -635,7 +635,7 @@ impl<'a, C: Code> LayerQView<'a, C> {
                 self.out_dim % 4,
             )
         };
-        #[cfg(not(policy_core_isa = "v7m"))]
+        #[cfg(not(policy_core_small))]
         let (weights, left) = (self.weights, self.out_dim);
         let pairs = left / 2;
         for pair in rows(weights, 2 * n).take(pairs) {
@@ -736,15 +736,67 @@ impl<'a, C: Code> MlpQView<'a, C> {
         Ok(())
     }
 
+    /// The quantised observation from its features' integer numerators `num` over the
+    /// denominators `den` ([`World::observe_fractions`](crate::world::World::observe_fractions),
+    /// [`World::observation_denominators`](crate::world::World::observation_denominators)):
+    /// the same codes as [`MlpQView::quantize_obs`] of the f32 features `num / den`.
+    ///
+    /// Where a feature's steps are a multiple `q d` of its denominator (the exporter's choice,
+    /// so every feature of an exported blob) and `k <= d`, its code is `k q` times the
+    /// scheme's input factor, in integers: `f32(k / d) * (q d)` is within
+    /// `255 * 128 * 2^-23 < 0.5` of the integer `k q` (times 128 for 16x8), so the float path
+    /// rounds to it too. Any other feature takes the float path itself (`k as f32 / d as f32`,
+    /// exactly the f32 feature `World::observe` writes).
+    pub fn quantize_fractions(&self, num: &[u16], den: &[u16], x: &mut [C]) -> Result<(), NnError> {
+        if num.len() != self.input_dim() || den.len() != num.len() {
+            return Err(NnError::InputLength);
+        }
+        if x.len() != num.len() {
+            return Err(NnError::OutputLength);
+        }
+        let factor = C::INPUT_FACTOR as u32;
+        for ((o, (&k, &d)), &s) in x.iter_mut().zip(num.iter().zip(den)).zip(self.input_steps) {
+            let (k32, d32, s32) = (u32::from(k), u32::from(d), u32::from(s));
+            *o = if d32 != 0 && k32 <= d32 && s32 % d32 == 0 {
+                C::from_value(i64::from(k32 * (s32 / d32) * factor))
+            } else {
+                quantize_input_code::<C>(f32::from(k) / f32::from(d), f32::from(s))
+            };
+        }
+        Ok(())
+    }
+
     /// Integer Q-values of `obs` into `q_out` (`input_dim` and `output_dim` long).
     pub fn forward(&self, obs: &[f32], q_out: &mut [i32]) -> Result<(), NnError> {
+        self.forward_with(obs.len(), q_out, |x0| self.quantize_obs(obs, x0))
+    }
+
+    /// [`MlpQView::forward`] of the observation `num / den` (see
+    /// [`MlpQView::quantize_fractions`]): the same Q-values, no float division.
+    pub fn forward_fractions(
+        &self,
+        num: &[u16],
+        den: &[u16],
+        q_out: &mut [i32],
+    ) -> Result<(), NnError> {
+        self.forward_with(num.len(), q_out, |x0| self.quantize_fractions(num, den, x0))
+    }
+
+    /// The layers over the input codes that `quantize` writes (`n_in` of them).
+    #[inline(always)]
+    fn forward_with(
+        &self,
+        n_in: usize,
+        q_out: &mut [i32],
+        quantize: impl FnOnce(&mut [C]) -> Result<(), NnError>,
+    ) -> Result<(), NnError> {
         if q_out.len() != self.output_dim() {
             return Err(NnError::OutputLength);
         }
         let mut p = [C::default(); MAX_WIDTH];
         let mut q = [C::default(); MAX_WIDTH];
-        let x0 = p.get_mut(..obs.len()).ok_or(NnError::InputLength)?;
-        self.quantize_obs(obs, x0)?;
+        let x0 = p.get_mut(..n_in).ok_or(NnError::InputLength)?;
+        quantize(x0)?;
         let last = self.n_layers.saturating_sub(1);
         for (i, layer) in self.layers().iter().enumerate() {
             // Layer i reads p and writes q when i is even, the converse when odd.
@@ -790,6 +842,23 @@ impl<'a, C: Code> MlpQView<'a, C> {
             .get_mut(..self.output_dim())
             .ok_or(NnError::CapacityExceeded)?;
         self.forward(obs, q)?;
+        Ok(masked_argmax_i32(q, legal))
+    }
+
+    /// [`MlpQView::decide`] on the observation `num / den` ([`MlpQView::forward_fractions`]):
+    /// the same action, no float division (the flight controller's path).
+    #[inline(never)]
+    pub fn decide_fractions(
+        &self,
+        num: &[u16],
+        den: &[u16],
+        legal: impl Fn(usize) -> bool,
+    ) -> Result<Option<usize>, NnError> {
+        let mut q = [0i32; MAX_WIDTH];
+        let q = q
+            .get_mut(..self.output_dim())
+            .ok_or(NnError::CapacityExceeded)?;
+        self.forward_fractions(num, den, q)?;
         Ok(masked_argmax_i32(q, legal))
     }
 }

@@ -213,13 +213,12 @@ fn asm_dot2_i8(r0: *const u8, r1: *const u8, x: *const i8, blocks: usize) -> (i3
     (s0, s1)
 }
 
-/// ARMv7-M, int8: the dot products of the four consecutive weight rows of `quad`
+/// int8: the dot products of the four consecutive weight rows of `quad`
 /// (`quad[k n..(k + 1) n]`) with `x`, in one pass over `x`: the first `m % 4` columns in
-/// Rust, then blocks of four columns of 9 instructions each (one activation load, per row
-/// a load and an `MLA`; rows 1 to 3 by register offsets `n`, `2n`, `3n` from row 0), 2.4
-/// instructions per product with the loop's `SUBS`/`BNE`. Rows or `x` shorter than `n` give
-/// the dot products over the common length.
-#[cfg(policy_core_isa = "v7m")]
+/// Rust (`m` the common length), then blocks of four columns in assembly
+/// ([`asm_dot4_i8`]). Rows or `x` shorter than `n` give the dot products over the common
+/// length.
+#[cfg(policy_core_small)]
 #[inline(always)]
 pub(super) fn dot4_i8(quad: &[u8], n: usize, x: &[i8]) -> [i32; 4] {
     let (r0, rest) = quad.split_at_checked(n).unwrap_or((quad, &[]));
@@ -252,7 +251,21 @@ pub(super) fn dot4_i8(quad: &[u8], n: usize, x: &[i8]) -> [i32; 4] {
     let (Some(w0), Some(xs)) = (quad.get(head..), x.get(head..)) else {
         return acc;
     };
-    let (wp, xp) = (w0.as_ptr(), xs.as_ptr());
+    asm_dot4_i8(w0.as_ptr(), n, xs.as_ptr(), blocks, acc)
+}
+
+/// ARMv7-M: `acc` plus `blocks` blocks of four columns of the four rows at `wp`, `wp + n`,
+/// `wp + 2n`, `wp + 3n` against `xp`: per column one activation load, per row a load (rows 1 to 3 by
+/// register offsets `n`, `2n`, `3n`) and an `MLA`, 9 instructions; 2.4 per product with the
+/// loop's `SUBS`/`BNE`.
+///
+/// # Safety (internal)
+///
+/// The caller checked that `4 * blocks` bytes are readable at each row and at `xp`, and
+/// that `blocks > 0`.
+#[cfg(policy_core_isa = "v7m")]
+#[inline(always)]
+fn asm_dot4_i8(wp: *const u8, n: usize, xp: *const i8, blocks: usize, acc: [i32; 4]) -> [i32; 4] {
     let n3 = 3 * n;
     let [mut a0, mut a1, mut a2, mut a3] = acc;
     macro_rules! column {
@@ -270,9 +283,8 @@ pub(super) fn dot4_i8(quad: &[u8], n: usize, x: &[i8]) -> [i32; 4] {
             )
         };
     }
-    // SAFETY: the loads read columns `head .. head + 4 * blocks` (= `m`) of the four rows at
-    // offsets 0, n, 2n, 3n of `quad`, all inside it (`quad.len() >= 3n + m`), and of `x`
-    // (`x.len() >= m`).
+    // SAFETY: the loads read `4 * blocks` bytes of each row and of `x`, which the caller
+    // checked.
     unsafe {
         core::arch::asm!(
             "2:",
@@ -297,6 +309,107 @@ pub(super) fn dot4_i8(quad: &[u8], n: usize, x: &[i8]) -> [i32; 4] {
         );
     }
     [a0, a1, a2, a3]
+}
+
+/// ARMv6-M: `acc` plus `blocks` blocks of four columns of the four rows at `wp + k n`
+/// against `xp`.
+/// Thumb-1 loads and multiplies take low registers only, and inline assembly may name seven
+/// of them (r0-r6; r7 is the frame pointer): the four row pointers, the activations' pointer,
+/// the index and a temporary are operands, and the block saves and restores `r7` (the
+/// activation) and the four sums' high registers `r8` to `r11` on the stack. The pointers sit one past the columns and the
+/// index counts from `-4 blocks` up to 0, so its `ADDS` sets the flags of the loop's `BNE`.
+/// Per column: one activation load, per row a load, a `MULS` and an `ADD`, and the index:
+/// 14 instructions for four products, 3.6 per product with the branch.
+///
+/// # Safety (internal)
+///
+/// As the ARMv7-M body.
+#[cfg(policy_core_isa = "v6m")]
+#[inline(always)]
+fn asm_dot4_i8(wp: *const u8, n: usize, xp: *const i8, blocks: usize, acc: [i32; 4]) -> [i32; 4] {
+    let len = 4 * blocks;
+    // One past each row's columns; `wrapping_add`: only the loads need to be in bounds.
+    let e0 = wp.wrapping_add(len);
+    let (e1, e2, e3) = (
+        e0.wrapping_add(n),
+        e0.wrapping_add(2 * n),
+        e0.wrapping_add(3 * n),
+    );
+    let ex = xp.wrapping_add(len);
+    let j = (len as isize).wrapping_neg();
+    let (s0, s1, s2, s3): (i32, i32, i32, i32);
+    macro_rules! column {
+        () => {
+            concat!(
+                "ldrsb r7, [{ex}, {j}]\n",
+                "ldrsb {w}, [{e0}, {j}]\n",
+                "muls {w}, r7, {w}\n",
+                "add r8, {w}\n",
+                "ldrsb {w}, [{e1}, {j}]\n",
+                "muls {w}, r7, {w}\n",
+                "add r9, {w}\n",
+                "ldrsb {w}, [{e2}, {j}]\n",
+                "muls {w}, r7, {w}\n",
+                "add r10, {w}\n",
+                "ldrsb {w}, [{e3}, {j}]\n",
+                "muls {w}, r7, {w}\n",
+                "add r11, {w}\n",
+                "adds {j}, #1\n",
+            )
+        };
+    }
+    // SAFETY: the loads read `e - len .. e` of each row and of `x`, which the caller checked.
+    // r7 and r8 to r11 are saved on the stack first and restored last, through r7 and the
+    // temporary `w` only (an output operand: no input lives in it). r7 is LLVM's frame
+    // pointer: nothing reads it while the block runs, no interrupt handler is installed that
+    // would, and it holds its value again when the block ends.
+    unsafe {
+        core::arch::asm!(
+            "push {{r7}}",
+            "mov {w}, r8",
+            "mov r7, r9",
+            "push {{{w}, r7}}",
+            "mov {w}, r10",
+            "mov r7, r11",
+            "push {{{w}, r7}}",
+            "movs r7, #0",
+            "mov r8, r7",
+            "mov r9, r7",
+            "mov r10, r7",
+            "mov r11, r7",
+            "2:",
+            column!(),
+            column!(),
+            column!(),
+            column!(),
+            "bne 2b",
+            "mov {j}, r8",
+            "mov {ex}, r9",
+            "mov {e0}, r10",
+            "mov {e1}, r11",
+            "pop {{{w}, r7}}",
+            "mov r10, {w}",
+            "mov r11, r7",
+            "pop {{{w}, r7}}",
+            "mov r8, {w}",
+            "mov r9, r7",
+            "pop {{r7}}",
+            e0 = inout(reg) e0 => s2,
+            e1 = inout(reg) e1 => s3,
+            e2 = in(reg) e2,
+            e3 = in(reg) e3,
+            ex = inout(reg) ex => s1,
+            j = inout(reg) j => s0,
+            w = out(reg) _,
+            options(readonly),
+        );
+    }
+    [
+        acc[0].wrapping_add(s0),
+        acc[1].wrapping_add(s1),
+        acc[2].wrapping_add(s2),
+        acc[3].wrapping_add(s3),
+    ]
 }
 
 /// The dot products of the two consecutive weight rows `pair[..n]` and `pair[n..2n]` with
