@@ -38,20 +38,32 @@ pub trait QNetwork: Copy {
     }
 }
 
-/// [`QNetwork::decide_world`] of an integer network: the observation as fractions.
+/// [`QNetwork::decide_world`] of an integer network: the observation as fractions. On a core
+/// with an FPU (ARMv7E-M: the Cortex-M4F) the f32 features are cheaper and give the same
+/// codes, so that build reads [`World::observe`].
 fn decide_fractions<C: Code>(
     net: &MlpQView<'_, C>,
     world: &World,
     u: usize,
     legal: impl Fn(usize) -> bool,
 ) -> Result<Option<usize>, NnError> {
-    let mut num = [0u16; MAX_OBS];
-    let mut den = [0u16; MAX_OBS];
-    let n = world.observe_fractions(u, &mut num);
-    let m = world.observation_denominators(&mut den);
-    match (num.get(..n), den.get(..m)) {
-        (Some(num), Some(den)) if n == m => net.decide_fractions(num, den, legal),
-        _ => Err(NnError::InputLength),
+    #[cfg(policy_core_dsp)]
+    {
+        let mut obs = [0.0f32; MAX_OBS];
+        let n = world.observe(u, &mut obs);
+        let o = obs.get(..n).ok_or(NnError::InputLength)?;
+        net.decide(o, legal)
+    }
+    #[cfg(not(policy_core_dsp))]
+    {
+        let mut num = [0u16; MAX_OBS];
+        let mut den = [0u16; MAX_OBS];
+        let n = world.observe_fractions(u, &mut num);
+        let m = world.observation_denominators(&mut den);
+        match (num.get(..n), den.get(..m)) {
+            (Some(num), Some(den)) if n == m => net.decide_fractions(num, den, legal),
+            _ => Err(NnError::InputLength),
+        }
     }
 }
 
