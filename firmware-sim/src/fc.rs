@@ -22,13 +22,13 @@ use policy_core::physics;
 use policy_core::policy::Policy;
 use policy_core::shield::{Action, Move};
 use policy_core::wire::{
-    consts, BatteryStatus, CommandLong, FrameRepr, Heartbeat, Message, Sequencer,
-    SetPositionTargetLocalNed, CHECKSUM_LEN, HEADER_LEN, MAX_PAYLOAD_LEN,
+    consts, BatteryStatus, CommandLong, FrameRepr, GlobalPositionInt, Heartbeat, HomePosition,
+    Message, Sequencer, SetPositionTargetLocalNed, CHECKSUM_LEN, HEADER_LEN, MAX_PAYLOAD_LEN,
 };
 use policy_core::world::{SlotReport, UavState, UavStatus, World};
 use policy_core::{Metrics, MAX_UAVS};
 
-/// Size of the frame buffer: the longest frame the loop emits (a full `BATTERY_STATUS`).
+/// Size of the frame buffer: the longest frame the loop emits (a full `HOME_POSITION`).
 pub const FRAME_BUF_LEN: usize = HEADER_LEN + MAX_PAYLOAD_LEN + CHECKSUM_LEN;
 
 /// Heartbeat `base_mode` in the air: armed, guided (position set-points) and auto.
@@ -84,11 +84,15 @@ pub enum FrameKind {
     PositionTarget,
     /// `BATTERY_STATUS`.
     BatteryStatus,
+    /// `GLOBAL_POSITION_INT` (ground-station telemetry, with a [`GeoOrigin`]).
+    GlobalPosition,
+    /// `HOME_POSITION` (ground-station telemetry, with a [`GeoOrigin`]).
+    HomePosition,
 }
 
 impl FrameKind {
     /// All kinds, in the order summaries print them.
-    pub const ALL: [FrameKind; 8] = [
+    pub const ALL: [FrameKind; 10] = [
         FrameKind::Heartbeat,
         FrameKind::Takeoff,
         FrameKind::Land,
@@ -97,6 +101,8 @@ impl FrameKind {
         FrameKind::OtherCommand,
         FrameKind::PositionTarget,
         FrameKind::BatteryStatus,
+        FrameKind::GlobalPosition,
+        FrameKind::HomePosition,
     ];
 
     /// The kind of a message.
@@ -112,6 +118,8 @@ impl FrameKind {
             },
             Message::SetPositionTargetLocalNed(_) => FrameKind::PositionTarget,
             Message::BatteryStatus(_) => FrameKind::BatteryStatus,
+            Message::GlobalPositionInt(_) => FrameKind::GlobalPosition,
+            Message::HomePosition(_) => FrameKind::HomePosition,
         }
     }
 
@@ -126,6 +134,8 @@ impl FrameKind {
             FrameKind::OtherCommand => "other_command",
             FrameKind::PositionTarget => "position_target",
             FrameKind::BatteryStatus => "battery_status",
+            FrameKind::GlobalPosition => "global_position",
+            FrameKind::HomePosition => "home_position",
         }
     }
 
@@ -140,6 +150,8 @@ impl FrameKind {
             FrameKind::OtherCommand => "COMMAND_LONG/other",
             FrameKind::PositionTarget => "SET_POSITION_TARGET_LOCAL_NED",
             FrameKind::BatteryStatus => "BATTERY_STATUS",
+            FrameKind::GlobalPosition => "GLOBAL_POSITION_INT",
+            FrameKind::HomePosition => "HOME_POSITION",
         }
     }
 }
@@ -147,7 +159,7 @@ impl FrameKind {
 /// Frames per kind, and bytes on the wire.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct FrameCounts {
-    counts: [u32; 8],
+    counts: [u32; FrameKind::ALL.len()],
     /// Bytes of all frames.
     pub bytes: u64,
 }
@@ -156,7 +168,7 @@ impl FrameCounts {
     /// No frames.
     pub const fn new() -> Self {
         Self {
-            counts: [0; 8],
+            counts: [0; FrameKind::ALL.len()],
             bytes: 0,
         }
     }
@@ -216,12 +228,97 @@ impl Default for MissionSummary {
     }
 }
 
+/// Where the grid is on the Earth, for a ground station's map: the BS (the local origin, grid
+/// `(0, 0)` in metres) at `lat_e7`, `lon_e7` and `alt_mm` above mean sea level, and the
+/// degrees (times 10^7) per metre north and east there (a local flat-Earth approximation,
+/// good to centimetres over a grid of a few kilometres).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GeoOrigin {
+    /// Latitude of the BS, degE7.
+    pub lat_e7: i32,
+    /// Longitude of the BS, degE7.
+    pub lon_e7: i32,
+    /// Ground altitude at the BS above mean sea level, mm.
+    pub alt_mm: i32,
+    /// degE7 of latitude per metre north.
+    pub lat_e7_per_m: f32,
+    /// degE7 of longitude per metre east.
+    pub lon_e7_per_m: f32,
+}
+
+impl GeoOrigin {
+    /// Slots between two `HOME_POSITION`s of each UAV (and slot 0): a ground station that
+    /// connects mid-mission learns the homes within this many slots.
+    pub const HOME_EVERY: u32 = 15;
+
+    /// The origin at `lat_deg`, `lon_deg` (WGS-84 degrees) and `alt_m` above mean sea level;
+    /// `None` for a latitude outside [-85, 85], a longitude outside [-180, 180] or a
+    /// non-finite value.
+    #[cfg(feature = "host")]
+    pub fn from_degrees(lat_deg: f64, lon_deg: f64, alt_m: f64) -> Option<GeoOrigin> {
+        if !(lat_deg.is_finite() && lon_deg.is_finite() && alt_m.is_finite())
+            || lat_deg.abs() > 85.0
+            || lon_deg.abs() > 180.0
+            || alt_m.abs() > 100_000.0
+        {
+            return None;
+        }
+        // WGS-84 equatorial radius; degE7 per metre north, then east at this latitude.
+        const R_EARTH_M: f64 = 6_378_137.0;
+        let per_m = 1e7 * (180.0 / core::f64::consts::PI) / R_EARTH_M;
+        Some(GeoOrigin {
+            lat_e7: (lat_deg * 1e7).round() as i32,
+            lon_e7: (lon_deg * 1e7).round() as i32,
+            alt_mm: (alt_m * 1000.0).round() as i32,
+            lat_e7_per_m: per_m as f32,
+            lon_e7_per_m: (per_m / lat_deg.to_radians().cos()) as f32,
+        })
+    }
+
+    /// Latitude and longitude (degE7) of the point `north_m`, `east_m` from the BS.
+    pub fn lat_lon_e7(&self, north_m: f32, east_m: f32) -> (i32, i32) {
+        // Grid offsets are a few km at most: the products are far inside i32 after rounding,
+        // and `as` saturates in any case.
+        let dlat = (north_m * self.lat_e7_per_m).round_ties_even_or_away();
+        let dlon = (east_m * self.lon_e7_per_m).round_ties_even_or_away();
+        (
+            self.lat_e7.saturating_add(dlat),
+            wrap_lon_e7(i64::from(self.lon_e7) + i64::from(dlon)),
+        )
+    }
+}
+
+/// A longitude in degE7 brought back into [-180°, 180°).
+fn wrap_lon_e7(v: i64) -> i32 {
+    const FULL: i64 = 3_600_000_000;
+    let w = (v + FULL / 2).rem_euclid(FULL) - FULL / 2;
+    w as i32
+}
+
+/// Rounding to the nearest whole number without `std` (half away from zero).
+trait RoundAway {
+    fn round_ties_even_or_away(self) -> i32;
+}
+
+impl RoundAway for f32 {
+    fn round_ties_even_or_away(self) -> i32 {
+        // `as` truncates towards zero and saturates (NaN gives 0).
+        if self >= 0.0 {
+            (self + 0.5) as i32
+        } else {
+            (self - 0.5) as i32
+        }
+    }
+}
+
 /// The link of one UAV: its MAVLink sequence counter and its energy since the last charge.
 #[derive(Clone, Copy, Debug)]
 struct UavLink {
     seq: Sequencer,
     /// UAV propulsion + relay energy since the last take-off (J).
     energy_j: f32,
+    /// Velocity of this slot's move, north and east, cm/s (0 hovering or on the ground).
+    velocity_cm_s: [i16; 2],
 }
 
 /// Constants of the deployment the frames need.
@@ -247,6 +344,7 @@ pub struct FlightController {
     k: FrameConsts,
     buf: [u8; FRAME_BUF_LEN],
     summary: MissionSummary,
+    geo: Option<GeoOrigin>,
 }
 
 impl FlightController {
@@ -257,6 +355,7 @@ impl FlightController {
         let links = core::array::from_fn(|u| UavLink {
             seq: Sequencer::new(sysid(u), consts::MAV_COMP_ID_AUTOPILOT1),
             energy_j: 0.0,
+            velocity_cm_s: [0; 2],
         });
         FlightController {
             links,
@@ -271,7 +370,16 @@ impl FlightController {
             },
             buf: [0; FRAME_BUF_LEN],
             summary: MissionSummary::new(),
+            geo: None,
         }
+    }
+
+    /// Also sends what a ground station needs to put the fleet on a map: each UAV's
+    /// `HOME_POSITION` (its depot) in slot 0 and every [`GeoOrigin::HOME_EVERY`] slots, and
+    /// its `GLOBAL_POSITION_INT` after every slot, relative to `origin`.
+    pub fn with_ground_station(mut self, origin: GeoOrigin) -> Self {
+        self.geo = Some(origin);
+        self
     }
 
     /// The slot length `tau` in ms (`time_boot_ms` of slot `t` is `t * tau`).
@@ -329,6 +437,12 @@ impl FlightController {
                 continue;
             };
             self.send(u, heartbeat(&s, world.scenario_hash()).into(), sink);
+            if let Some(geo) = self.geo {
+                if t % GeoOrigin::HOME_EVERY == 0 {
+                    let home = self.home(world, u, &geo);
+                    self.send(u, home.into(), sink);
+                }
+            }
             if t == 0 && !on_ground(&s) {
                 if let Some(link) = self.links.get_mut(u) {
                     link.energy_j = 0.0;
@@ -386,6 +500,10 @@ impl FlightController {
             };
             let battery = self.battery(u, &s, world.beta(u));
             self.send(u, battery.into(), sink);
+            if let Some(geo) = self.geo {
+                let position = self.global_position(world, u, t, &s, &geo);
+                self.send(u, position.into(), sink);
+            }
         }
         if report.done {
             self.summary.metrics.end_episode();
@@ -411,6 +529,17 @@ impl FlightController {
             link.energy_j += physics::slot_energy_j(cfg, moved, scheduled, gx * gx + gy * gy);
         }
         let id = sysid(u);
+        if let Some(link) = self.links.get_mut(u) {
+            // cm/s along north (grid +y) and east (grid +x); `as` saturates.
+            let v = (cfg.physics.speed_mps * 100.0 + 0.5) as i16;
+            link.velocity_cm_s = match action.mv {
+                Move::Hover => [0, 0],
+                Move::North => [v, 0],
+                Move::South => [v.saturating_neg(), 0],
+                Move::East => [0, v],
+                Move::West => [0, v.saturating_neg()],
+            };
+        }
         if moved {
             let time_boot_ms = t.wrapping_mul(self.k.tau_ms);
             let target =
@@ -419,6 +548,64 @@ impl FlightController {
         }
         if let Some(l) = action.schedule {
             self.send(u, CommandLong::uplink_grant(id, u16::from(l)).into(), sink);
+        }
+    }
+
+    /// `HOME_POSITION` of UAV `u`: its depot (where it takes off from), on the ground.
+    fn home(&self, world: &World, u: usize, geo: &GeoOrigin) -> HomePosition {
+        let cfg = world.config();
+        let d = u.checked_rem(usize::from(cfg.depots)).unwrap_or(0);
+        let depot = policy_core::grid::depot_cell(cfg.grid_n, d as u8);
+        let [gx, gy] = policy_core::grid::cell_offset_m(cfg, depot);
+        let (latitude, longitude) = geo.lat_lon_e7(gy, gx);
+        HomePosition {
+            latitude,
+            longitude,
+            altitude: geo.alt_mm,
+            x: gy,
+            y: gx,
+            z: 0.0,
+            q: [1.0, 0.0, 0.0, 0.0],
+            approach_x: 0.0,
+            approach_y: 0.0,
+            approach_z: 0.0,
+            time_usec: 0,
+        }
+    }
+
+    /// `GLOBAL_POSITION_INT` of UAV `u` in state `s` after slot `t`: its cell's centre, at the
+    /// flight height in the air and on the ground on a depot, and the velocity of the move it
+    /// made in the slot.
+    fn global_position(
+        &self,
+        world: &World,
+        u: usize,
+        t: u32,
+        s: &UavState,
+        geo: &GeoOrigin,
+    ) -> GlobalPositionInt {
+        let [gx, gy] = policy_core::grid::cell_offset_m(world.config(), s.cell);
+        let (lat, lon) = geo.lat_lon_e7(gy, gx);
+        let airborne = !on_ground(s);
+        let relative_alt = if airborne {
+            (self.k.height_m * 1000.0 + 0.5) as i32
+        } else {
+            0
+        };
+        let [vx, vy] = match (airborne, self.links.get(u)) {
+            (true, Some(link)) => link.velocity_cm_s,
+            _ => [0, 0],
+        };
+        GlobalPositionInt {
+            time_boot_ms: t.wrapping_add(1).wrapping_mul(self.k.tau_ms),
+            lat,
+            lon,
+            alt: geo.alt_mm.saturating_add(relative_alt),
+            relative_alt,
+            vx,
+            vy,
+            vz: 0,
+            hdg: consts::HEADING_UNKNOWN,
         }
     }
 
@@ -528,7 +715,22 @@ where
     S: FrameSink + ?Sized,
     L: MissionLog + ?Sized,
 {
-    let mut fc = FlightController::new(world);
+    run_mission_with(FlightController::new(world), world, policy, sink, log)
+}
+
+/// [`run_mission_logged`] on the controller `fc` (for one with a ground station).
+pub fn run_mission_with<P, S, L>(
+    mut fc: FlightController,
+    world: &mut World,
+    policy: &mut P,
+    sink: &mut S,
+    log: &mut L,
+) -> MissionSummary
+where
+    P: Policy + ?Sized,
+    S: FrameSink + ?Sized,
+    L: MissionLog + ?Sized,
+{
     while !world.is_done() {
         fc.slot_logged(world, policy, sink, log);
     }

@@ -86,6 +86,35 @@ pub fn fields(msg: &Message) -> String {
             parts.push(format!("\"voltages\": {:?}", m.voltages));
             parts.push(format!("\"voltages_ext\": {:?}", m.voltages_ext));
         }
+        Message::GlobalPositionInt(m) => {
+            int("time_boot_ms", m.time_boot_ms.into());
+            int("lat", m.lat.into());
+            int("lon", m.lon.into());
+            int("alt", m.alt.into());
+            int("relative_alt", m.relative_alt.into());
+            int("vx", m.vx.into());
+            int("vy", m.vy.into());
+            int("vz", m.vz.into());
+            int("hdg", m.hdg.into());
+        }
+        Message::HomePosition(m) => {
+            int("latitude", m.latitude.into());
+            int("longitude", m.longitude.into());
+            int("altitude", m.altitude.into());
+            parts.push(format!("\"time_usec\": {}", m.time_usec));
+            for (name, v) in [
+                ("x", m.x),
+                ("y", m.y),
+                ("z", m.z),
+                ("approach_x", m.approach_x),
+                ("approach_y", m.approach_y),
+                ("approach_z", m.approach_z),
+            ] {
+                parts.push(format!("\"{name}\": {}", f32_token(v)));
+            }
+            let q: Vec<String> = m.q.iter().map(|&v| f32_token(v)).collect();
+            parts.push(format!("\"q\": [{}]", q.join(", ")));
+        }
     }
     parts.join(", ")
 }

@@ -74,6 +74,48 @@ struct RunArgs {
     /// Write the summary, seed and configuration as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Put the grid on the Earth for a ground station: the BS at LAT,LON (WGS-84 degrees),
+    /// optionally ,ALT metres above mean sea level (default 0). Adds each UAV's HOME_POSITION
+    /// (slot 0, then every 15 slots) and GLOBAL_POSITION_INT (every slot) to the frames.
+    #[arg(long, value_name = "LAT,LON[,ALT]")]
+    origin: Option<String>,
+    /// Also write a telemetry log (.tlog: each frame after its 8-byte big-endian timestamp in
+    /// Unix microseconds), which pymavlink's mavlogdump.py, MAVExplorer and MAVProxy read.
+    #[arg(long)]
+    tlog: Option<PathBuf>,
+    /// Unix time (seconds) of slot 0 in the .tlog's timestamps; slot t is t tau later.
+    /// Default: when the run starts.
+    #[arg(long, value_name = "SECONDS")]
+    tlog_start: Option<u64>,
+    /// Pace the frames (UDP, files) at this many times real time: slot t goes out
+    /// t tau / SPEED seconds after the start (1 = real time, tau = 4 s in the paper preset).
+    /// Default: as fast as the simulation runs.
+    #[arg(long, value_name = "SPEED")]
+    realtime: Option<f64>,
+}
+
+/// `LAT,LON[,ALT]` of `--origin`.
+fn parse_origin(text: &str) -> Result<firmware_sim::fc::GeoOrigin> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let nums: Vec<f64> = parts
+        .iter()
+        .map(|p| p.parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| {
+            anyhow::anyhow!(
+                "--origin {text:?}: expected LAT,LON or LAT,LON,ALT in degrees and metres"
+            )
+        })?;
+    let (lat, lon, alt) = match nums[..] {
+        [lat, lon] => (lat, lon, 0.0),
+        [lat, lon, alt] => (lat, lon, alt),
+        _ => bail!("--origin {text:?}: expected LAT,LON or LAT,LON,ALT in degrees and metres"),
+    };
+    firmware_sim::fc::GeoOrigin::from_degrees(lat, lon, alt).ok_or_else(|| {
+        anyhow::anyhow!(
+            "--origin {text:?}: latitude must be within [-85, 85], longitude within [-180, 180], altitude within ±100 km"
+        )
+    })
 }
 
 /// The arguments of `firmware-sim replay`.
@@ -146,7 +188,17 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         episode,
         starts,
         json,
+        origin,
+        tlog,
+        tlog_start,
+        realtime,
     } = a;
+    let ground_station = origin.as_deref().map(parse_origin).transpose()?;
+    if let Some(speed) = realtime {
+        if !(speed.is_finite() && speed > 0.0) {
+            bail!("--realtime must be a number above 0, got {speed}");
+        }
+    }
     let Some(kind) = BaselineKind::from_name(policy.trim()) else {
         bail!("unknown policy `{policy}` (expected rw, ga, nn or tour)");
     };
@@ -170,26 +222,32 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
     spec.validate()?;
     let file = ScenarioFile::load(&scenario)?;
     let dep = &file.deployment;
+    let tau_us = {
+        let c = &dep.config;
+        (f64::from(c.cell_m) / f64::from(c.physics.speed_mps) * 1e6).round() as u64
+    };
+    let start_us = match tlog_start {
+        Some(s) => s.saturating_mul(1_000_000),
+        None => std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_micros() as u64),
+    };
     let mut sink = HostSink {
         file: out.as_deref().map(FrameFile::create).transpose()?,
         udp: udp.map(|a| UdpLink::open(a, udp_any)).transpose()?,
+        tlog: tlog.as_deref().map(FrameFile::create).transpose()?,
+        clock: (tlog.is_some() || realtime.is_some())
+            .then(|| mission::SlotClock::new(tau_us, start_us, realtime)),
     };
     let label = match &model {
         Some(p) => format!("model {}", p.display()),
         None => kind.to_string(),
     };
-    let summary = match blob {
-        Some(b) => mission::simulate_model(dep, &spec, b, &mut sink).with_context(|| {
-            format!(
-                "{}",
-                model
-                    .as_deref()
-                    .unwrap_or(std::path::Path::new(""))
-                    .display()
-            )
-        })?,
-        None => mission::simulate(dep, &spec, &mut sink)?,
-    };
+    let summary = mission::simulate_with(dep, &spec, blob, ground_station, &mut sink)
+        .with_context(|| match &model {
+            Some(p) => p.display().to_string(),
+            None => format!("policy {kind}"),
+        })?;
     println!(
         "scenario {:08x} ({} UAVs, {} clusters), mission T = {} slots, policy {}, lambda = {}, {} start, test episode {episode} of seed {} (episode seed {:#018x})",
         file.scenario_hash,
@@ -213,6 +271,25 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
     if let Some(path) = &out {
         println!("wrote {}", path.display());
         extra.insert("frames_file".into(), json!(path.display().to_string()));
+    }
+    if let Some(f) = sink.tlog.take() {
+        f.finish()?;
+    }
+    if let Some(path) = &tlog {
+        println!("wrote {}", path.display());
+        extra.insert(
+            "tlog".into(),
+            json!({"file": path.display().to_string(), "start_unix_us": start_us, "tau_us": tau_us}),
+        );
+    }
+    if let Some(g) = &ground_station {
+        extra.insert(
+            "origin".into(),
+            json!({"lat_e7": g.lat_e7, "lon_e7": g.lon_e7, "alt_mm": g.alt_mm}),
+        );
+    }
+    if let Some(speed) = realtime {
+        extra.insert("realtime".into(), json!(speed));
     }
     if let Some(u) = &sink.udp {
         println!(

@@ -9,14 +9,17 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use policy_core::metrics::Metrics;
 use policy_core::rng::{episode_seed, Stream};
-use policy_core::wire::FrameRepr;
+use policy_core::wire::{FrameRepr, Message};
 use policy_core::{Deployment, EpisodeMode, Starts, World};
 use serde_json::{json, Value};
 
 use host_common::result::PolicyResult;
 
 use crate::baseline::{Baseline, BaselineKind};
-use crate::fc::{self, FrameCounts, FrameKind, FrameSink, MissionLog, MissionSummary};
+use crate::fc::{
+    self, FlightController, FrameCounts, FrameKind, FrameSink, GeoOrigin, MissionLog,
+    MissionSummary,
+};
 
 /// What to fly.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -104,16 +107,57 @@ pub fn simulate_logged<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     fly(dep, spec, policy, sink, log)
 }
 
+/// The mission of `spec` with the model blob `blob` (a baseline when `None`) and, with
+/// `ground_station`, the frames a ground station needs to map the fleet
+/// ([`FlightController::with_ground_station`]): what `firmware-sim run` flies.
+pub fn simulate_with<S: FrameSink + ?Sized>(
+    dep: &Deployment,
+    spec: &MissionSpec,
+    blob: Option<&'static [u8]>,
+    ground_station: Option<GeoOrigin>,
+    sink: &mut S,
+) -> Result<MissionSummary> {
+    let policy = match blob {
+        Some(b) => Baseline::Qnet(
+            policy_core::policy::QNetPolicy::from_blob(b, dep)
+                .map_err(|e| anyhow::anyhow!("model blob: {e}"))?,
+        ),
+        None => Baseline::new(spec.policy, spec.lambda, spec.seed),
+    };
+    fly_with(dep, spec, policy, ground_station, sink, &mut ())
+}
+
 fn fly<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     dep: &Deployment,
     spec: &MissionSpec,
+    policy: Baseline,
+    sink: &mut S,
+    log: &mut L,
+) -> Result<MissionSummary> {
+    fly_with(dep, spec, policy, None, sink, log)
+}
+
+fn fly_with<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
+    dep: &Deployment,
+    spec: &MissionSpec,
     mut policy: Baseline,
+    ground_station: Option<GeoOrigin>,
     sink: &mut S,
     log: &mut L,
 ) -> Result<MissionSummary> {
     let mut world = mission_world(dep, spec)?;
     fc::start_mission(&mut world, &mut policy, spec.episode_seed());
-    Ok(fc::run_mission_logged(&mut world, &mut policy, sink, log))
+    let mut controller = FlightController::new(&world);
+    if let Some(g) = ground_station {
+        controller = controller.with_ground_station(g);
+    }
+    Ok(fc::run_mission_with(
+        controller,
+        &mut world,
+        &mut policy,
+        sink,
+        log,
+    ))
 }
 
 /// The metrics of a mission in `host-trainer eval`'s terms: the one result type of the host
@@ -157,7 +201,7 @@ impl FrameFile {
         let tmp = path.with_extension(format!("tmp{}", std::process::id()));
         let f = File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
         if let Ok(mut t) = PENDING.lock() {
-            *t = Some(tmp.clone());
+            t.push(tmp.clone());
         }
         Ok(FrameFile {
             path: path.to_path_buf(),
@@ -165,6 +209,13 @@ impl FrameFile {
             out: Some(BufWriter::new(f)),
             error: None,
         })
+    }
+
+    /// Appends one frame of a telemetry log (`.tlog`, as pymavlink and MAVProxy write them):
+    /// its time, microseconds since the Unix epoch as a big-endian u64, then its bytes.
+    pub fn write_timestamped(&mut self, time_us: u64, bytes: &[u8]) {
+        self.write(&time_us.to_be_bytes());
+        self.write(bytes);
     }
 
     /// Appends one frame.
@@ -192,9 +243,7 @@ impl FrameFile {
         if result.is_err() {
             let _ = std::fs::remove_file(&self.tmp);
         }
-        if let Ok(mut t) = PENDING.lock() {
-            *t = None;
-        }
+        forget_pending(&self.tmp);
         result.with_context(|| format!("cannot write {}", self.path.display()))
     }
 }
@@ -206,21 +255,26 @@ impl Drop for FrameFile {
         if self.out.is_some() || self.error.is_some() {
             self.out = None;
             let _ = std::fs::remove_file(&self.tmp);
-            if let Ok(mut t) = PENDING.lock() {
-                *t = None;
-            }
+            forget_pending(&self.tmp);
         }
     }
 }
 
-/// The temporary frame file being written, for the Ctrl-C handler ([`remove_pending`]).
-static PENDING: std::sync::Mutex<Option<PathBuf>> = std::sync::Mutex::new(None);
+/// The temporaries of the frame files being written (frames, telemetry log), for the Ctrl-C
+/// handler ([`remove_pending`]).
+static PENDING: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
 
-/// Removes the temporary of the frame file being written (the Ctrl-C handler's job: the
+fn forget_pending(tmp: &Path) {
+    if let Ok(mut t) = PENDING.lock() {
+        t.retain(|p| p != tmp);
+    }
+}
+
+/// Removes the temporaries of the frame files being written (the Ctrl-C handler's job: the
 /// process exits without unwinding).
 pub fn remove_pending() {
     if let Ok(t) = PENDING.lock() {
-        if let Some(p) = t.as_ref() {
+        for p in t.iter() {
             let _ = std::fs::remove_file(p);
         }
     }
@@ -287,18 +341,73 @@ impl UdpLink {
     }
 }
 
-/// The host sink: the frame file and the UDP link, either optional.
+/// Mission time of the frames: each slot starts with UAV 0's `HEARTBEAT` (the first frame
+/// of every slot), and lasts `tau`. Gives each frame its timestamp in a `.tlog` and, when
+/// pacing, holds the frames of slot `t` back until `t tau / speed` of wall time has passed.
+pub struct SlotClock {
+    /// `tau`, microseconds.
+    pub tau_us: u64,
+    /// Unix time of slot 0, microseconds.
+    pub start_us: u64,
+    /// Mission time runs this many times faster than real time (`None`: as fast as the
+    /// simulation goes).
+    pub speed: Option<f64>,
+    slot: Option<u64>,
+    wall_start: Option<std::time::Instant>,
+}
+
+impl SlotClock {
+    /// A clock with slot 0 at `start_us` (Unix microseconds).
+    pub fn new(tau_us: u64, start_us: u64, speed: Option<f64>) -> Self {
+        Self {
+            tau_us,
+            start_us,
+            speed,
+            slot: None,
+            wall_start: None,
+        }
+    }
+
+    /// Sees one frame; returns its mission time (Unix microseconds).
+    fn tick(&mut self, repr: &FrameRepr) -> u64 {
+        if matches!(repr.msg, Message::Heartbeat(_)) && repr.sysid == fc::sysid(0) {
+            let slot = self.slot.map_or(0, |s| s + 1);
+            self.slot = Some(slot);
+            if let Some(speed) = self.speed {
+                let start = *self.wall_start.get_or_insert_with(std::time::Instant::now);
+                let due = std::time::Duration::from_secs_f64(
+                    slot as f64 * self.tau_us as f64 / 1e6 / speed,
+                );
+                if let Some(wait) = due.checked_sub(start.elapsed()) {
+                    std::thread::sleep(wait);
+                }
+            }
+        }
+        self.start_us
+            .saturating_add(self.slot.unwrap_or(0).saturating_mul(self.tau_us))
+    }
+}
+
+/// The host sink: the frame file, the telemetry log and the UDP link, each optional.
 pub struct HostSink {
     /// Frame file.
     pub file: Option<FrameFile>,
     /// UDP link.
     pub udp: Option<UdpLink>,
+    /// Telemetry log (`.tlog`: each frame after its 8-byte timestamp).
+    pub tlog: Option<FrameFile>,
+    /// Mission time of the frames (timestamps of the `.tlog`, pacing of the UDP stream).
+    pub clock: Option<SlotClock>,
 }
 
 impl FrameSink for HostSink {
-    fn frame(&mut self, _repr: &FrameRepr, bytes: &[u8]) {
+    fn frame(&mut self, repr: &FrameRepr, bytes: &[u8]) {
+        let time_us = self.clock.as_mut().map_or(0, |c| c.tick(repr));
         if let Some(f) = self.file.as_mut() {
             f.write(bytes);
+        }
+        if let Some(t) = self.tlog.as_mut() {
+            t.write_timestamped(time_us, bytes);
         }
         if let Some(u) = self.udp.as_mut() {
             u.send(bytes);
@@ -333,10 +442,13 @@ pub fn summary_text(s: &MissionSummary, uavs: usize) -> String {
     out
 }
 
-/// Frame counts, one line per kind.
+/// Frame counts, one line per kind (the ground-station kinds only when sent).
 pub fn frames_text(c: &FrameCounts) -> String {
     let mut out = String::from("  frames\n");
     for k in FrameKind::ALL {
+        if matches!(k, FrameKind::GlobalPosition | FrameKind::HomePosition) && c.get(k) == 0 {
+            continue;
+        }
         out.push_str(&format!("    {:<36} {:>8}\n", k.mavlink_name(), c.get(k)));
     }
     out.push_str(&format!(

@@ -268,6 +268,9 @@ impl Replay {
                     energy_hj: b.energy_consumed,
                 });
             }
+            // Ground-station telemetry (`run --origin`): counted per kind; the trajectory
+            // comes from the set-points.
+            Message::GlobalPositionInt(_) | Message::HomePosition(_) => {}
         }
     }
 

@@ -459,6 +459,8 @@ fn udp_datagrams_are_frames() {
     let mut sink = mission::HostSink {
         file: None,
         udp: Some(mission::UdpLink::open(addr, false).expect("open")),
+        tlog: None,
+        clock: None,
     };
     // A short mission, so that the socket buffer holds it all.
     let s = mission::simulate(&file.deployment, &spec(BaselineKind::Ga, 8, 1), &mut sink)

@@ -54,12 +54,8 @@ impl<'a> Reader<'a> {
         f32::from_le_bytes(self.array())
     }
 
-    pub(crate) fn u16_array<const N: usize>(&mut self) -> [u16; N] {
-        let mut out = [0u16; N];
-        for v in out.iter_mut() {
-            *v = self.u16();
-        }
-        out
+    pub(crate) fn u64(&mut self) -> u64 {
+        u64::from_le_bytes(self.array())
     }
 }
 
@@ -111,10 +107,8 @@ impl<'a> Writer<'a> {
         self.bytes(&v.to_le_bytes());
     }
 
-    pub(crate) fn u16_array(&mut self, vs: &[u16]) {
-        for &v in vs {
-            self.u16(v);
-        }
+    pub(crate) fn u64(&mut self, v: u64) {
+        self.bytes(&v.to_le_bytes());
     }
 
     /// Bytes written so far (including any dropped past the end).

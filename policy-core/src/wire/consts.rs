@@ -1,98 +1,12 @@
-//! Enum values of the MAVLink common dialect that the project uses (values from
-//! `common.xml` / `minimal.xml`).
+//! Enum values of the MAVLink common dialect that the project uses: generated from
+//! `common.xml` / `minimal.xml` by `mavgen` (`super::generated::enums`, re-exported here),
+//! plus the project's own combinations and the dialect's documented sentinel values.
 
-/// `MAVLINK_VERSION` of the dialect, sent in [`Heartbeat::mavlink_version`](super::Heartbeat).
-pub const MAVLINK_VERSION: u8 = 3;
+pub use super::generated::enums::*;
+pub use super::generated::MAVLINK_VERSION;
 
-/// `MAV_COMP_ID_AUTOPILOT1`: the component id of every UAV's flight controller.
-pub const MAV_COMP_ID_AUTOPILOT1: u8 = 1;
-
-/// `MAV_CMD_NAV_RETURN_TO_LAUNCH`: fly home (to the UAV's depot) and land.
-pub const MAV_CMD_NAV_RETURN_TO_LAUNCH: u16 = 20;
-/// `MAV_CMD_NAV_LAND`: land here. param4 yaw, param5..7 position (unused: 0).
-pub const MAV_CMD_NAV_LAND: u16 = 21;
-/// `MAV_CMD_NAV_TAKEOFF`: take off. param4 yaw (NaN: keep), param7 altitude in m.
-pub const MAV_CMD_NAV_TAKEOFF: u16 = 22;
-/// `MAV_CMD_COMPONENT_ARM_DISARM`: param1 1 = arm, 0 = disarm.
-pub const MAV_CMD_COMPONENT_ARM_DISARM: u16 = 400;
-/// `MAV_CMD_USER_1`: the uplink grant of this project (param1 = cluster id as `f32`).
-pub const MAV_CMD_USER_1: u16 = 31010;
-
-/// `MAV_FRAME_LOCAL_NED`: x north, y east, z down, metres from the local origin (the BS).
-pub const MAV_FRAME_LOCAL_NED: u8 = 1;
-
-/// `MAV_TYPE_QUADROTOR`.
-pub const MAV_TYPE_QUADROTOR: u8 = 2;
-/// `MAV_TYPE_GCS`: ground control station (the BS, when it sends a heartbeat).
-pub const MAV_TYPE_GCS: u8 = 6;
-/// `MAV_AUTOPILOT_GENERIC`.
-pub const MAV_AUTOPILOT_GENERIC: u8 = 0;
-/// `MAV_AUTOPILOT_INVALID`: for components that are not flight controllers.
-pub const MAV_AUTOPILOT_INVALID: u8 = 8;
-
-/// `MAV_MODE_FLAG_CUSTOM_MODE_ENABLED`.
-pub const MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: u8 = 1;
-/// `MAV_MODE_FLAG_TEST_ENABLED`.
-pub const MAV_MODE_FLAG_TEST_ENABLED: u8 = 2;
-/// `MAV_MODE_FLAG_AUTO_ENABLED`.
-pub const MAV_MODE_FLAG_AUTO_ENABLED: u8 = 4;
-/// `MAV_MODE_FLAG_GUIDED_ENABLED`.
-pub const MAV_MODE_FLAG_GUIDED_ENABLED: u8 = 8;
-/// `MAV_MODE_FLAG_STABILIZE_ENABLED`.
-pub const MAV_MODE_FLAG_STABILIZE_ENABLED: u8 = 16;
-/// `MAV_MODE_FLAG_HIL_ENABLED`.
-pub const MAV_MODE_FLAG_HIL_ENABLED: u8 = 32;
-/// `MAV_MODE_FLAG_MANUAL_INPUT_ENABLED`.
-pub const MAV_MODE_FLAG_MANUAL_INPUT_ENABLED: u8 = 64;
-/// `MAV_MODE_FLAG_SAFETY_ARMED`.
-pub const MAV_MODE_FLAG_SAFETY_ARMED: u8 = 128;
-
-/// `MAV_STATE_UNINIT`.
-pub const MAV_STATE_UNINIT: u8 = 0;
-/// `MAV_STATE_BOOT`.
-pub const MAV_STATE_BOOT: u8 = 1;
-/// `MAV_STATE_CALIBRATING`.
-pub const MAV_STATE_CALIBRATING: u8 = 2;
-/// `MAV_STATE_STANDBY`: on the ground (landed, charging), ready to take off.
-pub const MAV_STATE_STANDBY: u8 = 3;
-/// `MAV_STATE_ACTIVE`: flying.
-pub const MAV_STATE_ACTIVE: u8 = 4;
-/// `MAV_STATE_CRITICAL`: flying home on the battery margin.
-pub const MAV_STATE_CRITICAL: u8 = 5;
-/// `MAV_STATE_EMERGENCY`.
-pub const MAV_STATE_EMERGENCY: u8 = 6;
-/// `MAV_STATE_POWEROFF`.
-pub const MAV_STATE_POWEROFF: u8 = 7;
-/// `MAV_STATE_FLIGHT_TERMINATION`.
-pub const MAV_STATE_FLIGHT_TERMINATION: u8 = 8;
-
-/// `POSITION_TARGET_TYPEMASK_X_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_X_IGNORE: u16 = 1;
-/// `POSITION_TARGET_TYPEMASK_Y_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_Y_IGNORE: u16 = 2;
-/// `POSITION_TARGET_TYPEMASK_Z_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_Z_IGNORE: u16 = 4;
-/// `POSITION_TARGET_TYPEMASK_VX_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_VX_IGNORE: u16 = 8;
-/// `POSITION_TARGET_TYPEMASK_VY_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_VY_IGNORE: u16 = 16;
-/// `POSITION_TARGET_TYPEMASK_VZ_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_VZ_IGNORE: u16 = 32;
-/// `POSITION_TARGET_TYPEMASK_AX_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_AX_IGNORE: u16 = 64;
-/// `POSITION_TARGET_TYPEMASK_AY_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_AY_IGNORE: u16 = 128;
-/// `POSITION_TARGET_TYPEMASK_AZ_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_AZ_IGNORE: u16 = 256;
-/// `POSITION_TARGET_TYPEMASK_FORCE_SET`: afx..afz are forces, not accelerations.
-pub const POSITION_TARGET_TYPEMASK_FORCE_SET: u16 = 512;
-/// `POSITION_TARGET_TYPEMASK_YAW_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_YAW_IGNORE: u16 = 1024;
-/// `POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE`.
-pub const POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE: u16 = 2048;
-
-/// The type mask of a position-only set-point: velocity, acceleration, yaw and yaw rate
-/// ignored (`0b0000_1101_1111_1000` = 3576).
+/// `SET_POSITION_TARGET_LOCAL_NED.type_mask` of a position-only set-point: every velocity,
+/// acceleration, yaw and yaw-rate field ignored.
 pub const TYPE_MASK_POSITION_ONLY: u16 = POSITION_TARGET_TYPEMASK_VX_IGNORE
     | POSITION_TARGET_TYPEMASK_VY_IGNORE
     | POSITION_TARGET_TYPEMASK_VZ_IGNORE
@@ -102,43 +16,12 @@ pub const TYPE_MASK_POSITION_ONLY: u16 = POSITION_TARGET_TYPEMASK_VX_IGNORE
     | POSITION_TARGET_TYPEMASK_YAW_IGNORE
     | POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE;
 
-/// `MAV_BATTERY_FUNCTION_UNKNOWN`.
-pub const MAV_BATTERY_FUNCTION_UNKNOWN: u8 = 0;
-/// `MAV_BATTERY_FUNCTION_ALL`: the battery supplies everything (propulsion and avionics).
-pub const MAV_BATTERY_FUNCTION_ALL: u8 = 1;
-/// `MAV_BATTERY_TYPE_UNKNOWN`.
-pub const MAV_BATTERY_TYPE_UNKNOWN: u8 = 0;
-/// `MAV_BATTERY_TYPE_LIPO`.
-pub const MAV_BATTERY_TYPE_LIPO: u8 = 1;
-
-/// `MAV_BATTERY_CHARGE_STATE_UNDEFINED`.
-pub const MAV_BATTERY_CHARGE_STATE_UNDEFINED: u8 = 0;
-/// `MAV_BATTERY_CHARGE_STATE_OK`.
-pub const MAV_BATTERY_CHARGE_STATE_OK: u8 = 1;
-/// `MAV_BATTERY_CHARGE_STATE_LOW`.
-pub const MAV_BATTERY_CHARGE_STATE_LOW: u8 = 2;
-/// `MAV_BATTERY_CHARGE_STATE_CRITICAL`.
-pub const MAV_BATTERY_CHARGE_STATE_CRITICAL: u8 = 3;
-/// `MAV_BATTERY_CHARGE_STATE_EMERGENCY`.
-pub const MAV_BATTERY_CHARGE_STATE_EMERGENCY: u8 = 4;
-/// `MAV_BATTERY_CHARGE_STATE_FAILED`.
-pub const MAV_BATTERY_CHARGE_STATE_FAILED: u8 = 5;
-/// `MAV_BATTERY_CHARGE_STATE_UNHEALTHY`.
-pub const MAV_BATTERY_CHARGE_STATE_UNHEALTHY: u8 = 6;
-/// `MAV_BATTERY_CHARGE_STATE_CHARGING`.
-pub const MAV_BATTERY_CHARGE_STATE_CHARGING: u8 = 7;
-
-/// `MAV_BATTERY_MODE_UNKNOWN`.
-pub const MAV_BATTERY_MODE_UNKNOWN: u8 = 0;
-/// `MAV_BATTERY_MODE_AUTO_DISCHARGING`.
-pub const MAV_BATTERY_MODE_AUTO_DISCHARGING: u8 = 1;
-/// `MAV_BATTERY_MODE_HOT_SWAP`.
-pub const MAV_BATTERY_MODE_HOT_SWAP: u8 = 2;
-
 /// `BATTERY_STATUS.voltages` value of a cell that does not exist (`UINT16_MAX`).
 pub const BATTERY_VOLTAGE_UNUSED: u16 = u16::MAX;
 /// `BATTERY_STATUS.temperature` when unknown (`INT16_MAX`).
 pub const BATTERY_TEMPERATURE_UNKNOWN: i16 = i16::MAX;
+/// `GLOBAL_POSITION_INT.hdg` when the heading is unknown (`UINT16_MAX`).
+pub const HEADING_UNKNOWN: u16 = u16::MAX;
 
 #[cfg(test)]
 mod tests {

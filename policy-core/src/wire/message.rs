@@ -1,17 +1,20 @@
 //! The common-dialect messages of the project and their payload encoding.
 //!
-//! Each message is a plain struct whose fields are declared in MAVLink *wire order*: the
-//! base fields sorted by type size, largest first (stable, so equal sizes keep their
-//! `common.xml` order; arrays sort by their element type), then the extension fields in
+//! The message structs, their ids, CRC_EXTRA seeds, lengths and codecs, the [`Message`] enum
+//! and [`message_info`] are generated from the MAVLink XML definitions by `mavgen`
+//! (`tools/src/bin/mavgen.rs`) into `generated.rs`. Each struct's fields are in MAVLink *wire
+//! order*: the base fields sorted by type size, largest first (stable, so equal sizes keep
+//! their `common.xml` order; arrays sort by their element type), then the extension fields in
 //! `common.xml` order, unsorted. `decode` zero-extends a truncated payload and `encode`
 //! writes the full length; [`Message::emit_payload`] applies MAVLink 2's zero-truncation.
+//! This file adds the project's constructors and the framing-independent helpers.
 
-use super::bytes::{Reader, Writer};
 use super::consts;
+pub use super::generated::{
+    message_info, BatteryStatus, CommandLong, GlobalPositionInt, Heartbeat, HomePosition, Message,
+    SetPositionTargetLocalNed, MAX_PAYLOAD_LEN,
+};
 use super::WireError;
-
-/// Full payload length of the longest message this layer knows ([`BatteryStatus`]).
-pub const MAX_PAYLOAD_LEN: usize = BatteryStatus::LEN;
 
 /// What the framing layer needs to know about a message id.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -29,17 +32,6 @@ pub struct MessageInfo {
     pub len: u8,
 }
 
-/// Looks up a message id; `None` for ids this layer does not know.
-pub const fn message_info(id: u32) -> Option<&'static MessageInfo> {
-    match id {
-        Heartbeat::ID => Some(&Heartbeat::INFO),
-        CommandLong::ID => Some(&CommandLong::INFO),
-        SetPositionTargetLocalNed::ID => Some(&SetPositionTargetLocalNed::INFO),
-        BatteryStatus::ID => Some(&BatteryStatus::INFO),
-        _ => None,
-    }
-}
-
 /// Length of `payload` after MAVLink 2 zero-truncation: trailing zero bytes removed, but at
 /// least one byte kept.
 pub fn truncated_len(payload: &[u8]) -> usize {
@@ -50,40 +42,7 @@ pub fn truncated_len(payload: &[u8]) -> usize {
         .min(payload.len())
 }
 
-/// `HEARTBEAT` (id 0): sent by every UAV once per slot.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Heartbeat {
-    /// Autopilot-specific mode (unused by the project: 0).
-    pub custom_mode: u32,
-    /// `MAV_TYPE` (the field `type`).
-    pub mav_type: u8,
-    /// `MAV_AUTOPILOT`.
-    pub autopilot: u8,
-    /// `MAV_MODE_FLAG` bits.
-    pub base_mode: u8,
-    /// `MAV_STATE`.
-    pub system_status: u8,
-    /// MAVLink version of the dialect ([`consts::MAVLINK_VERSION`]).
-    pub mavlink_version: u8,
-}
-
 impl Heartbeat {
-    /// Message id.
-    pub const ID: u32 = 0;
-    /// CRC_EXTRA seed.
-    pub const CRC_EXTRA: u8 = 50;
-    /// Full payload length.
-    pub const LEN: usize = 9;
-    /// Framing information.
-    pub const INFO: MessageInfo = MessageInfo {
-        id: Self::ID,
-        name: "HEARTBEAT",
-        crc_extra: Self::CRC_EXTRA,
-        base_len: 9,
-        len: 9,
-    };
-
     /// The heartbeat of one of the project's UAVs: a generic quadrotor whose `custom_mode`
     /// (free for `MAV_AUTOPILOT_GENERIC`) carries the scenario hash it flies, so a frame file
     /// names its scenario.
@@ -97,78 +56,9 @@ impl Heartbeat {
             mavlink_version: consts::MAVLINK_VERSION,
         }
     }
-
-    /// Decodes a payload; missing trailing bytes read as zero, extra bytes are ignored.
-    pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
-        Heartbeat {
-            custom_mode: r.u32(),
-            mav_type: r.u8(),
-            autopilot: r.u8(),
-            base_mode: r.u8(),
-            system_status: r.u8(),
-            mavlink_version: r.u8(),
-        }
-    }
-
-    /// Encodes the full (untruncated) payload.
-    pub fn encode(&self) -> [u8; Self::LEN] {
-        let mut out = [0u8; Self::LEN];
-        let mut w = Writer::new(&mut out);
-        w.u32(self.custom_mode);
-        w.u8(self.mav_type);
-        w.u8(self.autopilot);
-        w.u8(self.base_mode);
-        w.u8(self.system_status);
-        w.u8(self.mavlink_version);
-        out
-    }
-}
-
-/// `COMMAND_LONG` (id 76): take-off, land, return-to-launch and the uplink grant.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct CommandLong {
-    /// Parameter 1 (for `MAV_CMD_USER_1`: the granted cluster id).
-    pub param1: f32,
-    /// Parameter 2.
-    pub param2: f32,
-    /// Parameter 3.
-    pub param3: f32,
-    /// Parameter 4 (yaw for the NAV commands; NaN keeps the current heading).
-    pub param4: f32,
-    /// Parameter 5.
-    pub param5: f32,
-    /// Parameter 6.
-    pub param6: f32,
-    /// Parameter 7 (altitude in m for `MAV_CMD_NAV_TAKEOFF`).
-    pub param7: f32,
-    /// `MAV_CMD`.
-    pub command: u16,
-    /// System that should execute the command.
-    pub target_system: u8,
-    /// Component that should execute the command.
-    pub target_component: u8,
-    /// 0 for the first transmission, then incremented on each retransmission.
-    pub confirmation: u8,
 }
 
 impl CommandLong {
-    /// Message id.
-    pub const ID: u32 = 76;
-    /// CRC_EXTRA seed.
-    pub const CRC_EXTRA: u8 = 152;
-    /// Full payload length.
-    pub const LEN: usize = 33;
-    /// Framing information.
-    pub const INFO: MessageInfo = MessageInfo {
-        id: Self::ID,
-        name: "COMMAND_LONG",
-        crc_extra: Self::CRC_EXTRA,
-        base_len: 33,
-        len: 33,
-    };
-
     /// A first transmission (`confirmation` 0) of `command` with `params` 1..=7.
     pub const fn new(
         target_system: u8,
@@ -235,98 +125,9 @@ impl CommandLong {
             [cluster as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         )
     }
-
-    /// Decodes a payload; missing trailing bytes read as zero, extra bytes are ignored.
-    pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
-        CommandLong {
-            param1: r.f32(),
-            param2: r.f32(),
-            param3: r.f32(),
-            param4: r.f32(),
-            param5: r.f32(),
-            param6: r.f32(),
-            param7: r.f32(),
-            command: r.u16(),
-            target_system: r.u8(),
-            target_component: r.u8(),
-            confirmation: r.u8(),
-        }
-    }
-
-    /// Encodes the full (untruncated) payload.
-    pub fn encode(&self) -> [u8; Self::LEN] {
-        let mut out = [0u8; Self::LEN];
-        let mut w = Writer::new(&mut out);
-        w.f32(self.param1);
-        w.f32(self.param2);
-        w.f32(self.param3);
-        w.f32(self.param4);
-        w.f32(self.param5);
-        w.f32(self.param6);
-        w.f32(self.param7);
-        w.u16(self.command);
-        w.u8(self.target_system);
-        w.u8(self.target_component);
-        w.u8(self.confirmation);
-        out
-    }
-}
-
-/// `SET_POSITION_TARGET_LOCAL_NED` (id 84): the set-point of each cell move.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct SetPositionTargetLocalNed {
-    /// Time since system boot, ms.
-    pub time_boot_ms: u32,
-    /// X position (north), m.
-    pub x: f32,
-    /// Y position (east), m.
-    pub y: f32,
-    /// Z position (down), m.
-    pub z: f32,
-    /// X velocity, m/s.
-    pub vx: f32,
-    /// Y velocity, m/s.
-    pub vy: f32,
-    /// Z velocity, m/s.
-    pub vz: f32,
-    /// X acceleration (or force), m/s^2.
-    pub afx: f32,
-    /// Y acceleration (or force), m/s^2.
-    pub afy: f32,
-    /// Z acceleration (or force), m/s^2.
-    pub afz: f32,
-    /// Yaw, rad.
-    pub yaw: f32,
-    /// Yaw rate, rad/s.
-    pub yaw_rate: f32,
-    /// `POSITION_TARGET_TYPEMASK` bits: which fields to ignore.
-    pub type_mask: u16,
-    /// System id of the UAV.
-    pub target_system: u8,
-    /// Component id of the flight controller.
-    pub target_component: u8,
-    /// `MAV_FRAME` (the project uses `MAV_FRAME_LOCAL_NED`).
-    pub coordinate_frame: u8,
 }
 
 impl SetPositionTargetLocalNed {
-    /// Message id.
-    pub const ID: u32 = 84;
-    /// CRC_EXTRA seed.
-    pub const CRC_EXTRA: u8 = 143;
-    /// Full payload length.
-    pub const LEN: usize = 53;
-    /// Framing information.
-    pub const INFO: MessageInfo = MessageInfo {
-        id: Self::ID,
-        name: "SET_POSITION_TARGET_LOCAL_NED",
-        crc_extra: Self::CRC_EXTRA,
-        base_len: 53,
-        len: 53,
-    };
-
     /// A position-only set-point in `MAV_FRAME_LOCAL_NED` (north, east, down in m).
     pub const fn position(
         time_boot_ms: u32,
@@ -367,106 +168,9 @@ impl SetPositionTargetLocalNed {
     ) -> Self {
         Self::position(time_boot_ms, target_system, grid_y_m, grid_x_m, -h_u_m)
     }
-
-    /// Decodes a payload; missing trailing bytes read as zero, extra bytes are ignored.
-    pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
-        SetPositionTargetLocalNed {
-            time_boot_ms: r.u32(),
-            x: r.f32(),
-            y: r.f32(),
-            z: r.f32(),
-            vx: r.f32(),
-            vy: r.f32(),
-            vz: r.f32(),
-            afx: r.f32(),
-            afy: r.f32(),
-            afz: r.f32(),
-            yaw: r.f32(),
-            yaw_rate: r.f32(),
-            type_mask: r.u16(),
-            target_system: r.u8(),
-            target_component: r.u8(),
-            coordinate_frame: r.u8(),
-        }
-    }
-
-    /// Encodes the full (untruncated) payload.
-    pub fn encode(&self) -> [u8; Self::LEN] {
-        let mut out = [0u8; Self::LEN];
-        let mut w = Writer::new(&mut out);
-        w.u32(self.time_boot_ms);
-        w.f32(self.x);
-        w.f32(self.y);
-        w.f32(self.z);
-        w.f32(self.vx);
-        w.f32(self.vy);
-        w.f32(self.vz);
-        w.f32(self.afx);
-        w.f32(self.afy);
-        w.f32(self.afz);
-        w.f32(self.yaw);
-        w.f32(self.yaw_rate);
-        w.u16(self.type_mask);
-        w.u8(self.target_system);
-        w.u8(self.target_component);
-        w.u8(self.coordinate_frame);
-        out
-    }
-}
-
-/// `BATTERY_STATUS` (id 147), with all extension fields.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct BatteryStatus {
-    /// Consumed charge, mAh (-1: not provided).
-    pub current_consumed: i32,
-    /// Consumed energy, hJ (100 J units; -1: not provided).
-    pub energy_consumed: i32,
-    /// Temperature, cdegC (`INT16_MAX`: unknown).
-    pub temperature: i16,
-    /// Cell voltages 1..=10, mV (`UINT16_MAX`: no such cell).
-    pub voltages: [u16; 10],
-    /// Battery current, cA (-1: not measured).
-    pub current_battery: i16,
-    /// Battery id.
-    pub id: u8,
-    /// `MAV_BATTERY_FUNCTION`.
-    pub battery_function: u8,
-    /// `MAV_BATTERY_TYPE` (the field `type`).
-    pub battery_type: u8,
-    /// Remaining energy, percent 0..=100 (-1: not provided).
-    pub battery_remaining: i8,
-    /// Extension: remaining flight time, s (0: not provided).
-    pub time_remaining: i32,
-    /// Extension: `MAV_BATTERY_CHARGE_STATE`.
-    pub charge_state: u8,
-    /// Extension: cell voltages 11..=14, mV (0: no such cell).
-    pub voltages_ext: [u16; 4],
-    /// Extension: `MAV_BATTERY_MODE`.
-    pub mode: u8,
-    /// Extension: `MAV_BATTERY_FAULT` bits.
-    pub fault_bitmask: u32,
 }
 
 impl BatteryStatus {
-    /// Message id.
-    pub const ID: u32 = 147;
-    /// CRC_EXTRA seed.
-    pub const CRC_EXTRA: u8 = 154;
-    /// Payload length without the extensions.
-    pub const BASE_LEN: usize = 36;
-    /// Full payload length, extensions included.
-    pub const LEN: usize = 54;
-    /// Framing information.
-    pub const INFO: MessageInfo = MessageInfo {
-        id: Self::ID,
-        name: "BATTERY_STATUS",
-        crc_extra: Self::CRC_EXTRA,
-        base_len: Self::BASE_LEN as u8,
-        len: Self::LEN as u8,
-    };
-
     /// A status with every field at its "not provided" value; set the ones you know.
     pub const fn unknown() -> Self {
         BatteryStatus {
@@ -486,63 +190,6 @@ impl BatteryStatus {
             fault_bitmask: 0,
         }
     }
-
-    /// Decodes a payload; missing trailing bytes (extensions included) read as zero, extra
-    /// bytes are ignored.
-    pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
-        BatteryStatus {
-            current_consumed: r.i32(),
-            energy_consumed: r.i32(),
-            temperature: r.i16(),
-            voltages: r.u16_array(),
-            current_battery: r.i16(),
-            id: r.u8(),
-            battery_function: r.u8(),
-            battery_type: r.u8(),
-            battery_remaining: r.i8(),
-            time_remaining: r.i32(),
-            charge_state: r.u8(),
-            voltages_ext: r.u16_array(),
-            mode: r.u8(),
-            fault_bitmask: r.u32(),
-        }
-    }
-
-    /// Encodes the full (untruncated) payload, extensions included.
-    pub fn encode(&self) -> [u8; Self::LEN] {
-        let mut out = [0u8; Self::LEN];
-        let mut w = Writer::new(&mut out);
-        w.i32(self.current_consumed);
-        w.i32(self.energy_consumed);
-        w.i16(self.temperature);
-        w.u16_array(&self.voltages);
-        w.i16(self.current_battery);
-        w.u8(self.id);
-        w.u8(self.battery_function);
-        w.u8(self.battery_type);
-        w.i8(self.battery_remaining);
-        w.i32(self.time_remaining);
-        w.u8(self.charge_state);
-        w.u16_array(&self.voltages_ext);
-        w.u8(self.mode);
-        w.u32(self.fault_bitmask);
-        out
-    }
-}
-
-/// One message of the project's common-dialect subset.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub enum Message {
-    /// `HEARTBEAT`.
-    Heartbeat(Heartbeat),
-    /// `COMMAND_LONG`.
-    CommandLong(CommandLong),
-    /// `SET_POSITION_TARGET_LOCAL_NED`.
-    SetPositionTargetLocalNed(SetPositionTargetLocalNed),
-    /// `BATTERY_STATUS`.
-    BatteryStatus(BatteryStatus),
 }
 
 /// A full-length payload in a fixed buffer.
@@ -552,7 +199,7 @@ pub(crate) struct Payload {
 }
 
 impl Payload {
-    fn from_array<const N: usize>(src: [u8; N]) -> Self {
+    pub(crate) fn from_array<const N: usize>(src: [u8; N]) -> Self {
         let mut bytes = [0u8; MAX_PAYLOAD_LEN];
         for (d, s) in bytes.iter_mut().zip(src.iter()) {
             *d = *s;
@@ -581,45 +228,6 @@ impl Message {
         self.info().crc_extra
     }
 
-    /// Framing information of the message.
-    pub const fn info(&self) -> &'static MessageInfo {
-        match self {
-            Message::Heartbeat(_) => &Heartbeat::INFO,
-            Message::CommandLong(_) => &CommandLong::INFO,
-            Message::SetPositionTargetLocalNed(_) => &SetPositionTargetLocalNed::INFO,
-            Message::BatteryStatus(_) => &BatteryStatus::INFO,
-        }
-    }
-
-    /// Decodes the payload of message `msg_id`, zero-extending a truncated payload.
-    ///
-    /// Errors: [`WireError::UnknownMessage`] for an id this layer does not know,
-    /// [`WireError::BadLength`] for a payload longer than the message.
-    pub fn parse_payload(msg_id: u32, payload: &[u8]) -> Result<Message, WireError> {
-        let info = message_info(msg_id).ok_or(WireError::UnknownMessage(msg_id))?;
-        if payload.len() > usize::from(info.len) {
-            return Err(WireError::BadLength);
-        }
-        Ok(match msg_id {
-            Heartbeat::ID => Message::Heartbeat(Heartbeat::decode(payload)),
-            CommandLong::ID => Message::CommandLong(CommandLong::decode(payload)),
-            SetPositionTargetLocalNed::ID => {
-                Message::SetPositionTargetLocalNed(SetPositionTargetLocalNed::decode(payload))
-            }
-            BatteryStatus::ID => Message::BatteryStatus(BatteryStatus::decode(payload)),
-            _ => return Err(WireError::UnknownMessage(msg_id)),
-        })
-    }
-
-    pub(crate) fn encode_full(&self) -> Payload {
-        match self {
-            Message::Heartbeat(m) => Payload::from_array(m.encode()),
-            Message::CommandLong(m) => Payload::from_array(m.encode()),
-            Message::SetPositionTargetLocalNed(m) => Payload::from_array(m.encode()),
-            Message::BatteryStatus(m) => Payload::from_array(m.encode()),
-        }
-    }
-
     /// Length of the payload on the wire, after zero-truncation (1..=full length).
     pub fn payload_len(&self) -> usize {
         self.encode_full().truncated().len()
@@ -640,36 +248,12 @@ impl Message {
     }
 }
 
-impl From<Heartbeat> for Message {
-    fn from(m: Heartbeat) -> Self {
-        Message::Heartbeat(m)
-    }
-}
-
-impl From<CommandLong> for Message {
-    fn from(m: CommandLong) -> Self {
-        Message::CommandLong(m)
-    }
-}
-
-impl From<SetPositionTargetLocalNed> for Message {
-    fn from(m: SetPositionTargetLocalNed) -> Self {
-        Message::SetPositionTargetLocalNed(m)
-    }
-}
-
-impl From<BatteryStatus> for Message {
-    fn from(m: BatteryStatus) -> Self {
-        Message::BatteryStatus(m)
-    }
-}
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
 
     /// One instance of every message with every field non-zero and distinct.
-    pub(crate) fn samples() -> [Message; 4] {
+    pub(crate) fn samples() -> [Message; 6] {
         [
             Message::Heartbeat(Heartbeat {
                 custom_mode: 0x1234_5678,
@@ -726,6 +310,30 @@ pub(crate) mod tests {
                 mode: consts::MAV_BATTERY_MODE_AUTO_DISCHARGING,
                 fault_bitmask: 0x8000_0001,
             }),
+            Message::GlobalPositionInt(GlobalPositionInt {
+                time_boot_ms: 4_000,
+                lat: 473_977_420,
+                lon: 85_455_940,
+                alt: 588_000,
+                relative_alt: 100_000,
+                vx: 625,
+                vy: -625,
+                vz: 1,
+                hdg: consts::HEADING_UNKNOWN,
+            }),
+            Message::HomePosition(HomePosition {
+                latitude: 473_977_420,
+                longitude: 85_455_940,
+                altitude: 488_000,
+                x: 250.0,
+                y: -250.0,
+                z: 0.5,
+                q: [1.0, 0.0, 0.25, -0.5],
+                approach_x: 1.0,
+                approach_y: 2.0,
+                approach_z: -3.0,
+                time_usec: 0x0102_0304_0506_0708,
+            }),
         ]
     }
 
@@ -736,6 +344,8 @@ pub(crate) mod tests {
             (76, 152, 33, 33),
             (84, 143, 53, 53),
             (147, 154, 36, 54),
+            (33, 104, 28, 28),
+            (242, 104, 52, 60),
         ] {
             let info = message_info(id).expect("known id");
             assert_eq!(

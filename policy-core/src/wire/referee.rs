@@ -19,6 +19,8 @@ use std::vec::Vec;
 
 /// Frames per message type.
 const PER_TYPE: usize = 300;
+/// Message types (the kinds of `random_message`).
+const KINDS: usize = 6;
 const SEED: u64 = 0x005E_EDF4_A3E5_2023;
 
 /// Field values from the crate's seeded SplitMix64.
@@ -131,6 +133,31 @@ fn random_message(rng: &mut Rng, kind: usize) -> Message {
                 })
             }
         }
+        4 => Message::GlobalPositionInt(GlobalPositionInt {
+            time_boot_ms: rng.sparse_u32(),
+            lat: rng.sparse_u32() as i32,
+            lon: rng.sparse_u32() as i32,
+            alt: rng.sparse_u32() as i32,
+            relative_alt: rng.sparse_u32() as i32,
+            vx: rng.u16() as i16,
+            vy: rng.u16() as i16,
+            vz: rng.u16() as i16,
+            hdg: rng.u16(),
+        }),
+        5 => Message::HomePosition(HomePosition {
+            latitude: rng.sparse_u32() as i32,
+            longitude: rng.sparse_u32() as i32,
+            altitude: rng.sparse_u32() as i32,
+            x: rng.f32(),
+            y: rng.f32(),
+            z: rng.f32(),
+            q: [rng.f32(), rng.f32(), rng.f32(), rng.f32()],
+            approach_x: rng.f32(),
+            approach_y: rng.f32(),
+            approach_z: rng.f32(),
+            // Half of them without the extension.
+            time_usec: if rng.below(2) == 0 { 0 } else { rng.next_u64() },
+        }),
         _ => {
             let mut b = if rng.below(2) == 0 {
                 BatteryStatus::unknown()
@@ -246,6 +273,42 @@ fn json_fields(msg: &Message) -> String {
             num(&mut s, "mode", m.mode.into());
             num(&mut s, "fault_bitmask", m.fault_bitmask.into());
         }
+        Message::GlobalPositionInt(m) => {
+            num(&mut s, "time_boot_ms", m.time_boot_ms.into());
+            num(&mut s, "lat", m.lat.into());
+            num(&mut s, "lon", m.lon.into());
+            num(&mut s, "alt", m.alt.into());
+            num(&mut s, "relative_alt", m.relative_alt.into());
+            num(&mut s, "vx", m.vx.into());
+            num(&mut s, "vy", m.vy.into());
+            num(&mut s, "vz", m.vz.into());
+            num(&mut s, "hdg", m.hdg.into());
+        }
+        Message::HomePosition(m) => {
+            num(&mut s, "latitude", m.latitude.into());
+            num(&mut s, "longitude", m.longitude.into());
+            num(&mut s, "altitude", m.altitude.into());
+            for (name, v) in [("x", m.x), ("y", m.y), ("z", m.z)] {
+                flt(&mut s, name, v);
+            }
+            s.push_str("\"q\": [");
+            for (i, &v) in m.q.iter().enumerate() {
+                if i > 0 {
+                    s.push_str(", ");
+                }
+                json_f32(&mut s, v);
+            }
+            s.push_str("], ");
+            for (name, v) in [
+                ("approach_x", m.approach_x),
+                ("approach_y", m.approach_y),
+                ("approach_z", m.approach_z),
+            ] {
+                flt(&mut s, name, v);
+            }
+            // u64 as a JSON number: Python's json reads it exactly.
+            let _ = write!(s, "\"time_usec\": {}, ", m.time_usec);
+        }
     }
     let trimmed = s.trim_end_matches(", ").len();
     s.truncate(trimmed);
@@ -260,8 +323,8 @@ fn generate() -> (Vec<u8>, String, Vec<FrameRepr>) {
     let mut bytes = Vec::new();
     let mut jsonl = String::new();
     let mut reprs = Vec::new();
-    for i in 0..4 * PER_TYPE {
-        let msg = random_message(&mut rng, i % 4);
+    for i in 0..KINDS * PER_TYPE {
+        let msg = random_message(&mut rng, i % KINDS);
         let uav = rng.below(uavs.len() as u32) as usize;
         let repr = uavs[uav].frame(msg);
         let mut buf = [0u8; MAX_FRAME_LEN];
@@ -358,5 +421,5 @@ fn test_pymavlink_referee() {
         "pymavlink disagrees (files in {})",
         dir.display()
     );
-    assert!(stdout.contains(&std::format!("{} passed, 0 failed", 4 * PER_TYPE)));
+    assert!(stdout.contains(&std::format!("{} passed, 0 failed", KINDS * PER_TYPE)));
 }

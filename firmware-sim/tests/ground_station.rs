@@ -1,0 +1,275 @@
+//! What a ground station sees (`firmware-sim run --origin`, `--tlog`): every UAV's
+//! `HOME_POSITION` and `GLOBAL_POSITION_INT` on the map around the given origin, the mission
+//! itself unchanged by them, and a `.tlog` that pymavlink's `mavlogdump.py` reads with no bad
+//! frame and the timestamps asked for.
+//!
+//! The mavlogdump test needs a Python with pymavlink (`WIRE_REFEREE_PYTHON`, as the frame
+//! referee); without one it prints `SKIPPED:` and passes, unless `WIRE_REFEREE_REQUIRED=1`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use firmware_sim::fc::{FrameKind, FrameSink, GeoOrigin};
+use firmware_sim::mission::{self, MissionSpec};
+use firmware_sim::BaselineKind;
+use host_common::scenario::ScenarioFile;
+use policy_core::wire::{FrameRepr, Message};
+
+fn scenario_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../host-trainer/tests/fixtures/paper-seed1.json")
+}
+
+fn spec(policy: BaselineKind, slots: u32) -> MissionSpec {
+    MissionSpec {
+        policy,
+        mission_slots: slots,
+        lambda: 25.0,
+        seed: 3,
+        episode: 0,
+        starts: policy_core::Starts::Random,
+    }
+}
+
+/// Every frame, decoded.
+#[derive(Default)]
+struct Recorder(Vec<FrameRepr>);
+
+impl FrameSink for Recorder {
+    fn frame(&mut self, repr: &FrameRepr, _bytes: &[u8]) {
+        self.0.push(*repr);
+    }
+}
+
+/// Zurich's Polyterrasse, 488 m above sea level.
+fn origin() -> GeoOrigin {
+    GeoOrigin::from_degrees(47.376_888, 8.547_697, 488.0).expect("a valid origin")
+}
+
+#[test]
+fn ground_station_frames_map_the_fleet_and_leave_the_mission_alone() {
+    let file = ScenarioFile::load(&scenario_path()).expect("scenario");
+    let dep = &file.deployment;
+    let slots = 2000;
+    let uavs = u32::from(dep.config.uavs);
+    for policy in [BaselineKind::Tour, BaselineKind::Ga] {
+        let s = spec(policy, slots);
+        let mut plain = Recorder::default();
+        let a = mission::simulate_with(dep, &s, None, None, &mut plain).expect("mission");
+        let mut geo = Recorder::default();
+        let b = mission::simulate_with(dep, &s, None, Some(origin()), &mut geo).expect("mission");
+        // The mission is the same; only the two ground-station kinds are added.
+        assert_eq!(a.metrics, b.metrics, "{policy}");
+        for k in FrameKind::ALL {
+            match k {
+                FrameKind::GlobalPosition => {
+                    assert_eq!(a.frames.get(k), 0);
+                    assert_eq!(b.frames.get(k), slots * uavs, "{policy}");
+                }
+                FrameKind::HomePosition => {
+                    assert_eq!(a.frames.get(k), 0);
+                    let every = GeoOrigin::HOME_EVERY;
+                    assert_eq!(b.frames.get(k), slots.div_ceil(every) * uavs, "{policy}");
+                }
+                _ => assert_eq!(a.frames.get(k), b.frames.get(k), "{policy}: {k:?}"),
+            }
+        }
+        let strip = |r: &Recorder| -> Vec<(u8, Message)> {
+            r.0.iter()
+                .filter(|f| {
+                    !matches!(
+                        f.msg,
+                        Message::GlobalPositionInt(_) | Message::HomePosition(_)
+                    )
+                })
+                .map(|f| (f.sysid, f.msg))
+                .collect()
+        };
+        let (pa, pb) = (strip(&plain), strip(&geo));
+        assert_eq!(pa.len(), pb.len());
+        for (x, y) in pa.iter().zip(&pb) {
+            // NaN parameters (take-off, land) compare unequal: compare the encodings.
+            assert_eq!(x.0, y.0);
+            assert_eq!(x.1.msg_id(), y.1.msg_id());
+            let (mut bx, mut by) = ([0u8; 64], [0u8; 64]);
+            let (nx, ny) = (
+                x.1.emit_payload(&mut bx).unwrap(),
+                y.1.emit_payload(&mut by).unwrap(),
+            );
+            assert_eq!(bx[..nx], by[..ny]);
+        }
+
+        // Each GLOBAL_POSITION_INT is the UAV's cell: back to metres from the origin, it is
+        // within 2 cm of the UAV's last set-point (its cell centre), at the flight height in
+        // the air; each HOME_POSITION is a depot on the ground.
+        let g = origin();
+        let mut last_setpoint: [Option<(f32, f32)>; 8] = [None; 8];
+        let mut checked = 0;
+        let half = (f32::from(dep.config.grid_n) - 1.0) * 0.5 * dep.config.cell_m;
+        for f in &geo.0 {
+            let u = usize::from(f.sysid - 1);
+            match f.msg {
+                Message::SetPositionTargetLocalNed(p) => last_setpoint[u] = Some((p.x, p.y)),
+                Message::GlobalPositionInt(p) => {
+                    let north = (p.lat - g.lat_e7) as f32 / g.lat_e7_per_m;
+                    let east = (p.lon - g.lon_e7) as f32 / g.lon_e7_per_m;
+                    assert!(north.abs() <= half + 0.02 && east.abs() <= half + 0.02);
+                    assert_eq!(p.alt, g.alt_mm + p.relative_alt);
+                    assert!(p.relative_alt == 0 || p.relative_alt == 100_000, "{p:?}");
+                    if let (Some((x, y)), true) = (last_setpoint[u], p.relative_alt > 0) {
+                        if p.vx != 0 || p.vy != 0 {
+                            // It moved this slot: it is at that set-point now.
+                            assert!((north - x).abs() < 0.02 && (east - y).abs() < 0.02);
+                            checked += 1;
+                        }
+                    }
+                }
+                Message::HomePosition(h) => {
+                    assert_eq!(h.altitude, g.alt_mm);
+                    assert_eq!(h.z, 0.0);
+                    assert!(
+                        h.x.abs() == half && h.y.abs() == half,
+                        "a depot is a corner"
+                    );
+                    let north = (h.latitude - g.lat_e7) as f32 / g.lat_e7_per_m;
+                    assert!((north - h.x).abs() < 0.02);
+                }
+                _ => {}
+            }
+        }
+        assert!(checked > 1000, "{policy}: {checked} moves checked");
+    }
+}
+
+#[test]
+fn origins_are_validated_and_longitudes_wrap() {
+    for (lat, lon, alt) in [
+        (91.0, 0.0, 0.0),
+        (86.0, 0.0, 0.0),
+        (0.0, 181.0, 0.0),
+        (f64::NAN, 0.0, 0.0),
+        (0.0, 0.0, f64::INFINITY),
+        (0.0, 0.0, 2e5),
+    ] {
+        assert!(
+            GeoOrigin::from_degrees(lat, lon, alt).is_none(),
+            "{lat} {lon} {alt}"
+        );
+    }
+    let g = GeoOrigin::from_degrees(-33.0, 179.9999, 10.0).unwrap();
+    let (_, lon) = g.lat_lon_e7(0.0, 1000.0);
+    assert!(lon < -1_799_000_000, "east of 180 is the west: {lon}");
+    // About 111.3 km per degree of latitude.
+    let (lat, _) = g.lat_lon_e7(1000.0, 0.0);
+    assert!((lat - g.lat_e7 - 89_832).abs() <= 1, "{}", lat - g.lat_e7);
+}
+
+/// `python` with pymavlink, or `None` after printing `SKIPPED:` (a failure with
+/// `WIRE_REFEREE_REQUIRED=1`).
+fn pymavlink_python(test: &str) -> Option<String> {
+    let python = std::env::var("WIRE_REFEREE_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = Command::new(&python)
+        .args(["-c", "import pymavlink.tools"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(python);
+    }
+    assert!(
+        !std::env::var("WIRE_REFEREE_REQUIRED").is_ok_and(|v| v == "1"),
+        "{test}: WIRE_REFEREE_REQUIRED=1 but `{python}` cannot import pymavlink"
+    );
+    use std::io::Write as _;
+    let _ = writeln!(
+        std::io::stderr().lock(),
+        "SKIPPED: {test} because `{python}` cannot import pymavlink; set WIRE_REFEREE_REQUIRED=1 to require it"
+    );
+    None
+}
+
+#[test]
+fn tlog_reads_in_mavlogdump_with_no_bad_frame() {
+    let Some(python) = pymavlink_python("tlog_reads_in_mavlogdump_with_no_bad_frame") else {
+        return;
+    };
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("tlog-mavlogdump");
+    std::fs::create_dir_all(&dir).unwrap();
+    let tlog = dir.join("mission.tlog");
+    let json = dir.join("summary.json");
+    let slots = 300;
+    let out = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
+        .args([
+            "run",
+            "--policy",
+            "tour",
+            "--mission-slots",
+            &slots.to_string(),
+        ])
+        .arg("--scenario")
+        .arg(scenario_path())
+        .args([
+            "--origin",
+            "47.376888,8.547697,488",
+            "--tlog-start",
+            "1700000000",
+        ])
+        .arg("--tlog")
+        .arg(&tlog)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .expect("run firmware-sim");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let total = summary["frames"]["total"].as_u64().unwrap();
+    let tools = Command::new(&python)
+        .args([
+            "-c",
+            "import os, pymavlink.tools; print(os.path.dirname(pymavlink.tools.__file__))",
+        ])
+        .output()
+        .unwrap();
+    let dump = PathBuf::from(String::from_utf8_lossy(&tools.stdout).trim()).join("mavlogdump.py");
+    let out = Command::new(&python)
+        .arg(&dump)
+        .arg(&tlog)
+        .output()
+        .expect("run mavlogdump.py");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert!(!text.contains("BAD_DATA"), "mavlogdump found bad frames");
+    assert_eq!(lines.len() as u64, total, "one line per frame");
+    // Slot 0 at the requested time (2023-11-14 22:13:20 UTC), in mavlogdump's local time:
+    // check the date part only through the count of GLOBAL_POSITION_INT and the time span.
+    let kinds = |name: &str| {
+        lines
+            .iter()
+            .filter(|l| l.contains(&format!(": {name} ")))
+            .count()
+    };
+    let uavs = summary["config"]["uavs"].as_u64().unwrap() as usize;
+    assert_eq!(kinds("GLOBAL_POSITION_INT"), slots * uavs);
+    assert_eq!(
+        kinds("HOME_POSITION"),
+        (slots as u32).div_ceil(GeoOrigin::HOME_EVERY) as usize * uavs
+    );
+    assert_eq!(kinds("HEARTBEAT"), slots * uavs);
+    assert!(
+        text.contains("lat : 4737") || text.contains("'lat': 4737"),
+        "positions near the origin"
+    );
+    assert!(
+        lines.first().unwrap().starts_with("2023-11-1"),
+        "{}",
+        lines[0]
+    );
+}
