@@ -41,10 +41,14 @@ fn check(ours: &Message, theirs: &MavMessage) -> Result<(), String> {
                 && m.mavlink_version == t.mavlink_version
         }
         (Message::CommandLong(m), MavMessage::COMMAND_LONG(t)) => {
-            [m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7]
-                .iter()
-                .zip([t.param1, t.param2, t.param3, t.param4, t.param5, t.param6, t.param7])
-                .all(|(&a, b)| same_f32(a, b))
+            [
+                m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7,
+            ]
+            .iter()
+            .zip([
+                t.param1, t.param2, t.param3, t.param4, t.param5, t.param6, t.param7,
+            ])
+            .all(|(&a, b)| same_f32(a, b))
                 && u32::from(m.command) == t.command as u32
                 && m.target_system == t.target_system
                 && m.target_component == t.target_component
@@ -52,10 +56,14 @@ fn check(ours: &Message, theirs: &MavMessage) -> Result<(), String> {
         }
         (Message::SetPositionTargetLocalNed(m), MavMessage::SET_POSITION_TARGET_LOCAL_NED(t)) => {
             m.time_boot_ms == t.time_boot_ms
-                && [m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy, m.afz, m.yaw, m.yaw_rate]
-                    .iter()
-                    .zip([t.x, t.y, t.z, t.vx, t.vy, t.vz, t.afx, t.afy, t.afz, t.yaw, t.yaw_rate])
-                    .all(|(&a, b)| same_f32(a, b))
+                && [
+                    m.x, m.y, m.z, m.vx, m.vy, m.vz, m.afx, m.afy, m.afz, m.yaw, m.yaw_rate,
+                ]
+                .iter()
+                .zip([
+                    t.x, t.y, t.z, t.vx, t.vy, t.vz, t.afx, t.afy, t.afz, t.yaw, t.yaw_rate,
+                ])
+                .all(|(&a, b)| same_f32(a, b))
                 && m.type_mask == t.type_mask.bits()
                 && m.target_system == t.target_system
                 && m.target_component == t.target_component
@@ -146,5 +154,8 @@ fn rust_mavlink_reads_every_frame_as_we_wrote_it() {
         );
     }
     // Every message kind the loop can send was checked.
-    assert_eq!(kinds.into_iter().collect::<Vec<_>>(), [0, 33, 76, 84, 147, 242]);
+    assert_eq!(
+        kinds.into_iter().collect::<Vec<_>>(),
+        [0, 33, 76, 84, 147, 242]
+    );
 }
