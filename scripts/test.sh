@@ -10,13 +10,20 @@ step "toolchain: bare-metal targets, rustfmt, clippy"
 rustup target add thumbv7em-none-eabihf thumbv7m-none-eabi thumbv6m-none-eabi >/dev/null
 rustup component add rustfmt clippy >/dev/null 2>&1 || true
 
-step "python referee venv (pymavlink)"
+step "python referee venv (pymavlink; MAVProxy, the ground station of the live-stream test)"
 if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import pymavlink' 2>/dev/null; then
     python3 -m venv .venv
-    .venv/bin/pip install --quiet --disable-pip-version-check pymavlink
+    .venv/bin/pip install --quiet --disable-pip-version-check pymavlink==2.4.50
+fi
+# MAVProxy without its optional GUI/map dependencies (wxPython, OpenCV, VTK: over 1 GB);
+# headless (--daemon) it needs only pymavlink, pyserial and lxml.
+if [ ! -x .venv/bin/mavproxy.py ]; then
+    .venv/bin/pip install --quiet --disable-pip-version-check --no-deps MAVProxy==1.8.75
+    .venv/bin/pip install --quiet --disable-pip-version-check pyserial lxml
 fi
 export WIRE_REFEREE_PYTHON="$PWD/.venv/bin/python"
 export WIRE_REFEREE_REQUIRED=1
+export MAVPROXY_REQUIRED=1
 
 step "MCU image tools: qemu-system-arm, binutils-arm-none-eabi, gcc, thumbv7em-none-eabihf"
 # For tests/tests/mcu_qemu.rs (the Cortex-M4F image under QEMU) and tools/mcu-footprint.sh.

@@ -273,3 +273,140 @@ fn tlog_reads_in_mavlogdump_with_no_bad_frame() {
         lines[0]
     );
 }
+
+/// MAVProxy, the ground station (`mavproxy.py` beside the referee's Python, or `MAVPROXY`),
+/// receives a live stream on 127.0.0.1 (`run --udp --realtime`), detects both vehicles and
+/// logs their positions around the map origin. Skipped without MAVProxy unless
+/// `MAVPROXY_REQUIRED=1` (`scripts/test.sh` installs it and sets that).
+#[test]
+fn mavproxy_sees_both_vehicles_around_the_origin() {
+    let test = "mavproxy_sees_both_vehicles_around_the_origin";
+    let python = std::env::var("WIRE_REFEREE_PYTHON").unwrap_or_else(|_| "python3".into());
+    let mavproxy = std::env::var("MAVPROXY")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| {
+            Path::new(&python)
+                .parent()
+                .map_or_else(|| PathBuf::from("mavproxy.py"), |d| d.join("mavproxy.py"))
+        });
+    let present = Command::new(&python)
+        .arg(&mavproxy)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !present {
+        assert!(
+            !std::env::var("MAVPROXY_REQUIRED").is_ok_and(|v| v == "1"),
+            "{test}: MAVPROXY_REQUIRED=1 but {} does not run with {python}",
+            mavproxy.display()
+        );
+        use std::io::Write as _;
+        let _ = writeln!(
+            std::io::stderr().lock(),
+            "SKIPPED: {test} because {} does not run; set MAVPROXY_REQUIRED=1 to require it",
+            mavproxy.display()
+        );
+        return;
+    }
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("mavproxy-live");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let console = dir.join("console.txt");
+    let mut gcs = Command::new(&python)
+        .arg(&mavproxy)
+        .arg(format!("--master=udpin:127.0.0.1:{port}"))
+        .args(["--daemon", "--non-interactive"])
+        .arg(format!("--state-basedir={}", dir.display()))
+        .arg(format!("--logfile={}", dir.join("mav.tlog").display()))
+        .stdin(std::process::Stdio::null())
+        .stdout(std::fs::File::create(&console).unwrap())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start MAVProxy");
+    let wait_for = |what: &[&str], secs: u64| -> String {
+        let start = std::time::Instant::now();
+        loop {
+            let text = std::fs::read_to_string(&console).unwrap_or_default();
+            if what.iter().all(|w| text.contains(w)) || start.elapsed().as_secs() >= secs {
+                return text;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+    };
+    let ready = wait_for(&["Waiting for heartbeat"], 60);
+    // 200 slots of 4 s at 100 times real time: 8 s of wall time.
+    let run = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
+        .args([
+            "run",
+            "--policy",
+            "ga",
+            "--mission-slots",
+            "200",
+            "--realtime",
+            "100",
+        ])
+        .arg("--scenario")
+        .arg(scenario_path())
+        .args(["--origin", "47.376888,8.547697,488"])
+        .args(["--udp", &format!("127.0.0.1:{port}")])
+        .output()
+        .expect("run firmware-sim");
+    let seen = wait_for(&["Detected vehicle 1:1", "Detected vehicle 2:1"], 20);
+    let _ = gcs.kill();
+    let _ = gcs.wait();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        ready.contains("Waiting for heartbeat"),
+        "MAVProxy did not start:\n{ready}"
+    );
+    for v in ["Detected vehicle 1:1", "Detected vehicle 2:1"] {
+        assert!(seen.contains(v), "MAVProxy: no `{v}`:\n{seen}");
+    }
+    // What MAVProxy logged: each vehicle's GLOBAL_POSITION_INT, all within the grid around
+    // the origin (a 1 km square: at most 710 m from its centre).
+    let script = r#"
+import json, math, sys
+from pymavlink import mavutil
+log = mavutil.mavlink_connection(sys.argv[1])
+lat0, lon0 = 47.376888, 8.547697
+count, far = {}, 0.0
+while True:
+    m = log.recv_match(type="GLOBAL_POSITION_INT")
+    if m is None:
+        break
+    s = m.get_srcSystem()
+    count[s] = count.get(s, 0) + 1
+    dn = (m.lat / 1e7 - lat0) * 111319.49
+    de = (m.lon / 1e7 - lon0) * 111319.49 * math.cos(math.radians(lat0))
+    far = max(far, math.hypot(dn, de))
+print(json.dumps({"count": {str(k): v for k, v in count.items()}, "far_m": far}))
+"#;
+    let out = Command::new(&python)
+        .args(["-c", script])
+        .arg(dir.join("mav.tlog"))
+        .output()
+        .expect("read MAVProxy's log");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for sys in ["1", "2"] {
+        let n = doc["count"][sys].as_u64().unwrap_or(0);
+        assert!(
+            n >= 100,
+            "MAVProxy logged {n} positions of vehicle {sys}: {doc}"
+        );
+    }
+    assert!(doc["far_m"].as_f64().unwrap() <= 710.0, "{doc}");
+}
