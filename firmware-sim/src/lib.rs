@@ -28,8 +28,9 @@
 //! then [`fc::run_mission`], which calls [`fc::FlightController::slot`] until the world is
 //! done. Each slot has four phases, UAVs in index order within each:
 //!
-//! 1. **telemetry**: `HEARTBEAT` of every UAV (state at the slot start); in slot 0 also the
-//!    mission-start `NAV_TAKEOFF`;
+//! 1. **telemetry**: `HEARTBEAT` of every UAV (state at the slot start); with a ground
+//!    station ([`fc::GeoOrigin`], `run --origin`) its `HOME_POSITION` in slot 0 and every
+//!    15 slots; in slot 0 also the mission-start `NAV_TAKEOFF`;
 //! 2. **decision**: for each UAV that decides (not charging): the policy reads the world —
 //!    own cell and battery, the BS broadcast of cluster ages and of the clusters that earlier
 //!    UAVs claimed this slot — and proposes an action; the shield (`World::mask`,
@@ -40,7 +41,8 @@
 //!    does, so the summary equals `host-trainer eval --episodes 1` to the last bit;
 //! 4. **events and battery**: `NAV_RETURN_TO_LAUNCH`, `NAV_LAND`, `NAV_TAKEOFF` for the UAVs
 //!    that started homing, landed, or took off after recharging; then `BATTERY_STATUS` of
-//!    every UAV (state after the slot).
+//!    every UAV (state after the slot), and with a ground station its
+//!    `GLOBAL_POSITION_INT`.
 //!
 //! The loop never allocates: state lives in fixed arrays, each frame is encoded into one
 //! [`fc::FRAME_BUF_LEN`]-byte buffer and handed to the sink (a test with a counting global
@@ -61,6 +63,8 @@
 //! | each cell move (not for hovering) | `SET_POSITION_TARGET_LOCAL_NED` (84) | `MAV_FRAME_LOCAL_NED`, origin at the BS; `x` (north) = grid-y metres, `y` (east) = grid-x metres of the new cell's centre (`policy_core::grid::cell_offset_m`), `z` = `-h_u`; `type_mask` position only (3576); `time_boot_ms` = slot × tau |
 //! | each uplink grant | `COMMAND_LONG` `MAV_CMD_USER_1` (31010) | `param1` = cluster id (exact in `f32`) |
 //! | every slot, every UAV | `BATTERY_STATUS` (147) | see below |
+//! | with `--origin`: slot 0 and every 15 slots, every UAV | `HOME_POSITION` | its depot: `latitude`, `longitude` (degE7) and `altitude` (mm above mean sea level) of the cell centre, `x` north / `y` east (m from the BS), `z` 0, `q` identity |
+//! | with `--origin`: every slot, every UAV | `GLOBAL_POSITION_INT` | after the slot: the cell centre's `lat`, `lon`; `relative_alt` `h_u` in the air, 0 on a depot; `alt` = origin altitude + `relative_alt` (mm); `vx`/`vy` the move's velocity (cm/s, north/east), `vz` 0, `hdg` unknown; `time_boot_ms` = (slot + 1) × `tau` |
 //!
 //! `BATTERY_STATUS` after the slot: `id` 0, `battery_function` ALL, `battery_type` UNKNOWN;
 //! `battery_remaining` = `floor(100 e_u / e_max)` percent of the battery quanta;
