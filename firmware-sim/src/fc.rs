@@ -207,6 +207,13 @@ pub struct MissionSummary {
     /// Things that cannot happen: a refused shielded action, a frame that did not fit the
     /// buffer, a UAV index beyond [`MAX_UAVS`]. Always 0; counted rather than panicking.
     pub faults: u32,
+    /// UAVs that ran out of battery away from a depot (only possible when the true energy
+    /// costs exceed the model's, `World::set_energy_noise`).
+    pub strandings: u32,
+    /// Landings with no battery left (0 quanta or fewer).
+    pub empty_landings: u32,
+    /// The lowest battery a UAV landed with, in quanta (`i32::MAX` before the first landing).
+    pub min_landing_battery: i32,
 }
 
 impl MissionSummary {
@@ -218,6 +225,9 @@ impl MissionSummary {
             slots: 0,
             shield_overrides: 0,
             faults: 0,
+            strandings: 0,
+            empty_landings: 0,
+            min_landing_battery: i32::MAX,
         }
     }
 }
@@ -480,6 +490,10 @@ impl FlightController {
 
         // 4. Events and battery.
         let ev = report.events;
+        self.summary.strandings = self
+            .summary
+            .strandings
+            .saturating_add(ev.stranded.count_ones());
         for u in 0..n {
             let bit = |set: u8| (set >> u) & 1 == 1;
             let id = sysid(u);
@@ -488,6 +502,11 @@ impl FlightController {
             }
             if bit(ev.landed) {
                 self.send(u, CommandLong::land(id).into(), sink);
+                let left = world.uav(u).map_or(0, |s| s.battery);
+                self.summary.min_landing_battery = self.summary.min_landing_battery.min(left);
+                if left <= 0 {
+                    self.summary.empty_landings = self.summary.empty_landings.saturating_add(1);
+                }
             }
             if bit(ev.took_off) {
                 if let Some(link) = self.links.get_mut(u) {

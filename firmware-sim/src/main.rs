@@ -92,6 +92,15 @@ struct RunArgs {
     /// Default: as fast as the simulation runs.
     #[arg(long, value_name = "SPEED")]
     realtime: Option<f64>,
+    /// Battery reserve in percent of a full battery: the shield plans with the battery above
+    /// it, so UAVs land with at least this much. Default: the mission default, 15 (as PX4's
+    /// return-home failsafe).
+    #[arg(long, value_name = "PERCENT", value_parser = clap::value_parser!(u8).range(0..=100))]
+    reserve: Option<u8>,
+    /// Make each slot's true energy cost differ from the model's by a uniform relative error
+    /// in [-X, X] (0.1: within ±10 %), while the shield and the policy plan with the model.
+    #[arg(long, value_name = "X", default_value_t = 0.0)]
+    energy_noise: f32,
 }
 
 /// `LAT,LON[,ALT]` of `--origin`.
@@ -192,7 +201,12 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         tlog,
         tlog_start,
         realtime,
+        reserve,
+        energy_noise,
     } = a;
+    if !(energy_noise.is_finite() && (0.0..=1.0).contains(&energy_noise)) {
+        bail!("--energy-noise must be within [0, 1], got {energy_noise}");
+    }
     let ground_station = origin.as_deref().map(parse_origin).transpose()?;
     if let Some(speed) = realtime {
         if !(speed.is_finite() && speed > 0.0) {
@@ -243,11 +257,17 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         Some(p) => format!("model {}", p.display()),
         None => kind.to_string(),
     };
-    let summary = mission::simulate_with(dep, &spec, blob, ground_station, &mut sink)
-        .with_context(|| match &model {
+    let opts = mission::FlightOptions {
+        ground_station,
+        reserve_percent: reserve,
+        energy_noise,
+    };
+    let summary = mission::simulate_with(dep, &spec, blob, &opts, &mut sink).with_context(
+        || match &model {
             Some(p) => p.display().to_string(),
             None => format!("policy {kind}"),
-        })?;
+        },
+    )?;
     println!(
         "scenario {:08x} ({} UAVs, {} clusters), mission T = {} slots, policy {}, lambda = {}, {} start, test episode {episode} of seed {} (episode seed {:#018x})",
         file.scenario_hash,
@@ -291,6 +311,13 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
     if let Some(speed) = realtime {
         extra.insert("realtime".into(), json!(speed));
     }
+    extra.insert(
+        "battery".into(),
+        json!({
+            "reserve_percent": reserve.unwrap_or(policy_core::world::DEFAULT_MISSION_RESERVE_PERCENT),
+            "energy_noise": energy_noise,
+        }),
+    );
     if let Some(u) = &sink.udp {
         println!(
             "udp {}: {} datagrams sent, {} send errors",

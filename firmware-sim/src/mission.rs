@@ -107,14 +107,27 @@ pub fn simulate_logged<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     fly(dep, spec, policy, sink, log)
 }
 
-/// The mission of `spec` with the model blob `blob` (a baseline when `None`) and, with
-/// `ground_station`, the frames a ground station needs to map the fleet
-/// ([`FlightController::with_ground_station`]): what `firmware-sim run` flies.
+/// How a mission is flown beyond its [`MissionSpec`] (all off by default).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FlightOptions {
+    /// Send the frames a ground station needs to map the fleet
+    /// ([`FlightController::with_ground_station`]).
+    pub ground_station: Option<GeoOrigin>,
+    /// The battery reserve in percent of a full battery (`None`: the mission default,
+    /// [`policy_core::world::DEFAULT_MISSION_RESERVE_PERCENT`]).
+    pub reserve_percent: Option<u8>,
+    /// Relative error of the true energy cost per slot, uniform in `[-x, x]`
+    /// (`World::set_energy_noise`); the shield and the policy plan with the model.
+    pub energy_noise: f32,
+}
+
+/// The mission of `spec` with the model blob `blob` (a baseline when `None`) and `opts`:
+/// what `firmware-sim run` flies.
 pub fn simulate_with<S: FrameSink + ?Sized>(
     dep: &Deployment,
     spec: &MissionSpec,
     blob: Option<&'static [u8]>,
-    ground_station: Option<GeoOrigin>,
+    opts: &FlightOptions,
     sink: &mut S,
 ) -> Result<MissionSummary> {
     let policy = match blob {
@@ -124,7 +137,7 @@ pub fn simulate_with<S: FrameSink + ?Sized>(
         ),
         None => Baseline::new(spec.policy, spec.lambda, spec.seed),
     };
-    fly_with(dep, spec, policy, ground_station, sink, &mut ())
+    fly_with(dep, spec, policy, opts, sink, &mut ())
 }
 
 fn fly<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
@@ -134,21 +147,30 @@ fn fly<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     sink: &mut S,
     log: &mut L,
 ) -> Result<MissionSummary> {
-    fly_with(dep, spec, policy, None, sink, log)
+    fly_with(dep, spec, policy, &FlightOptions::default(), sink, log)
 }
 
 fn fly_with<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     dep: &Deployment,
     spec: &MissionSpec,
     mut policy: Baseline,
-    ground_station: Option<GeoOrigin>,
+    opts: &FlightOptions,
     sink: &mut S,
     log: &mut L,
 ) -> Result<MissionSummary> {
     let mut world = mission_world(dep, spec)?;
+    world
+        .set_reserve_percent(opts.reserve_percent)
+        .map_err(|_| {
+            anyhow::anyhow!(
+                "a reserve of {} % leaves a full battery too small for the recharge threshold",
+                opts.reserve_percent.unwrap_or(0)
+            )
+        })?;
+    world.set_energy_noise(opts.energy_noise);
     fc::start_mission(&mut world, &mut policy, spec.episode_seed());
     let mut controller = FlightController::new(&world);
-    if let Some(g) = ground_station {
+    if let Some(g) = opts.ground_station {
         controller = controller.with_ground_station(g);
     }
     Ok(fc::run_mission_with(
@@ -438,6 +460,16 @@ pub fn summary_text(s: &MissionSummary, uavs: usize) -> String {
     ));
     out.push_str(&format!("  recharges per UAV     {:?}\n", r.recharges));
     out.push_str(&format!("  shield overrides      {}\n", s.shield_overrides));
+    out.push_str(&format!(
+        "  landings              lowest battery {}, empty {}; strandings {}\n",
+        if s.min_landing_battery == i32::MAX {
+            "-".to_string()
+        } else {
+            format!("{} quanta", s.min_landing_battery)
+        },
+        s.empty_landings,
+        s.strandings
+    ));
     out.push_str(&frames_text(&s.frames));
     out
 }
@@ -492,6 +524,9 @@ pub fn summary_json(
         "results": results(&s.metrics, uavs),
         "shield_overrides": s.shield_overrides,
         "faults": s.faults,
+        "strandings": s.strandings,
+        "empty_landings": s.empty_landings,
+        "min_landing_battery": (s.min_landing_battery != i32::MAX).then_some(s.min_landing_battery),
         "frames": frames_json(&s.frames),
     });
     if let (Some(d), Value::Object(e)) = (doc.as_object_mut(), extra) {

@@ -40,6 +40,13 @@ impl FrameSink for Recorder {
     }
 }
 
+fn with_origin() -> mission::FlightOptions {
+    mission::FlightOptions {
+        ground_station: Some(origin()),
+        ..Default::default()
+    }
+}
+
 /// Zurich's Polyterrasse, 488 m above sea level.
 fn origin() -> GeoOrigin {
     GeoOrigin::from_degrees(47.376_888, 8.547_697, 488.0).expect("a valid origin")
@@ -54,9 +61,10 @@ fn ground_station_frames_map_the_fleet_and_leave_the_mission_alone() {
     for policy in [BaselineKind::Tour, BaselineKind::Ga] {
         let s = spec(policy, slots);
         let mut plain = Recorder::default();
-        let a = mission::simulate_with(dep, &s, None, None, &mut plain).expect("mission");
+        let a = mission::simulate_with(dep, &s, None, &Default::default(), &mut plain)
+            .expect("mission");
         let mut geo = Recorder::default();
-        let b = mission::simulate_with(dep, &s, None, Some(origin()), &mut geo).expect("mission");
+        let b = mission::simulate_with(dep, &s, None, &with_origin(), &mut geo).expect("mission");
         // The mission is the same; only the two ground-station kinds are added.
         assert_eq!(a.metrics, b.metrics, "{policy}");
         for k in FrameKind::ALL {

@@ -69,7 +69,13 @@ fn pymavlink_decodes_every_frame_of_a_mission() {
         (small_scenario(), spec(BaselineKind::Rw, 300, 2)),
     ] {
         let mut one = Recorder::default();
-        let summary = mission::simulate(&file.deployment, &s, &mut one).expect("mission");
+        // With the ground-station messages, so that every kind the loop can send is checked.
+        let opts = mission::FlightOptions {
+            ground_station: firmware_sim::fc::GeoOrigin::from_degrees(52.52, 13.405, 34.0),
+            ..Default::default()
+        };
+        let summary =
+            mission::simulate_with(&file.deployment, &s, None, &opts, &mut one).expect("mission");
         assert_eq!(summary.faults, 0);
         for (repr, b) in &one.frames {
             jsonl.push_str(&firmware_sim::jsonl::line(

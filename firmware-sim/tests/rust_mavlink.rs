@@ -129,8 +129,17 @@ fn rust_mavlink_reads_every_frame_as_we_wrote_it() {
             starts,
         };
         let mut rec = Recorder::default();
-        mission::simulate_with(&file.deployment, &spec, None, Some(origin), &mut rec)
-            .expect("mission");
+        mission::simulate_with(
+            &file.deployment,
+            &spec,
+            None,
+            &mission::FlightOptions {
+                ground_station: Some(origin),
+                ..Default::default()
+            },
+            &mut rec,
+        )
+        .expect("mission");
         let mut reader = mavlink::MavlinkReader::new(&rec.bytes[..]);
         for (i, ours) in rec.frames.iter().enumerate() {
             let (header, theirs) = reader

@@ -123,7 +123,17 @@ pub struct SlotEvents {
     pub landed: u8,
     /// UAVs that finished recharging and took off.
     pub took_off: u8,
+    /// UAVs whose battery fell below zero in this slot away from a depot (stranded: with
+    /// the model's costs the shield never lets this happen; a true cost above the model's,
+    /// [`World::set_energy_noise`], can).
+    pub stranded: u8,
 }
+
+/// The battery reserve of a recharge mission by default, in percent of a full battery: in
+/// the spirit of autopilot failsafes (PX4 returns home at 15 % by default). The shield plans
+/// with the battery above it, so a UAV lands with at least this much; paper episodes keep
+/// none (the paper's model).
+pub const DEFAULT_MISSION_RESERVE_PERCENT: u8 = 15;
 
 /// The outcome of one slot.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -165,6 +175,16 @@ pub struct World {
     inv_k: f32,
     lambda: f32,
     starts: Starts,
+    /// The reserve set with [`World::set_reserve_percent`] (`None`: the mode's default).
+    reserve_percent: Option<u8>,
+    /// Battery reserve in quanta: the shield and the margins plan with `battery - reserve`.
+    reserve: i32,
+    /// Half-width of the uniform relative error of the true energy cost of a slot.
+    energy_noise: f32,
+    /// The true costs' random stream (separate from `rng`, so noise leaves the rest alone).
+    noise_rng: Pcg32,
+    /// UAVs below zero battery now (a stranding is counted when a UAV enters it).
+    below_zero: u8,
     clusters: Vec<ClusterInfo, MAX_CLUSTERS>,
     ages: [u16; MAX_CLUSTERS],
     uavs: Vec<UavState, MAX_UAVS>,
@@ -245,6 +265,11 @@ impl World {
             inv_k: 1.0 / f32::from(cfg.devices),
             lambda: 0.0,
             starts: Starts::Depots,
+            reserve_percent: None,
+            reserve: 0,
+            energy_noise: 0.0,
+            noise_rng: Pcg32::new(0),
+            below_zero: 0,
             clusters,
             ages: [1; MAX_CLUSTERS],
             uavs: Vec::new(),
@@ -257,8 +282,65 @@ impl World {
             episode_reward: 0.0,
             rng: Pcg32::new(0),
         };
+        world.update_reserve();
         world.reset(0);
         Ok(world)
+    }
+
+    /// Sets the battery reserve to `percent` of a full battery (rounded up to whole quanta),
+    /// or back to the mode's default (`None`: [`DEFAULT_MISSION_RESERVE_PERCENT`] in missions,
+    /// 0 in paper episodes). Refused when a full battery would no longer cover the reserve,
+    /// the recharge threshold and the way home from the farthest cell of a depot's quadrant.
+    pub fn set_reserve_percent(&mut self, percent: Option<u8>) -> Result<(), ConfigError> {
+        let full = i32::from(self.cfg.battery_quanta);
+        let quanta = Self::reserve_quanta(&self.cfg, self.mode, percent);
+        if self.cfg.battery_enabled && quanta > 0 && quanta + self.threshold >= full {
+            return Err(ConfigError::BatteryTooSmall);
+        }
+        self.reserve_percent = percent;
+        self.update_reserve();
+        Ok(())
+    }
+
+    /// The battery reserve in quanta (see [`World::set_reserve_percent`]).
+    pub fn reserve(&self) -> i32 {
+        self.reserve
+    }
+
+    fn reserve_quanta(cfg: &ScenarioConfig, mode: EpisodeMode, percent: Option<u8>) -> i32 {
+        if !cfg.battery_enabled {
+            return 0;
+        }
+        let pct = percent.unwrap_or(match mode {
+            EpisodeMode::Mission { .. } => DEFAULT_MISSION_RESERVE_PERCENT,
+            EpisodeMode::Paper => 0,
+        });
+        // ceil(e_max pct / 100) in integers.
+        (i32::from(cfg.battery_quanta) * i32::from(pct.min(100)) + 99) / 100
+    }
+
+    fn update_reserve(&mut self) {
+        let q = Self::reserve_quanta(&self.cfg, self.mode, self.reserve_percent);
+        // A default reserve never makes a full battery too small to fly (an explicit one is
+        // checked by `set_reserve_percent`).
+        let room = (i32::from(self.cfg.battery_quanta) - self.threshold - 1).max(0);
+        self.reserve = if self.reserve_percent.is_none() {
+            q.min(room)
+        } else {
+            q
+        };
+    }
+
+    /// Makes each slot's true energy cost differ from the model's by a uniform relative error
+    /// in `[-fraction, fraction]` (rounded to whole quanta at random, so its mean is the
+    /// perturbed cost), drawn from its own stream seeded by each [`World::reset`]: the world the UAVs fly in, while the shield and the policies
+    /// plan with the model. 0 (the default) is the model itself.
+    pub fn set_energy_noise(&mut self, fraction: f32) {
+        self.energy_noise = if fraction.is_finite() {
+            fraction.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
     }
 
     /// Starts a new episode from `seed` under the world's [`Starts`] (see
@@ -266,6 +348,8 @@ impl World {
     /// depots (or random cells, drawn from `seed`, in the `reference-code` preset).
     pub fn reset(&mut self, seed: u64) {
         self.rng = Pcg32::new(seed);
+        self.noise_rng = Pcg32::new(seed ^ 0x6E6F_6973_655F_7374);
+        self.below_zero = 0;
         self.ages = [1; MAX_CLUSTERS];
         self.uavs.clear();
         let n = self.cfg.grid_n;
@@ -309,12 +393,12 @@ impl World {
     }
 
     /// The battery the shield needs at `cell` for the UAV to be flying there (not homing):
-    /// the way home plus the recharge threshold; 0 with the battery off.
+    /// the way home plus the recharge threshold plus the reserve; 0 with the battery off.
     pub fn battery_needed(&self, cell: [u8; 2]) -> i32 {
         if !self.cfg.battery_enabled {
             return 0;
         }
-        self.depot_distance(cell) as i32 * self.costs.c_move + self.threshold
+        self.depot_distance(cell) as i32 * self.costs.c_move + self.threshold + self.reserve
     }
 
     /// One UAV of a [`Starts::Random`] start: a uniform cell among those where a full battery
@@ -379,9 +463,11 @@ impl World {
         self.lambda
     }
 
-    /// Switches the episode mode (takes effect from the next slot).
+    /// Switches the episode mode (takes effect from the next slot; the reserve follows the
+    /// mode's default unless one was set).
     pub fn set_mode(&mut self, mode: EpisodeMode) {
         self.mode = mode;
+        self.update_reserve();
     }
 
     /// The episode mode.
@@ -506,7 +592,8 @@ impl World {
         grid::depot_distance(self.cfg.grid_n, self.cfg.depots, cell)
     }
 
-    /// Battery margin `beta_u = e_u - h_u c_move` (paper §III-B); `i32::MAX` with the battery off.
+    /// Battery margin `beta_u = e_u - h_u c_move` (paper §III-B), of the battery above the
+    /// reserve (`e_u - reserve - h_u c_move`); `i32::MAX` with the battery off.
     pub fn beta(&self, u: usize) -> i32 {
         match self.uavs.get(u) {
             Some(s) => self.margin(s.cell, s.battery),
@@ -518,7 +605,7 @@ impl World {
         if !self.cfg.battery_enabled {
             return i32::MAX;
         }
-        battery - self.depot_distance(cell) as i32 * self.costs.c_move
+        battery - self.reserve - self.depot_distance(cell) as i32 * self.costs.c_move
     }
 
     /// Whether UAV `u` still has to decide in this slot (not landed, not yet acted).
@@ -563,7 +650,14 @@ impl World {
             cfg: &self.cfg,
             costs: &self.costs,
             cell: s.cell,
-            battery: s.battery,
+            // The shield plans with the battery above the reserve; flying home, the reserve
+            // is what it is there for: a UAV whose true costs ran above the model's spends it
+            // to reach the depot instead of hovering where it is.
+            battery: if s.status == UavStatus::Homing {
+                s.battery
+            } else {
+                s.battery - self.reserve
+            },
             homing: s.status == UavStatus::Homing,
             claimed: self.claimed,
             n_clusters: l,
@@ -638,7 +732,19 @@ impl World {
         let scheduled = a.schedule.is_some();
         let c2 = self.c2(next);
         let cost = if self.cfg.battery_enabled {
-            self.costs.slot_cost(moved, scheduled, c2)
+            let model = self.costs.slot_cost(moved, scheduled, c2);
+            if self.energy_noise > 0.0 {
+                // Uniform in [-1, 1) and in [0, 1): 24 random bits each.
+                let x = (self.noise_rng.next_u32() >> 8) as f32 / 8_388_608.0 - 1.0;
+                let r = (self.noise_rng.next_u32() >> 8) as f32 / 16_777_216.0;
+                let actual = model as f32 * (1.0 + self.energy_noise * x);
+                // Rounded to whole quanta at random (up with the probability of the fraction),
+                // so the true cost has the perturbed value as its mean even when the model's
+                // cost is a few quanta; at least 0, and `as` saturates.
+                (actual + r).max(0.0) as i32
+            } else {
+                model
+            }
         } else {
             0
         };
@@ -737,6 +843,15 @@ impl World {
                     }
                 }
                 _ => {}
+            }
+            let below = battery < 0 && !matches!(status, UavStatus::Charging { .. });
+            if below && self.below_zero & bit == 0 {
+                events.stranded |= bit;
+            }
+            if below {
+                self.below_zero |= bit;
+            } else {
+                self.below_zero &= !bit;
             }
             if let Some(st) = self.uavs.get_mut(u) {
                 st.status = status;

@@ -180,6 +180,116 @@ fn mission_mode_recharges_and_resumes() {
     assert!(homing >= 1, "no UAV was flown home");
 }
 
+/// Missions keep the default reserve (15 % of a full battery, rounded up), paper episodes
+/// none; an explicit one replaces it, and one that leaves no room to fly is refused.
+#[test]
+fn mission_reserve_defaults_and_limits() {
+    let dep = simple_deployment(ScenarioConfig::paper(), 5);
+    let full = i32::from(ScenarioConfig::paper().battery_quanta);
+    let mut w = World::new(&dep, EpisodeMode::Mission { slots: 10 }).unwrap();
+    let want = (full * i32::from(DEFAULT_MISSION_RESERVE_PERCENT) + 99) / 100;
+    assert_eq!(w.reserve(), want);
+    let paper = World::new(&dep, EpisodeMode::Paper).unwrap();
+    assert_eq!(paper.reserve(), 0);
+    w.set_reserve_percent(Some(0)).unwrap();
+    assert_eq!(w.reserve(), 0);
+    w.set_reserve_percent(Some(40)).unwrap();
+    assert_eq!(w.reserve(), (full * 40 + 99) / 100);
+    assert!(w.set_reserve_percent(Some(100)).is_err());
+    assert_eq!(
+        w.reserve(),
+        (full * 40 + 99) / 100,
+        "a refused reserve changes nothing"
+    );
+    w.set_reserve_percent(None).unwrap();
+    assert_eq!(w.reserve(), want);
+    // The margin the policies see is the battery above the reserve.
+    let s = *w.uav(0).unwrap();
+    assert_eq!(
+        w.beta(0),
+        s.battery - want - w.depot_distance(s.cell) as i32 * w.costs().c_move
+    );
+}
+
+/// Over missions of the random walk (which pushes every margin to the limit the shield
+/// allows), every landing keeps the reserve; with no reserve some land near empty.
+#[test]
+fn landings_keep_the_reserve() {
+    let dep = simple_deployment(ScenarioConfig::paper(), 5);
+    let mut lowest = [i32::MAX; 2];
+    for (k, pct) in [Some(0u8), None].into_iter().enumerate() {
+        let mut w = World::new(&dep, EpisodeMode::Mission { slots: 3000 }).unwrap();
+        w.set_reserve_percent(pct).unwrap();
+        w.reset(9);
+        let mut p = RandomWalk::new(9);
+        p.reset(&w, 9);
+        let mut landings = 0;
+        loop {
+            let r = step_slot(&mut w, &mut p);
+            assert_eq!(r.events.stranded, 0, "the model's costs never strand");
+            for u in 0..w.n_uavs() {
+                if (r.events.landed >> u) & 1 == 1 {
+                    let b = w.uav(u).unwrap().battery;
+                    assert!(
+                        b >= w.reserve(),
+                        "landed with {b} under the reserve {}",
+                        w.reserve()
+                    );
+                    lowest[k] = lowest[k].min(b);
+                    landings += 1;
+                }
+            }
+            if r.done {
+                break;
+            }
+        }
+        assert!(landings >= 10, "{landings} landings");
+    }
+    assert!(
+        lowest[0] < lowest[1],
+        "the reserve raised the lowest landing: {lowest:?}"
+    );
+}
+
+/// True costs above the model's strand UAVs when nothing is kept in reserve, and the
+/// stranding is counted once per UAV when its battery goes below zero; the noise has its own
+/// random stream (the same seed gives the same mission) and 0 is the model.
+#[test]
+fn energy_noise_strands_without_a_reserve() {
+    let dep = simple_deployment(ScenarioConfig::paper(), 5);
+    let run = |noise: f32, pct: Option<u8>| -> (u32, f32, [i32; 2]) {
+        let mut w = World::new(&dep, EpisodeMode::Mission { slots: 2000 }).unwrap();
+        w.set_reserve_percent(pct).unwrap();
+        w.set_energy_noise(noise);
+        w.reset(4);
+        let mut p = RandomWalk::new(4);
+        p.reset(&w, 4);
+        let (mut stranded, mut age) = (0u32, 0.0f32);
+        loop {
+            let r = step_slot(&mut w, &mut p);
+            stranded += r.events.stranded.count_ones();
+            age += r.age;
+            if r.done {
+                break;
+            }
+        }
+        let b = [w.uav(0).unwrap().battery, w.uav(1).unwrap().battery];
+        (stranded, age, b)
+    };
+    assert_eq!(run(0.0, None), run(0.0, None));
+    assert_eq!(run(0.5, Some(0)), run(0.5, Some(0)), "seeded");
+    assert_ne!(
+        run(0.5, Some(0)).2,
+        run(0.0, Some(0)).2,
+        "the noise changes the costs"
+    );
+    let (stranded, _, _) = run(1.0, Some(0));
+    assert!(
+        stranded > 0,
+        "costs up to twice the model's with no reserve strand a UAV"
+    );
+}
+
 #[test]
 fn reference_code_episodes_are_fixed_length_and_batteryless() {
     let dep = simple_deployment(ScenarioConfig::reference_code(), 2);
