@@ -163,7 +163,7 @@ pub mod enums {
 /// responding. The type and autopilot fields (along with the message component id), allow the
 /// receiving system to treat further messages from this system appropriately (e.g. by laying out
 /// the user interface based on the autopilot). This microservice is documented at
-/// https://mavlink.io/en/services/heartbeat.html
+/// <https://mavlink.io/en/services/heartbeat.html>
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct Heartbeat {
@@ -236,7 +236,7 @@ impl Heartbeat {
 /// generally preferred when sending MAV_CMD commands that include positional information; it offers
 /// higher precision and allows the MAV_FRAME to be specified (which may otherwise be ambiguous,
 /// particularly for altitude). The command microservice is documented at
-/// https://mavlink.io/en/services/command.html
+/// <https://mavlink.io/en/services/command.html>
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct CommandLong {

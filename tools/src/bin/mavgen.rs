@@ -311,11 +311,22 @@ fn camel(name: &str) -> String {
         .collect()
 }
 
+/// A word of a definition's description as rustdoc should see it: a bare URL in angle
+/// brackets (a link, not a warning), trailing punctuation kept outside.
+fn doc_word(word: &str) -> String {
+    if word.starts_with("http://") || word.starts_with("https://") {
+        let url = word.trim_end_matches(['.', ',', ';', ':', ')']);
+        return format!("<{url}>{}", &word[url.len()..]);
+    }
+    word.to_string()
+}
+
 /// `text` as `///` lines of at most 100 columns at `indent`.
 fn doc_lines(out: &mut String, indent: &str, text: &str) {
     let width = 100usize.saturating_sub(indent.len() + 4).max(40);
     let mut line = String::new();
-    for word in text.split_whitespace() {
+    for word in text.split_whitespace().map(doc_word) {
+        let word = word.as_str();
         if !line.is_empty() && line.len() + 1 + word.len() > width {
             let _ = writeln!(out, "{indent}/// {line}");
             line.clear();
