@@ -8,7 +8,8 @@
 //!    `policy_core_small` and `policy_core_isa = "v6m"` or `"v7m"`: the kernels written for
 //!    their instruction sets. Both set
 //!    `policy_core_mcu`: the layers then requantise each channel as soon as its dot product
-//!    is done (no accumulator array on the stack), two channels per pass over the input.
+//!    is done (no accumulator array on the stack), two channels per pass over the input (four
+//!    on the small cores).
 //! 2. The compile-time capacities (smoltcp-style: environment variables read at build time,
 //!    so that no cargo feature is non-additive). Every fixed-size buffer in the crate is sized
 //!    by them; a deployment or network over them is refused at run time with a named error.

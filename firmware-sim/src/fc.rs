@@ -240,8 +240,9 @@ impl Default for MissionSummary {
 
 /// Where the grid is on the Earth, for a ground station's map: the BS (the local origin, grid
 /// `(0, 0)` in metres) at `lat_e7`, `lon_e7` and `alt_mm` above mean sea level, and the
-/// degrees (times 10^7) per metre north and east there (a local flat-Earth approximation,
-/// good to centimetres over a grid of a few kilometres).
+/// degrees (times 10^7) per metre north and east there: the WGS-84 ellipsoid's meridional and
+/// prime-vertical radii of curvature at the origin (a local tangent-plane approximation,
+/// within centimetres over a grid of a few kilometres).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GeoOrigin {
     /// Latitude of the BS, degE7.
@@ -273,15 +274,21 @@ impl GeoOrigin {
         {
             return None;
         }
-        // WGS-84 equatorial radius; degE7 per metre north, then east at this latitude.
-        const R_EARTH_M: f64 = 6_378_137.0;
-        let per_m = 1e7 * (180.0 / core::f64::consts::PI) / R_EARTH_M;
+        // WGS-84: semi-major axis and first eccentricity squared; the meridional radius M
+        // (north) and the prime-vertical radius N (east, times cos(lat)) at the origin.
+        const A_M: f64 = 6_378_137.0;
+        const E2: f64 = 6.694_379_990_141_316e-3;
+        let (sin, cos) = lat_deg.to_radians().sin_cos();
+        let w = (1.0 - E2 * sin * sin).sqrt();
+        let m = A_M * (1.0 - E2) / (w * w * w);
+        let n = A_M / w;
+        let deg_e7_per_rad = 1e7 * (180.0 / core::f64::consts::PI);
         Some(GeoOrigin {
             lat_e7: (lat_deg * 1e7).round() as i32,
             lon_e7: (lon_deg * 1e7).round() as i32,
             alt_mm: (alt_m * 1000.0).round() as i32,
-            lat_e7_per_m: per_m as f32,
-            lon_e7_per_m: (per_m / lat_deg.to_radians().cos()) as f32,
+            lat_e7_per_m: (deg_e7_per_rad / m) as f32,
+            lon_e7_per_m: (deg_e7_per_rad / (n * cos)) as f32,
         })
     }
 
@@ -289,8 +296,8 @@ impl GeoOrigin {
     pub fn lat_lon_e7(&self, north_m: f32, east_m: f32) -> (i32, i32) {
         // Grid offsets are a few km at most: the products are far inside i32 after rounding,
         // and `as` saturates in any case.
-        let dlat = (north_m * self.lat_e7_per_m).round_ties_even_or_away();
-        let dlon = (east_m * self.lon_e7_per_m).round_ties_even_or_away();
+        let dlat = round_half_away(north_m * self.lat_e7_per_m);
+        let dlon = round_half_away(east_m * self.lon_e7_per_m);
         (
             self.lat_e7.saturating_add(dlat),
             wrap_lon_e7(i64::from(self.lon_e7) + i64::from(dlon)),
@@ -305,19 +312,17 @@ fn wrap_lon_e7(v: i64) -> i32 {
     w as i32
 }
 
-/// Rounding to the nearest whole number without `std` (half away from zero).
-trait RoundAway {
-    fn round_ties_even_or_away(self) -> i32;
-}
-
-impl RoundAway for f32 {
-    fn round_ties_even_or_away(self) -> i32 {
-        // `as` truncates towards zero and saturates (NaN gives 0).
-        if self >= 0.0 {
-            (self + 0.5) as i32
-        } else {
-            (self - 0.5) as i32
-        }
+/// `x` rounded to the nearest whole number, halves away from zero, without `std` (`as`
+/// truncates towards zero and saturates; NaN gives 0).
+fn round_half_away(x: f32) -> i32 {
+    let t = x as i32;
+    let frac = x - t as f32;
+    if frac >= 0.5 {
+        t.saturating_add(1)
+    } else if frac <= -0.5 {
+        t.saturating_sub(1)
+    } else {
+        t
     }
 }
 
@@ -327,8 +332,12 @@ struct UavLink {
     seq: Sequencer,
     /// UAV propulsion + relay energy since the last take-off (J).
     energy_j: f32,
-    /// Velocity of this slot's move, north and east, cm/s (0 hovering or on the ground).
+    /// Velocity of this slot's move, north and east, cm/s (0 hovering, on the ground, or
+    /// without a decision this slot).
     velocity_cm_s: [i16; 2],
+    /// The depot the UAV calls home (its `HOME_POSITION`): the nearest depot at the mission
+    /// start, then the depot it last landed on.
+    home: [u8; 2],
 }
 
 /// Constants of the deployment the frames need.
@@ -366,6 +375,7 @@ impl FlightController {
             seq: Sequencer::new(sysid(u), consts::MAV_COMP_ID_AUTOPILOT1),
             energy_j: 0.0,
             velocity_cm_s: [0; 2],
+            home: [0; 2],
         });
         FlightController {
             links,
@@ -446,6 +456,13 @@ impl FlightController {
             let Some(s) = world.uav(u).copied() else {
                 continue;
             };
+            if let Some(link) = self.links.get_mut(u) {
+                link.velocity_cm_s = [0, 0];
+                if t == 0 {
+                    let cfg = world.config();
+                    link.home = nearest_depot(cfg.grid_n, cfg.depots, s.cell);
+                }
+            }
             self.send(u, heartbeat(&s, world.scenario_hash()).into(), sink);
             if let Some(geo) = self.geo {
                 if t % GeoOrigin::HOME_EVERY == 0 {
@@ -502,6 +519,9 @@ impl FlightController {
             }
             if bit(ev.landed) {
                 self.send(u, CommandLong::land(id).into(), sink);
+                if let (Some(link), Some(s)) = (self.links.get_mut(u), world.uav(u)) {
+                    link.home = s.cell;
+                }
                 let left = world.uav(u).map_or(0, |s| s.battery);
                 self.summary.min_landing_battery = self.summary.min_landing_battery.min(left);
                 if left <= 0 {
@@ -570,11 +590,11 @@ impl FlightController {
         }
     }
 
-    /// `HOME_POSITION` of UAV `u`: its depot (where it takes off from), on the ground.
+    /// `HOME_POSITION` of UAV `u`: the depot it calls home (the nearest one at the mission
+    /// start, then the one it last landed on), on the ground.
     fn home(&self, world: &World, u: usize, geo: &GeoOrigin) -> HomePosition {
         let cfg = world.config();
-        let d = u.checked_rem(usize::from(cfg.depots)).unwrap_or(0);
-        let depot = policy_core::grid::depot_cell(cfg.grid_n, d as u8);
+        let depot = self.links.get(u).map_or([0, 0], |l| l.home);
         let [gx, gy] = policy_core::grid::cell_offset_m(cfg, depot);
         let (latitude, longitude) = geo.lat_lon_e7(gy, gx);
         HomePosition {
@@ -673,6 +693,21 @@ impl FlightController {
             Err(_) => self.summary.faults = self.summary.faults.saturating_add(1),
         }
     }
+}
+
+/// The depot nearest to `cell` (the lowest index among equals), as homing flies to it.
+fn nearest_depot(n: u8, depots: u8, cell: [u8; 2]) -> [u8; 2] {
+    let mut best = policy_core::grid::depot_cell(n, 0);
+    let mut best_d = u32::MAX;
+    for d in 0..depots {
+        let c = policy_core::grid::depot_cell(n, d);
+        let dist = policy_core::grid::manhattan(cell, c);
+        if dist < best_d {
+            best = c;
+            best_d = dist;
+        }
+    }
+    best
 }
 
 /// MAVLink system id of UAV `u` (`u + 1`; 0 is the broadcast address).

@@ -63,7 +63,7 @@
 //! | each cell move (not for hovering) | `SET_POSITION_TARGET_LOCAL_NED` (84) | `MAV_FRAME_LOCAL_NED`, origin at the BS; `x` (north) = grid-y metres, `y` (east) = grid-x metres of the new cell's centre (`policy_core::grid::cell_offset_m`), `z` = `-h_u`; `type_mask` position only (3576); `time_boot_ms` = slot × tau |
 //! | each uplink grant | `COMMAND_LONG` `MAV_CMD_USER_1` (31010) | `param1` = cluster id (exact in `f32`) |
 //! | every slot, every UAV | `BATTERY_STATUS` (147) | see below |
-//! | with `--origin`: slot 0 and every 15 slots, every UAV | `HOME_POSITION` | its depot: `latitude`, `longitude` (degE7) and `altitude` (mm above mean sea level) of the cell centre, `x` north / `y` east (m from the BS), `z` 0, `q` identity |
+//! | with `--origin`: slot 0 and every 15 slots, every UAV | `HOME_POSITION` | the depot it calls home (the nearest at the start, then the one it last landed on): `latitude`, `longitude` (degE7) and `altitude` (mm above mean sea level) of the cell centre, `x` north / `y` east (m from the BS), `z` 0, `q` identity |
 //! | with `--origin`: every slot, every UAV | `GLOBAL_POSITION_INT` | after the slot: the cell centre's `lat`, `lon`; `relative_alt` `h_u` in the air, 0 on a depot; `alt` = origin altitude + `relative_alt` (mm); `vx`/`vy` the move's velocity (cm/s, north/east), `vz` 0, `hdg` unknown; `time_boot_ms` = (slot + 1) × `tau` |
 //!
 //! `BATTERY_STATUS` after the slot: `id` 0, `battery_function` ALL, `battery_type` UNKNOWN;

@@ -77,7 +77,7 @@ struct RunArgs {
     /// Put the grid on the Earth for a ground station: the BS at LAT,LON (WGS-84 degrees),
     /// optionally ,ALT metres above mean sea level (default 0). Adds each UAV's HOME_POSITION
     /// (slot 0, then every 15 slots) and GLOBAL_POSITION_INT (every slot) to the frames.
-    #[arg(long, value_name = "LAT,LON[,ALT]")]
+    #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
     origin: Option<String>,
     /// Also write a telemetry log (.tlog: each frame after its 8-byte big-endian timestamp in
     /// Unix microseconds), which pymavlink's mavlogdump.py, MAVExplorer and MAVProxy read.
@@ -93,8 +93,8 @@ struct RunArgs {
     #[arg(long, value_name = "SPEED")]
     realtime: Option<f64>,
     /// Battery reserve in percent of a full battery: the shield plans with the battery above
-    /// it, so UAVs land with at least this much. Default: the mission default, 15 (as PX4's
-    /// return-home failsafe).
+    /// it, so under the model's costs UAVs land with at least this much (flying home they may
+    /// spend it). Default: the mission default, 15 (as PX4's return-home failsafe).
     #[arg(long, value_name = "PERCENT", value_parser = clap::value_parser!(u8).range(0..=100))]
     reserve: Option<u8>,
     /// Make each slot's true energy cost differ from the model's by a uniform relative error

@@ -164,7 +164,8 @@ fn fly_with<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
         .map_err(|_| {
             anyhow::anyhow!(
                 "a reserve of {} % leaves a full battery too small for the recharge threshold",
-                opts.reserve_percent.unwrap_or(0)
+                opts.reserve_percent
+                    .unwrap_or(policy_core::world::DEFAULT_MISSION_RESERVE_PERCENT)
             )
         })?;
     world.set_energy_noise(opts.energy_noise);
@@ -364,8 +365,9 @@ impl UdpLink {
 }
 
 /// Mission time of the frames: each slot starts with UAV 0's `HEARTBEAT` (the first frame
-/// of every slot), and lasts `tau`. Gives each frame its timestamp in a `.tlog` and, when
-/// pacing, holds the frames of slot `t` back until `t tau / speed` of wall time has passed.
+/// of every slot), and lasts `tau`. Gives each frame its timestamp in a `.tlog` (every frame of
+/// slot `t` at `t tau`, the end-of-slot telemetry included) and, when pacing, holds the frames
+/// of slot `t` back until `t tau / speed` of wall time has passed.
 pub struct SlotClock {
     /// `tau`, microseconds.
     pub tau_us: u64,
@@ -397,10 +399,12 @@ impl SlotClock {
             self.slot = Some(slot);
             if let Some(speed) = self.speed {
                 let start = *self.wall_start.get_or_insert_with(std::time::Instant::now);
-                let due = std::time::Duration::from_secs_f64(
+                // A due time too far to represent (an absurdly slow --realtime) waits not at all
+                // rather than panicking.
+                let due = std::time::Duration::try_from_secs_f64(
                     slot as f64 * self.tau_us as f64 / 1e6 / speed,
                 );
-                if let Some(wait) = due.checked_sub(start.elapsed()) {
+                if let Some(wait) = due.ok().and_then(|d| d.checked_sub(start.elapsed())) {
                     std::thread::sleep(wait);
                 }
             }

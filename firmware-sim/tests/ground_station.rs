@@ -111,24 +111,42 @@ fn ground_station_frames_map_the_fleet_and_leave_the_mission_alone() {
         // the air; each HOME_POSITION is a depot on the ground.
         let g = origin();
         let mut last_setpoint: [Option<(f32, f32)>; 8] = [None; 8];
-        let mut checked = 0;
+        let mut moved = [false; 8];
+        let mut landed_at: [Option<(f32, f32)>; 8] = [None; 8];
+        let (mut checked, mut still, mut homes_after_landing) = (0, 0, 0);
         let half = (f32::from(dep.config.grid_n) - 1.0) * 0.5 * dep.config.cell_m;
+        let speed_cm_s = (dep.config.physics.speed_mps * 100.0).round() as i16;
         for f in &geo.0 {
             let u = usize::from(f.sysid - 1);
             match f.msg {
-                Message::SetPositionTargetLocalNed(p) => last_setpoint[u] = Some((p.x, p.y)),
+                // The first frame of a slot.
+                Message::Heartbeat(_) if u == 0 => moved = [false; 8],
+                Message::SetPositionTargetLocalNed(p) => {
+                    last_setpoint[u] = Some((p.x, p.y));
+                    moved[u] = true;
+                }
                 Message::GlobalPositionInt(p) => {
                     let north = (p.lat - g.lat_e7) as f32 / g.lat_e7_per_m;
                     let east = (p.lon - g.lon_e7) as f32 / g.lon_e7_per_m;
                     assert!(north.abs() <= half + 0.02 && east.abs() <= half + 0.02);
                     assert_eq!(p.alt, g.alt_mm + p.relative_alt);
                     assert!(p.relative_alt == 0 || p.relative_alt == 100_000, "{p:?}");
-                    if let (Some((x, y)), true) = (last_setpoint[u], p.relative_alt > 0) {
-                        if p.vx != 0 || p.vy != 0 {
-                            // It moved this slot: it is at that set-point now.
-                            assert!((north - x).abs() < 0.02 && (east - y).abs() < 0.02);
-                            checked += 1;
-                        }
+                    if p.relative_alt == 0 {
+                        landed_at[u] = Some((north, east));
+                    }
+                    if moved[u] {
+                        // It moved this slot: it is at that set-point now.
+                        let (x, y) = last_setpoint[u].unwrap();
+                        assert!((north - x).abs() < 0.02 && (east - y).abs() < 0.02);
+                        checked += 1;
+                    }
+                    if moved[u] && p.relative_alt > 0 {
+                        // In the air after a move: the UAV speed along the move.
+                        assert_eq!(p.vx.abs() + p.vy.abs(), speed_cm_s, "{p:?}");
+                    } else {
+                        // No move this slot (hovering, just took off) or landed: no velocity.
+                        assert_eq!((p.vx, p.vy, p.vz), (0, 0, 0), "{p:?}");
+                        still += 1;
                     }
                 }
                 Message::HomePosition(h) => {
@@ -140,11 +158,21 @@ fn ground_station_frames_map_the_fleet_and_leave_the_mission_alone() {
                     );
                     let north = (h.latitude - g.lat_e7) as f32 / g.lat_e7_per_m;
                     assert!((north - h.x).abs() < 0.02);
+                    if let Some((n, e)) = landed_at[u] {
+                        // Home is the depot it last landed on.
+                        assert!((h.x - n).abs() < 0.05 && (h.y - e).abs() < 0.05, "{h:?}");
+                        homes_after_landing += 1;
+                    }
                 }
                 _ => {}
             }
         }
         assert!(checked > 1000, "{policy}: {checked} moves checked");
+        assert!(still > 10, "{policy}: {still} slots without a move checked");
+        assert!(
+            homes_after_landing > 10,
+            "{policy}: {homes_after_landing} homes after landing"
+        );
     }
 }
 
@@ -166,9 +194,30 @@ fn origins_are_validated_and_longitudes_wrap() {
     let g = GeoOrigin::from_degrees(-33.0, 179.9999, 10.0).unwrap();
     let (_, lon) = g.lat_lon_e7(0.0, 1000.0);
     assert!(lon < -1_799_000_000, "east of 180 is the west: {lon}");
-    // About 111.3 km per degree of latitude.
-    let (lat, _) = g.lat_lon_e7(1000.0, 0.0);
-    assert!((lat - g.lat_e7 - 89_832).abs() <= 1, "{}", lat - g.lat_e7);
+    // On the WGS-84 ellipsoid at 45°, a degree of latitude is 111 132.954 m and a degree of
+    // longitude 78 846.806 m (the geodesy tables): 1 km is 89 982 and 126 828 degE7.
+    let g = GeoOrigin::from_degrees(45.0, 7.0, 0.0).unwrap();
+    let (lat, lon) = g.lat_lon_e7(1000.0, 1000.0);
+    assert!((lat - g.lat_e7 - 89_982).abs() <= 2, "{}", lat - g.lat_e7);
+    assert!((lon - g.lon_e7 - 126_828).abs() <= 2, "{}", lon - g.lon_e7);
+    // Southern and western origins on the command line; an impossible one is refused.
+    let run = |origin: &str| {
+        Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
+            .args(["run", "--mission-slots", "5", "--origin", origin])
+            .arg("--scenario")
+            .arg(scenario_path())
+            .output()
+            .unwrap()
+    };
+    let out = run("-33.8568,-70.65");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = run("91,0");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("latitude must be within"));
 }
 
 /// `python` with pymavlink, or `None` after printing `SKIPPED:` (a failure with

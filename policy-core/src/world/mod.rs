@@ -131,8 +131,9 @@ pub struct SlotEvents {
 
 /// The battery reserve of a recharge mission by default, in percent of a full battery: in
 /// the spirit of autopilot failsafes (PX4 returns home at 15 % by default). The shield plans
-/// with the battery above it, so a UAV lands with at least this much; paper episodes keep
-/// none (the paper's model).
+/// with the battery above it, so under the model's costs a UAV lands with at least this much
+/// (flying home it may spend it, when the true costs ran above the model's); paper episodes
+/// keep none (the paper's model).
 pub const DEFAULT_MISSION_RESERVE_PERCENT: u8 = 15;
 
 /// The outcome of one slot.
@@ -289,12 +290,17 @@ impl World {
 
     /// Sets the battery reserve to `percent` of a full battery (rounded up to whole quanta),
     /// or back to the mode's default (`None`: [`DEFAULT_MISSION_RESERVE_PERCENT`] in missions,
-    /// 0 in paper episodes). Refused when a full battery would no longer cover the reserve,
-    /// the recharge threshold and the way home from the farthest cell of a depot's quadrant.
+    /// 0 in paper episodes, lowered where needed so that a full battery keeps room above it
+    /// and the recharge threshold). An explicit reserve is refused when the reserve plus the
+    /// recharge threshold reaches a full battery.
     pub fn set_reserve_percent(&mut self, percent: Option<u8>) -> Result<(), ConfigError> {
         let full = i32::from(self.cfg.battery_quanta);
         let quanta = Self::reserve_quanta(&self.cfg, self.mode, percent);
-        if self.cfg.battery_enabled && quanta > 0 && quanta + self.threshold >= full {
+        if percent.is_some()
+            && self.cfg.battery_enabled
+            && quanta > 0
+            && quanta + self.threshold >= full
+        {
             return Err(ConfigError::BatteryTooSmall);
         }
         self.reserve_percent = percent;

@@ -276,7 +276,6 @@ fn energy_noise_strands_without_a_reserve() {
         let b = [w.uav(0).unwrap().battery, w.uav(1).unwrap().battery];
         (stranded, age, b)
     };
-    assert_eq!(run(0.0, None), run(0.0, None));
     assert_eq!(run(0.5, Some(0)), run(0.5, Some(0)), "seeded");
     assert_ne!(
         run(0.5, Some(0)).2,
@@ -288,6 +287,42 @@ fn energy_noise_strands_without_a_reserve() {
         stranded > 0,
         "costs up to twice the model's with no reserve strand a UAV"
     );
+    // Its own stream: the random starts (cells, batteries, ages) are the same with noise.
+    for seed in [1, 2, 3] {
+        let mut a = World::new(&dep, EpisodeMode::Mission { slots: 10 }).unwrap();
+        let mut b = a.clone();
+        a.set_starts(Starts::Random);
+        b.set_starts(Starts::Random);
+        b.set_energy_noise(0.3);
+        a.reset(seed);
+        b.reset(seed);
+        assert_eq!(a.uavs(), b.uavs());
+        assert_eq!(a.ages(), b.ages());
+    }
+    // Counted once per UAV each time its battery goes below zero.
+    let mut w = World::new(&dep, EpisodeMode::Mission { slots: 2000 }).unwrap();
+    w.set_reserve_percent(Some(0)).unwrap();
+    w.set_energy_noise(1.0);
+    w.reset(4);
+    let mut p = RandomWalk::new(4);
+    p.reset(&w, 4);
+    let (mut counted, mut entered) = (0u32, 0u32);
+    let mut below = [false; 2];
+    loop {
+        let r = step_slot(&mut w, &mut p);
+        counted += r.events.stranded.count_ones();
+        for (u, b) in below.iter_mut().enumerate() {
+            let s = w.uav(u).unwrap();
+            let now = s.battery < 0 && !matches!(s.status, UavStatus::Charging { .. });
+            entered += u32::from(now && !*b);
+            *b = now;
+        }
+        if r.done {
+            break;
+        }
+    }
+    assert!(entered > 0);
+    assert_eq!(counted, entered);
 }
 
 #[test]

@@ -608,8 +608,9 @@ impl<'a, C: Code> LayerQView<'a, C> {
         self.each_acc(x, y, requantize_i32);
     }
 
-    /// `y[o] = f(b[o] + dot(w[o], x), m[o], shift[o])`, two channels per pass over `x`
-    /// ([`Code::dot2`]), then a last odd channel.
+    /// `y[o] = f(b[o] + dot(w[o], x), m[o], shift[o])`: on the small cores four channels per
+    /// pass over `x` first (`Code::dot4`), then two per pass ([`Code::dot2`]), then a last
+    /// odd channel.
     #[cfg(policy_core_mcu)]
     #[inline(always)]
     fn each_acc<T>(&self, x: &[C], y: &mut [T], f: impl Fn(i32, i32, i8) -> T) {

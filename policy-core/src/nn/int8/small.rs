@@ -1,18 +1,20 @@
 //! The kernels of the small cores: ARMv6-M (Cortex-M0/M0+: no DSP instructions, no
-//! multiply-accumulate, sign-extending byte loads with a register offset only, six
-//! low registers free for inline assembly) and ARMv7-M without DSP (Cortex-M3). Both take
-//! two weight rows per pass over the activations, so each activation is loaded once for
-//! two products, and four columns per loop iteration, so the loop's own branch costs a
-//! quarter per column.
+//! multiply-accumulate, sign-extending byte loads with a register offset only) and ARMv7-M
+//! without DSP (Cortex-M3). Both take four weight rows per pass over the activations (each
+//! activation is loaded once for four products; [`dot2_i8`] takes two, for a layer's last
+//! pair), and four columns per loop iteration, so the loop's own branch costs a quarter per
+//! column.
 //!
-//! - int8 on ARMv6-M ([`dot2_i8`]): the three base pointers sit at the end of the columns
-//!   and one negative index counts up to zero (`LDRSB Rt, [Rn, Rm]`, the index's `ADDS`
-//!   sets the flags the loop's `BNE` tests); the two sums live in `r8`/`r10` (`ADD` takes
-//!   high registers), saved and restored around the loop. 8 instructions per column of two
-//!   products: 4.1 per product with the branch.
-//! - int8 on ARMv7-M: post-indexed `LDRSB` for the activation and row 0, a register offset
-//!   for row 1, `MLA` into each sum: 5 instructions per column, 2.75 per product with the
-//!   loop's `SUBS`/`BNE`.
+//! - int8 on ARMv6-M (`asm_dot4_i8`): the row pointers sit at the end of the columns and one
+//!   negative index counts up to zero (`LDRSB Rt, [Rn, Rm]`; the index's `ADDS` sets the
+//!   flags the loop's `BNE` tests); the activation lives in `r7` and the four sums in `r8` to
+//!   `r11` (`ADD` takes high registers), all saved and restored around the loop. 14
+//!   instructions per column of four products: 3.6 per product with the branch. It needs
+//!   seven low registers as operands (r0-r6), which LLVM gives while it keeps no base pointer
+//!   in r6; a build that reserved r6 would fail to compile, not miscompute.
+//! - int8 on ARMv7-M: post-indexed `LDRSB` for the activation and row 0, register offsets for
+//!   rows 1 to 3, `MLA` into each sum: 9 instructions per column of four products, 2.4 per
+//!   product with the loop's `SUBS`/`BNE`.
 //! - 16x8 (and the odd last row of a layer): plain Rust over four columns per iteration.
 //!
 //! Integer sums are exact: every body gives the same value as the portable kernels (tests on
