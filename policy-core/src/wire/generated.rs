@@ -730,6 +730,24 @@ impl HomePosition {
     }
 }
 
+/// One field of a message as [`Message::visit_fields`] hands it out: integers widened
+/// to `i64` (`u64` apart), floats as they are, arrays as slices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FieldValue<'a> {
+    /// An integer field of up to 32 bits, or `int64_t`.
+    Int(i64),
+    /// A `uint64_t` field.
+    U64(u64),
+    /// A `float` field.
+    F32(f32),
+    /// A `double` field.
+    F64(f64),
+    /// An array of `f32`.
+    F32s(&'a [f32]),
+    /// An array of `u16`.
+    U16s(&'a [u16]),
+}
+
 /// Full payload length of the longest generated message.
 pub const MAX_PAYLOAD_LEN: usize = 60;
 
@@ -765,6 +783,91 @@ pub enum Message {
 }
 
 impl Message {
+    /// Hands every field to `f` under its `common.xml` name, in wire order.
+    pub fn visit_fields(&self, f: &mut dyn FnMut(&'static str, FieldValue<'_>)) {
+        match self {
+            Message::Heartbeat(m) => {
+                f("custom_mode", FieldValue::Int(i64::from(m.custom_mode)));
+                f("type", FieldValue::Int(i64::from(m.mav_type)));
+                f("autopilot", FieldValue::Int(i64::from(m.autopilot)));
+                f("base_mode", FieldValue::Int(i64::from(m.base_mode)));
+                f("system_status", FieldValue::Int(i64::from(m.system_status)));
+                f("mavlink_version", FieldValue::Int(i64::from(m.mavlink_version)));
+            }
+            Message::CommandLong(m) => {
+                f("param1", FieldValue::F32(m.param1));
+                f("param2", FieldValue::F32(m.param2));
+                f("param3", FieldValue::F32(m.param3));
+                f("param4", FieldValue::F32(m.param4));
+                f("param5", FieldValue::F32(m.param5));
+                f("param6", FieldValue::F32(m.param6));
+                f("param7", FieldValue::F32(m.param7));
+                f("command", FieldValue::Int(i64::from(m.command)));
+                f("target_system", FieldValue::Int(i64::from(m.target_system)));
+                f("target_component", FieldValue::Int(i64::from(m.target_component)));
+                f("confirmation", FieldValue::Int(i64::from(m.confirmation)));
+            }
+            Message::SetPositionTargetLocalNed(m) => {
+                f("time_boot_ms", FieldValue::Int(i64::from(m.time_boot_ms)));
+                f("x", FieldValue::F32(m.x));
+                f("y", FieldValue::F32(m.y));
+                f("z", FieldValue::F32(m.z));
+                f("vx", FieldValue::F32(m.vx));
+                f("vy", FieldValue::F32(m.vy));
+                f("vz", FieldValue::F32(m.vz));
+                f("afx", FieldValue::F32(m.afx));
+                f("afy", FieldValue::F32(m.afy));
+                f("afz", FieldValue::F32(m.afz));
+                f("yaw", FieldValue::F32(m.yaw));
+                f("yaw_rate", FieldValue::F32(m.yaw_rate));
+                f("type_mask", FieldValue::Int(i64::from(m.type_mask)));
+                f("target_system", FieldValue::Int(i64::from(m.target_system)));
+                f("target_component", FieldValue::Int(i64::from(m.target_component)));
+                f("coordinate_frame", FieldValue::Int(i64::from(m.coordinate_frame)));
+            }
+            Message::BatteryStatus(m) => {
+                f("current_consumed", FieldValue::Int(i64::from(m.current_consumed)));
+                f("energy_consumed", FieldValue::Int(i64::from(m.energy_consumed)));
+                f("temperature", FieldValue::Int(i64::from(m.temperature)));
+                f("voltages", FieldValue::U16s(&m.voltages));
+                f("current_battery", FieldValue::Int(i64::from(m.current_battery)));
+                f("id", FieldValue::Int(i64::from(m.id)));
+                f("battery_function", FieldValue::Int(i64::from(m.battery_function)));
+                f("type", FieldValue::Int(i64::from(m.battery_type)));
+                f("battery_remaining", FieldValue::Int(i64::from(m.battery_remaining)));
+                f("time_remaining", FieldValue::Int(i64::from(m.time_remaining)));
+                f("charge_state", FieldValue::Int(i64::from(m.charge_state)));
+                f("voltages_ext", FieldValue::U16s(&m.voltages_ext));
+                f("mode", FieldValue::Int(i64::from(m.mode)));
+                f("fault_bitmask", FieldValue::Int(i64::from(m.fault_bitmask)));
+            }
+            Message::GlobalPositionInt(m) => {
+                f("time_boot_ms", FieldValue::Int(i64::from(m.time_boot_ms)));
+                f("lat", FieldValue::Int(i64::from(m.lat)));
+                f("lon", FieldValue::Int(i64::from(m.lon)));
+                f("alt", FieldValue::Int(i64::from(m.alt)));
+                f("relative_alt", FieldValue::Int(i64::from(m.relative_alt)));
+                f("vx", FieldValue::Int(i64::from(m.vx)));
+                f("vy", FieldValue::Int(i64::from(m.vy)));
+                f("vz", FieldValue::Int(i64::from(m.vz)));
+                f("hdg", FieldValue::Int(i64::from(m.hdg)));
+            }
+            Message::HomePosition(m) => {
+                f("latitude", FieldValue::Int(i64::from(m.latitude)));
+                f("longitude", FieldValue::Int(i64::from(m.longitude)));
+                f("altitude", FieldValue::Int(i64::from(m.altitude)));
+                f("x", FieldValue::F32(m.x));
+                f("y", FieldValue::F32(m.y));
+                f("z", FieldValue::F32(m.z));
+                f("q", FieldValue::F32s(&m.q));
+                f("approach_x", FieldValue::F32(m.approach_x));
+                f("approach_y", FieldValue::F32(m.approach_y));
+                f("approach_z", FieldValue::F32(m.approach_z));
+                f("time_usec", FieldValue::U64(m.time_usec));
+            }
+        }
+    }
+
     /// Framing information of the message.
     pub const fn info(&self) -> &'static MessageInfo {
         match self {

@@ -11,8 +11,8 @@
 
 use super::consts;
 pub use super::generated::{
-    message_info, BatteryStatus, CommandLong, GlobalPositionInt, Heartbeat, HomePosition, Message,
-    SetPositionTargetLocalNed, MAX_PAYLOAD_LEN,
+    message_info, BatteryStatus, CommandLong, FieldValue, GlobalPositionInt, Heartbeat,
+    HomePosition, Message, SetPositionTargetLocalNed, MAX_PAYLOAD_LEN,
 };
 use super::WireError;
 

@@ -80,8 +80,8 @@ pub use frame::{
     MAX_FRAME_LEN, SIGNATURE_LEN,
 };
 pub use message::{
-    message_info, truncated_len, BatteryStatus, CommandLong, GlobalPositionInt, Heartbeat,
-    HomePosition, Message, MessageInfo, SetPositionTargetLocalNed, MAX_PAYLOAD_LEN,
+    message_info, truncated_len, BatteryStatus, CommandLong, FieldValue, GlobalPositionInt,
+    Heartbeat, HomePosition, Message, MessageInfo, SetPositionTargetLocalNed, MAX_PAYLOAD_LEN,
 };
 pub use sequencer::{frames_lost, Sequencer};
 

@@ -199,117 +199,38 @@ fn json_f32(out: &mut String, v: f32) {
     }
 }
 
+/// The expected `fields` object: every field under its `common.xml` name, from the generated
+/// visitor. The names are the definitions'; the values are what we encoded, which pymavlink
+/// must decode back from the bytes.
 fn json_fields(msg: &Message) -> String {
     let mut s = String::new();
-    let num = |s: &mut String, name: &str, v: i64| {
-        let _ = write!(s, "\"{name}\": {v}, ");
-    };
-    let flt = |s: &mut String, name: &str, v: f32| {
+    msg.visit_fields(&mut |name, v| {
         let _ = write!(s, "\"{name}\": ");
-        json_f32(s, v);
-        s.push_str(", ");
-    };
-    match msg {
-        Message::Heartbeat(m) => {
-            num(&mut s, "custom_mode", m.custom_mode.into());
-            num(&mut s, "type", m.mav_type.into());
-            num(&mut s, "autopilot", m.autopilot.into());
-            num(&mut s, "base_mode", m.base_mode.into());
-            num(&mut s, "system_status", m.system_status.into());
-            num(&mut s, "mavlink_version", m.mavlink_version.into());
-        }
-        Message::CommandLong(m) => {
-            for (name, v) in [
-                ("param1", m.param1),
-                ("param2", m.param2),
-                ("param3", m.param3),
-                ("param4", m.param4),
-                ("param5", m.param5),
-                ("param6", m.param6),
-                ("param7", m.param7),
-            ] {
-                flt(&mut s, name, v);
+        match v {
+            FieldValue::Int(i) => {
+                let _ = write!(s, "{i}");
             }
-            num(&mut s, "command", m.command.into());
-            num(&mut s, "target_system", m.target_system.into());
-            num(&mut s, "target_component", m.target_component.into());
-            num(&mut s, "confirmation", m.confirmation.into());
-        }
-        Message::SetPositionTargetLocalNed(m) => {
-            num(&mut s, "time_boot_ms", m.time_boot_ms.into());
-            for (name, v) in [
-                ("x", m.x),
-                ("y", m.y),
-                ("z", m.z),
-                ("vx", m.vx),
-                ("vy", m.vy),
-                ("vz", m.vz),
-                ("afx", m.afx),
-                ("afy", m.afy),
-                ("afz", m.afz),
-                ("yaw", m.yaw),
-                ("yaw_rate", m.yaw_rate),
-            ] {
-                flt(&mut s, name, v);
+            FieldValue::U64(u) => {
+                let _ = write!(s, "{u}");
             }
-            num(&mut s, "type_mask", m.type_mask.into());
-            num(&mut s, "target_system", m.target_system.into());
-            num(&mut s, "target_component", m.target_component.into());
-            num(&mut s, "coordinate_frame", m.coordinate_frame.into());
-        }
-        Message::BatteryStatus(m) => {
-            num(&mut s, "current_consumed", m.current_consumed.into());
-            num(&mut s, "energy_consumed", m.energy_consumed.into());
-            num(&mut s, "temperature", m.temperature.into());
-            let _ = write!(s, "\"voltages\": {:?}, ", m.voltages);
-            num(&mut s, "current_battery", m.current_battery.into());
-            num(&mut s, "id", m.id.into());
-            num(&mut s, "battery_function", m.battery_function.into());
-            num(&mut s, "type", m.battery_type.into());
-            num(&mut s, "battery_remaining", m.battery_remaining.into());
-            num(&mut s, "time_remaining", m.time_remaining.into());
-            num(&mut s, "charge_state", m.charge_state.into());
-            let _ = write!(s, "\"voltages_ext\": {:?}, ", m.voltages_ext);
-            num(&mut s, "mode", m.mode.into());
-            num(&mut s, "fault_bitmask", m.fault_bitmask.into());
-        }
-        Message::GlobalPositionInt(m) => {
-            num(&mut s, "time_boot_ms", m.time_boot_ms.into());
-            num(&mut s, "lat", m.lat.into());
-            num(&mut s, "lon", m.lon.into());
-            num(&mut s, "alt", m.alt.into());
-            num(&mut s, "relative_alt", m.relative_alt.into());
-            num(&mut s, "vx", m.vx.into());
-            num(&mut s, "vy", m.vy.into());
-            num(&mut s, "vz", m.vz.into());
-            num(&mut s, "hdg", m.hdg.into());
-        }
-        Message::HomePosition(m) => {
-            num(&mut s, "latitude", m.latitude.into());
-            num(&mut s, "longitude", m.longitude.into());
-            num(&mut s, "altitude", m.altitude.into());
-            for (name, v) in [("x", m.x), ("y", m.y), ("z", m.z)] {
-                flt(&mut s, name, v);
-            }
-            s.push_str("\"q\": [");
-            for (i, &v) in m.q.iter().enumerate() {
-                if i > 0 {
-                    s.push_str(", ");
+            FieldValue::F32(x) => json_f32(&mut s, x),
+            FieldValue::F64(x) => json_f32(&mut s, x as f32),
+            FieldValue::F32s(xs) => {
+                s.push('[');
+                for (i, &x) in xs.iter().enumerate() {
+                    if i > 0 {
+                        s.push_str(", ");
+                    }
+                    json_f32(&mut s, x);
                 }
-                json_f32(&mut s, v);
+                s.push(']');
             }
-            s.push_str("], ");
-            for (name, v) in [
-                ("approach_x", m.approach_x),
-                ("approach_y", m.approach_y),
-                ("approach_z", m.approach_z),
-            ] {
-                flt(&mut s, name, v);
+            FieldValue::U16s(xs) => {
+                let _ = write!(s, "{xs:?}");
             }
-            // u64 as a JSON number: Python's json reads it exactly.
-            let _ = write!(s, "\"time_usec\": {}, ", m.time_usec);
         }
-    }
+        s.push_str(", ");
+    });
     let trimmed = s.trim_end_matches(", ").len();
     s.truncate(trimmed);
     s

@@ -508,6 +508,61 @@ fn generate(defs: &Definitions) -> Result<String, String> {
         names.push((m.name.clone(), rust));
     }
 
+    // The field visitor: every field under its XML name, in wire order (the names pymavlink
+    // and the JSON lines use).
+    let mut arrays: Vec<&'static str> = Vec::new();
+    for (msg, _) in MESSAGES {
+        let m = defs.messages.get(*msg).ok_or("message vanished")?;
+        for f in &m.fields {
+            if f.array.is_some() {
+                let (ty, _) = f.rust()?;
+                if !arrays.contains(&ty) {
+                    arrays.push(ty);
+                }
+            }
+        }
+    }
+    arrays.sort_unstable();
+    out.push_str(
+        "/// One field of a message as [`Message::visit_fields`] hands it out: integers widened\n\
+         /// to `i64` (`u64` apart), floats as they are, arrays as slices.\n\
+         #[derive(Debug, Clone, Copy, PartialEq)]\npub enum FieldValue<'a> {\n    \
+         /// An integer field of up to 32 bits, or `int64_t`.\n    Int(i64),\n    \
+         /// A `uint64_t` field.\n    U64(u64),\n    /// A `float` field.\n    F32(f32),\n    \
+         /// A `double` field.\n    F64(f64),\n",
+    );
+    for ty in &arrays {
+        let _ = writeln!(
+            out,
+            "    /// An array of `{ty}`.\n    {}s(&'a [{ty}]),",
+            ty.to_ascii_uppercase()
+        );
+    }
+    out.push_str("}\n\n");
+    let mut visit = String::from(
+        "    /// Hands every field to `f` under its `common.xml` name, in wire order.\n    \
+         pub fn visit_fields(&self, f: &mut dyn FnMut(&'static str, FieldValue<'_>)) {\n        \
+         match self {\n",
+    );
+    for (msg, renames) in MESSAGES {
+        let m = defs.messages.get(*msg).ok_or("message vanished")?;
+        let _ = writeln!(visit, "            Message::{}(m) => {{", camel(msg));
+        for fld in wire_order(m)? {
+            let (ty, _) = fld.rust()?;
+            let name = field_name(renames, &fld);
+            let value = match (fld.array, ty) {
+                (Some(_), t) => format!("FieldValue::{}s(&m.{name})", t.to_ascii_uppercase()),
+                (None, "u64") => format!("FieldValue::U64(m.{name})"),
+                (None, "f32") => format!("FieldValue::F32(m.{name})"),
+                (None, "f64") => format!("FieldValue::F64(m.{name})"),
+                (None, "i64") => format!("FieldValue::Int(m.{name})"),
+                (None, _) => format!("FieldValue::Int(i64::from(m.{name}))"),
+            };
+            let _ = writeln!(visit, "                f(\"{}\", {value});", fld.name);
+        }
+        visit.push_str("            }\n");
+    }
+    visit.push_str("        }\n    }\n");
     let _ = writeln!(
         out,
         "/// Full payload length of the longest generated message.\npub const MAX_PAYLOAD_LEN: usize = {max_len};\n"
@@ -529,6 +584,8 @@ fn generate(defs: &Definitions) -> Result<String, String> {
         let _ = writeln!(out, "    /// `{n}`.\n    {r}({r}),");
     }
     out.push_str("}\n\nimpl Message {\n");
+    out.push_str(&visit);
+    out.push('\n');
     out.push_str(
         "    /// Framing information of the message.\n    \
          pub const fn info(&self) -> &'static MessageInfo {\n        match self {\n",
