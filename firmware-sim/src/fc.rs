@@ -460,7 +460,7 @@ impl FlightController {
                 link.velocity_cm_s = [0, 0];
                 if t == 0 {
                     let cfg = world.config();
-                    link.home = nearest_depot(cfg.grid_n, cfg.depots, s.cell);
+                    link.home = policy_core::grid::nearest_depot(cfg.grid_n, cfg.depots, s.cell);
                 }
             }
             self.send(u, heartbeat(&s, world.scenario_hash()).into(), sink);
@@ -693,21 +693,6 @@ impl FlightController {
             Err(_) => self.summary.faults = self.summary.faults.saturating_add(1),
         }
     }
-}
-
-/// The depot nearest to `cell` (the lowest index among equals), as homing flies to it.
-fn nearest_depot(n: u8, depots: u8, cell: [u8; 2]) -> [u8; 2] {
-    let mut best = policy_core::grid::depot_cell(n, 0);
-    let mut best_d = u32::MAX;
-    for d in 0..depots {
-        let c = policy_core::grid::depot_cell(n, d);
-        let dist = policy_core::grid::manhattan(cell, c);
-        if dist < best_d {
-            best = c;
-            best_d = dist;
-        }
-    }
-    best
 }
 
 /// MAVLink system id of UAV `u` (`u + 1`; 0 is the broadcast address).

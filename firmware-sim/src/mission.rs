@@ -90,9 +90,7 @@ pub fn simulate_model<S: FrameSink + ?Sized>(
     blob: &'static [u8],
     sink: &mut S,
 ) -> Result<MissionSummary> {
-    let qnet = policy_core::policy::QNetPolicy::from_blob(blob, dep)
-        .map_err(|e| anyhow::anyhow!("model blob: {e}"))?;
-    fly(dep, spec, Baseline::Qnet(qnet), sink, &mut ())
+    simulate_with(dep, spec, Some(blob), &FlightOptions::default(), sink)
 }
 
 /// [`simulate`] with a [`MissionLog`].
@@ -104,7 +102,7 @@ pub fn simulate_logged<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
 ) -> Result<MissionSummary> {
     // As host_trainer::eval::make_policy builds it: the base seed, re-derived at reset.
     let policy = Baseline::new(spec.policy, spec.lambda, spec.seed);
-    fly(dep, spec, policy, sink, log)
+    fly_with(dep, spec, policy, &FlightOptions::default(), sink, log)
 }
 
 /// How a mission is flown beyond its [`MissionSpec`] (all off by default).
@@ -138,16 +136,6 @@ pub fn simulate_with<S: FrameSink + ?Sized>(
         None => Baseline::new(spec.policy, spec.lambda, spec.seed),
     };
     fly_with(dep, spec, policy, opts, sink, &mut ())
-}
-
-fn fly<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
-    dep: &Deployment,
-    spec: &MissionSpec,
-    policy: Baseline,
-    sink: &mut S,
-    log: &mut L,
-) -> Result<MissionSummary> {
-    fly_with(dep, spec, policy, &FlightOptions::default(), sink, log)
 }
 
 fn fly_with<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(

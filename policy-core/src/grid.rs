@@ -23,6 +23,15 @@ pub fn depot_distance(n: u8, depots: u8, cell: [u8; 2]) -> u32 {
         .unwrap_or(0)
 }
 
+/// The depot nearest to `cell` (the lowest index among equals: the one a homing UAV reaches
+/// first at [`depot_distance`]); depot 0 when there are none.
+pub fn nearest_depot(n: u8, depots: u8, cell: [u8; 2]) -> [u8; 2] {
+    (0..depots)
+        .map(|d| depot_cell(n, d))
+        .min_by_key(|&c| manhattan(cell, c))
+        .unwrap_or_else(|| depot_cell(n, 0))
+}
+
 /// Depot `d` (0..4) of an `n x n` grid: (0,0), (N-1,N-1), (0,N-1), (N-1,0).
 pub fn depot_cell(n: u8, d: u8) -> [u8; 2] {
     let m = n.saturating_sub(1);

@@ -31,11 +31,21 @@ pub trait QNetwork: Copy {
         u: usize,
         legal: impl Fn(usize) -> bool,
     ) -> Result<Option<usize>, NnError> {
-        let mut obs = [0.0f32; MAX_OBS];
-        let n = world.observe(u, &mut obs);
-        let o = obs.get(..n).ok_or(NnError::InputLength)?;
-        self.decide_legal(o, legal)
+        decide_observed(self, world, u, legal)
     }
+}
+
+/// [`QNetwork::decide_legal`] on UAV `u`'s f32 observation ([`World::observe`]).
+fn decide_observed<N: QNetwork>(
+    net: &N,
+    world: &World,
+    u: usize,
+    legal: impl Fn(usize) -> bool,
+) -> Result<Option<usize>, NnError> {
+    let mut obs = [0.0f32; MAX_OBS];
+    let n = world.observe(u, &mut obs);
+    let o = obs.get(..n).ok_or(NnError::InputLength)?;
+    net.decide_legal(o, legal)
 }
 
 /// [`QNetwork::decide_world`] of an integer network: the observation as fractions. On a core
@@ -49,10 +59,7 @@ fn decide_fractions<C: Code>(
 ) -> Result<Option<usize>, NnError> {
     #[cfg(policy_core_dsp)]
     {
-        let mut obs = [0.0f32; MAX_OBS];
-        let n = world.observe(u, &mut obs);
-        let o = obs.get(..n).ok_or(NnError::InputLength)?;
-        net.decide(o, legal)
+        decide_observed(net, world, u, legal)
     }
     #[cfg(not(policy_core_dsp))]
     {
