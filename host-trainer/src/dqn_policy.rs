@@ -73,10 +73,56 @@ pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
     Ok(path.to_path_buf())
 }
 
+/// Whether `file` starts with the model blob's magic (an f32 blob stands in for a weights-only
+/// checkpoint: the shipped pretrained policies are such blobs).
+fn is_blob_file(file: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 4];
+    std::fs::File::open(file)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok()
+        && head == policy_core::blob::MAGIC
+}
+
+/// The network of an f32 model blob, checked against `dep`'s fingerprint; the meta says what
+/// a blob knows (the scenario hash), the rest is unknown.
+fn load_f32_blob_network(file: &Path, dep: &Deployment) -> Result<(Mlp, CheckpointMeta)> {
+    let bytes =
+        host_common::fsio::read_capped(file, host_common::fsio::MAX_BLOB_BYTES, "model blob")?;
+    let blob = policy_core::blob::Blob::parse(&bytes)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    blob.check_fingerprint(&dep.fingerprint())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", file.display()))?;
+    let layers = crate::export::layers_of_f32_blob(&bytes).with_context(|| {
+        format!(
+            "{}: a DQN policy needs the float weights (an f32 blob or a checkpoint)",
+            file.display()
+        )
+    })?;
+    let net = Mlp::from_layers(&layers)
+        .map_err(|e| anyhow::anyhow!("{}: bad layer shapes: {e:?}", file.display()))?;
+    let meta = CheckpointMeta {
+        format: META_FORMAT.into(),
+        scenario_hash: hash_hex(dep.scenario_hash()),
+        lambda: f32::NAN,
+        mission_slots: None,
+        starts: "unknown".into(),
+        elapsed_s: 0.0,
+        best_score: None,
+        best_slot: None,
+    };
+    Ok((net, meta))
+}
+
 /// Reads the online network and the meta of a checkpoint, checking its scenario binding
-/// against `dep`.
+/// against `dep`. An f32 model blob (as `export` writes beside the integer one, or a shipped
+/// pretrained policy's weights) is read as a weights-only checkpoint, bound by its
+/// fingerprint; an integer blob is refused (use `blob:` for it).
 pub fn load_network(path: &Path, dep: &Deployment) -> Result<(Mlp, CheckpointMeta)> {
     let file = resolve_checkpoint(path)?;
+    if is_blob_file(&file) {
+        return load_f32_blob_network(&file, dep);
+    }
     let (trainer, meta) = load_checkpoint_with_meta(&file)
         .with_context(|| format!("cannot load DQN checkpoint {}", file.display()))?;
     if meta.is_empty() {

@@ -46,6 +46,11 @@ enum Command {
     /// results.json, every figure with its 95 % interval over randomised test episodes of
     /// several deployments. Default run (6 lambda x 3 deployments) 38 minutes on 2 cores.
     Reproduce(ReproduceArgs),
+    /// Pack a finished reproduction's policies into a pretrained folder: per deployment and
+    /// lambda the integer blob and the trained weights (an f32 blob) exported with the
+    /// reproduction's settings, deployment 0's training curves, a manifest and the
+    /// reproduction's results.json (what `reproduce --pretrained` reads).
+    Pack(PackArgs),
     /// One point of a Slurm plan (what each array task of `--executor slurm` runs): skips a
     /// finished point, resumes an unfinished one from its latest.ckpt, else trains it.
     RunPoint(RunPointArgs),
@@ -363,8 +368,24 @@ struct ReproduceArgs {
     /// The smallest run that produces every output (for tests).
     #[arg(long, hide = true)]
     test_size: bool,
+    /// No training: evaluate the shipped policies of this folder (default `pretrained`, the
+    /// repository's, packed from the default reproduction) and regenerate every table and
+    /// figure from them. The other flags must describe the reproduction that trained them.
+    #[arg(long, num_args = 0..=1, default_missing_value = "pretrained", value_name = "DIR")]
+    pretrained: Option<PathBuf>,
     #[command(flatten)]
     executor: ExecutorArgs,
+}
+
+/// The arguments of `host-trainer pack`.
+#[derive(clap::Args, Debug)]
+struct PackArgs {
+    /// A finished reproduction's report folder (`host-trainer reproduce --out DIR`).
+    #[arg(long)]
+    report: PathBuf,
+    /// The pretrained folder to write (the repository's is `pretrained`).
+    #[arg(long)]
+    out: PathBuf,
 }
 
 /// Training budget; the first limit reached stops (checked between episodes). Without any,
@@ -500,6 +521,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Train(a) => cmd_train(a),
         Command::Sweep(a) => cmd_sweep(a),
         Command::Reproduce(a) => cmd_reproduce(a),
+        Command::Pack(a) => cmd_pack(a),
         Command::RunPoint(a) => {
             training::stop_on_ctrl_c();
             host_trainer::slurm::run_point(&a.plan, a.index)
@@ -860,6 +882,18 @@ fn cmd_sweep(a: SweepArgs) -> Result<()> {
     Ok(())
 }
 
+fn cmd_pack(a: PackArgs) -> Result<()> {
+    let s =
+        host_trainer::reproduce::pretrained::pack(&a.report, &a.out, std::env::args().collect())?;
+    println!(
+        "pack: {} policies, {:.1} MB in {}",
+        s.policies,
+        s.bytes as f64 / 1e6,
+        s.out.display()
+    );
+    Ok(())
+}
+
 fn cmd_reproduce(a: ReproduceArgs) -> Result<()> {
     let ReproduceArgs {
         out,
@@ -871,6 +905,7 @@ fn cmd_reproduce(a: ReproduceArgs) -> Result<()> {
         deployments,
         starts,
         test_size,
+        pretrained,
         executor,
     } = a;
     let executor = executor.to_executor()?;
@@ -898,6 +933,7 @@ fn cmd_reproduce(a: ReproduceArgs) -> Result<()> {
         variants: full,
         command_line: std::env::args().collect(),
         executor,
+        pretrained,
     };
     let doc = reproduce::run(&opts)?;
     if doc["in_flight"] == true {

@@ -179,7 +179,124 @@ fn quick_reproduction_writes_every_promised_file() {
         serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
     assert_eq!(again["training"][0]["reused"], true);
     assert_eq!(again["points"], first);
-    std::fs::remove_dir_all(&out).ok();
+
+    // Packed into a pretrained folder, then reproduced from it without training: every
+    // figure and table again, the PNGs byte for byte.
+    let packed = tmp("packed");
+    let o = bin()
+        .args(["pack", "--report"])
+        .arg(&out)
+        .arg("--out")
+        .arg(&packed)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "manifest.json",
+        "results.json",
+        "d0_l0.bin",
+        "d0_l25.f32.bin",
+        "d1_l25.bin",
+        "d0_l25.curve.csv",
+    ] {
+        assert!(packed.join(f).is_file(), "pack wrote no {f}");
+    }
+    assert!(!packed.join("d1_l25.curve.csv").exists());
+    assert_eq!(
+        std::fs::read(packed.join("d0_l25.bin")).unwrap(),
+        std::fs::read(out.join("policy_l25.bin")).unwrap(),
+        "the packed integer blob is the reproduction's"
+    );
+    let from = tmp("from-pretrained");
+    run_reproduce(&from, &["--pretrained", packed.to_str().unwrap()]);
+    let pre: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(from.join("results.json")).unwrap()).unwrap();
+    for k in ["points", "pooled", "mission", "trajectories", "claims"] {
+        assert_eq!(pre[k], again[k], "`{k}` differs from the trained run's");
+    }
+    assert_eq!(pre["export"]["agreement"], again["export"]["agreement"]);
+    assert_eq!(pre["training"].as_array().unwrap().len(), 4);
+    assert_eq!(
+        pre["training"][1]["outcome"]["slots"],
+        again["training"][1]["outcome"]["slots"]
+    );
+    assert_eq!(pre["pretrained"]["dir"], packed.to_str().unwrap());
+    for f in [
+        "fig2_trajectories.png",
+        "fig3_vs_lambda.png",
+        "fig4_region.png",
+        "learning_curves.png",
+        "episodes.csv",
+    ] {
+        assert!(
+            std::fs::read(from.join(f)).unwrap() == std::fs::read(out.join(f)).unwrap(),
+            "{f} differs from the trained run's"
+        );
+    }
+    let md = std::fs::read_to_string(from.join("results.md")).unwrap();
+    assert!(md.contains("This run trained nothing"), "{md}");
+
+    // Refusals: another plan, --reuse with it, a missing file, a tampered blob.
+    let fail = |args: &[&str], want: &str| {
+        let o = bin()
+            .args(["reproduce", "--jobs", "2", "--out"])
+            .arg(tmp("refused"))
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert!(err.contains(want), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    };
+    let dir = packed.to_str().unwrap();
+    fail(&["--quick", "--pretrained", dir], "another plan");
+    fail(
+        &["--quick", "--test-size", "--seed", "2", "--pretrained", dir],
+        "seed",
+    );
+    fail(
+        &["--quick", "--test-size", "--reuse", "--pretrained", dir],
+        "--reuse",
+    );
+    let good = std::fs::read(packed.join("d0_l25.bin")).unwrap();
+    let mut blob = good.clone();
+    let mid = blob.len() / 2;
+    blob[mid] ^= 0x40;
+    std::fs::write(packed.join("d0_l25.bin"), &blob).unwrap();
+    fail(&["--quick", "--test-size", "--pretrained", dir], "CRC");
+    // A valid blob of the same deployment, but not the export of these weights.
+    std::fs::copy(packed.join("d0_l0.bin"), packed.join("d0_l25.bin")).unwrap();
+    fail(
+        &["--quick", "--test-size", "--pretrained", dir],
+        "byte for byte",
+    );
+    std::fs::write(packed.join("d0_l25.bin"), &good).unwrap();
+    // Weights of another deployment.
+    let d0 = std::fs::read(packed.join("d0_l0.f32.bin")).unwrap();
+    std::fs::copy(packed.join("d1_l0.f32.bin"), packed.join("d0_l0.f32.bin")).unwrap();
+    fail(
+        &["--quick", "--test-size", "--pretrained", dir],
+        "another scenario",
+    );
+    std::fs::write(packed.join("d0_l0.f32.bin"), &d0).unwrap();
+    std::fs::remove_file(packed.join("d1_l0.f32.bin")).unwrap();
+    fail(
+        &["--quick", "--test-size", "--pretrained", dir],
+        "d1_l0.f32.bin, which is missing",
+    );
+    let o = bin()
+        .args(["pack", "--report"])
+        .arg(&from.join("scenarios"))
+        .arg("--out")
+        .arg(tmp("nopack"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("results.json"));
+    for d in [&out, &packed, &from] {
+        std::fs::remove_dir_all(d).ok();
+    }
 }
 
 #[test]

@@ -482,19 +482,11 @@ pub(super) fn fig4(ctx: &Ctx<'_>, points: &[PointResult], slots_note: &str) -> R
 
 pub(super) fn learning_curves(
     ctx: &Ctx<'_>,
-    jobs: &[Job],
+    data: &[(f32, Vec<[f64; 4]>)],
     cfg: &crate::dqn::DqnConfig,
     slots_note: &str,
 ) -> Result<()> {
     let (u0, k0) = ctx.plan.variants[0];
-    let base_jobs: Vec<&Job> = jobs
-        .iter()
-        .filter(|j| (j.uavs, j.devices) == (u0, k0) && j.deployment == 0)
-        .collect();
-    let mut data = Vec::new();
-    for j in &base_jobs {
-        data.push((j.lambda, read_metrics(&j.run_dir.join("metrics.csv"))?));
-    }
     let longest = data.iter().map(|d| d.1.len()).max().unwrap_or(0);
     let window = (longest / 40).clamp(1, 100);
     let titles = [

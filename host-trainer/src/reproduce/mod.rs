@@ -51,6 +51,7 @@ use host_common::seeds::Stream;
 
 mod claims;
 mod figures;
+pub mod pretrained;
 mod report;
 
 pub use claims::claims;
@@ -115,6 +116,9 @@ pub struct ReproduceOptions {
     pub command_line: Vec<String>,
     /// Where the training runs: here, or as Slurm array tasks.
     pub executor: crate::slurm::Executor,
+    /// No training: the policies of this folder ([`pretrained`]), trained by a reproduction of
+    /// the same plan.
+    pub pretrained: Option<PathBuf>,
 }
 
 /// The settings a fidelity stands for.
@@ -197,7 +201,7 @@ impl Plan {
             Fidelity::Quick => (
                 vec![0.0, 25.0, 100.0],
                 60_000,
-                1.2,
+                10.0,
                 50,
                 10_000,
                 20,
@@ -209,7 +213,7 @@ impl Plan {
             Fidelity::Default | Fidelity::Full => (
                 paper_lambdas,
                 300_000,
-                6.0,
+                30.0,
                 200,
                 20_000,
                 50,
@@ -473,6 +477,20 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     let preset = "paper";
     let base_cfg = scenario::configure(preset, &Overrides::default())?;
     let plan = plan_of(o, &base_cfg)?;
+    let pretrained = match &o.pretrained {
+        Some(dir) => {
+            let p = pretrained::Pretrained::load(dir)?;
+            p.check_plan(&plan, o.seed)?;
+            if o.reuse {
+                bail!("--pretrained trains nothing, so --reuse has nothing to reuse; drop one of them");
+            }
+            if !matches!(o.executor, crate::slurm::Executor::Local) {
+                bail!("--pretrained trains nothing; drop the Slurm executor");
+            }
+            Some(p)
+        }
+        None => None,
+    };
 
     let expected = announce(o, &plan);
     let template = train_template(o, &plan)?;
@@ -486,42 +504,75 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     ctx.log(base.summary());
     times.scenario_s = t.elapsed().as_secs_f64();
 
+    let jobs = experiment::jobs_of(&scenarios, &plan.lambdas, &o.out.join("runs"));
+    if let Some(p) = &pretrained {
+        p.check_jobs(&jobs, &scenarios)?;
+    }
+
     // 2. Baselines at every lambda, for every deployment and variant.
     ctx.step("baselines RW, GA, NN, Tour, rollout at every λ");
     let t = Instant::now();
     let mut points = baseline_points(&ctx, &scenarios)?;
     times.baselines_s = t.elapsed().as_secs_f64();
 
-    // 3. Training, one DQN per (deployment, variant, lambda).
-    ctx.step(format!(
-        "training {} DQN runs, {} at a time",
-        plan.runs(),
-        plan.jobs
-    ));
+    // 3. Training, one DQN per (deployment, variant, lambda), or the shipped policies.
     let t = Instant::now();
-    let jobs = experiment::jobs_of(&scenarios, &plan.lambdas, &o.out.join("runs"));
-    let gathered = experiment::train_with(&ctx.runner, &o.executor, &jobs, &o.out.join("runs"))?;
-    if gathered.in_flight {
-        ctx.steps.finish_and_clear();
-        ctx.log(format!(
-            "reproduce: training submitted to Slurm; run the same command with --reuse --wait (or --reuse alone once `squeue` is empty) to gather the report into {}",
-            o.out.display()
+    let (training, policies, curves) = if let Some(p) = &pretrained {
+        ctx.step(format!(
+            "{} pretrained policies from {} (no training)",
+            jobs.len(),
+            p.dir.display()
         ));
-        return Ok(serde_json::json!({"command": "reproduce", "in_flight": true}));
-    }
-    if !gathered.missing.is_empty() {
-        bail!(
-            "the report needs every point; {}",
-            crate::slurm::missing_message(&gathered.missing)
-        );
-    }
-    let training: Vec<experiment::TrainRecord> = gathered.records.into_iter().flatten().collect();
+        let training = jobs
+            .iter()
+            .map(|j| p.record(j))
+            .collect::<Result<Vec<_>>>()?;
+        let policies = jobs
+            .iter()
+            .map(|j| p.weights(j))
+            .collect::<Result<Vec<_>>>()?;
+        let curves = curve_jobs(&plan, &jobs)
+            .into_iter()
+            .map(|j| Ok((j.lambda, p.curve(j)?)))
+            .collect::<Result<Vec<_>>>()?;
+        (training, policies, curves)
+    } else {
+        ctx.step(format!(
+            "training {} DQN runs, {} at a time",
+            plan.runs(),
+            plan.jobs
+        ));
+        let gathered =
+            experiment::train_with(&ctx.runner, &o.executor, &jobs, &o.out.join("runs"))?;
+        if gathered.in_flight {
+            ctx.steps.finish_and_clear();
+            ctx.log(format!(
+                "reproduce: training submitted to Slurm; run the same command with --reuse --wait (or --reuse alone once `squeue` is empty) to gather the report into {}",
+                o.out.display()
+            ));
+            return Ok(serde_json::json!({"command": "reproduce", "in_flight": true}));
+        }
+        if !gathered.missing.is_empty() {
+            bail!(
+                "the report needs every point; {}",
+                crate::slurm::missing_message(&gathered.missing)
+            );
+        }
+        let training: Vec<experiment::TrainRecord> =
+            gathered.records.into_iter().flatten().collect();
+        let policies = jobs.iter().map(|j| j.run_dir.clone()).collect();
+        let curves = curve_jobs(&plan, &jobs)
+            .into_iter()
+            .map(|j| Ok((j.lambda, read_metrics(&j.run_dir.join("metrics.csv"))?)))
+            .collect::<Result<Vec<_>>>()?;
+        (training, policies, curves)
+    };
     times.training_s = t.elapsed().as_secs_f64();
 
     // 4. Each DQN on the baselines' episodes; the pooled points.
     ctx.step("evaluating each DQN on the baselines' episodes");
     let t = Instant::now();
-    evaluate_dqns(&ctx, &jobs, &scenarios, &mut points)?;
+    evaluate_dqns(&ctx, &jobs, &policies, &scenarios, &mut points)?;
     let pooled = PointResult::pooled(&points)?;
     times.dqn_eval_s = t.elapsed().as_secs_f64();
     let base_points: Vec<&PointResult> = pooled
@@ -542,7 +593,19 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         plan.export_lambda
     ));
     let t = Instant::now();
-    let (export_run, exported) = export_policy(&ctx, base)?;
+    let export_index = jobs
+        .iter()
+        .position(|j| {
+            j.deployment == 0
+                && (j.uavs, j.devices) == plan.variants[0]
+                && j.lambda == plan.export_lambda
+        })
+        .context("no export point among the runs")?;
+    let export_run = policies[export_index].clone();
+    let exported = export_policy(&ctx, base, &export_run)?;
+    if let Some(p) = &pretrained {
+        check_shipped_blob(&ctx, p, &jobs[export_index], &exported)?;
+    }
     times.export_s = t.elapsed().as_secs_f64();
 
     // 6. The integer blob's missions (as firmware-sim flies them), with the f32 blob and the
@@ -566,7 +629,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         scenario: scenarios[0].path.clone(),
         ..template.clone()
     })?;
-    learning_curves(&ctx, &jobs, &dqn_config, &slots_note)?;
+    learning_curves(&ctx, &curves, &dqn_config, &slots_note)?;
 
     // 8. Report.
     ctx.step("results.md, results.json");
@@ -594,6 +657,11 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         claims: &claims,
         timings_s: &times,
         figures: FIGURES,
+        pretrained: pretrained.as_ref().map(|p| PretrainedSource {
+            dir: p.dir.display().to_string(),
+            trained_by: p.manifest.reproduction.command_line.clone(),
+            trained_version: p.manifest.reproduction.version.clone(),
+        }),
     };
     let doc = write_report(o, &report, &points)?;
     ctx.steps.finish_and_clear();
@@ -803,15 +871,17 @@ fn train_template(o: &ReproduceOptions, plan: &Plan) -> Result<TrainOptions> {
 fn evaluate_dqns(
     ctx: &Ctx<'_>,
     jobs: &[Job],
+    policies: &[PathBuf],
     scenarios: &[Scenario],
     points: &mut [PointResult],
 ) -> Result<()> {
     let plan = ctx.plan;
-    let results = ctx.runner.par_map(jobs, |job| {
+    let keyed: Vec<(&Job, &PathBuf)> = jobs.iter().zip(policies).collect();
+    let results = ctx.runner.par_map(&keyed, |&(job, policy)| {
         let sc = &scenarios[job.scenario];
         let mut r = ctx.runner.evaluate(
             &sc.file.deployment,
-            &[PolicySpec::Dqn(job.run_dir.clone())],
+            &[PolicySpec::Dqn(policy.clone())],
             &ctx.settings(job.lambda, plan.eval_episodes, None),
             &format!(
                 "DQN {}",
@@ -830,20 +900,52 @@ fn evaluate_dqns(
     Ok(())
 }
 
-/// Step 5: the integer export of the export lambda's policy; its run folder and the outcome.
-fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile) -> Result<(PathBuf, ExportOutcome)> {
+/// The runs whose training curves the learning-curve figure shows: deployment 0 of the base
+/// variant, every lambda.
+fn curve_jobs<'j>(plan: &Plan, jobs: &'j [Job]) -> Vec<&'j Job> {
+    jobs.iter()
+        .filter(|j| (j.uavs, j.devices) == plan.variants[0] && j.deployment == 0)
+        .collect()
+}
+
+/// With `--pretrained`: the export of the shipped weights must give the shipped integer blob,
+/// byte for byte (else this build quantises otherwise than the one that packed them).
+fn check_shipped_blob(
+    ctx: &Ctx<'_>,
+    p: &pretrained::Pretrained,
+    job: &Job,
+    exported: &ExportOutcome,
+) -> Result<()> {
+    let shipped = pretrained::shipped_blob(p, job)?;
+    let a =
+        std::fs::read(&shipped).with_context(|| format!("cannot read {}", shipped.display()))?;
+    let b = std::fs::read(&exported.blob_path)
+        .with_context(|| format!("cannot read {}", exported.blob_path.display()))?;
+    if a != b {
+        bail!(
+            "the export of {} is not the shipped {} byte for byte ({} against {} bytes): this build quantises differently from the one that packed the folder; re-pack it (`host-trainer pack`) or retrain",
+            p.weights(job)?.display(),
+            shipped.display(),
+            b.len(),
+            a.len()
+        );
+    }
+    ctx.log(format!(
+        "  the exported blob equals the shipped {} byte for byte",
+        shipped.display()
+    ));
+    Ok(())
+}
+
+/// Step 5: the integer export of the export lambda's policy (a run folder or weights).
+fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile, export_run: &Path) -> Result<ExportOutcome> {
     let (o, plan) = (ctx.o, ctx.plan);
-    let (u0, k0) = plan.variants[0];
-    let export_run = o
-        .out
-        .join("runs")
-        .join(run_name(0, u0, k0, plan.export_lambda));
     let blob_path = o.out.join(format!(
         "policy_l{}.bin",
         experiment::lambda_tag(plan.export_lambda)
     ));
     let exported: ExportOutcome = export::export(
-        &export_run,
+        export_run,
         &base.deployment,
         &blob_path,
         &ExportSettings {
@@ -874,7 +976,7 @@ fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile) -> Result<(PathBuf, ExportO
         a.missions.int_power_mw,
         a.missions.float_power_mw,
     ));
-    Ok((export_run, exported))
+    Ok(exported)
 }
 
 /// Step 6: `plan.missions` recharge missions of the integer blob (as `firmware-sim run --model`

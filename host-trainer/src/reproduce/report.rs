@@ -45,6 +45,20 @@ pub struct Report<'a> {
     pub timings_s: &'a Timings,
     /// The figure files.
     pub figures: [&'static str; 4],
+    /// With `--pretrained`: where the policies came from (nothing was trained).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pretrained: Option<PretrainedSource>,
+}
+
+/// The pretrained folder a `--pretrained` report evaluated.
+#[derive(Clone, Debug, Serialize)]
+pub struct PretrainedSource {
+    /// The folder.
+    pub dir: String,
+    /// The reproduction that trained the policies: its command line...
+    pub trained_by: Vec<String>,
+    /// ...and host-trainer version.
+    pub trained_version: String,
 }
 
 /// One scenario of a reproduction.
@@ -334,11 +348,27 @@ fn md_training(r: &Report<'_>, s: &mut String) {
             format!(" Overrides of the defaults for this budget (`dqn_overrides.json`): `{}`.", Value::Object(plan.dqn_overrides.clone()))
         }
     ));
+    if let Some(p) = &r.pretrained {
+        s.push_str(&format!(
+            "This run trained nothing: its policies are the pretrained ones in `{}`, trained by `{}` (host-trainer {}); the table shows how those runs went, their wall times on the machine that trained them.\n\n",
+            p.dir,
+            p.trained_by.join(" "),
+            p.trained_version
+        ));
+    }
+    let from_folder = r.pretrained.is_some();
     for r in training {
-        let name = run_name(r.deployment, r.uavs, r.devices, r.lambda);
+        let name = if from_folder {
+            r.run_dir.clone()
+        } else {
+            format!(
+                "runs/{}",
+                run_name(r.deployment, r.uavs, r.devices, r.lambda)
+            )
+        };
         match &r.outcome {
             Some(x) => s.push_str(&format!(
-                "| `runs/{name}` | {}{}{} | {} | {} | {:.2} | {} | {} |\n",
+                "| `{name}` | {}{}{} | {} | {} | {:.2} | {} | {} |\n",
                 x.slots,
                 if r.stopped_by_cap { " (cap)" } else { "" },
                 if r.reused { " (reused)" } else { "" },
@@ -348,7 +378,7 @@ fn md_training(r: &Report<'_>, s: &mut String) {
                 x.best_score.map_or("-".into(), |b| format!("{b:.4}")),
                 x.best_slot.map_or("-".into(), |b| b.to_string())
             )),
-            None => s.push_str(&format!("| `runs/{name}` | ? | | | | | |\n")),
+            None => s.push_str(&format!("| `{name}` | ? | | | | | |\n")),
         }
     }
     s.push('\n');
