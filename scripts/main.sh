@@ -1,15 +1,20 @@
 #!/usr/bin/env bash
-# The main job: reproduce the paper's results on the `paper` preset (seed 1) in one command,
-# `host-trainer reproduce --quick --out report/` (scenarios of 2 deployments, baselines with
-# the rollout planner, one DQN per deployment and lambda, int8 export, recharge missions of the
-# int8 policy, figures with 95 % error bars, report/results.md and report/results.json). The
-# baseline tables of docs/RESULTS.md come from tools/baselines.sh (about 10 minutes more).
+# The main job: the paper's results on the `paper` preset (seed 1) in one command.
 #
-# REPRODUCE_FLAGS picks the reproduction: unset = --quick; empty (REPRODUCE_FLAGS=) = the
-# default run (3 deployments x 6 lambda); --full adds the U and K variants of Fig. 4.
+# By default it evaluates the shipped policies of pretrained/ (the default reproduction's 18
+# DQNs: 3 deployments x 6 lambda, trained once and packed with `host-trainer pack`) and
+# regenerates every table and figure of that reproduction without training:
+# `host-trainer reproduce --pretrained --out report/` (scenarios, baselines with the rollout
+# planner, each DQN on 200 randomised test episodes per deployment, the integer export checked
+# byte for byte against the shipped blob, recharge missions, figures with 95 % error bars,
+# report/results.md and report/results.json).
+#
+# REPRODUCE_FLAGS picks another reproduction, which trains: REPRODUCE_FLAGS= (empty) retrains
+# the default run (about 40 minutes on 2 cores), REPRODUCE_FLAGS=--quick a first look with
+# short trainings (about 4 minutes), --full adds the U and K variants of Fig. 4.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release -p host-trainer
 bin=target/release/host-trainer
 # shellcheck disable=SC2086 # the flags are words on purpose
-$bin reproduce --out report/ ${REPRODUCE_FLAGS---quick}
+$bin reproduce --out report/ ${REPRODUCE_FLAGS---pretrained}

@@ -190,6 +190,79 @@ pub fn evaluate(
     ))
 }
 
+/// [`evaluate`] of `spec` with its episodes shared among `threads` threads, each with its own
+/// copy of the policy; the result is [`evaluate`]'s to the bit (every policy is reset from the
+/// episode's seed at its start, so an episode does not depend on the ones before it, and the
+/// episodes are gathered in their order). For the slow ones, the rollout reference above all.
+pub fn evaluate_split(
+    dep: &Deployment,
+    spec: &PolicySpec,
+    s: &EvalSettings,
+    threads: usize,
+    tick: impl Fn() + Sync,
+) -> Result<PolicyResult> {
+    let mode = match s.mission_slots {
+        Some(t) => EpisodeMode::Mission { slots: t },
+        None => EpisodeMode::Paper,
+    };
+    let threads = threads.clamp(1, s.episodes.max(1) as usize);
+    let next = std::sync::atomic::AtomicU32::new(0);
+    let per_thread: Vec<Result<Vec<(u32, Metrics)>>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                sc.spawn(|| -> Result<Vec<(u32, Metrics)>> {
+                    let mut p = make_policy(spec, dep, s.lambda, s.seed)?;
+                    let mut world = World::new(dep, mode)?;
+                    world.set_lambda(s.lambda);
+                    world.set_starts(s.starts);
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                        if i >= s.episodes {
+                            break;
+                        }
+                        let mut m = Metrics::new();
+                        run_episode(
+                            &mut world,
+                            p.as_mut(),
+                            episode_seed(s.stream, s.seed, u64::from(i)),
+                            &mut m,
+                        );
+                        done.push((i, m));
+                        tick();
+                    }
+                    Ok(done)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("an evaluation thread panicked")))
+            })
+            .collect()
+    });
+    let mut episodes = Vec::new();
+    for r in per_thread {
+        episodes.extend(r?);
+    }
+    episodes.sort_by_key(|e| e.0);
+    let mut all = Metrics::new();
+    let mut samples = EpisodeSamples::default();
+    for (_, m) in &episodes {
+        samples.push(m);
+        all.merge(m);
+    }
+    let n_uavs = World::new(dep, mode)?.n_uavs();
+    Ok(PolicyResult::from_samples(
+        spec.name(),
+        samples,
+        &all,
+        n_uavs,
+    ))
+}
+
 /// Evaluates several policies with a progress bar.
 pub fn evaluate_all(
     dep: &Deployment,
@@ -301,4 +374,53 @@ pub fn rr_bound(dep: &Deployment) -> f64 {
         usize::from(dep.config.clusters),
         usize::from(dep.config.uavs),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use policy_core::config::{Preset, ScenarioConfig};
+
+    #[test]
+    fn split_evaluation_is_the_sequential_one_to_the_bit() {
+        let mut cfg = ScenarioConfig::paper();
+        cfg.preset = Preset::Custom;
+        cfg.grid_n = 7;
+        cfg.devices = 24;
+        cfg.clusters = 6;
+        let dep = crate::scenario::generate(cfg, "custom", 5, 2)
+            .unwrap()
+            .deployment;
+        for mission_slots in [None, Some(60)] {
+            let s = EvalSettings {
+                episodes: 9,
+                lambda: 25.0,
+                mission_slots,
+                seed: 3,
+                starts: Starts::Random,
+                stream: Stream::Test,
+            };
+            for spec in [
+                PolicySpec::Rw,
+                PolicySpec::Nn,
+                PolicySpec::Tour,
+                PolicySpec::Rollout {
+                    horizon: 4,
+                    base: "tour".into(),
+                },
+            ] {
+                let mut p = make_policy(&spec, &dep, s.lambda, s.seed).unwrap();
+                let one = evaluate(&dep, p.as_mut(), spec.name(), &s, || {}).unwrap();
+                for threads in [1, 2, 4] {
+                    let split = evaluate_split(&dep, &spec, &s, threads, || {}).unwrap();
+                    assert_eq!(
+                        serde_json::to_value(&split).unwrap(),
+                        serde_json::to_value(&one).unwrap(),
+                        "{} over {threads} threads, missions {mission_slots:?}",
+                        spec.name()
+                    );
+                }
+            }
+        }
+    }
 }

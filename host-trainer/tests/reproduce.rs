@@ -287,7 +287,7 @@ fn quick_reproduction_writes_every_promised_file() {
     );
     let o = bin()
         .args(["pack", "--report"])
-        .arg(&from.join("scenarios"))
+        .arg(from.join("scenarios"))
         .arg("--out")
         .arg(tmp("nopack"))
         .output()

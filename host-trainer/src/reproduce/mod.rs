@@ -993,9 +993,12 @@ fn missions(
         PolicySpec::Blob(exported.f32_blob_path.clone()),
     ];
     specs.extend(experiment::baseline_specs(true));
-    let results = ctx.runner.par_map(&specs, |spec| {
-        let mut r = ctx
-            .runner
+    // The rollout reference costs more than all the others together: its missions are
+    // shared among the threads after the others (the same figures as one thread's).
+    let slow = |s: &PolicySpec| matches!(s, PolicySpec::Rollout { .. });
+    let (heavy, light): (Vec<PolicySpec>, Vec<PolicySpec>) = specs.iter().cloned().partition(slow);
+    let mut by_spec = ctx.runner.par_map(&light, |spec| {
+        ctx.runner
             .evaluate(
                 &base.deployment,
                 std::slice::from_ref(spec),
@@ -1003,16 +1006,41 @@ fn missions(
                 "missions",
             )?
             .pop()
-            .context("no mission result")?;
-        r.policy = match spec {
-            PolicySpec::Blob(p) if p == &exported.blob_path => {
-                format!("dqn-{}", exported.agreement.scheme)
-            }
-            PolicySpec::Blob(_) => "dqn-f32".into(),
-            s => s.name(),
-        };
-        Ok(r)
+            .context("no mission result")
     })?;
+    for spec in &heavy {
+        let bar = ctx
+            .runner
+            .eval_bar(u64::from(settings.episodes), "missions (rollout)");
+        by_spec.push(eval::evaluate_split(
+            &base.deployment,
+            spec,
+            &settings,
+            plan.jobs,
+            || bar.inc(1),
+        )?);
+        bar.finish_and_clear();
+    }
+    let ordered: Vec<(PolicySpec, PolicyResult)> =
+        light.into_iter().chain(heavy).zip(by_spec).collect();
+    let results = specs
+        .iter()
+        .map(|spec| {
+            let mut r = ordered
+                .iter()
+                .find(|(s, _)| s == spec)
+                .map(|(_, r)| r.clone())
+                .context("no mission result")?;
+            r.policy = match spec {
+                PolicySpec::Blob(p) if p == &exported.blob_path => {
+                    format!("dqn-{}", exported.agreement.scheme)
+                }
+                PolicySpec::Blob(_) => "dqn-f32".into(),
+                s => s.name(),
+            };
+            Ok(r)
+        })
+        .collect::<Result<Vec<PolicyResult>>>()?;
     let mut comparisons = Vec::new();
     if let Some(int) = results.first() {
         for other in results.iter().skip(1) {

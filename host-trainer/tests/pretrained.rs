@@ -1,0 +1,174 @@
+//! The repository's `pretrained/` folder: every shipped file loads, binds to the deployment
+//! the reproduction generates, and gives again the figures the folder ships. Each DQN point is
+//! evaluated on the same 200 test episodes as in the report and must equal its shipped
+//! ergodic age and power exactly (the same weights, code and episodes); so must the cheap
+//! baselines and the exported policy's recharge missions. The rollout reference, the export's
+//! agreement check and the figures are `reproduce --pretrained`'s (tests/reproduce.rs checks
+//! that path end to end at test size).
+
+use std::path::{Path, PathBuf};
+
+use host_common::seeds::Stream;
+use host_trainer::eval::{self, EvalSettings, PolicySpec};
+use host_trainer::reproduce::pretrained::{Pretrained, FORMAT};
+use host_trainer::scenario::{self, Overrides};
+use policy_core::Starts;
+use serde_json::Value;
+
+fn folder() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../pretrained")
+}
+
+fn shipped_results() -> Value {
+    let text = std::fs::read_to_string(folder().join("results.json")).expect("results.json");
+    serde_json::from_str(&text).expect("results.json parses")
+}
+
+fn result_of(
+    dep: &policy_core::Deployment,
+    spec: &PolicySpec,
+    lambda: f32,
+    episodes: u32,
+    mission_slots: Option<u32>,
+    seed: u64,
+) -> host_common::result::PolicyResult {
+    let s = EvalSettings {
+        episodes,
+        lambda,
+        mission_slots,
+        seed,
+        starts: Starts::Random,
+        stream: Stream::Test,
+    };
+    let mut p = eval::make_policy(spec, dep, lambda, seed).expect("policy loads");
+    eval::evaluate(dep, p.as_mut(), spec.name(), &s, || {}).expect("evaluation")
+}
+
+fn close(a: f64, b: &Value, what: &str) {
+    let b = b
+        .as_f64()
+        .unwrap_or_else(|| panic!("{what}: not a number in results.json"));
+    // The same arithmetic on the same episodes: equal up to the JSON round trip.
+    assert!(
+        (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+        "{what}: {a} here, {b} shipped"
+    );
+}
+
+#[test]
+fn shipped_policies_reproduce_the_shipped_figures() {
+    let p = Pretrained::load(&folder()).expect("the pretrained folder loads");
+    let m = &p.manifest;
+    assert_eq!(m.format, FORMAT);
+    let doc = shipped_results();
+    let plan = &m.reproduction.plan;
+    assert_eq!(
+        &doc["plan"], plan,
+        "manifest and results.json of one reproduction"
+    );
+    let seed = m.reproduction.seed;
+    let lambdas: Vec<f32> = serde_json::from_value(plan["lambdas"].clone()).unwrap();
+    let deployments = plan["deployments"].as_u64().unwrap() as u32;
+    let episodes = plan["eval_episodes"].as_u64().unwrap() as u32;
+    assert_eq!(m.policies.len(), lambdas.len() * deployments as usize);
+
+    // Size: what a clone carries.
+    let bytes: u64 = std::fs::read_dir(folder())
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .sum();
+    assert!(bytes <= 20_000_000, "pretrained/ holds {bytes} bytes");
+
+    let points = doc["points"].as_array().unwrap();
+    let cfg = scenario::configure("paper", &Overrides::default()).unwrap();
+    for d in 0..deployments {
+        let file = scenario::generate(cfg, "paper", seed + u64::from(d), 8).unwrap();
+        let dep = &file.deployment;
+        let hash = format!("{:08x}", dep.scenario_hash());
+        for &lambda in &lambdas {
+            let e = m
+                .policies
+                .iter()
+                .find(|e| e.deployment == d && e.lambda == lambda)
+                .unwrap_or_else(|| panic!("no policy for d{d} λ {lambda}"));
+            assert_eq!(e.scenario_hash, hash, "{}", e.name);
+            assert!(e.name.starts_with(&format!("d{d}_l")), "{}", e.name);
+            assert!(
+                !e.training.stopped_by_cap,
+                "{} was stopped by the cap",
+                e.name
+            );
+            // The integer blob as the flight controller loads it.
+            let bytes = std::fs::read(folder().join(&e.blob)).unwrap();
+            policy_core::policy::QNetPolicy::from_blob(&bytes, dep)
+                .unwrap_or_else(|err| panic!("{}: {err}", e.blob));
+            let point = points
+                .iter()
+                .find(|q| q["deployment"] == d && q["lambda"].as_f64() == Some(f64::from(lambda)))
+                .unwrap_or_else(|| panic!("results.json has no point d{d} λ {lambda}"));
+            assert_eq!(point["scenario_hash"], hash.as_str());
+            let r = result_of(
+                dep,
+                &PolicySpec::Dqn(folder().join(&e.weights)),
+                lambda,
+                episodes,
+                None,
+                seed,
+            );
+            let what = format!("{} DQN", e.name);
+            close(r.ergodic_age, &point["dqn"]["ergodic_age"], &what);
+            close(r.ergodic_power_mw, &point["dqn"]["ergodic_power_mw"], &what);
+            if lambda == lambdas[0] || d == 0 {
+                for (spec, name) in [(PolicySpec::Tour, "tour"), (PolicySpec::Ga, "ga")] {
+                    let b = point["baselines"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .find(|b| b["policy"] == name)
+                        .unwrap();
+                    let r = result_of(dep, &spec, lambda, episodes, None, seed);
+                    close(
+                        r.ergodic_age,
+                        &b["ergodic_age"],
+                        &format!("{} {name}", e.name),
+                    );
+                    close(
+                        r.ergodic_power_mw,
+                        &b["ergodic_power_mw"],
+                        &format!("{} {name} power", e.name),
+                    );
+                }
+            }
+        }
+        // The export point's recharge missions, as firmware-sim flies its blob.
+        if d == 0 {
+            let lambda = plan["export_lambda"].as_f64().unwrap() as f32;
+            let e = m
+                .policies
+                .iter()
+                .find(|e| e.deployment == 0 && e.lambda == lambda)
+                .unwrap();
+            let missions = &doc["mission"];
+            let first = &missions["results"][0];
+            assert!(first["policy"].as_str().unwrap().starts_with("dqn-"));
+            let r = result_of(
+                dep,
+                &PolicySpec::Blob(folder().join(&e.blob)),
+                lambda,
+                missions["missions"].as_u64().unwrap() as u32,
+                Some(missions["mission_slots"].as_u64().unwrap() as u32),
+                seed,
+            );
+            close(
+                r.ergodic_age,
+                &first["ergodic_age"],
+                "mission age of the blob",
+            );
+            close(
+                r.ergodic_power_mw,
+                &first["ergodic_power_mw"],
+                "mission power of the blob",
+            );
+        }
+    }
+}
