@@ -289,9 +289,19 @@ impl Plan {
     /// Expected wall-clock time in seconds: rounds of `jobs` parallel runs at
     /// [`NOMINAL_SLOTS_PER_S`], plus the evaluations, export and figures.
     pub fn expected_s(&self) -> f64 {
+        self.expected_training_s() + self.expected_evaluation_s()
+    }
+
+    /// The training part of [`Plan::expected_s`].
+    pub fn expected_training_s(&self) -> f64 {
         let rounds = self.runs().div_ceil(self.jobs) as f64;
         let per_run =
             (self.train_slots as f64 / NOMINAL_SLOTS_PER_S).min(self.train_minutes_cap * 60.0);
+        rounds * per_run
+    }
+
+    /// The rest of [`Plan::expected_s`]: evaluations, export, figures.
+    pub fn expected_evaluation_s(&self) -> f64 {
         // Evaluation: ~20 slots per randomised paper episode, ~12 000 DQN decisions per second;
         // the rollout reference ~80 ms per episode (benches/evaluation.rs); missions: rollout
         // ~8 s per mission.
@@ -305,7 +315,7 @@ impl Plan {
         let export = f64::from(self.calib_episodes + 9 * self.agreement_episodes) * 110.0
             / 20_000.0
             + f64::from(6 * self.agreement_missions) * 4000.0 / 20_000.0;
-        rounds * per_run + eval + export + 10.0
+        eval + export + 10.0
     }
 }
 
@@ -723,6 +733,21 @@ fn plan_of(o: &ReproduceOptions, base_cfg: &policy_core::ScenarioConfig) -> Resu
 
 /// Prints the plan and its expected time (s), before anything runs; returns that time.
 fn announce(o: &ReproduceOptions, plan: &Plan) -> f64 {
+    if let Some(dir) = &o.pretrained {
+        let expected = plan.expected_evaluation_s();
+        eprintln!(
+            "reproduce ({} run) from the pretrained policies in {}: paper preset, seed {}, {} lambda x {} scenario variant(s) x {} deployment(s) = {} DQNs, no training; expect about {:.0} min on 2 cores",
+            plan.fidelity.name(),
+            dir.display(),
+            o.seed,
+            plan.lambdas.len(),
+            plan.variants.len(),
+            plan.deployments,
+            plan.runs(),
+            (expected / 60.0).ceil(),
+        );
+        return expected;
+    }
     let expected = plan.expected_s();
     eprintln!(
         "reproduce ({} run): paper preset, seed {}, {} lambda x {} scenario variant(s) x {} deployment(s) = {} DQN runs of {} slots, {} at a time; expect about {:.0} min on 2 cores (estimated at {:.0} training slots/s per core)",
