@@ -235,6 +235,7 @@ fn quick_reproduction_writes_every_promised_file() {
     }
     let md = std::fs::read_to_string(from.join("results.md")).unwrap();
     assert!(md.contains("This run trained nothing"), "{md}");
+    assert!(md.contains("No training in this run"), "{md}");
 
     // Refusals: another plan, --reuse with it, a missing file, a tampered blob.
     let fail = |args: &[&str], want: &str| {

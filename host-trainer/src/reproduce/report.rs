@@ -187,6 +187,13 @@ fn md_scenario(r: &Report<'_>, s: &mut String) {
         plan.runs(),
         plan.jobs
     ));
+    if let Some(p) = &r.pretrained {
+        s.push_str(&format!(
+            "No training in this run: the {} DQNs are the pretrained policies in `{}` (see Training).\n\n",
+            plan.runs(),
+            p.dir
+        ));
+    }
     s.push_str("## Scenario\n\n");
     s.push_str(&format!(
         "`paper` preset (Table I): {}x{} cells of {} m, K = {} devices, U = {} UAVs, C = {}, L = {} clusters, {} depots, A_max = {}; scenario hash `{}` (`scenario.json`), clustering cost {:.0} m². Round-robin age bound (L/U + 1)/2 = {:.3}.\n\n",
