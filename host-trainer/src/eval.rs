@@ -161,6 +161,19 @@ pub fn evaluate(
     s: &EvalSettings,
     mut tick: impl FnMut(),
 ) -> Result<PolicyResult> {
+    let mut world = eval_world(dep, s)?;
+    let episodes: Vec<Metrics> = (0..s.episodes)
+        .map(|i| {
+            let m = run_one(&mut world, policy, s, i);
+            tick();
+            m
+        })
+        .collect();
+    Ok(gather(name, &episodes, world.n_uavs()))
+}
+
+/// The world `s`'s episodes run in: its mode, `lambda` and starts.
+fn eval_world(dep: &Deployment, s: &EvalSettings) -> Result<World> {
     let mode = match s.mission_slots {
         Some(t) => EpisodeMode::Mission { slots: t },
         None => EpisodeMode::Paper,
@@ -168,26 +181,30 @@ pub fn evaluate(
     let mut world = World::new(dep, mode)?;
     world.set_lambda(s.lambda);
     world.set_starts(s.starts);
+    Ok(world)
+}
+
+/// Episode `i` of `s` (its seed from the settings' stream).
+fn run_one(world: &mut World, policy: &mut dyn Policy, s: &EvalSettings, i: u32) -> Metrics {
+    let mut m = Metrics::new();
+    run_episode(
+        world,
+        policy,
+        episode_seed(s.stream, s.seed, u64::from(i)),
+        &mut m,
+    );
+    m
+}
+
+/// The result of `episodes`, in episode order.
+fn gather(name: String, episodes: &[Metrics], n_uavs: usize) -> PolicyResult {
     let mut all = Metrics::new();
     let mut samples = EpisodeSamples::default();
-    for i in 0..s.episodes {
-        let mut m = Metrics::new();
-        run_episode(
-            &mut world,
-            policy,
-            episode_seed(s.stream, s.seed, u64::from(i)),
-            &mut m,
-        );
-        samples.push(&m);
-        all.merge(&m);
-        tick();
+    for m in episodes {
+        samples.push(m);
+        all.merge(m);
     }
-    Ok(PolicyResult::from_samples(
-        name,
-        samples,
-        &all,
-        world.n_uavs(),
-    ))
+    PolicyResult::from_samples(name, samples, &all, n_uavs)
 }
 
 /// [`evaluate`] of `spec` with its episodes shared among `threads` threads, each with its own
@@ -201,10 +218,7 @@ pub fn evaluate_split(
     threads: usize,
     tick: impl Fn() + Sync,
 ) -> Result<PolicyResult> {
-    let mode = match s.mission_slots {
-        Some(t) => EpisodeMode::Mission { slots: t },
-        None => EpisodeMode::Paper,
-    };
+    let n_uavs = eval_world(dep, s)?.n_uavs();
     let threads = threads.clamp(1, s.episodes.max(1) as usize);
     let next = std::sync::atomic::AtomicU32::new(0);
     let per_thread: Vec<Result<Vec<(u32, Metrics)>>> = std::thread::scope(|sc| {
@@ -212,23 +226,14 @@ pub fn evaluate_split(
             .map(|_| {
                 sc.spawn(|| -> Result<Vec<(u32, Metrics)>> {
                     let mut p = make_policy(spec, dep, s.lambda, s.seed)?;
-                    let mut world = World::new(dep, mode)?;
-                    world.set_lambda(s.lambda);
-                    world.set_starts(s.starts);
+                    let mut world = eval_world(dep, s)?;
                     let mut done = Vec::new();
                     loop {
                         let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
                         if i >= s.episodes {
                             break;
                         }
-                        let mut m = Metrics::new();
-                        run_episode(
-                            &mut world,
-                            p.as_mut(),
-                            episode_seed(s.stream, s.seed, u64::from(i)),
-                            &mut m,
-                        );
-                        done.push((i, m));
+                        done.push((i, run_one(&mut world, p.as_mut(), s, i)));
                         tick();
                     }
                     Ok(done)
@@ -248,19 +253,8 @@ pub fn evaluate_split(
         episodes.extend(r?);
     }
     episodes.sort_by_key(|e| e.0);
-    let mut all = Metrics::new();
-    let mut samples = EpisodeSamples::default();
-    for (_, m) in &episodes {
-        samples.push(m);
-        all.merge(m);
-    }
-    let n_uavs = World::new(dep, mode)?.n_uavs();
-    Ok(PolicyResult::from_samples(
-        spec.name(),
-        samples,
-        &all,
-        n_uavs,
-    ))
+    let episodes: Vec<Metrics> = episodes.into_iter().map(|(_, m)| m).collect();
+    Ok(gather(spec.name(), &episodes, n_uavs))
 }
 
 /// Evaluates several policies with a progress bar.

@@ -89,6 +89,18 @@ impl Fidelity {
             Fidelity::Full => "full",
         }
     }
+
+    /// The fidelity [`Fidelity::name`] names.
+    pub fn from_name(s: &str) -> Option<Fidelity> {
+        [
+            Fidelity::Test,
+            Fidelity::Quick,
+            Fidelity::Default,
+            Fidelity::Full,
+        ]
+        .into_iter()
+        .find(|f| f.name() == s)
+    }
 }
 
 /// Everything `host-trainer reproduce` needs.
@@ -278,6 +290,29 @@ impl Plan {
             missions,
             starts: Starts::Random,
             jobs,
+        }
+    }
+
+    /// The integer export of step 5 (and of `pack`) for the policy of `lambda`, with the f32
+    /// sibling holding `reference`.
+    pub fn export_settings(
+        &self,
+        seed: u64,
+        lambda: f32,
+        reference: export::Reference,
+    ) -> ExportSettings {
+        ExportSettings {
+            calib_episodes: self.calib_episodes,
+            calib_epsilon: export::DEFAULT_CALIB_EPSILON,
+            calib_starts: self.starts,
+            eval_episodes: self.agreement_episodes,
+            mission_episodes: self.agreement_missions,
+            mission_slots: self.mission_slots,
+            scheme: self.scheme,
+            reference,
+            lambda,
+            seed,
+            rust: false,
         }
     }
 
@@ -778,6 +813,50 @@ fn announce(o: &ReproduceOptions, plan: &Plan) -> f64 {
     expected
 }
 
+/// Where a reproduction in `out` keeps deployment `d`'s scenario of variant `(u, k)`:
+/// `scenario.json` for deployment 0 of the base variant, else
+/// `scenarios/scenario_d{d}_u{u}_k{k}.json`.
+fn scenario_path(out: &Path, plan: &Plan, d: u32, (u, k): (u8, u16)) -> PathBuf {
+    if d == 0 && (u, k) == plan.variants[0] {
+        out.join("scenario.json")
+    } else {
+        out.join("scenarios")
+            .join(format!("scenario_d{d}_u{u}_k{k}.json"))
+    }
+}
+
+/// The scenarios a finished reproduction in `out` saved (step 1), in [`make_scenarios`]'s
+/// order.
+fn load_scenarios(out: &Path, plan: &Plan) -> Result<Vec<Scenario>> {
+    let mut scenarios = Vec::new();
+    for d in 0..plan.deployments {
+        for &(u, k) in &plan.variants {
+            let path = scenario_path(out, plan, d, (u, k));
+            scenarios.push(Scenario {
+                deployment: d,
+                uavs: u,
+                devices: k,
+                file: ScenarioFile::load(&path)?,
+                path,
+            });
+        }
+    }
+    Ok(scenarios)
+}
+
+/// The fields in which `plan` differs from `recorded` (a plan as `results.json` writes it),
+/// `jobs` aside: the cores of a machine are not part of a reproduction.
+fn plan_differences(plan: &Plan, recorded: &Value) -> Result<Vec<String>> {
+    let ours = serde_json::to_value(plan)?;
+    Ok(ours
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(k, v)| k.as_str() != "jobs" && recorded.get(k.as_str()) != Some(v))
+        .map(|(k, _)| k.clone())
+        .collect())
+}
+
 /// Step 1: every deployment of the base scenario and its variants, saved in the report
 /// folder (deployment 0 of the base variant as `scenario.json`).
 fn make_scenarios(
@@ -801,13 +880,7 @@ fn make_scenarios(
                 scenario::configure(preset, &ov)?
             };
             let file = scenario::generate(cfg, preset, o.seed + u64::from(d), 8)?;
-            let path = if first && d == 0 {
-                o.out.join("scenario.json")
-            } else {
-                o.out
-                    .join("scenarios")
-                    .join(format!("scenario_d{d}_u{u}_k{k}.json"))
-            };
+            let path = scenario_path(&o.out, plan, d, (u, k));
             file.save(&path)?;
             scenarios.push(Scenario {
                 deployment: d,
@@ -973,19 +1046,7 @@ fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile, export_run: &Path) -> Resul
         export_run,
         &base.deployment,
         &blob_path,
-        &ExportSettings {
-            calib_episodes: plan.calib_episodes,
-            calib_epsilon: export::DEFAULT_CALIB_EPSILON,
-            calib_starts: plan.starts,
-            eval_episodes: plan.agreement_episodes,
-            mission_episodes: plan.agreement_missions,
-            mission_slots: plan.mission_slots,
-            scheme: plan.scheme,
-            reference: export::Reference::Grid,
-            lambda: plan.export_lambda,
-            seed: o.seed,
-            rust: false,
-        },
+        &plan.export_settings(o.seed, plan.export_lambda, export::Reference::Grid),
     )?;
     let a = &exported.agreement;
     ctx.log(format!(
@@ -1021,8 +1082,10 @@ fn missions(
     // The rollout reference costs more than all the others together: its missions are
     // shared among the threads after the others (the same figures as one thread's).
     let slow = |s: &PolicySpec| matches!(s, PolicySpec::Rollout { .. });
-    let (heavy, light): (Vec<PolicySpec>, Vec<PolicySpec>) = specs.iter().cloned().partition(slow);
-    let mut by_spec = ctx.runner.par_map(&light, |spec| {
+    let mut by_spec = ctx.runner.par_map(&specs, |spec| {
+        if slow(spec) {
+            return Ok(None);
+        }
         ctx.runner
             .evaluate(
                 &base.deployment,
@@ -1032,30 +1095,28 @@ fn missions(
             )?
             .pop()
             .context("no mission result")
+            .map(Some)
     })?;
-    for spec in &heavy {
-        let bar = ctx
-            .runner
-            .eval_bar(u64::from(settings.episodes), "missions (rollout)");
-        by_spec.push(eval::evaluate_split(
-            &base.deployment,
-            spec,
-            &settings,
-            plan.jobs,
-            || bar.inc(1),
-        )?);
-        bar.finish_and_clear();
+    for (spec, r) in specs.iter().zip(&mut by_spec) {
+        if r.is_none() {
+            let bar = ctx
+                .runner
+                .eval_bar(u64::from(settings.episodes), "missions (rollout)");
+            *r = Some(eval::evaluate_split(
+                &base.deployment,
+                spec,
+                &settings,
+                plan.jobs,
+                || bar.inc(1),
+            )?);
+            bar.finish_and_clear();
+        }
     }
-    let ordered: Vec<(PolicySpec, PolicyResult)> =
-        light.into_iter().chain(heavy).zip(by_spec).collect();
     let results = specs
         .iter()
-        .map(|spec| {
-            let mut r = ordered
-                .iter()
-                .find(|(s, _)| s == spec)
-                .map(|(_, r)| r.clone())
-                .context("no mission result")?;
+        .zip(by_spec)
+        .map(|(spec, r)| {
+            let mut r = r.context("no mission result")?;
             r.policy = match spec {
                 PolicySpec::Blob(p) if p == &exported.blob_path => {
                     format!("dqn-{}", exported.agreement.scheme)

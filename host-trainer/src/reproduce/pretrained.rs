@@ -22,9 +22,9 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use super::{curve_jobs, load_scenarios, plan_differences, read_metrics, Fidelity, Plan};
 use crate::experiment::{self, Job, TrainRecord};
-use crate::export::{self, ExportSettings};
-use crate::scenario::ScenarioFile;
+use crate::export;
 use crate::training::RunOutcome;
 use host_common::fsio::write_atomic;
 
@@ -131,18 +131,9 @@ pub struct PackSummary {
     pub bytes: u64,
 }
 
-fn field<'a>(doc: &'a Value, key: &str, what: &Path) -> Result<&'a Value> {
-    doc.get(key).with_context(|| {
-        format!(
-            "{}: no `{key}` (not a reproduce results.json?)",
-            what.display()
-        )
-    })
-}
-
-/// Packs the finished reproduction in `report` (its `results.json`, `scenario*.json` and
-/// `runs/`) into `out`: for every run, the integer blob and the trained weights exported with
-/// the reproduction's settings, deployment 0's curves, the manifest and `results.json`.
+/// Packs the finished reproduction in `report` (its `results.json`, scenarios and `runs/`)
+/// into `out`: for every run, the integer blob and the trained weights exported with the
+/// reproduction's settings, deployment 0's curves, the manifest and `results.json`.
 pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<PackSummary> {
     let results_path = report.join("results.json");
     let text = std::fs::read_to_string(&results_path).with_context(|| {
@@ -153,29 +144,51 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
     })?;
     let doc: Value = serde_json::from_str(&text)
         .with_context(|| format!("{} is not JSON", results_path.display()))?;
-    let plan = field(&doc, "plan", &results_path)?.clone();
-    let seed = field(&doc, "seed", &results_path)?
-        .as_u64()
-        .context("results.json: `seed` is not a number")?;
-    let fidelity = field(&doc, "fidelity", &results_path)?
+    let bad = |what: &str| {
+        format!(
+            "{}: no valid `{what}` (not a reproduce results.json?)",
+            results_path.display()
+        )
+    };
+    let recorded = doc.get("plan").with_context(|| bad("plan"))?.clone();
+    let seed = doc["seed"].as_u64().with_context(|| bad("seed"))?;
+    let fidelity = doc["fidelity"]
         .as_str()
-        .unwrap_or("")
-        .to_string();
-    let training = field(&doc, "training", &results_path)?
-        .as_array()
-        .context("results.json: `training` is not a list")?;
-    let scenarios = field(&doc, "scenarios", &results_path)?
-        .as_array()
-        .context("results.json: `scenarios` is not a list")?;
-    let variants: Vec<(u8, u16)> = serde_json::from_value(plan["variants"].clone())
-        .context("results.json: bad `plan.variants`")?;
-    let base = *variants.first().context("results.json: no variants")?;
-    let settings = export_settings(&plan, seed, export::Reference::Trained)?;
+        .and_then(Fidelity::from_name)
+        .with_context(|| bad("fidelity"))?;
+    let variants: Vec<(u8, u16)> = serde_json::from_value(recorded["variants"].clone())
+        .with_context(|| bad("plan.variants"))?;
+    let base = *variants.first().with_context(|| bad("plan.variants"))?;
+    let deployments = recorded["deployments"]
+        .as_u64()
+        .and_then(|d| u32::try_from(d).ok())
+        .with_context(|| bad("plan.deployments"))?;
+    // The plan as this host-trainer makes it for that reproduction: what `reproduce
+    // --pretrained` will compare the manifest's with.
+    let mut plan =
+        Plan::with_deployments(fidelity, base, None, variants.len() > 1, Some(deployments));
+    plan.starts = recorded["starts"]
+        .as_str()
+        .and_then(policy_core::Starts::from_name)
+        .with_context(|| bad("plan.starts"))?;
+    let diff = plan_differences(&plan, &recorded)?;
+    if !diff.is_empty() {
+        bail!(
+            "{}: this host-trainer plans a {} reproduction otherwise (differs in: {}); pack it with the version that ran it ({})",
+            results_path.display(),
+            fidelity.name(),
+            diff.join(", "),
+            doc["version"].as_str().unwrap_or("?")
+        );
+    }
+    let scenarios = load_scenarios(report, &plan)?;
+    let jobs = experiment::jobs_of(&scenarios, &plan.lambdas, &report.join("runs"));
+    let curves: Vec<&Job> = curve_jobs(&plan, &jobs);
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
 
     let mut entries = Vec::new();
     let mut bytes = 0u64;
-    let bar = indicatif::ProgressBar::new(training.len() as u64);
+    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "pack [{bar:24}] {pos}/{len} policies {elapsed_precise} eta {eta} | {msg}",
@@ -183,73 +196,32 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
         .progress_chars("=> "),
     );
-    for rec in training {
-        let get_u = |k: &str| {
-            rec[k]
-                .as_u64()
-                .with_context(|| format!("training record without `{k}`"))
-        };
-        let d = get_u("deployment")? as u32;
-        let uavs = get_u("uavs")? as u8;
-        let devices = get_u("devices")? as u16;
-        let lambda = rec["lambda"]
-            .as_f64()
-            .context("training record without `lambda`")? as f32;
-        if rec["stopped_by_cap"] == true {
+    for job in &jobs {
+        let (d, uavs, devices, lambda) = (job.deployment, job.uavs, job.devices, job.lambda);
+        let o = experiment::outcome_of_run_dir(&job.run_dir)
+            .with_context(|| format!("{} holds no finished training run", job.run_dir.display()))?;
+        if o.slots < plan.train_slots {
             bail!(
-                "run d{d} u{uavs} k{devices} λ {lambda} was stopped by the wall-clock cap: a failed run is not shipped; retrain it"
+                "{} stopped at {} of its {} slots (the wall-clock cap or an interruption): a failed run is not shipped; retrain it",
+                job.run_dir.display(),
+                o.slots,
+                plan.train_slots
             );
         }
-        let o = &rec["outcome"];
-        if o.is_null() {
-            bail!("run d{d} u{uavs} k{devices} λ {lambda} has no outcome (did it finish?)");
-        }
-        let sc = scenarios
-            .iter()
-            .find(|s| {
-                s["deployment"] == d
-                    && s["uavs"] == u64::from(uavs)
-                    && s["devices"] == u64::from(devices)
-            })
-            .with_context(|| format!("results.json has no scenario for deployment {d}"))?;
-        let sc_file = PathBuf::from(sc["file"].as_str().context("scenario without `file`")?);
-        // As recorded (relative to where the reproduction ran), else where it writes them.
-        let name_only = PathBuf::from(sc_file.file_name().unwrap_or_default());
-        let sc_path = [
-            sc_file.clone(),
-            report.join(&name_only),
-            report.join("scenarios").join(&name_only),
-        ]
-        .into_iter()
-        .find(|p| p.is_file())
-        .with_context(|| {
-            format!(
-                "{}: cannot find the scenario file {}",
-                report.display(),
-                sc_file.display()
-            )
-        })?;
-        let file = ScenarioFile::load(&sc_path)?;
+        let dep = &scenarios[job.scenario].file.deployment;
         let name = policy_name(d, uavs, devices, lambda, base);
         bar.set_message(name.clone());
-        let run_dir = report
-            .join("runs")
-            .join(experiment::run_name(d, uavs, devices, lambda));
-        let blob_path = out.join(format!("{name}.bin"));
         let outcome = export::export(
-            &run_dir,
-            &file.deployment,
-            &blob_path,
-            &ExportSettings {
-                lambda,
-                ..settings.clone()
-            },
+            &job.run_dir,
+            dep,
+            &out.join(format!("{name}.bin")),
+            &plan.export_settings(seed, lambda, export::Reference::Trained),
         )
-        .with_context(|| format!("exporting {}", run_dir.display()))?;
+        .with_context(|| format!("exporting {}", job.run_dir.display()))?;
         bytes += std::fs::metadata(&outcome.blob_path)?.len();
         bytes += std::fs::metadata(&outcome.f32_blob_path)?.len();
-        let curve = if d == 0 {
-            let rows = super::figures::read_metrics(&run_dir.join("metrics.csv"))?;
+        let curve = if curves.iter().any(|c| c.run_dir == job.run_dir) {
+            let rows = read_metrics(&job.run_dir.join("metrics.csv"))?;
             let mut csv = String::from("episode,reward,age,power\n");
             for r in &rows {
                 csv.push_str(&format!("{},{},{},{}\n", r[0], r[1], r[2], r[3]));
@@ -261,25 +233,24 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
         } else {
             None
         };
-        let num = |k: &str| o[k].as_u64().unwrap_or(0);
         entries.push(Entry {
             name: name.clone(),
             deployment: d,
             uavs,
             devices,
             lambda,
-            scenario_hash: crate::dqn_policy::hash_hex(file.deployment.scenario_hash()),
+            scenario_hash: crate::dqn_policy::hash_hex(dep.scenario_hash()),
             blob: format!("{name}.bin"),
             scheme: outcome.agreement.scheme.to_string(),
             weights: format!("{name}.f32.bin"),
             curve,
             training: Training {
-                episodes: num("episodes"),
-                slots: num("slots"),
-                learn_steps: num("learn_steps"),
-                wall_s: o["wall_s"].as_f64().unwrap_or(0.0),
-                best_score: o["best_score"].as_f64(),
-                best_slot: o["best_slot"].as_u64(),
+                episodes: o.episodes,
+                slots: o.slots,
+                learn_steps: o.learn_steps,
+                wall_s: o.wall_s,
+                best_score: o.best_score,
+                best_slot: o.best_slot,
                 stopped_by_cap: false,
             },
         });
@@ -293,9 +264,9 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
         reproduction: Reproduction {
             command_line: serde_json::from_value(doc["command_line"].clone()).unwrap_or_default(),
             version: doc["version"].as_str().unwrap_or("").into(),
-            fidelity,
+            fidelity: fidelity.name().into(),
             seed,
-            plan,
+            plan: recorded,
         },
         policies: entries,
     };
@@ -307,39 +278,6 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
         out: out.to_path_buf(),
         policies: manifest.policies.len(),
         bytes,
-    })
-}
-
-/// The reproduction's export settings (as its step 5 uses them), from its plan.
-fn export_settings(
-    plan: &Value,
-    seed: u64,
-    reference: export::Reference,
-) -> Result<ExportSettings> {
-    let u = |k: &str| -> Result<u32> {
-        plan[k]
-            .as_u64()
-            .map(|v| v as u32)
-            .with_context(|| format!("results.json: no `plan.{k}`"))
-    };
-    Ok(ExportSettings {
-        calib_episodes: u("calib_episodes")?,
-        calib_epsilon: export::DEFAULT_CALIB_EPSILON,
-        calib_starts: plan["starts"]
-            .as_str()
-            .and_then(policy_core::Starts::from_name)
-            .context("results.json: bad `plan.starts`")?,
-        eval_episodes: u("agreement_episodes")?,
-        mission_episodes: u("agreement_missions")?,
-        mission_slots: u("mission_slots")?,
-        scheme: plan["scheme"]
-            .as_str()
-            .and_then(|n| crate::quant::Scheme::parse(n).ok())
-            .context("results.json: bad `plan.scheme`")?,
-        reference,
-        lambda: 0.0,
-        seed,
-        rust: false,
     })
 }
 
@@ -410,8 +348,7 @@ impl Pretrained {
                 host_common::fsio::MAX_BLOB_BYTES,
                 "model blob",
             )?;
-            policy_core::blob::Blob::parse(&bytes)
-                .and_then(|b| b.check_fingerprint(&dep.fingerprint()))
+            policy_core::policy::QNetPolicy::from_blob(&bytes, dep)
                 .map_err(|err| anyhow::anyhow!("{}: {err}", blob.display()))?;
         }
         Ok(())
@@ -494,27 +431,12 @@ impl Pretrained {
         Ok(rows)
     }
 
-    /// Refuses a plan other than the one the policies were trained under (compared as
-    /// `results.json` writes plans, less `jobs`, the cores of the machine).
-    pub fn check_plan(&self, plan: &super::Plan, seed: u64) -> Result<()> {
-        let strip = |v: &Value| {
-            let mut v = v.clone();
-            if let Some(o) = v.as_object_mut() {
-                o.remove("jobs");
-            }
-            v
-        };
-        let ours = strip(&serde_json::to_value(plan)?);
-        let theirs = strip(&self.manifest.reproduction.plan);
+    /// Refuses a plan other than the one the policies were trained under
+    /// ([`plan_differences`]) or another seed.
+    pub fn check_plan(&self, plan: &Plan, seed: u64) -> Result<()> {
         let r = &self.manifest.reproduction;
-        if seed != r.seed || ours != theirs {
-            let diff: Vec<String> = ours
-                .as_object()
-                .into_iter()
-                .flatten()
-                .filter(|(k, v)| theirs.get(k.as_str()) != Some(v))
-                .map(|(k, _)| k.clone())
-                .collect();
+        let diff = plan_differences(plan, &r.plan)?;
+        if seed != r.seed || !diff.is_empty() {
             bail!(
                 "{} holds the policies of `{}` ({} fidelity, seed {}); this run asks for another plan (differs in: {}{}); run `reproduce --pretrained` with that reproduction's flags, or train (drop --pretrained)",
                 self.dir.display(),
