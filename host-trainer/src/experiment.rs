@@ -61,6 +61,20 @@ pub struct Job {
     pub scenario_path: PathBuf,
     /// Run folder.
     pub run_dir: PathBuf,
+    /// Train on recharge missions of this many slots instead of paper episodes (`None`:
+    /// paper episodes).
+    pub mission_slots: Option<u32>,
+}
+
+impl Job {
+    /// Run name: [`run_name`], with `_m{T}` for a run trained on missions of `T` slots.
+    pub fn name(&self) -> String {
+        let base = run_name(self.deployment, self.uavs, self.devices, self.lambda);
+        match self.mission_slots {
+            Some(t) => format!("{base}_m{t}"),
+            None => base,
+        }
+    }
 }
 
 /// `0.5` as `0p5`, for folder names.
@@ -81,10 +95,38 @@ pub fn jobs_of(scenarios: &[Scenario], lambdas: &[f32], root: &Path) -> Vec<Job>
                 lambda,
                 scenario_path: s.path.clone(),
                 run_dir: root.join(run_name(s.deployment, s.uavs, s.devices, lambda)),
+                mission_slots: None,
             });
         }
     }
     jobs
+}
+
+/// The jobs that train on recharge missions of `mission_slots` slots: one per scenario of
+/// `scenarios` at `lambda`, run folders `root/d{d}_u{U}_k{K}_l{lambda}_m{T}`.
+pub fn mission_jobs(
+    scenarios: &[(usize, &Scenario)],
+    lambda: f32,
+    mission_slots: u32,
+    root: &Path,
+) -> Vec<Job> {
+    scenarios
+        .iter()
+        .map(|&(i, s)| {
+            let mut j = Job {
+                scenario: i,
+                deployment: s.deployment,
+                uavs: s.uavs,
+                devices: s.devices,
+                lambda,
+                scenario_path: s.path.clone(),
+                run_dir: PathBuf::new(),
+                mission_slots: Some(mission_slots),
+            };
+            j.run_dir = root.join(j.name());
+            j
+        })
+        .collect()
 }
 
 /// `d{d}_u{U}_k{K}_l{lambda}`.
@@ -114,6 +156,9 @@ pub struct TrainRecord {
     pub lambda: f32,
     /// Run folder.
     pub run_dir: String,
+    /// Mission length it trained on (`None`: paper episodes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mission_slots: Option<u32>,
     /// Whether an existing finished run was reused (`--reuse`).
     pub reused: bool,
     /// Whether an unfinished run was resumed (`--reuse`).
@@ -308,7 +353,7 @@ impl Runner {
         active: &Mutex<Vec<(ProgressBar, PathBuf, f32)>>,
     ) -> Result<TrainRecord> {
         let slots = self.budget_slots();
-        let name = run_name(job.deployment, job.uavs, job.devices, job.lambda);
+        let name = job.name();
         let record = |outcome: Option<RunOutcome>, reused: bool, resumed: bool| {
             let stopped_by_cap = self.template.budget.slots.is_some()
                 && outcome.as_ref().is_some_and(|r| r.slots < slots);
@@ -318,6 +363,7 @@ impl Runner {
                 devices: job.devices,
                 lambda: job.lambda,
                 run_dir: job.run_dir.display().to_string(),
+                mission_slots: job.mission_slots,
                 reused,
                 resumed,
                 outcome,
@@ -370,6 +416,7 @@ impl Runner {
             budget,
             seed: if resume { None } else { self.template.seed },
             resume,
+            mission_slots: job.mission_slots.or(self.template.mission_slots),
             quiet: true,
             ..self.template.clone()
         };

@@ -21,8 +21,94 @@
 //! the seed, and so are Tour and GA).
 
 use anyhow::{bail, Result};
-use policy_core::policy::{step_slot, Greedy, NearestNeighbour, Policy, Tour};
+use policy_core::policy::{step_slot, Greedy, NearestNeighbour, Policy, Scores, Tour};
 use policy_core::{Action, ActionMask, EpisodeMode, World};
+
+/// Tour's scores with the static part tabulated: `g * w_l` per cluster and
+/// `lambda * P_l(cell) / K` per cell and cluster, each computed as [`Tour`]'s own
+/// [`policy_core::policy::WorldScores`] computes it, so every score is the same to the bit. The
+/// rollout simulates Tour thousands of times per decision; the table makes its scoring a
+/// multiply and a subtraction.
+#[derive(Clone, Debug, Default)]
+struct TourTable {
+    /// Grid side.
+    n: usize,
+    /// Clusters.
+    l: usize,
+    /// `g * w_l`.
+    gain_weight: Vec<f32>,
+    /// `lambda * P_l(cell) / K` at `(y * n + x) * l + l`.
+    power_term: Vec<f32>,
+}
+
+impl TourTable {
+    fn of(tour: &Tour, world: &World) -> TourTable {
+        let w = tour.world_scores(world);
+        let n = usize::from(world.config().grid_n);
+        let l = world.n_clusters();
+        let gain_weight = (0..l).map(|c| w.age_gain * world.cluster_weight(c)).collect();
+        let mut power_term = Vec::with_capacity(n * n * l);
+        for y in 0..n {
+            for x in 0..n {
+                let p = world.cell_offset_m([x as u8, y as u8]);
+                for c in 0..l {
+                    power_term.push(w.lambda * world.cluster_power_at_mw(c, p) * w.inv_k);
+                }
+            }
+        }
+        TourTable {
+            n,
+            l,
+            gain_weight,
+            power_term,
+        }
+    }
+}
+
+impl TourTable {
+    /// Whether the table was made on `world`'s grid and clusters (false before a reset).
+    fn fits(&self, world: &World) -> bool {
+        self.l == world.n_clusters()
+            && self.n == usize::from(world.config().grid_n)
+            && self.power_term.len() == self.n * self.n * self.l
+            && self.l > 0
+    }
+}
+
+impl Scores for TourTable {
+    type From = usize;
+
+    fn from(&self, _world: &World, cell: [u8; 2]) -> usize {
+        (usize::from(cell[1]) * self.n + usize::from(cell[0])) * self.l
+    }
+
+    fn score(&self, world: &World, l: usize, at: usize) -> f32 {
+        match (self.gain_weight.get(l), self.power_term.get(at + l)) {
+            (Some(gw), Some(pt)) => gw * f32::from(world.cluster_age(l)) - pt,
+            _ => f32::NEG_INFINITY,
+        }
+    }
+}
+
+/// [`Tour`] deciding from a [`TourTable`].
+struct Tabled<'a> {
+    tour: &'a mut Tour,
+    table: &'a TourTable,
+}
+
+impl Policy for Tabled<'_> {
+    fn name(&self) -> &'static str {
+        "tour"
+    }
+
+    fn reset(&mut self, world: &World, seed: u64) {
+        self.tour.reset(world, seed);
+    }
+
+    fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action {
+        self.tour.decide_scored(world, u, mask, self.table)
+    }
+}
 
 /// Default look-ahead in slots (a paper episode from a random start has about 19 slots).
 pub const DEFAULT_HORIZON: u32 = 30;
@@ -58,6 +144,37 @@ impl Base {
             Base::Nn(p) => p,
         }
     }
+
+    /// The base policy for the simulations: Tour scores from `table` (the same decisions).
+    fn simulated<'a>(&'a mut self, table: &'a TourTable, world: &World) -> Simulated<'a> {
+        let fits = table.fits(world);
+        match self {
+            Base::Tour(tour) => {
+                if fits {
+                    Simulated::Tabled(Tabled { tour, table })
+                } else {
+                    Simulated::Plain(tour)
+                }
+            }
+            Base::Ga(p) => Simulated::Plain(p),
+            Base::Nn(p) => Simulated::Plain(p),
+        }
+    }
+}
+
+/// A base policy as the simulations run it.
+enum Simulated<'a> {
+    Tabled(Tabled<'a>),
+    Plain(&'a mut dyn Policy),
+}
+
+impl Simulated<'_> {
+    fn policy(&mut self) -> &mut dyn Policy {
+        match self {
+            Simulated::Tabled(t) => t,
+            Simulated::Plain(p) => *p,
+        }
+    }
 }
 
 /// The rollout policy.
@@ -65,6 +182,9 @@ impl Base {
 pub struct Rollout {
     base: Base,
     horizon: u32,
+    /// Tour's static scores on the world of the last reset (empty before one, or with
+    /// another base).
+    table: TourTable,
 }
 
 impl Rollout {
@@ -73,6 +193,7 @@ impl Rollout {
         Self {
             base,
             horizon: horizon.max(1),
+            table: TourTable::default(),
         }
     }
 
@@ -80,6 +201,7 @@ impl Rollout {
     fn cost(&self, world: &World, u: usize, a: Action, mask: &ActionMask) -> f64 {
         let mut w = world.clone();
         let mut base = self.base.clone();
+        let mut base = base.simulated(&self.table, world);
         let paper = w.mode() == EpisodeMode::Paper;
         if let EpisodeMode::Mission { slots } = w.mode() {
             // The horizon, or the mission's own end if that comes first.
@@ -119,6 +241,9 @@ impl Policy for Rollout {
 
     fn reset(&mut self, world: &World, seed: u64) {
         self.base.policy().reset(world, seed);
+        if let Base::Tour(t) = &self.base {
+            self.table = TourTable::of(t, world);
+        }
     }
 
     fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action {
@@ -177,6 +302,66 @@ mod tests {
             roll_cost <= tour_cost,
             "rollout {roll_cost:.3} vs Tour {tour_cost:.3} over 30 episodes"
         );
+    }
+
+    /// The table gives Tour's decisions to the bit: along Tour's own missions on the paper
+    /// preset at several lambdas, every UAV's action from the table equals `Tour::decide`'s,
+    /// and a rollout whose table is dropped (the closed-form path) flies the same missions.
+    #[test]
+    fn the_tour_table_changes_no_decision() {
+        let dep = generate(ScenarioConfig::paper(), "paper", 1, 2).unwrap().deployment;
+        for lambda in [0.0f32, 5.0, 25.0, 100.0] {
+            let mut world = World::new(&dep, EpisodeMode::Mission { slots: 300 }).unwrap();
+            world.set_lambda(lambda);
+            world.set_starts(Starts::Random);
+            for seed in 0..3 {
+                world.reset(seed);
+                let mut tour = Tour::new(lambda);
+                tour.reset(&world, seed);
+                let table = TourTable::of(&tour, &world);
+                assert!(table.fits(&world));
+                let mut shadow = tour.clone();
+                let mut decisions = 0;
+                while !world.is_done() {
+                    for u in 0..world.n_uavs() {
+                        if world.needs_decision(u) {
+                            let mask = world.mask(u);
+                            let a = tour.decide(&world, u, &mask);
+                            let b = shadow.decide_scored(&world, u, &mask, &table);
+                            assert_eq!(a, b, "λ = {lambda}, seed {seed}, slot {}", world.slot());
+                            let _ = world.act_with_mask(u, a, &mask);
+                            decisions += 1;
+                        }
+                    }
+                    world.end_slot();
+                }
+                assert!(decisions > 300, "{decisions} decisions");
+            }
+            // The rollout with and without the table, over short missions.
+            let mut with = Rollout::new(Base::Tour(Tour::new(lambda)), 5);
+            let mut without = with.clone();
+            let mut m = [Metrics::new(), Metrics::new()];
+            let mut w2 = World::new(&dep, EpisodeMode::Mission { slots: 40 }).unwrap();
+            w2.set_lambda(lambda);
+            w2.set_starts(Starts::Random);
+            run_episode(&mut w2, &mut with, 7, &mut m[0]);
+            w2.reset(7);
+            without.reset(&w2, 7);
+            without.table = TourTable::default();
+            loop {
+                let r = step_slot(&mut w2, &mut without);
+                m[1].record(&r);
+                if r.done {
+                    break;
+                }
+            }
+            m[1].end_episode();
+            assert_eq!(m[0].ergodic_age().to_bits(), m[1].ergodic_age().to_bits());
+            assert_eq!(
+                m[0].ergodic_power_mw().to_bits(),
+                m[1].ergodic_power_mw().to_bits()
+            );
+        }
     }
 
     #[test]

@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::experiment::{outcome_of_run_dir, run_name, Job, Runner, TrainRecord};
+use crate::experiment::{outcome_of_run_dir, Job, Runner, TrainRecord};
 use crate::training::{self, RunBudget, TrainOptions};
 use host_common::fsio::write_atomic;
 
@@ -115,7 +115,7 @@ impl Task {
         }
         Ok(Task {
             index,
-            name: run_name(job.deployment, job.uavs, job.devices, job.lambda),
+            name: job.name(),
             scenario: absolute(&job.scenario_path)?,
             lambda: job.lambda,
             run_dir: absolute(&job.run_dir)?,
@@ -123,7 +123,7 @@ impl Task {
             seed: t.seed,
             hidden: t.hidden.clone(),
             dqn_config: t.dqn_config.as_deref().map(absolute).transpose()?,
-            mission_slots: t.mission_slots,
+            mission_slots: job.mission_slots.or(t.mission_slots),
             starts: t.starts.name().to_string(),
             eval_every: t.eval_every,
             eval_episodes: t.eval_episodes,
@@ -474,6 +474,7 @@ pub fn train_all(runner: &Runner, jobs: &[Job], out: &Path, o: &SlurmOptions) ->
                 devices: job.devices,
                 lambda: job.lambda,
                 run_dir: job.run_dir.display().to_string(),
+                mission_slots: job.mission_slots,
                 reused: false,
                 resumed: false,
                 outcome: outcome_of_run_dir(&job.run_dir),

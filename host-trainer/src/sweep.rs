@@ -209,7 +209,7 @@ pub fn run(o: &SweepOptions) -> Result<SweepOutcome> {
             starts: o.starts,
             stream: Stream::Test,
         };
-        let name = experiment::run_name(job.deployment, job.uavs, job.devices, job.lambda);
+        let name = job.name();
         let mut results = runner.evaluate(&sc.file.deployment, &specs_of(job), &settings, &name)?;
         let dqn = results.remove(0);
         let mut p = PointResult {

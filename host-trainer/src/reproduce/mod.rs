@@ -154,6 +154,11 @@ pub struct Plan {
     pub heldout_episodes: u32,
     /// Mission length of the recharge missions (slots).
     pub mission_slots: u32,
+    /// The flight policies (exported, and flown in the recharge missions) train on recharge
+    /// missions of this many slots, one per deployment of the base variant at
+    /// `export_lambda`, beside the paper-trained runs of the figures (`None`: fly the
+    /// paper-trained policy).
+    pub flight_mission_slots: Option<u32>,
     /// Calibration episodes of the integer export.
     pub calib_episodes: u32,
     /// Episodes of the integer-vs-float agreement check.
@@ -266,7 +271,12 @@ impl Plan {
             Fidelity::Quick => 5,
             Fidelity::Default | Fidelity::Full => 20,
         };
-        let runs = variants.len() * lambdas.len() * deployments as usize;
+        let flight_mission_slots = Some(match f {
+            Fidelity::Test => 100,
+            _ => 200,
+        });
+        let runs = variants.len() * lambdas.len() * deployments as usize
+            + flight_mission_slots.map_or(0, |_| deployments as usize);
         let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         let jobs = jobs.unwrap_or(cores).clamp(1, runs.max(1));
         Plan {
@@ -279,6 +289,7 @@ impl Plan {
             heldout_every: every,
             heldout_episodes: heldout,
             mission_slots: mission,
+            flight_mission_slots,
             calib_episodes: calib,
             agreement_episodes: agree,
             agreement_missions: missions.min(5),
@@ -316,9 +327,37 @@ impl Plan {
         }
     }
 
-    /// Training runs.
+    /// Training runs: the paper-trained ones and the flight policies.
     pub fn runs(&self) -> usize {
+        self.paper_runs() + self.flight_runs()
+    }
+
+    /// Paper-trained runs: every variant, `lambda` and deployment.
+    pub fn paper_runs(&self) -> usize {
         self.variants.len() * self.lambdas.len() * self.deployments as usize
+    }
+
+    /// Mission-trained flight policies: one per deployment of the base variant.
+    pub fn flight_runs(&self) -> usize {
+        self.flight_mission_slots
+            .map_or(0, |_| self.deployments as usize)
+    }
+
+    /// The training jobs of this plan on `scenarios` (as [`make_scenarios`] orders them), run
+    /// folders under `root`: the paper-trained ones (one per point, in the points' order), and
+    /// the flight policies (one per deployment of the base variant).
+    pub fn jobs(&self, scenarios: &[Scenario], root: &Path) -> (Vec<Job>, Vec<Job>) {
+        let paper = experiment::jobs_of(scenarios, &self.lambdas, root);
+        let base: Vec<(usize, &Scenario)> = scenarios
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| (s.uavs, s.devices) == self.variants[0])
+            .collect();
+        let flight = match self.flight_mission_slots {
+            Some(t) => experiment::mission_jobs(&base, self.export_lambda, t, root),
+            None => Vec::new(),
+        };
+        (paper, flight)
     }
 
     /// Expected wall-clock time in seconds: rounds of `jobs` parallel runs at
@@ -357,6 +396,10 @@ impl Plan {
 /// Results of the integer blob's missions and their references.
 #[derive(Clone, Debug, Serialize)]
 pub struct MissionResults {
+    /// Deployment; `None` when pooled.
+    pub deployment: Option<u32>,
+    /// Deployments the results rest on.
+    pub deployments: u32,
     /// Mission length (slots).
     pub mission_slots: u32,
     /// Missions per policy (test episodes `0..missions`).
@@ -369,6 +412,43 @@ pub struct MissionResults {
     pub results: Vec<PolicyResult>,
     /// The integer policy against each other policy, paired over the missions.
     pub comparisons: Vec<Comparison>,
+}
+
+impl MissionResults {
+    /// The missions of every deployment pooled (`None` for fewer than two): each policy flown
+    /// on all of them (the rollout reference, flown on deployment 0 only, drops out), the
+    /// integer blobs against each other policy paired over all missions.
+    pub fn pooled(parts: &[MissionResults]) -> Result<Option<MissionResults>> {
+        let Some(first) = parts.first() else {
+            return Ok(None);
+        };
+        if parts.len() < 2 {
+            return Ok(None);
+        }
+        let mut results = Vec::new();
+        for r in &first.results {
+            let group: Vec<PolicyResult> = parts
+                .iter()
+                .filter_map(|m| m.results.iter().find(|x| x.policy == r.policy).cloned())
+                .collect();
+            if group.len() == parts.len() {
+                results.extend(PolicyResult::pool(&group));
+            }
+        }
+        let mut comparisons = Vec::new();
+        if let Some(int) = results.first() {
+            for other in results.iter().skip(1) {
+                comparisons.push(Comparison::of(int, other).map_err(anyhow::Error::msg)?);
+            }
+        }
+        Ok(Some(MissionResults {
+            deployment: None,
+            deployments: parts.len() as u32,
+            results,
+            comparisons,
+            ..first.clone()
+        }))
+    }
 }
 
 /// One trajectory panel of Fig. 2.
@@ -549,9 +629,10 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     ctx.log(base.summary());
     times.scenario_s = t.elapsed().as_secs_f64();
 
-    let jobs = experiment::jobs_of(&scenarios, &plan.lambdas, &o.out.join("runs"));
+    let (jobs, flight_jobs) = plan.jobs(&scenarios, &o.out.join("runs"));
+    let all_jobs: Vec<Job> = jobs.iter().chain(&flight_jobs).cloned().collect();
     if let Some(p) = &pretrained {
-        p.check_jobs(&jobs, &scenarios)?;
+        p.check_jobs(&all_jobs, &scenarios)?;
     }
 
     // 2. Baselines at every lambda, for every deployment and variant.
@@ -565,14 +646,14 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     let (training, policies, curves) = if let Some(p) = &pretrained {
         ctx.step(format!(
             "{} pretrained policies from {} (no training)",
-            jobs.len(),
+            all_jobs.len(),
             p.dir.display()
         ));
-        let training = jobs
+        let training = all_jobs
             .iter()
             .map(|j| p.record(j))
             .collect::<Result<Vec<_>>>()?;
-        let policies = jobs
+        let policies = all_jobs
             .iter()
             .map(|j| p.weights(j))
             .collect::<Result<Vec<_>>>()?;
@@ -588,7 +669,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
             plan.jobs
         ));
         let gathered =
-            experiment::train_with(&ctx.runner, &o.executor, &jobs, &o.out.join("runs"))?;
+            experiment::train_with(&ctx.runner, &o.executor, &all_jobs, &o.out.join("runs"))?;
         if gathered.in_flight {
             ctx.steps.finish_and_clear();
             ctx.log(format!(
@@ -605,7 +686,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         }
         let training: Vec<experiment::TrainRecord> =
             gathered.records.into_iter().flatten().collect();
-        let policies = jobs.iter().map(|j| j.run_dir.clone()).collect();
+        let policies = all_jobs.iter().map(|j| j.run_dir.clone()).collect();
         let curves = curve_jobs(&plan, &jobs)
             .into_iter()
             .map(|j| Ok((j.lambda, read_metrics(&j.run_dir.join("metrics.csv"))?)))
@@ -613,11 +694,13 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         (training, policies, curves)
     };
     times.training_s = t.elapsed().as_secs_f64();
+    let policies: Vec<PathBuf> = policies;
+    let (policies, flight_policies) = policies.split_at(jobs.len());
 
     // 4. Each DQN on the baselines' episodes; the pooled points.
     ctx.step("evaluating each DQN on the baselines' episodes");
     let t = Instant::now();
-    evaluate_dqns(&ctx, &jobs, &policies, &scenarios, &mut points)?;
+    evaluate_dqns(&ctx, &jobs, policies, &scenarios, &mut points)?;
     let pooled = PointResult::pooled(&points)?;
     times.dqn_eval_s = t.elapsed().as_secs_f64();
     let base_points: Vec<&PointResult> = pooled
@@ -632,35 +715,63 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         ));
     }
 
-    // 5. Integer export of deployment 0's lambda = 25 policy.
+    // 5. Integer export of each deployment's flight policy (deployment 0's into the report).
     ctx.step(format!(
-        "integer export of the λ = {} policy",
+        "integer export of the λ = {} flight policies",
         plan.export_lambda
     ));
     let t = Instant::now();
-    let export_index = jobs
-        .iter()
-        .position(|j| {
-            j.deployment == 0
-                && (j.uavs, j.devices) == plan.variants[0]
-                && j.lambda == plan.export_lambda
-        })
-        .context("no export point among the runs")?;
-    let export_run = policies[export_index].clone();
-    let exported = export_policy(&ctx, base, &export_run)?;
-    if let Some(p) = &pretrained {
-        check_shipped_blob(&ctx, p, &jobs[export_index], &exported)?;
+    let paper_index = |d: u32| {
+        jobs.iter()
+            .position(|j| {
+                j.deployment == d
+                    && (j.uavs, j.devices) == plan.variants[0]
+                    && j.lambda == plan.export_lambda
+            })
+            .with_context(|| format!("no λ = {} run of deployment {d}", plan.export_lambda))
+    };
+    let export_run = policies[paper_index(0)?].clone();
+    let mut flights = Vec::new();
+    for d in 0..plan.deployments {
+        let paper = policies[paper_index(d)?].clone();
+        let (job, run) = match flight_jobs.iter().position(|j| j.deployment == d) {
+            Some(i) => (&flight_jobs[i], flight_policies[i].clone()),
+            None if plan.flight_mission_slots.is_none() => {
+                let i = paper_index(d)?;
+                (&jobs[i], policies[i].clone())
+            }
+            None => bail!("no flight policy of deployment {d}"),
+        };
+        let sc = &scenarios[job.scenario];
+        let exported = export_policy(&ctx, &sc.file, &run, d)?;
+        if let Some(p) = &pretrained {
+            check_shipped_blob(&ctx, p, job, &exported)?;
+        }
+        flights.push(Flight {
+            deployment: d,
+            scenario: job.scenario,
+            exported,
+            paper: plan.flight_mission_slots.map(|_| paper),
+        });
     }
     times.export_s = t.elapsed().as_secs_f64();
 
-    // 6. The integer blob's missions (as firmware-sim flies them), with the f32 blob and the
-    // baselines.
+    // 6. Each deployment's integer blob in missions (as firmware-sim flies it), with its f32
+    // blob, the paper-trained policy and the baselines; pooled over the deployments.
     ctx.step(format!(
-        "{} recharge missions of T = {} slots per policy",
+        "{} recharge missions of T = {} slots per policy and deployment",
         plan.missions, plan.mission_slots
     ));
     let t = Instant::now();
-    let mission = missions(&ctx, base, &exported)?;
+    let per_deployment = flights
+        .iter()
+        .map(|f| missions(&ctx, &scenarios[f.scenario].file, f))
+        .collect::<Result<Vec<_>>>()?;
+    let mission_pooled = MissionResults::pooled(&per_deployment)?;
+    let exported = flights.swap_remove(0).exported;
+    let mut per_deployment = per_deployment.into_iter();
+    let mission = per_deployment.next().context("no missions")?;
+    let mission_others: Vec<MissionResults> = per_deployment.collect();
     times.mission_s = t.elapsed().as_secs_f64();
 
     // 7. Figures.
@@ -698,6 +809,8 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         pooled: &pooled,
         export: &exported,
         mission: &mission,
+        mission_others: &mission_others,
+        mission_pooled: mission_pooled.as_ref(),
         trajectories: &traj,
         claims: &claims,
         timings_s: &times,
@@ -767,31 +880,44 @@ fn plan_of(o: &ReproduceOptions, base_cfg: &policy_core::ScenarioConfig) -> Resu
 }
 
 /// Prints the plan and its expected time (s), before anything runs; returns that time.
+/// `" + N flight policies on T-slot missions"`, or nothing without them.
+fn flight_note(plan: &Plan) -> String {
+    plan.flight_mission_slots.map_or(String::new(), |t| {
+        format!(
+            " + {} flight policies (λ = {}) on {t}-slot missions",
+            plan.flight_runs(),
+            plan.export_lambda
+        )
+    })
+}
+
 fn announce(o: &ReproduceOptions, plan: &Plan) -> f64 {
     if let Some(dir) = &o.pretrained {
         let expected = plan.expected_evaluation_s();
         eprintln!(
-            "reproduce ({} run) from the pretrained policies in {}: paper preset, seed {}, {} lambda x {} scenario variant(s) x {} deployment(s) = {} DQNs, no training; expect about {:.0} min on 2 cores",
+            "reproduce ({} run) from the pretrained policies in {}: paper preset, seed {}, {} lambda x {} scenario variant(s) x {} deployment(s) = {} DQNs{}, no training; expect about {:.0} min on 2 cores",
             plan.fidelity.name(),
             dir.display(),
             o.seed,
             plan.lambdas.len(),
             plan.variants.len(),
             plan.deployments,
-            plan.runs(),
+            plan.paper_runs(),
+            flight_note(plan),
             (expected / 60.0).ceil(),
         );
         return expected;
     }
     let expected = plan.expected_s();
     eprintln!(
-        "reproduce ({} run): paper preset, seed {}, {} lambda x {} scenario variant(s) x {} deployment(s) = {} DQN runs of {} slots, {} at a time; expect about {:.0} min on 2 cores (estimated at {:.0} training slots/s per core)",
+        "reproduce ({} run): paper preset, seed {}, {} lambda x {} scenario variant(s) x {} deployment(s) = {} DQN runs{}, of {} slots, {} at a time; expect about {:.0} min on 2 cores (estimated at {:.0} training slots/s per core)",
         plan.fidelity.name(),
         o.seed,
         plan.lambdas.len(),
         plan.variants.len(),
         plan.deployments,
-        plan.runs(),
+        plan.paper_runs(),
+        flight_note(plan),
         plan.train_slots,
         plan.jobs,
         (expected / 60.0).ceil(),
@@ -1035,22 +1161,43 @@ fn check_shipped_blob(
     Ok(())
 }
 
-/// Step 5: the integer export of the export lambda's policy (a run folder or weights).
-fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile, export_run: &Path) -> Result<ExportOutcome> {
+/// One deployment's flight policy after step 5.
+struct Flight {
+    /// Deployment index.
+    deployment: u32,
+    /// Index of its scenario.
+    scenario: usize,
+    /// Its integer export.
+    exported: ExportOutcome,
+    /// The paper-trained policy of the same deployment and `lambda`, flown beside it (`None`
+    /// when the flight policy is that policy).
+    paper: Option<PathBuf>,
+}
+
+/// Step 5: the integer export of deployment `d`'s flight policy (a run folder or weights),
+/// `policy_l{λ}.bin` for deployment 0 and `policy_l{λ}_d{d}.bin` for the others.
+fn export_policy(
+    ctx: &Ctx<'_>,
+    scenario: &ScenarioFile,
+    export_run: &Path,
+    d: u32,
+) -> Result<ExportOutcome> {
     let (o, plan) = (ctx.o, ctx.plan);
-    let blob_path = o.out.join(format!(
-        "policy_l{}.bin",
-        experiment::lambda_tag(plan.export_lambda)
-    ));
+    let tag = experiment::lambda_tag(plan.export_lambda);
+    let blob_path = o.out.join(if d == 0 {
+        format!("policy_l{tag}.bin")
+    } else {
+        format!("policy_l{tag}_d{d}.bin")
+    });
     let exported: ExportOutcome = export::export(
         export_run,
-        &base.deployment,
+        &scenario.deployment,
         &blob_path,
         &plan.export_settings(o.seed, plan.export_lambda, export::Reference::Grid),
     )?;
     let a = &exported.agreement;
     ctx.log(format!(
-        "  {} blob {} bytes; {:.2}% of {} test decisions and {:.2}% of {} mission decisions agree with the f32 reference; mission age {:.3} vs {:.3}, power {:.4} vs {:.4} mW",
+        "  deployment {d}: {} blob {} bytes; {:.2}% of {} test decisions and {:.2}% of {} mission decisions agree with the f32 reference; mission age {:.3} vs {:.3}, power {:.4} vs {:.4} mW",
         a.scheme,
         exported.blob_len,
         100.0 * a.test.agreement,
@@ -1067,18 +1214,19 @@ fn export_policy(ctx: &Ctx<'_>, base: &ScenarioFile, export_run: &Path) -> Resul
 
 /// Step 6: `plan.missions` recharge missions of the integer blob (as `firmware-sim run --model`
 /// flies each), of the f32 blob and of each baseline, on the same test episodes.
-fn missions(
-    ctx: &Ctx<'_>,
-    base: &ScenarioFile,
-    exported: &ExportOutcome,
-) -> Result<MissionResults> {
+fn missions(ctx: &Ctx<'_>, base: &ScenarioFile, flight: &Flight) -> Result<MissionResults> {
     let (o, plan) = (ctx.o, ctx.plan);
+    let exported = &flight.exported;
     let settings = ctx.settings(plan.export_lambda, plan.missions, Some(plan.mission_slots));
     let mut specs = vec![
         PolicySpec::Blob(exported.blob_path.clone()),
         PolicySpec::Blob(exported.f32_blob_path.clone()),
     ];
-    specs.extend(experiment::baseline_specs(true));
+    if let Some(p) = &flight.paper {
+        specs.push(PolicySpec::Dqn(p.clone()));
+    }
+    // The rollout reference on deployment 0 only: it costs more than everything else here.
+    specs.extend(experiment::baseline_specs(flight.deployment == 0));
     // The rollout reference costs more than all the others together: its missions are
     // shared among the threads after the others (the same figures as one thread's).
     let slow = |s: &PolicySpec| matches!(s, PolicySpec::Rollout { .. });
@@ -1122,6 +1270,7 @@ fn missions(
                     format!("dqn-{}", exported.agreement.scheme)
                 }
                 PolicySpec::Blob(_) => "dqn-f32".into(),
+                PolicySpec::Dqn(_) => "dqn-paper".into(),
                 s => s.name(),
             };
             Ok(r)
@@ -1134,6 +1283,8 @@ fn missions(
         }
     }
     Ok(MissionResults {
+        deployment: Some(flight.deployment),
+        deployments: 1,
         mission_slots: plan.mission_slots,
         missions: plan.missions,
         lambda: plan.export_lambda,

@@ -78,6 +78,9 @@ pub struct Entry {
     pub devices: u16,
     /// Reward weight it was trained for.
     pub lambda: f32,
+    /// Mission length it was trained on (a flight policy); absent: paper episodes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mission_slots: Option<u32>,
     /// Scenario hash of its deployment, 8 hex digits.
     pub scenario_hash: String,
     /// The integer blob.
@@ -111,12 +114,18 @@ pub struct Training {
     pub stopped_by_cap: bool,
 }
 
-/// The file stem of a policy: `d{d}_l{λ}` for the base variant, else `d{d}_u{U}_k{K}_l{λ}`.
-pub fn policy_name(d: u32, uavs: u8, devices: u16, lambda: f32, base: (u8, u16)) -> String {
-    if (uavs, devices) == base {
-        format!("d{d}_l{}", experiment::lambda_tag(lambda))
+/// The file stem of a job's policy: `d{d}_l{λ}` for the base variant, else
+/// `d{d}_u{U}_k{K}_l{λ}`; `_m{T}` appended for a flight policy trained on missions of `T`
+/// slots.
+pub fn policy_name(job: &Job, base: (u8, u16)) -> String {
+    let stem = if (job.uavs, job.devices) == base {
+        format!("d{}_l{}", job.deployment, experiment::lambda_tag(job.lambda))
     } else {
-        experiment::run_name(d, uavs, devices, lambda)
+        experiment::run_name(job.deployment, job.uavs, job.devices, job.lambda)
+    };
+    match job.mission_slots {
+        Some(t) => format!("{stem}_m{t}"),
+        None => stem,
     }
 }
 
@@ -182,8 +191,9 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
         );
     }
     let scenarios = load_scenarios(report, &plan)?;
-    let jobs = experiment::jobs_of(&scenarios, &plan.lambdas, &report.join("runs"));
-    let curves: Vec<&Job> = curve_jobs(&plan, &jobs);
+    let (paper, flight) = plan.jobs(&scenarios, &report.join("runs"));
+    let curves: Vec<&Job> = curve_jobs(&plan, &paper);
+    let jobs: Vec<&Job> = paper.iter().chain(&flight).collect();
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
 
     let mut entries = Vec::new();
@@ -196,7 +206,7 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
         .progress_chars("=> "),
     );
-    for job in &jobs {
+    for &job in &jobs {
         let (d, uavs, devices, lambda) = (job.deployment, job.uavs, job.devices, job.lambda);
         let o = experiment::outcome_of_run_dir(&job.run_dir)
             .with_context(|| format!("{} holds no finished training run", job.run_dir.display()))?;
@@ -209,7 +219,7 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
             );
         }
         let dep = &scenarios[job.scenario].file.deployment;
-        let name = policy_name(d, uavs, devices, lambda, base);
+        let name = policy_name(job, base);
         bar.set_message(name.clone());
         let outcome = export::export(
             &job.run_dir,
@@ -239,6 +249,7 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
             uavs,
             devices,
             lambda,
+            mission_slots: job.mission_slots,
             scenario_hash: crate::dqn_policy::hash_hex(dep.scenario_hash()),
             blob: format!("{name}.bin"),
             scheme: outcome.agreement.scheme.to_string(),
@@ -362,15 +373,18 @@ impl Pretrained {
             .find(|e| {
                 (e.deployment, e.uavs, e.devices) == (job.deployment, job.uavs, job.devices)
                     && e.lambda == job.lambda
+                    && e.mission_slots == job.mission_slots
             })
             .with_context(|| {
                 format!(
-                    "{} has no policy for deployment {} (U = {}, K = {}) at λ = {}",
+                    "{} has no policy for deployment {} (U = {}, K = {}) at λ = {}{}",
                     self.dir.display(),
                     job.deployment,
                     job.uavs,
                     job.devices,
-                    job.lambda
+                    job.lambda,
+                    job.mission_slots
+                        .map_or(String::new(), |t| format!(" trained on {t}-slot missions"))
                 )
             })
     }
@@ -390,6 +404,7 @@ impl Pretrained {
             devices: e.devices,
             lambda: e.lambda,
             run_dir: self.dir.join(&e.weights).display().to_string(),
+            mission_slots: e.mission_slots,
             reused: false,
             resumed: false,
             outcome: Some(RunOutcome {

@@ -37,6 +37,10 @@ pub struct Report<'a> {
     pub export: &'a ExportOutcome,
     /// The recharge missions.
     pub mission: &'a MissionResults,
+    /// The other deployments' missions (each with its own flight policy; no rollout).
+    pub mission_others: &'a [MissionResults],
+    /// Every deployment's missions pooled (`None` with one deployment).
+    pub mission_pooled: Option<&'a MissionResults>,
     /// Fig. 2's episode lengths.
     pub trajectories: &'a [TrajectoryStats],
     /// The paper's claims, checked.
@@ -368,10 +372,11 @@ fn md_training(r: &Report<'_>, s: &mut String) {
         let name = if from_folder {
             r.run_dir.clone()
         } else {
-            format!(
-                "runs/{}",
-                run_name(r.deployment, r.uavs, r.devices, r.lambda)
-            )
+            let base = run_name(r.deployment, r.uavs, r.devices, r.lambda);
+            match r.mission_slots {
+                Some(t) => format!("runs/{base}_m{t}"),
+                None => format!("runs/{base}"),
+            }
         };
         match &r.outcome {
             Some(x) => s.push_str(&format!(
@@ -449,7 +454,7 @@ fn md_integer_mission(r: &Report<'_>, s: &mut String) {
 
     // Mission.
     s.push_str(&format!(
-        "## Recharge missions of the flashed policy (firmware-sim equivalent)\n\n{} missions per policy on deployment 0, mission mode, T = {} slots, λ = {}, test episodes 0..{} (base seed {}, random starts): UAVs that run low are flown home by the shield, recharge and take off again; ages carry over. Mission i of the first row (the integer blob) is what `firmware-sim run --model {} --mission-slots {} --lambda {} --seed {} --episode i` reports (same world, policy and loop). Intervals are over missions.\n\n| policy | ergodic age (slots) | power (mW) | reward/mission | slots | kJ/update | recharges per UAV (all missions) |\n|---|---|---|---|---|---|---|\n",
+        "## Recharge missions of the flashed policy (firmware-sim equivalent)\n\n{} missions per policy on deployment 0, mission mode, T = {} slots, λ = {}, test episodes 0..{} (base seed {}, random starts): UAVs that run low are flown home by the shield, recharge and take off again; ages carry over. Mission i of the first row (the integer blob) is what `firmware-sim run --model {} --mission-slots {} --lambda {} --seed {} --episode i` reports (same world, policy and loop). Intervals are over missions.\n\n",
         mission.missions,
         mission.mission_slots,
         mission.lambda,
@@ -460,18 +465,51 @@ fn md_integer_mission(r: &Report<'_>, s: &mut String) {
         mission.lambda,
         mission.seed
     ));
+    if let Some(t) = r.plan.flight_mission_slots {
+        s.push_str(&format!(
+            "The flight policy of each deployment is trained on recharge missions of {t} slots (`runs/d{{d}}_u{{U}}_k{{K}}_l{}_m{t}`), with the shield's reserve; *DQN paper-trained* is the same deployment's λ = {} policy of the paper figures, flown here as its f32 weights.\n\n",
+            experiment::lambda_tag(mission.lambda),
+            mission.lambda
+        ));
+    }
+    md_mission_table(mission, s);
+    if let Some(pooled) = r.mission_pooled {
+        s.push_str(&format!(
+            "\n### Pooled over {} deployments\n\nEach deployment flies its own integer blob (`policy_l{}.bin` for deployment 0, `policy_l{}_d{{d}}.bin` for the others) on the same {} test missions; the mean of the deployments' means, stratified intervals, verdicts paired over all {} missions. The rollout reference flies deployment 0 only, so it is not pooled.\n\n| policy | ergodic age (slots) | power (mW) | age + λ·power | reward/mission | slots | kJ/update | recharges per UAV (all missions) |\n|---|---|---|---|---|---|---|---|\n",
+            pooled.deployments,
+            experiment::lambda_tag(pooled.lambda),
+            experiment::lambda_tag(pooled.lambda),
+            pooled.missions,
+            pooled.missions * pooled.deployments
+        ));
+        md_mission_rows(pooled, s);
+        for m in r.mission_others {
+            s.push_str(&format!(
+                "\n\nDeployment {}:\n\n| policy | ergodic age (slots) | power (mW) | age + λ·power | reward/mission | slots | kJ/update | recharges per UAV (all missions) |\n|---|---|---|---|---|---|---|---|\n",
+                m.deployment.unwrap_or(0)
+            ));
+            md_mission_rows(m, s);
+        }
+    }
+    s.push('\n');
+}
+
+/// A mission table's rows, then the integer blob against each other policy.
+fn md_mission_rows(mission: &MissionResults, s: &mut String) {
     for r in &mission.results {
         let name = match r.policy.as_str() {
             p @ ("dqn-int8" | "dqn-16x8") => {
                 format!("DQN {} (flight controller)", p.trim_start_matches("dqn-"))
             }
             "dqn-f32" => "DQN f32 blob".to_string(),
+            "dqn-paper" => "DQN paper-trained (f32)".to_string(),
             p => display_name(p),
         };
         s.push_str(&format!(
-            "| {name} | {} | {} | {} | {} | {:.3} | {:?} |\n",
+            "| {name} | {} | {} | {:.3} | {} | {} | {:.3} | {:?} |\n",
             pm(r.ergodic_age, r.ci95.ergodic_age, 3),
             pm(r.ergodic_power_mw, r.ci95.ergodic_power_mw, 4),
+            r.ergodic_age + f64::from(mission.lambda) * r.ergodic_power_mw,
             pm(r.reward_per_episode, r.ci95.reward_per_episode, 1),
             r.slots,
             r.energy_per_update_kj,
@@ -488,7 +526,12 @@ fn md_integer_mission(r: &Report<'_>, s: &mut String) {
             c.verdict.word()
         ));
     }
-    s.push('\n');
+}
+
+/// Deployment 0's mission table (with the rollout reference).
+fn md_mission_table(mission: &MissionResults, s: &mut String) {
+    s.push_str("| policy | ergodic age (slots) | power (mW) | age + λ·power | reward/mission | slots | kJ/update | recharges per UAV (all missions) |\n|---|---|---|---|---|---|---|---|\n");
+    md_mission_rows(mission, s);
 }
 
 /// The claims, the figures, the wall times and the configurations.

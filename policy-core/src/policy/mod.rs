@@ -11,7 +11,7 @@ pub use ga::Greedy;
 pub use nearest::NearestNeighbour;
 pub use qnet::{QNetPolicy, QNetwork};
 pub use rw::RandomWalk;
-pub use tour::Tour;
+pub use tour::{Scores, Tour, WorldScores};
 
 use crate::metrics::Metrics;
 use crate::shield::{Action, ActionMask, Move};
@@ -97,10 +97,16 @@ pub(crate) fn best_cluster(
     floor: f32,
 ) -> Option<u8> {
     let mut best: Option<(f32, u8)> = None;
-    for l in 0..usize::from(mask.n_clusters) {
-        if (mask.clusters >> l) & 1 == 0 {
-            continue;
-        }
+    let n = u32::from(mask.n_clusters);
+    let mut free = if n >= 64 {
+        mask.clusters
+    } else {
+        mask.clusters & ((1u64 << n) - 1)
+    };
+    // The free clusters in index order, set bit by set bit.
+    while free != 0 {
+        let l = free.trailing_zeros() as usize;
+        free &= free - 1;
         let s = score(l);
         if s > floor && best.is_none_or(|(bs, _)| s > bs) {
             best = Some((s, l as u8));

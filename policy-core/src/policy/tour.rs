@@ -191,16 +191,66 @@ fn two_opt(order: &mut [u8], dist: &impl Fn(u8, u8) -> u32) {
     }
 }
 
-impl Policy for Tour {
-    fn name(&self) -> &'static str {
-        "tour"
+/// Where Tour's score `g * w_l * A_l - lambda * P_l(cell) / K` comes from: the world's closed
+/// form ([`WorldScores`]), or a caller's table of the same values (the host's rollout reference
+/// simulates Tour thousands of times per decision and tabulates the static part once).
+pub trait Scores {
+    /// A cell, prepared for scoring every cluster from it.
+    type From: Copy;
+    /// Prepares `cell`.
+    fn from(&self, world: &World, cell: [u8; 2]) -> Self::From;
+    /// The score of cluster `l` from `at`, with the world's current ages.
+    fn score(&self, world: &World, l: usize, at: Self::From) -> f32;
+}
+
+/// Tour's scores computed from the world's closed-form power ([`World::cluster_power_at_mw`]).
+#[derive(Clone, Copy, Debug)]
+pub struct WorldScores {
+    /// The age weight `g`.
+    pub age_gain: f32,
+    /// `lambda`.
+    pub lambda: f32,
+    /// `1 / K`.
+    pub inv_k: f32,
+}
+
+impl Scores for WorldScores {
+    type From = [f32; 2];
+
+    fn from(&self, world: &World, cell: [u8; 2]) -> [f32; 2] {
+        world.cell_offset_m(cell)
     }
 
-    fn reset(&mut self, world: &World, _seed: u64) {
-        self.plan(world);
+    fn score(&self, world: &World, l: usize, at: [f32; 2]) -> f32 {
+        self.age_gain * world.cluster_weight(l) * f32::from(world.cluster_age(l))
+            - self.lambda * world.cluster_power_at_mw(l, at) * self.inv_k
+    }
+}
+
+impl Tour {
+    /// The weights of the score: `(g, lambda)`.
+    pub fn weights(&self) -> (f32, f32) {
+        (self.age_gain, self.lambda)
     }
 
-    fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action {
+    /// The scores [`Policy::decide`] uses on `world`.
+    pub fn world_scores(&self, world: &World) -> WorldScores {
+        WorldScores {
+            age_gain: self.age_gain,
+            lambda: self.lambda,
+            inv_k: 1.0 / f32::from(world.config().devices),
+        }
+    }
+
+    /// [`Policy::decide`] with the scores of `scores` (the same action when they are
+    /// [`Tour::world_scores`]' values).
+    pub fn decide_scored<S: Scores>(
+        &mut self,
+        world: &World,
+        u: usize,
+        mask: &ActionMask,
+        scores: &S,
+    ) -> Action {
         let Some(me) = world.uav(u) else {
             return Action::IDLE;
         };
@@ -225,16 +275,14 @@ impl Policy for Tour {
         let moves = mask.moves_plain | mask.moves_sched;
         if !self.circuit {
             // Fly towards the own cluster with the best trade-off seen from here.
-            let inv_k = 1.0 / f32::from(world.config().devices);
+            let here = scores.from(world, me.cell);
             let mut best = f32::NEG_INFINITY;
             for &c in tour.iter() {
                 let l = usize::from(c);
                 if (mask.clusters >> l) & 1 == 0 {
                     continue;
                 }
-                let score =
-                    self.age_gain * world.cluster_weight(l) * f32::from(world.cluster_age(l))
-                        - self.lambda * world.cluster_power_mw(l, me.cell) * inv_k;
+                let score = scores.score(world, l, here);
                 if score > best {
                     best = score;
                     target = world.centroid_cell(l);
@@ -244,20 +292,31 @@ impl Policy for Tour {
         let mv = step_toward(me.cell, target, moves, n).unwrap_or(Move::Hover);
         let next_cell = mv.apply(me.cell, n).unwrap_or(me.cell);
         let schedule = if mask.moves_sched & (1 << mv as u8) != 0 {
-            let inv_k = 1.0 / f32::from(world.config().devices);
-            let (lambda, gain) = (self.lambda, self.age_gain);
-            let floor = if lambda > 0.0 { 0.0 } else { f32::NEG_INFINITY };
-            best_cluster(
-                mask,
-                |l| {
-                    gain * world.cluster_weight(l) * f32::from(world.cluster_age(l))
-                        - lambda * world.cluster_power_mw(l, next_cell) * inv_k
-                },
-                floor,
-            )
+            let floor = if self.lambda > 0.0 {
+                0.0
+            } else {
+                f32::NEG_INFINITY
+            };
+            let there = scores.from(world, next_cell);
+            best_cluster(mask, |l| scores.score(world, l, there), floor)
         } else {
             None
         };
         Action { mv, schedule }
+    }
+}
+
+impl Policy for Tour {
+    fn name(&self) -> &'static str {
+        "tour"
+    }
+
+    fn reset(&mut self, world: &World, _seed: u64) {
+        self.plan(world);
+    }
+
+    fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action {
+        let scores = self.world_scores(world);
+        self.decide_scored(world, u, mask, &scores)
     }
 }

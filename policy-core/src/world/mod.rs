@@ -582,10 +582,21 @@ impl World {
 
     /// Eq. (2) summed over cluster `l`'s devices, for a UAV at `cell`: `sum_k P_k` in mW.
     pub fn cluster_power_mw(&self, l: usize, cell: [u8; 2]) -> f32 {
+        self.cluster_power_at_mw(l, self.cell_offset_m(cell))
+    }
+
+    /// The offset (m) of `cell`'s centre from the grid's centre, the point
+    /// [`World::cluster_power_at_mw`] takes.
+    pub fn cell_offset_m(&self, cell: [u8; 2]) -> [f32; 2] {
+        grid::cell_offset_m(&self.cfg, cell)
+    }
+
+    /// [`World::cluster_power_mw`] from the point `p` ([`World::cell_offset_m`]), for callers
+    /// that score every cluster from one cell (the same value to the bit).
+    pub fn cluster_power_at_mw(&self, l: usize, p: [f32; 2]) -> f32 {
         let Some(c) = self.clusters.get(l) else {
             return 0.0;
         };
-        let p = grid::cell_offset_m(&self.cfg, cell);
         let (dx, dy) = (p[0] - c.mean[0], p[1] - c.mean[1]);
         let n = f32::from(c.size);
         // sum |u - p_k|^2 = n |u - m|^2 - 2 (u - m) . sum (p_k - m) + sum |p_k - m|^2
