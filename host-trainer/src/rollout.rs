@@ -46,7 +46,9 @@ impl TourTable {
         let w = tour.world_scores(world);
         let n = usize::from(world.config().grid_n);
         let l = world.n_clusters();
-        let gain_weight = (0..l).map(|c| w.age_gain * world.cluster_weight(c)).collect();
+        let gain_weight = (0..l)
+            .map(|c| w.age_gain * world.cluster_weight(c))
+            .collect();
         let mut power_term = Vec::with_capacity(n * n * l);
         for y in 0..n {
             for x in 0..n {
@@ -309,7 +311,9 @@ mod tests {
     /// and a rollout whose table is dropped (the closed-form path) flies the same missions.
     #[test]
     fn the_tour_table_changes_no_decision() {
-        let dep = generate(ScenarioConfig::paper(), "paper", 1, 2).unwrap().deployment;
+        let dep = generate(ScenarioConfig::paper(), "paper", 1, 2)
+            .unwrap()
+            .deployment;
         for lambda in [0.0f32, 5.0, 25.0, 100.0] {
             let mut world = World::new(&dep, EpisodeMode::Mission { slots: 300 }).unwrap();
             world.set_lambda(lambda);

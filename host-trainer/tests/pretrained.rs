@@ -2,7 +2,7 @@
 //! the reproduction generates, and gives again the figures the folder ships. Each DQN point is
 //! evaluated on the same 200 test episodes as in the report and must equal its shipped
 //! ergodic age and power exactly (the same weights, code and episodes); so must the cheap
-//! baselines and the exported policy's recharge missions. The rollout reference, the export's
+//! baselines and every deployment's flight policy in recharge missions. The rollout reference, the export's
 //! agreement check and the figures are `reproduce --pretrained`'s (tests/reproduce.rs checks
 //! that path end to end at test size).
 
@@ -70,7 +70,16 @@ fn shipped_policies_reproduce_the_shipped_figures() {
     let lambdas: Vec<f32> = serde_json::from_value(plan["lambdas"].clone()).unwrap();
     let deployments = plan["deployments"].as_u64().unwrap() as u32;
     let episodes = plan["eval_episodes"].as_u64().unwrap() as u32;
-    assert_eq!(m.policies.len(), lambdas.len() * deployments as usize);
+    let flight_slots = plan["flight_mission_slots"].as_u64().map(|t| t as u32);
+    let flights = if flight_slots.is_some() {
+        deployments as usize
+    } else {
+        0
+    };
+    assert_eq!(
+        m.policies.len(),
+        lambdas.len() * deployments as usize + flights
+    );
 
     // Size: what a clone carries.
     let bytes: u64 = std::fs::read_dir(folder())
@@ -89,7 +98,7 @@ fn shipped_policies_reproduce_the_shipped_figures() {
             let e = m
                 .policies
                 .iter()
-                .find(|e| e.deployment == d && e.lambda == lambda)
+                .find(|e| e.deployment == d && e.lambda == lambda && e.mission_slots.is_none())
                 .unwrap_or_else(|| panic!("no policy for d{d} λ {lambda}"));
             assert_eq!(e.scenario_hash, hash, "{}", e.name);
             assert!(e.name.starts_with(&format!("d{d}_l")), "{}", e.name);
@@ -140,15 +149,27 @@ fn shipped_policies_reproduce_the_shipped_figures() {
                 }
             }
         }
-        // The export point's recharge missions, as firmware-sim flies its blob.
-        if d == 0 {
+        // Each deployment's flight policy in recharge missions, as firmware-sim flies its
+        // blob (deployment 0's in `mission`, the others' in `mission_others`).
+        {
             let lambda = plan["export_lambda"].as_f64().unwrap() as f32;
             let e = m
                 .policies
                 .iter()
-                .find(|e| e.deployment == 0 && e.lambda == lambda)
-                .unwrap();
-            let missions = &doc["mission"];
+                .find(|e| {
+                    e.deployment == d && e.lambda == lambda && e.mission_slots == flight_slots
+                })
+                .unwrap_or_else(|| panic!("no flight policy for d{d}"));
+            if let Some(t) = flight_slots {
+                assert!(e.name.ends_with(&format!("_m{t}")), "{}", e.name);
+                assert_eq!(e.scenario_hash, hash, "{}", e.name);
+            }
+            let missions = if d == 0 {
+                &doc["mission"]
+            } else {
+                &doc["mission_others"][d as usize - 1]
+            };
+            assert_eq!(missions["deployment"], d);
             let first = &missions["results"][0];
             assert!(first["policy"].as_str().unwrap().starts_with("dqn-"));
             let r = result_of(

@@ -110,6 +110,9 @@ fn quick_reproduction_writes_every_promised_file() {
         "| int8 | trained | missions |",
         "| DQN 16x8 (flight controller) |",
         "| DQN f32 blob |",
+        "| DQN paper-trained (f32) |",
+        "### Pooled over 2 deployments",
+        "| `runs/d1_u2_k100_l25_m100` |",
         "| 0 |",
         "| 25 |",
         "| `runs/d0_u2_k100_l0` |",
@@ -162,15 +165,45 @@ fn quick_reproduction_writes_every_promised_file() {
     assert_eq!(doc["evaluation"]["seed_streams"]["validation"]["stream"], 2);
     let agree = doc["export"]["agreement"]["agreement"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&agree));
+    // The missions fly each deployment's mission-trained flight policy, the paper-trained one
+    // beside it; the rollout on deployment 0 only, so the pooled table has one row fewer.
     let mission = doc["mission"]["results"].as_array().unwrap();
-    assert_eq!(mission[0]["policy"], "dqn-16x8");
-    assert_eq!(mission.len(), 7);
+    let names: Vec<&str> = mission
+        .iter()
+        .map(|r| r["policy"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "dqn-16x8",
+            "dqn-f32",
+            "dqn-paper",
+            "rw",
+            "ga",
+            "nn",
+            "tour",
+            "rollout"
+        ]
+    );
     assert_eq!(doc["mission"]["missions"], 2);
+    assert_eq!(doc["mission"]["deployment"], 0);
     assert_eq!(mission[0]["episodes"], 2);
-    assert_eq!(doc["mission"]["comparisons"].as_array().unwrap().len(), 6);
+    assert_eq!(doc["mission"]["comparisons"].as_array().unwrap().len(), 7);
+    let others = doc["mission_others"].as_array().unwrap();
+    assert_eq!(others.len(), 1);
+    assert_eq!(others[0]["deployment"], 1);
+    assert_eq!(others[0]["results"].as_array().unwrap().len(), 7);
+    let pooled_m = &doc["mission_pooled"];
+    assert_eq!(pooled_m["deployments"], 2);
+    assert_eq!(pooled_m["results"][0]["episodes"], 4);
+    assert_eq!(pooled_m["results"].as_array().unwrap().len(), 7);
+    assert!(out.join("policy_l25_d1.bin").is_file());
     assert!(doc["claims"].as_array().unwrap().len() >= 4);
     assert!(doc["timings_s"]["total_s"].as_f64().unwrap() > 0.0);
-    assert_eq!(doc["training"].as_array().unwrap().len(), 4);
+    let training = doc["training"].as_array().unwrap();
+    assert_eq!(training.len(), 6);
+    assert_eq!(training[5]["mission_slots"], 100);
+    assert!(training[0].get("mission_slots").is_none());
 
     // Again with --reuse: the runs are kept, the report rewritten with the same numbers.
     let first = doc["points"].clone();
@@ -198,24 +231,40 @@ fn quick_reproduction_writes_every_promised_file() {
         "d0_l25.f32.bin",
         "d1_l25.bin",
         "d0_l25.curve.csv",
+        "d0_l25_m100.bin",
+        "d1_l25_m100.f32.bin",
     ] {
         assert!(packed.join(f).is_file(), "pack wrote no {f}");
     }
     assert!(!packed.join("d1_l25.curve.csv").exists());
+    assert!(!packed.join("d0_l25_m100.curve.csv").exists());
     assert_eq!(
-        std::fs::read(packed.join("d0_l25.bin")).unwrap(),
+        std::fs::read(packed.join("d0_l25_m100.bin")).unwrap(),
         std::fs::read(out.join("policy_l25.bin")).unwrap(),
-        "the packed integer blob is the reproduction's"
+        "the packed flight blob is the reproduction's"
+    );
+    assert_eq!(
+        std::fs::read(packed.join("d1_l25_m100.bin")).unwrap(),
+        std::fs::read(out.join("policy_l25_d1.bin")).unwrap(),
+        "deployment 1's packed flight blob is the reproduction's"
     );
     let from = tmp("from-pretrained");
     run_reproduce(&from, &["--pretrained", packed.to_str().unwrap()]);
     let pre: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(from.join("results.json")).unwrap()).unwrap();
-    for k in ["points", "pooled", "mission", "trajectories", "claims"] {
+    for k in [
+        "points",
+        "pooled",
+        "mission",
+        "mission_others",
+        "mission_pooled",
+        "trajectories",
+        "claims",
+    ] {
         assert_eq!(pre[k], again[k], "`{k}` differs from the trained run's");
     }
     assert_eq!(pre["export"]["agreement"], again["export"]["agreement"]);
-    assert_eq!(pre["training"].as_array().unwrap().len(), 4);
+    assert_eq!(pre["training"].as_array().unwrap().len(), 6);
     assert_eq!(
         pre["training"][1]["outcome"]["slots"],
         again["training"][1]["outcome"]["slots"]
@@ -266,13 +315,15 @@ fn quick_reproduction_writes_every_promised_file() {
     blob[mid] ^= 0x40;
     std::fs::write(packed.join("d0_l25.bin"), &blob).unwrap();
     fail(&["--quick", "--test-size", "--pretrained", dir], "CRC");
-    // A valid blob of the same deployment, but not the export of these weights.
-    std::fs::copy(packed.join("d0_l0.bin"), packed.join("d0_l25.bin")).unwrap();
+    std::fs::write(packed.join("d0_l25.bin"), &good).unwrap();
+    // A valid blob of the same deployment, but not the export of the flight weights.
+    let flight = std::fs::read(packed.join("d0_l25_m100.bin")).unwrap();
+    std::fs::copy(packed.join("d0_l0.bin"), packed.join("d0_l25_m100.bin")).unwrap();
     fail(
         &["--quick", "--test-size", "--pretrained", dir],
         "byte for byte",
     );
-    std::fs::write(packed.join("d0_l25.bin"), &good).unwrap();
+    std::fs::write(packed.join("d0_l25_m100.bin"), &flight).unwrap();
     // Weights of another deployment.
     let d0 = std::fs::read(packed.join("d0_l0.f32.bin")).unwrap();
     std::fs::copy(packed.join("d1_l0.f32.bin"), packed.join("d0_l0.f32.bin")).unwrap();

@@ -119,7 +119,11 @@ pub struct Training {
 /// slots.
 pub fn policy_name(job: &Job, base: (u8, u16)) -> String {
     let stem = if (job.uavs, job.devices) == base {
-        format!("d{}_l{}", job.deployment, experiment::lambda_tag(job.lambda))
+        format!(
+            "d{}_l{}",
+            job.deployment,
+            experiment::lambda_tag(job.lambda)
+        )
     } else {
         experiment::run_name(job.deployment, job.uavs, job.devices, job.lambda)
     };
