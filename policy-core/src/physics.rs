@@ -135,9 +135,17 @@ impl EnergyCosts {
     }
 }
 
-/// `ceil` into whole quanta; inputs are finite and bounded by validation.
+/// `ceil` into whole quanta; inputs are finite and bounded by validation. The same integer as
+/// `libm::ceilf(x) as i32` for every `f32` (NaN to 0, out of range saturated), without the
+/// software `ceilf`: truncation is the ceiling unless it fell below `x`. Every shield mask
+/// calls this ten times.
 fn ceil_quanta(x: f32) -> i32 {
-    libm::ceilf(x) as i32
+    let t = x as i32;
+    if (t as f32) < x {
+        t.saturating_add(1)
+    } else {
+        t
+    }
 }
 
 /// UAV propulsion + relay energy of one slot in joules: `P(v) tau` (tau = d_g / v) plus `E_u`
@@ -205,6 +213,57 @@ mod fmath {
 mod tests {
     use super::*;
     use crate::config::TABLE_I;
+
+    /// `ceil_quanta` is `libm::ceilf(x) as i32` on the values where they could part: around
+    /// every integer, at the edges of `i32`, on specials, and on a sweep of bit patterns.
+    #[test]
+    fn ceil_quanta_is_libm_ceil() {
+        let check = |x: f32| {
+            assert_eq!(
+                ceil_quanta(x),
+                libm::ceilf(x) as i32,
+                "x = {x:e} ({:#x})",
+                x.to_bits()
+            )
+        };
+        for x in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            1e-45,
+            -1e-45,
+            8388607.5,
+            8388608.0,
+            16777217.0,
+            2147483520.0,
+            2147483648.0,
+            -2147483648.0,
+            -2147483904.0,
+            3e38,
+            -3e38,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            f32::MIN_POSITIVE,
+            f32::EPSILON,
+        ] {
+            check(x);
+        }
+        for k in -2000i32..2000 {
+            let v = k as f32 * 0.25;
+            check(v);
+            check(f32::from_bits(v.to_bits().wrapping_add(1)));
+            check(f32::from_bits(v.to_bits().wrapping_sub(1)));
+        }
+        let mut bits = 0u32;
+        for _ in 0..200_000 {
+            check(f32::from_bits(bits));
+            bits = bits.wrapping_add(0x0000_5a5b);
+        }
+    }
 
     fn close(a: f32, b: f32, rel: f32) -> bool {
         (a - b).abs() <= rel * b.abs()
