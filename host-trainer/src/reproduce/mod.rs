@@ -376,20 +376,30 @@ impl Plan {
 
     /// The rest of [`Plan::expected_s`]: evaluations, export, figures.
     pub fn expected_evaluation_s(&self) -> f64 {
-        // Evaluation: ~20 slots per randomised paper episode, ~12 000 DQN decisions per second;
-        // the rollout reference ~80 ms per episode (benches/evaluation.rs); missions: rollout
-        // ~8 s per mission.
-        let eval =
-            self.runs() as f64 * f64::from(self.eval_episodes) * (20.0 * 2.0 / 12_000.0 + 0.080)
-                / self.jobs as f64
-                + f64::from(self.missions) * 8.5 / self.jobs as f64;
-        // Both schemes against the reference and the written one against the trained
-        // weights: 3 x 3 passes over the test and perturbed episodes, 3 x 2 over the
-        // missions (~4000 decisions each).
-        let export = f64::from(self.calib_episodes + 9 * self.agreement_episodes) * 110.0
-            / 20_000.0
-            + f64::from(6 * self.agreement_missions) * 4000.0 / 20_000.0;
-        eval + export + 10.0
+        let jobs = self.jobs as f64;
+        // Paper mode, at every point: ~20 slots per randomised episode, ~12 000 DQN decisions
+        // per second; the rollout reference ~45 ms per episode (benches/evaluation.rs).
+        let paper = self.paper_runs() as f64
+            * f64::from(self.eval_episodes)
+            * (20.0 * 2.0 / 12_000.0 + 0.045)
+            / jobs;
+        // Missions: the rollout reference on deployment 0, ~8.7 s per 2000 slots; on each
+        // flight deployment the blob, its f32 sibling and the paper-trained policy (2 decisions
+        // per slot at ~60 000 per second; the other baselines cost little beside them).
+        let flights = self.flight_runs().max(1);
+        let mission_slots = f64::from(self.missions) * f64::from(self.mission_slots);
+        let missions = (mission_slots * 8.7 / 2000.0
+            + flights as f64 * 3.0 * mission_slots * 2.0 / 60_000.0)
+            / jobs;
+        // Export of each flight policy, `jobs` at a time: both schemes against the reference
+        // and the written one against the trained weights, 3 x 3 passes over the test and
+        // perturbed episodes (~110 decisions each), 3 x 2 over the missions (~4000 decisions
+        // each), at ~30 000 decisions per second.
+        let export = flights.div_ceil(self.jobs) as f64
+            * (f64::from(self.calib_episodes + 9 * self.agreement_episodes) * 110.0
+                + f64::from(6 * self.agreement_missions) * 4000.0)
+            / 30_000.0;
+        paper + missions + export + 10.0
     }
 }
 
@@ -731,7 +741,8 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
             .with_context(|| format!("no λ = {} run of deployment {d}", plan.export_lambda))
     };
     let export_run = policies[paper_index(0)?].clone();
-    let mut flights = Vec::new();
+    // Each deployment's export is independent of the others': they share the threads.
+    let mut exports = Vec::new();
     for d in 0..plan.deployments {
         let paper = policies[paper_index(d)?].clone();
         let (job, run) = match flight_jobs.iter().position(|j| j.deployment == d) {
@@ -742,18 +753,21 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
             }
             None => bail!("no flight policy of deployment {d}"),
         };
+        exports.push((d, job, run, paper));
+    }
+    let mut flights = ctx.runner.par_map(&exports, |(d, job, run, paper)| {
         let sc = &scenarios[job.scenario];
-        let exported = export_policy(&ctx, &sc.file, &run, d)?;
+        let exported = export_policy(&ctx, &sc.file, run, *d)?;
         if let Some(p) = &pretrained {
             check_shipped_blob(&ctx, p, job, &exported)?;
         }
-        flights.push(Flight {
-            deployment: d,
+        Ok(Flight {
+            deployment: *d,
             scenario: job.scenario,
             exported,
-            paper: plan.flight_mission_slots.map(|_| paper),
-        });
-    }
+            paper: plan.flight_mission_slots.map(|_| paper.clone()),
+        })
+    })?;
     times.export_s = t.elapsed().as_secs_f64();
 
     // 6. Each deployment's integer blob in missions (as firmware-sim flies it), with its f32
