@@ -67,13 +67,37 @@ pub struct Job {
 }
 
 impl Job {
-    /// Run name: [`run_name`], with `_m{T}` for a run trained on missions of `T` slots.
+    /// The job of scenario `i` (`s`) at `lambda`, trained on missions of `mission_slots`
+    /// slots (`None`: paper episodes), its run folder [`Job::name`] under `root`.
+    fn new(i: usize, s: &Scenario, lambda: f32, mission_slots: Option<u32>, root: &Path) -> Job {
+        let mut j = Job {
+            scenario: i,
+            deployment: s.deployment,
+            uavs: s.uavs,
+            devices: s.devices,
+            lambda,
+            scenario_path: s.path.clone(),
+            run_dir: PathBuf::new(),
+            mission_slots,
+        };
+        j.run_dir = root.join(j.name());
+        j
+    }
+
+    /// Run name: [`run_name`], with [`mission_suffix`].
     pub fn name(&self) -> String {
-        let base = run_name(self.deployment, self.uavs, self.devices, self.lambda);
-        match self.mission_slots {
-            Some(t) => format!("{base}_m{t}"),
-            None => base,
-        }
+        mission_suffix(
+            run_name(self.deployment, self.uavs, self.devices, self.lambda),
+            self.mission_slots,
+        )
+    }
+}
+
+/// `stem` with `_m{T}` appended for a run trained on missions of `T` slots.
+pub fn mission_suffix(stem: String, mission_slots: Option<u32>) -> String {
+    match mission_slots {
+        Some(t) => format!("{stem}_m{t}"),
+        None => stem,
     }
 }
 
@@ -87,16 +111,7 @@ pub fn jobs_of(scenarios: &[Scenario], lambdas: &[f32], root: &Path) -> Vec<Job>
     let mut jobs = Vec::new();
     for (i, s) in scenarios.iter().enumerate() {
         for &lambda in lambdas {
-            jobs.push(Job {
-                scenario: i,
-                deployment: s.deployment,
-                uavs: s.uavs,
-                devices: s.devices,
-                lambda,
-                scenario_path: s.path.clone(),
-                run_dir: root.join(run_name(s.deployment, s.uavs, s.devices, lambda)),
-                mission_slots: None,
-            });
+            jobs.push(Job::new(i, s, lambda, None, root));
         }
     }
     jobs
@@ -112,20 +127,7 @@ pub fn mission_jobs(
 ) -> Vec<Job> {
     scenarios
         .iter()
-        .map(|&(i, s)| {
-            let mut j = Job {
-                scenario: i,
-                deployment: s.deployment,
-                uavs: s.uavs,
-                devices: s.devices,
-                lambda,
-                scenario_path: s.path.clone(),
-                run_dir: PathBuf::new(),
-                mission_slots: Some(mission_slots),
-            };
-            j.run_dir = root.join(j.name());
-            j
-        })
+        .map(|&(i, s)| Job::new(i, s, lambda, Some(mission_slots), root))
         .collect()
 }
 

@@ -65,9 +65,7 @@ impl TourTable {
             power_term,
         }
     }
-}
 
-impl TourTable {
     /// Whether the table was made on `world`'s grid and clusters (false before a reset).
     fn fits(&self, world: &World) -> bool {
         self.l == world.n_clusters()

@@ -343,7 +343,7 @@ impl Plan {
             .map_or(0, |_| self.deployments as usize)
     }
 
-    /// The training jobs of this plan on `scenarios` (as [`make_scenarios`] orders them), run
+    /// The training jobs of this plan on `scenarios` (as `make_scenarios` orders them), run
     /// folders under `root`: the paper-trained ones (one per point, in the points' order), and
     /// the flight policies (one per deployment of the base variant).
     pub fn jobs(&self, scenarios: &[Scenario], root: &Path) -> (Vec<Job>, Vec<Job>) {
@@ -445,12 +445,7 @@ impl MissionResults {
                 results.extend(PolicyResult::pool(&group));
             }
         }
-        let mut comparisons = Vec::new();
-        if let Some(int) = results.first() {
-            for other in results.iter().skip(1) {
-                comparisons.push(Comparison::of(int, other).map_err(anyhow::Error::msg)?);
-            }
-        }
+        let comparisons = against_first(&results)?;
         Ok(Some(MissionResults {
             deployment: None,
             deployments: parts.len() as u32,
@@ -459,6 +454,17 @@ impl MissionResults {
             ..first.clone()
         }))
     }
+}
+
+/// The first result (the integer blob) paired against each of the others.
+fn against_first(results: &[PolicyResult]) -> Result<Vec<Comparison>> {
+    let Some((int, others)) = results.split_first() else {
+        return Ok(Vec::new());
+    };
+    others
+        .iter()
+        .map(|other| Comparison::of(int, other).map_err(anyhow::Error::msg))
+        .collect()
 }
 
 /// One trajectory panel of Fig. 2.
@@ -696,7 +702,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         }
         let training: Vec<experiment::TrainRecord> =
             gathered.records.into_iter().flatten().collect();
-        let policies = all_jobs.iter().map(|j| j.run_dir.clone()).collect();
+        let policies: Vec<PathBuf> = all_jobs.iter().map(|j| j.run_dir.clone()).collect();
         let curves = curve_jobs(&plan, &jobs)
             .into_iter()
             .map(|j| Ok((j.lambda, read_metrics(&j.run_dir.join("metrics.csv"))?)))
@@ -704,7 +710,6 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
         (training, policies, curves)
     };
     times.training_s = t.elapsed().as_secs_f64();
-    let policies: Vec<PathBuf> = policies;
     let (policies, flight_policies) = policies.split_at(jobs.len());
 
     // 4. Each DQN on the baselines' episodes; the pooled points.
@@ -893,8 +898,7 @@ fn plan_of(o: &ReproduceOptions, base_cfg: &policy_core::ScenarioConfig) -> Resu
     Ok(plan)
 }
 
-/// Prints the plan and its expected time (s), before anything runs; returns that time.
-/// `" + N flight policies on T-slot missions"`, or nothing without them.
+/// `" + N flight policies (λ = ..) on T-slot missions"`, or nothing without them.
 fn flight_note(plan: &Plan) -> String {
     plan.flight_mission_slots.map_or(String::new(), |t| {
         format!(
@@ -905,6 +909,7 @@ fn flight_note(plan: &Plan) -> String {
     })
 }
 
+/// Prints the plan and its expected time (s), before anything runs; returns that time.
 fn announce(o: &ReproduceOptions, plan: &Plan) -> f64 {
     if let Some(dir) = &o.pretrained {
         let expected = plan.expected_evaluation_s();
@@ -1290,12 +1295,7 @@ fn missions(ctx: &Ctx<'_>, base: &ScenarioFile, flight: &Flight) -> Result<Missi
             Ok(r)
         })
         .collect::<Result<Vec<PolicyResult>>>()?;
-    let mut comparisons = Vec::new();
-    if let Some(int) = results.first() {
-        for other in results.iter().skip(1) {
-            comparisons.push(Comparison::of(int, other).map_err(anyhow::Error::msg)?);
-        }
-    }
+    let comparisons = against_first(&results)?;
     Ok(MissionResults {
         deployment: Some(flight.deployment),
         deployments: 1,

@@ -127,10 +127,7 @@ pub fn policy_name(job: &Job, base: (u8, u16)) -> String {
     } else {
         experiment::run_name(job.deployment, job.uavs, job.devices, job.lambda)
     };
-    match job.mission_slots {
-        Some(t) => format!("{stem}_m{t}"),
-        None => stem,
-    }
+    experiment::mission_suffix(stem, job.mission_slots)
 }
 
 /// What `pack` did.
@@ -451,7 +448,7 @@ impl Pretrained {
     }
 
     /// Refuses a plan other than the one the policies were trained under
-    /// ([`plan_differences`]) or another seed.
+    /// (`plan_differences`) or another seed.
     pub fn check_plan(&self, plan: &Plan, seed: u64) -> Result<()> {
         let r = &self.manifest.reproduction;
         let diff = plan_differences(plan, &r.plan)?;

@@ -228,11 +228,6 @@ impl Scores for WorldScores {
 }
 
 impl Tour {
-    /// The weights of the score: `(g, lambda)`.
-    pub fn weights(&self) -> (f32, f32) {
-        (self.age_gain, self.lambda)
-    }
-
     /// The scores [`Policy::decide`] uses on `world`.
     pub fn world_scores(&self, world: &World) -> WorldScores {
         WorldScores {
