@@ -34,6 +34,7 @@ pub fn fields(msg: &Message) -> String {
                 format!("[{}]", items.join(", "))
             }
             FieldValue::U16s(xs) => format!("{xs:?}"),
+            FieldValue::U8s(xs) => format!("{xs:?}"),
         };
         parts.push(format!("\"{name}\": {value}"));
     });

@@ -14,6 +14,26 @@ pub fn cell_offset_m(cfg: &ScenarioConfig, cell: [u8; 2]) -> [f32; 2] {
     ]
 }
 
+/// The cell whose centre is `offset_m` (m, x then y, from the BS) to within a quarter cell,
+/// [`cell_offset_m`] inverted; `None` off the grid, between cells, or not finite.
+pub fn cell_at_offset_m(cfg: &ScenarioConfig, offset_m: [f32; 2]) -> Option<[u8; 2]> {
+    let half = (f32::from(cfg.grid_n) - 1.0) * 0.5;
+    let mut cell = [0u8; 2];
+    for (c, &x) in cell.iter_mut().zip(&offset_m) {
+        let k = x / cfg.cell_m + half;
+        if !k.is_finite() || k < -0.25 || k > f32::from(cfg.grid_n) - 0.75 {
+            return None;
+        }
+        let r = libm::floorf(k + 0.5);
+        if (k - r).abs() > 0.25 {
+            return None;
+        }
+        // In [0, grid_n - 1] by the range check above.
+        *c = r as u8;
+    }
+    Some(cell)
+}
+
 /// Manhattan distance (cells) from `cell` to the nearest of the first `depots` depots of an
 /// `n x n` grid (0 without depots).
 pub fn depot_distance(n: u8, depots: u8, cell: [u8; 2]) -> u32 {

@@ -39,6 +39,7 @@ extern crate std;
 pub mod blob;
 pub mod config;
 pub mod deployment;
+pub mod fleet;
 pub mod grid;
 pub mod metrics;
 pub mod nn;

@@ -730,6 +730,153 @@ impl HomePosition {
     }
 }
 
+/// `LOCAL_POSITION_NED` (id 32): The filtered local position (e.g. fused computer vision and
+/// accelerometers). Coordinate frame is right-handed, Z-axis down (aeronautical frame, NED /
+/// north-east-down convention)
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct LocalPositionNed {
+    /// Timestamp (time since system boot). (ms)
+    pub time_boot_ms: u32,
+    /// X Position (m)
+    pub x: f32,
+    /// Y Position (m)
+    pub y: f32,
+    /// Z Position (m)
+    pub z: f32,
+    /// X Speed (m/s)
+    pub vx: f32,
+    /// Y Speed (m/s)
+    pub vy: f32,
+    /// Z Speed (m/s)
+    pub vz: f32,
+}
+
+impl LocalPositionNed {
+    /// Message id.
+    pub const ID: u32 = 32;
+    /// CRC_EXTRA seed.
+    pub const CRC_EXTRA: u8 = 185;
+    /// Payload length without the extension fields.
+    pub const BASE_LEN: usize = 28;
+    /// Full payload length, extensions included.
+    pub const LEN: usize = 28;
+    /// Framing information.
+    pub const INFO: MessageInfo = MessageInfo {
+        id: Self::ID,
+        name: "LOCAL_POSITION_NED",
+        crc_extra: Self::CRC_EXTRA,
+        base_len: Self::BASE_LEN as u8,
+        len: Self::LEN as u8,
+    };
+
+    /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
+    /// extra bytes are ignored.
+    pub fn decode(payload: &[u8]) -> Self {
+        let mut r = Reader::new(payload);
+        LocalPositionNed {
+            time_boot_ms: r.u32(),
+            x: r.f32(),
+            y: r.f32(),
+            z: r.f32(),
+            vx: r.f32(),
+            vy: r.f32(),
+            vz: r.f32(),
+        }
+    }
+
+    /// Encodes the full (untruncated) payload, extensions included.
+    pub fn encode(&self) -> [u8; Self::LEN] {
+        let mut out = [0u8; Self::LEN];
+        let mut w = Writer::new(&mut out);
+        w.u32(self.time_boot_ms);
+        w.f32(self.x);
+        w.f32(self.y);
+        w.f32(self.z);
+        w.f32(self.vx);
+        w.f32(self.vy);
+        w.f32(self.vz);
+        out
+    }
+}
+
+/// `TUNNEL` (id 385): Message for transporting "arbitrary" variable-length data from one component
+/// to another (broadcast is not forbidden, but discouraged). The encoding of the data is usually
+/// extension specific, i.e. determined by the source, and is usually not documented as part of the
+/// MAVLink specification.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Tunnel {
+    /// A code that identifies the content of the payload (0 for unknown, which is the default). If
+    /// this code is less than 32768, it is a 'registered' payload type and the corresponding code
+    /// should be added to the MAV_TUNNEL_PAYLOAD_TYPE enum. Software creators can register blocks
+    /// of types as needed. Codes greater than 32767 are considered local experiments and should not
+    /// be checked in to any widely distributed codebase.
+    pub payload_type: u16,
+    /// System ID (can be 0 for broadcast, but this is discouraged)
+    pub target_system: u8,
+    /// Component ID (can be 0 for broadcast, but this is discouraged)
+    pub target_component: u8,
+    /// Length of the data transported in payload
+    pub payload_length: u8,
+    /// Variable length payload. The payload length is defined by payload_length. The entire content
+    /// of this block is opaque unless you understand the encoding specified by payload_type.
+    pub payload: [u8; 128],
+}
+
+impl Default for Tunnel {
+    /// Every field zero.
+    fn default() -> Self {
+        Self::decode(&[])
+    }
+}
+
+impl Tunnel {
+    /// Message id.
+    pub const ID: u32 = 385;
+    /// CRC_EXTRA seed.
+    pub const CRC_EXTRA: u8 = 147;
+    /// Payload length without the extension fields.
+    pub const BASE_LEN: usize = 133;
+    /// Full payload length, extensions included.
+    pub const LEN: usize = 133;
+    /// Framing information.
+    pub const INFO: MessageInfo = MessageInfo {
+        id: Self::ID,
+        name: "TUNNEL",
+        crc_extra: Self::CRC_EXTRA,
+        base_len: Self::BASE_LEN as u8,
+        len: Self::LEN as u8,
+    };
+
+    /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
+    /// extra bytes are ignored.
+    pub fn decode(payload: &[u8]) -> Self {
+        let mut r = Reader::new(payload);
+        Tunnel {
+            payload_type: r.u16(),
+            target_system: r.u8(),
+            target_component: r.u8(),
+            payload_length: r.u8(),
+            payload: core::array::from_fn(|_| r.u8()),
+        }
+    }
+
+    /// Encodes the full (untruncated) payload, extensions included.
+    pub fn encode(&self) -> [u8; Self::LEN] {
+        let mut out = [0u8; Self::LEN];
+        let mut w = Writer::new(&mut out);
+        w.u16(self.payload_type);
+        w.u8(self.target_system);
+        w.u8(self.target_component);
+        w.u8(self.payload_length);
+        for &v in &self.payload {
+            w.u8(v);
+        }
+        out
+    }
+}
+
 /// One field of a message as [`Message::visit_fields`] hands it out: integers widened
 /// to `i64` (`u64` apart), floats as they are, arrays as slices.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -746,10 +893,12 @@ pub enum FieldValue<'a> {
     F32s(&'a [f32]),
     /// An array of `u16`.
     U16s(&'a [u16]),
+    /// An array of `u8`.
+    U8s(&'a [u8]),
 }
 
 /// Full payload length of the longest generated message.
-pub const MAX_PAYLOAD_LEN: usize = 60;
+pub const MAX_PAYLOAD_LEN: usize = 133;
 
 /// Looks up a message id; `None` for ids this layer does not know.
 pub const fn message_info(id: u32) -> Option<&'static MessageInfo> {
@@ -760,6 +909,8 @@ pub const fn message_info(id: u32) -> Option<&'static MessageInfo> {
         BatteryStatus::ID => Some(&BatteryStatus::INFO),
         GlobalPositionInt::ID => Some(&GlobalPositionInt::INFO),
         HomePosition::ID => Some(&HomePosition::INFO),
+        LocalPositionNed::ID => Some(&LocalPositionNed::INFO),
+        Tunnel::ID => Some(&Tunnel::INFO),
         _ => None,
     }
 }
@@ -780,6 +931,10 @@ pub enum Message {
     GlobalPositionInt(GlobalPositionInt),
     /// `HOME_POSITION`.
     HomePosition(HomePosition),
+    /// `LOCAL_POSITION_NED`.
+    LocalPositionNed(LocalPositionNed),
+    /// `TUNNEL`.
+    Tunnel(Tunnel),
 }
 
 impl Message {
@@ -865,6 +1020,22 @@ impl Message {
                 f("approach_z", FieldValue::F32(m.approach_z));
                 f("time_usec", FieldValue::U64(m.time_usec));
             }
+            Message::LocalPositionNed(m) => {
+                f("time_boot_ms", FieldValue::Int(i64::from(m.time_boot_ms)));
+                f("x", FieldValue::F32(m.x));
+                f("y", FieldValue::F32(m.y));
+                f("z", FieldValue::F32(m.z));
+                f("vx", FieldValue::F32(m.vx));
+                f("vy", FieldValue::F32(m.vy));
+                f("vz", FieldValue::F32(m.vz));
+            }
+            Message::Tunnel(m) => {
+                f("payload_type", FieldValue::Int(i64::from(m.payload_type)));
+                f("target_system", FieldValue::Int(i64::from(m.target_system)));
+                f("target_component", FieldValue::Int(i64::from(m.target_component)));
+                f("payload_length", FieldValue::Int(i64::from(m.payload_length)));
+                f("payload", FieldValue::U8s(&m.payload));
+            }
         }
     }
 
@@ -877,6 +1048,8 @@ impl Message {
             Message::BatteryStatus(_) => &BatteryStatus::INFO,
             Message::GlobalPositionInt(_) => &GlobalPositionInt::INFO,
             Message::HomePosition(_) => &HomePosition::INFO,
+            Message::LocalPositionNed(_) => &LocalPositionNed::INFO,
+            Message::Tunnel(_) => &Tunnel::INFO,
         }
     }
 
@@ -896,6 +1069,8 @@ impl Message {
             BatteryStatus::ID => Message::BatteryStatus(BatteryStatus::decode(payload)),
             GlobalPositionInt::ID => Message::GlobalPositionInt(GlobalPositionInt::decode(payload)),
             HomePosition::ID => Message::HomePosition(HomePosition::decode(payload)),
+            LocalPositionNed::ID => Message::LocalPositionNed(LocalPositionNed::decode(payload)),
+            Tunnel::ID => Message::Tunnel(Tunnel::decode(payload)),
             _ => return Err(WireError::UnknownMessage(msg_id)),
         })
     }
@@ -909,6 +1084,8 @@ impl Message {
             Message::BatteryStatus(m) => Payload::from_array(m.encode()),
             Message::GlobalPositionInt(m) => Payload::from_array(m.encode()),
             Message::HomePosition(m) => Payload::from_array(m.encode()),
+            Message::LocalPositionNed(m) => Payload::from_array(m.encode()),
+            Message::Tunnel(m) => Payload::from_array(m.encode()),
         }
     }
 }
@@ -946,5 +1123,17 @@ impl From<GlobalPositionInt> for Message {
 impl From<HomePosition> for Message {
     fn from(m: HomePosition) -> Self {
         Message::HomePosition(m)
+    }
+}
+
+impl From<LocalPositionNed> for Message {
+    fn from(m: LocalPositionNed) -> Self {
+        Message::LocalPositionNed(m)
+    }
+}
+
+impl From<Tunnel> for Message {
+    fn from(m: Tunnel) -> Self {
+        Message::Tunnel(m)
     }
 }

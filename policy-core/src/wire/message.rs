@@ -12,7 +12,7 @@
 use super::consts;
 pub use super::generated::{
     message_info, BatteryStatus, CommandLong, FieldValue, GlobalPositionInt, Heartbeat,
-    HomePosition, Message, SetPositionTargetLocalNed, MAX_PAYLOAD_LEN,
+    HomePosition, LocalPositionNed, Message, SetPositionTargetLocalNed, Tunnel, MAX_PAYLOAD_LEN,
 };
 use super::WireError;
 

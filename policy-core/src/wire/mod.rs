@@ -81,7 +81,8 @@ pub use frame::{
 };
 pub use message::{
     message_info, truncated_len, BatteryStatus, CommandLong, FieldValue, GlobalPositionInt,
-    Heartbeat, HomePosition, Message, MessageInfo, SetPositionTargetLocalNed, MAX_PAYLOAD_LEN,
+    Heartbeat, HomePosition, LocalPositionNed, Message, MessageInfo, SetPositionTargetLocalNed,
+    Tunnel, MAX_PAYLOAD_LEN,
 };
 pub use sequencer::{frames_lost, Sequencer};
 

@@ -228,6 +228,9 @@ fn json_fields(msg: &Message) -> String {
             FieldValue::U16s(xs) => {
                 let _ = write!(s, "{xs:?}");
             }
+            FieldValue::U8s(xs) => {
+                let _ = write!(s, "{xs:?}");
+            }
         }
         s.push_str(", ");
     });

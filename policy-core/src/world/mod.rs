@@ -571,6 +571,61 @@ impl World {
         self.claimed
     }
 
+    /// A telemetry replica ([`crate::fleet::FleetView`]): sets UAV `u`'s cell, battery and
+    /// status to what its broadcast says, as not yet acted in this slot. Returns `false`
+    /// (and changes nothing) for an unknown UAV or a cell off the grid.
+    pub fn sync_uav(&mut self, u: usize, cell: [u8; 2], battery: i32, status: UavStatus) -> bool {
+        let n = self.cfg.grid_n;
+        if cell[0] >= n || cell[1] >= n {
+            return false;
+        }
+        match self.uavs.get_mut(u) {
+            Some(s) => {
+                *s = UavState {
+                    cell,
+                    battery,
+                    status,
+                    acted: false,
+                };
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// A telemetry replica: sets the ages of clusters `first..first + ages.len()` (those that
+    /// exist), each clamped to `1..=A_max`. Returns how many were set.
+    pub fn sync_ages(&mut self, first: usize, ages: &[u16]) -> usize {
+        let l = self.clusters.len();
+        let a_max = self.cfg.age_max.max(1);
+        let mut n = 0;
+        for (i, &a) in ages.iter().enumerate() {
+            let k = first.saturating_add(i);
+            if k >= l {
+                break;
+            }
+            if let Some(slot) = self.ages.get_mut(k) {
+                *slot = a.clamp(1, a_max);
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// A telemetry replica: the slot and the clusters claimed so far in it (bits beyond the
+    /// clusters dropped). The replica's episode is not over while the base station gives
+    /// turns, so a slot at or past a mission's end is kept at its last slot.
+    pub fn sync_slot(&mut self, slot: u32, claimed: u64) {
+        let l = self.clusters.len();
+        let valid = if l >= 64 { u64::MAX } else { (1u64 << l) - 1 };
+        self.claimed = claimed & valid;
+        self.slot = match self.mode {
+            EpisodeMode::Mission { slots } => slot.min(slots.saturating_sub(1)),
+            EpisodeMode::Paper => slot,
+        };
+        self.done = false;
+    }
+
     /// Age term `sum delta_k A_k` of the current state.
     pub fn weighted_age(&self) -> f32 {
         self.clusters

@@ -30,6 +30,8 @@ const MESSAGES: &[(&str, &[(&str, &str)])] = &[
     ("BATTERY_STATUS", &[("type", "battery_type")]),
     ("GLOBAL_POSITION_INT", &[]),
     ("HOME_POSITION", &[]),
+    ("LOCAL_POSITION_NED", &[]),
+    ("TUNNEL", &[]),
 ];
 
 /// The enums whose values the project uses: name, Rust type, and the entries to write (all
@@ -424,11 +426,15 @@ fn generate(defs: &Definitions) -> Result<String, String> {
             "",
             &format!("`{}` (id {}): {}", m.name, m.id, m.doc),
         );
+        // `Default` is derived only up to 32 array elements; a longer array (TUNNEL's payload)
+        // gets the all-zero message from `decode` instead.
+        let long_array = fields.iter().any(|f| f.array.is_some_and(|n| n > 32));
         let _ = writeln!(
             out,
-            "#[derive(Debug, Clone, Copy, PartialEq{}, Default)]\n\
+            "#[derive(Debug, Clone, Copy, PartialEq{}{})]\n\
              #[cfg_attr(feature = \"defmt\", derive(defmt::Format))]\npub struct {rust} {{",
-            if floats { "" } else { ", Eq" }
+            if floats { "" } else { ", Eq" },
+            if long_array { "" } else { ", Default" }
         );
         for f in &fields {
             let (ty, _) = f.rust()?;
@@ -451,6 +457,13 @@ fn generate(defs: &Definitions) -> Result<String, String> {
             let _ = writeln!(out, "    pub {}: {fty},", field_name(renames, f));
         }
         out.push_str("}\n\n");
+        if long_array {
+            let _ = writeln!(
+                out,
+                "impl Default for {rust} {{\n    /// Every field zero.\n    fn default() -> Self {{\n        \
+                 Self::decode(&[])\n    }}\n}}\n"
+            );
+        }
         let _ = writeln!(
             out,
             "impl {rust} {{\n    /// Message id.\n    pub const ID: u32 = {};\n    \

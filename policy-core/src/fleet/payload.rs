@@ -1,0 +1,299 @@
+//! The two `TUNNEL` payloads of the telemetry link (docs/DESIGN.md §7, "The telemetry link").
+//!
+//! MAVLink's common dialect has no message for a base station's cluster ages nor for a
+//! battery level as exact as the model's quanta (`BATTERY_STATUS.battery_remaining` is whole
+//! percent), so both travel in `TUNNEL` (id 385), under payload types of the range the
+//! definition leaves to local experiments (above 32767). Stock tools decode the frame and
+//! show the payload as bytes. Every field is little-endian.
+//!
+//! [`PAYLOAD_BASE_STATION`], from the base station (system [`BASE_STATION_SYSID`]):
+//!
+//! | offset | type | field |
+//! |---|---|---|
+//! | 0 | u64 | mission seed (a new value starts a new mission) |
+//! | 8 | u32 | slot |
+//! | 12 | u64 | clusters claimed so far in the slot (bit `l`) |
+//! | 20 | u8 | turn: the UAV index that decides now, [`NO_TURN`] for none |
+//! | 21 | u8 | clusters `L` |
+//! | 22 | u8 | first cluster of this chunk |
+//! | 23 | u8 | ages in this chunk, `n <= 52` |
+//! | 24 | `n` × u16 | ages `A_first .. A_first+n-1` |
+//!
+//! [`PAYLOAD_UAV_STATE`], each UAV's own broadcast (its system id):
+//!
+//! | offset | type | field |
+//! |---|---|---|
+//! | 0 | u32 | slot |
+//! | 4 | u8 | UAV index |
+//! | 5 | u8 | status: 0 flying, 1 flying home, 2 charging; bit 7 set once it acted in the slot |
+//! | 6 | u8, u8 | cell `i`, `j` |
+//! | 8 | i32 | battery (quanta) |
+//! | 12 | u32 | slots left on the charger (0 unless charging) |
+
+use crate::wire::Tunnel;
+use crate::world::UavStatus;
+
+/// `TUNNEL.payload_type` of the base station's broadcast.
+pub const PAYLOAD_BASE_STATION: u16 = 0x8A51;
+/// `TUNNEL.payload_type` of a UAV's state broadcast.
+pub const PAYLOAD_UAV_STATE: u16 = 0x8A52;
+/// MAVLink system id of the base station (the UAVs are 1..=8, a ground station usually 255).
+pub const BASE_STATION_SYSID: u8 = 200;
+/// `turn` of a broadcast that gives no UAV a turn (the mission start, an announcement).
+pub const NO_TURN: u8 = 0xFF;
+/// Ages per base-station chunk: `(128 - 24) / 2`.
+pub const AGES_PER_CHUNK: usize = 52;
+
+const BS_HEADER: usize = 24;
+const UAV_STATE_LEN: usize = 16;
+
+/// One chunk of the base station's broadcast.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BaseStation {
+    /// Mission seed.
+    pub seed: u64,
+    /// Slot.
+    pub slot: u32,
+    /// Clusters claimed so far in the slot.
+    pub claimed: u64,
+    /// The UAV that decides now ([`NO_TURN`]: none).
+    pub turn: u8,
+    /// Clusters `L`.
+    pub clusters: u8,
+    /// First cluster of [`BaseStation::ages`].
+    pub first: u8,
+    /// Ages in this chunk.
+    pub count: u8,
+    /// `ages[..count]` are `A_first ..`.
+    pub ages: [u16; AGES_PER_CHUNK],
+}
+
+impl BaseStation {
+    /// The chunk as a `TUNNEL` broadcast (target system 0).
+    pub fn to_tunnel(&self) -> Tunnel {
+        let mut t = Tunnel {
+            payload_type: PAYLOAD_BASE_STATION,
+            ..Tunnel::default()
+        };
+        let count = usize::from(self.count).min(AGES_PER_CHUNK);
+        let mut w = Writer {
+            buf: &mut t.payload,
+            at: 0,
+        };
+        w.put(&self.seed.to_le_bytes());
+        w.put(&self.slot.to_le_bytes());
+        w.put(&self.claimed.to_le_bytes());
+        w.put(&[self.turn, self.clusters, self.first, count as u8]);
+        for a in self.ages.iter().take(count) {
+            w.put(&a.to_le_bytes());
+        }
+        t.payload_length = w.at as u8;
+        t
+    }
+
+    /// The chunk in `t`, if it is one: the payload type, a length that holds its ages, at
+    /// most [`AGES_PER_CHUNK`] of them, and none beyond cluster `L`.
+    pub fn from_tunnel(t: &Tunnel) -> Option<BaseStation> {
+        if t.payload_type != PAYLOAD_BASE_STATION {
+            return None;
+        }
+        let p = t.payload.get(..usize::from(t.payload_length))?;
+        let r = Reader { buf: p };
+        let (turn, clusters, first, count) = (r.u8(20)?, r.u8(21)?, r.u8(22)?, r.u8(23)?);
+        if usize::from(count) > AGES_PER_CHUNK
+            || usize::from(first) + usize::from(count) > usize::from(clusters)
+            || p.len() != BS_HEADER + 2 * usize::from(count)
+        {
+            return None;
+        }
+        let mut ages = [0u16; AGES_PER_CHUNK];
+        for (i, a) in ages.iter_mut().enumerate().take(usize::from(count)) {
+            *a = r.u16(BS_HEADER + 2 * i)?;
+        }
+        Some(BaseStation {
+            seed: r.u64(0)?,
+            slot: r.u32(8)?,
+            claimed: r.u64(12)?,
+            turn,
+            clusters,
+            first,
+            count,
+            ages,
+        })
+    }
+}
+
+/// One UAV's state broadcast.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UavReport {
+    /// The slot it describes (the state at this point of the slot).
+    pub slot: u32,
+    /// UAV index.
+    pub uav: u8,
+    /// Cell.
+    pub cell: [u8; 2],
+    /// Battery (quanta).
+    pub battery: i32,
+    /// Flying, homing or charging.
+    pub status: UavStatus,
+    /// Whether it already acted in the slot (its state after the move and the grant).
+    pub acted: bool,
+}
+
+impl UavReport {
+    /// The report as a `TUNNEL` broadcast.
+    pub fn to_tunnel(&self) -> Tunnel {
+        let mut t = Tunnel {
+            payload_type: PAYLOAD_UAV_STATE,
+            ..Tunnel::default()
+        };
+        let (status, left) = match self.status {
+            UavStatus::Flying => (0u8, 0u32),
+            UavStatus::Homing => (1, 0),
+            UavStatus::Charging { left } => (2, left),
+        };
+        let mut w = Writer {
+            buf: &mut t.payload,
+            at: 0,
+        };
+        w.put(&self.slot.to_le_bytes());
+        let flags = status | if self.acted { 0x80 } else { 0 };
+        w.put(&[self.uav, flags, self.cell[0], self.cell[1]]);
+        w.put(&self.battery.to_le_bytes());
+        w.put(&left.to_le_bytes());
+        t.payload_length = w.at as u8;
+        t
+    }
+
+    /// The report in `t`, if it is one (payload type, exact length, a known status).
+    pub fn from_tunnel(t: &Tunnel) -> Option<UavReport> {
+        if t.payload_type != PAYLOAD_UAV_STATE || usize::from(t.payload_length) != UAV_STATE_LEN {
+            return None;
+        }
+        let r = Reader {
+            buf: t.payload.get(..UAV_STATE_LEN)?,
+        };
+        let flags = r.u8(5)?;
+        let status = match flags & 0x7F {
+            0 => UavStatus::Flying,
+            1 => UavStatus::Homing,
+            2 => UavStatus::Charging { left: r.u32(12)? },
+            _ => return None,
+        };
+        Some(UavReport {
+            slot: r.u32(0)?,
+            uav: r.u8(4)?,
+            cell: [r.u8(6)?, r.u8(7)?],
+            battery: i32::from_le_bytes(r.array(8)?),
+            status,
+            acted: flags & 0x80 != 0,
+        })
+    }
+}
+
+struct Writer<'a> {
+    buf: &'a mut [u8],
+    at: usize,
+}
+
+impl Writer<'_> {
+    fn put(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            if let Some(slot) = self.buf.get_mut(self.at) {
+                *slot = b;
+                self.at += 1;
+            }
+        }
+    }
+}
+
+struct Reader<'a> {
+    buf: &'a [u8],
+}
+
+impl Reader<'_> {
+    fn array<const N: usize>(&self, at: usize) -> Option<[u8; N]> {
+        self.buf.get(at..at.checked_add(N)?)?.try_into().ok()
+    }
+    fn u8(&self, at: usize) -> Option<u8> {
+        self.buf.get(at).copied()
+    }
+    fn u16(&self, at: usize) -> Option<u16> {
+        self.array(at).map(u16::from_le_bytes)
+    }
+    fn u32(&self, at: usize) -> Option<u32> {
+        self.array(at).map(u32::from_le_bytes)
+    }
+    fn u64(&self, at: usize) -> Option<u64> {
+        self.array(at).map(u64::from_le_bytes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn base_station_round_trip_and_rejections() {
+        let mut ages = [0u16; AGES_PER_CHUNK];
+        for (i, a) in ages.iter_mut().enumerate() {
+            *a = 1 + i as u16 * 7;
+        }
+        let bs = BaseStation {
+            seed: 0x0123_4567_89AB_CDEF,
+            slot: 1999,
+            claimed: 1 << 40 | 5,
+            turn: 1,
+            clusters: 60,
+            first: 8,
+            count: 52,
+            ages,
+        };
+        let t = bs.to_tunnel();
+        assert_eq!(usize::from(t.payload_length), 24 + 104);
+        assert_eq!(BaseStation::from_tunnel(&t), Some(bs));
+        // Not a UAV report; a chunk past cluster L, a wrong length, another type are refused.
+        assert_eq!(UavReport::from_tunnel(&t), None);
+        let mut bad = BaseStation { first: 9, ..bs }.to_tunnel();
+        assert_eq!(BaseStation::from_tunnel(&bad), None);
+        bad = t;
+        bad.payload_length -= 1;
+        assert_eq!(BaseStation::from_tunnel(&bad), None);
+        bad = t;
+        bad.payload_type = 0;
+        assert_eq!(BaseStation::from_tunnel(&bad), None);
+    }
+
+    #[test]
+    fn uav_report_round_trip_and_rejections() {
+        for (status, acted) in [
+            (UavStatus::Flying, false),
+            (UavStatus::Flying, true),
+            (UavStatus::Homing, true),
+            (UavStatus::Charging { left: 7 }, false),
+        ] {
+            let r = UavReport {
+                slot: 42,
+                uav: 3,
+                cell: [10, 0],
+                battery: -2,
+                status,
+                acted,
+            };
+            let t = r.to_tunnel();
+            assert_eq!(UavReport::from_tunnel(&t), Some(r));
+            assert_eq!(BaseStation::from_tunnel(&t), None);
+        }
+        let mut t = UavReport {
+            slot: 0,
+            uav: 0,
+            cell: [0, 0],
+            battery: 0,
+            status: UavStatus::Flying,
+            acted: false,
+        }
+        .to_tunnel();
+        t.payload[5] = 3;
+        assert_eq!(UavReport::from_tunnel(&t), None);
+    }
+}
