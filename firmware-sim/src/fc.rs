@@ -88,11 +88,14 @@ pub enum FrameKind {
     GlobalPosition,
     /// `HOME_POSITION` (ground-station telemetry, with a [`GeoOrigin`]).
     HomePosition,
+    /// `LOCAL_POSITION_NED` and `TUNNEL`: the telemetry link of a split mission
+    /// ([`crate::remote`]), never in the loop's own stream.
+    LinkTelemetry,
 }
 
 impl FrameKind {
     /// All kinds, in the order summaries print them.
-    pub const ALL: [FrameKind; 10] = [
+    pub const ALL: [FrameKind; 11] = [
         FrameKind::Heartbeat,
         FrameKind::Takeoff,
         FrameKind::Land,
@@ -103,6 +106,7 @@ impl FrameKind {
         FrameKind::BatteryStatus,
         FrameKind::GlobalPosition,
         FrameKind::HomePosition,
+        FrameKind::LinkTelemetry,
     ];
 
     /// The kind of a message.
@@ -120,6 +124,7 @@ impl FrameKind {
             Message::BatteryStatus(_) => FrameKind::BatteryStatus,
             Message::GlobalPositionInt(_) => FrameKind::GlobalPosition,
             Message::HomePosition(_) => FrameKind::HomePosition,
+            Message::LocalPositionNed(_) | Message::Tunnel(_) => FrameKind::LinkTelemetry,
         }
     }
 
@@ -136,6 +141,7 @@ impl FrameKind {
             FrameKind::BatteryStatus => "battery_status",
             FrameKind::GlobalPosition => "global_position",
             FrameKind::HomePosition => "home_position",
+            FrameKind::LinkTelemetry => "link_telemetry",
         }
     }
 
@@ -152,6 +158,7 @@ impl FrameKind {
             FrameKind::BatteryStatus => "BATTERY_STATUS",
             FrameKind::GlobalPosition => "GLOBAL_POSITION_INT",
             FrameKind::HomePosition => "HOME_POSITION",
+            FrameKind::LinkTelemetry => "LOCAL_POSITION_NED/TUNNEL (telemetry link)",
         }
     }
 }

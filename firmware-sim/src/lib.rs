@@ -86,11 +86,14 @@
 
 pub mod baseline;
 pub mod fc;
+pub mod remote;
 
 #[cfg(feature = "host")]
 pub mod jsonl;
 #[cfg(feature = "host")]
 pub mod mission;
+#[cfg(feature = "host")]
+pub mod plant;
 #[cfg(feature = "host")]
 pub mod plot;
 #[cfg(feature = "host")]

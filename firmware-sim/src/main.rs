@@ -101,6 +101,50 @@ struct RunArgs {
     /// in [-X, X] (0.1: within ±10 %), while the shield and the policy plan with the model.
     #[arg(long, value_name = "X", default_value_t = 0.0)]
     energy_noise: f32,
+    /// Fly the mission split: this process is the plant (the world, the autopilots, the base
+    /// station) and each UAV's flight controller sits behind an in-memory MAVLink link,
+    /// deciding from the telemetry it decodes; the plant checks every command it gets back.
+    /// The frames written are the plant's, as without --split.
+    #[arg(long)]
+    split: bool,
+    /// With --split: the fraction of frames on every link (both ways) that is lost,
+    /// duplicated, delayed past the next frame or has a bit flipped (one fault per frame,
+    /// the kind drawn uniformly).
+    #[arg(long, value_name = "P", default_value_t = 0.0, requires = "split")]
+    link_faults: f64,
+    /// With --split: seed of the link faults.
+    #[arg(long, value_name = "SEED", default_value_t = 1, requires = "split")]
+    fault_seed: u64,
+    /// With --split: the base station sends nothing in slots FROM..TO (TO excluded).
+    #[arg(long, value_name = "FROM..TO", requires = "split", value_parser = parse_slot_range)]
+    silent_base_station: Option<(u32, u32)>,
+    /// With --split: UAV U's state report (its battery) stops at slot FROM.
+    #[arg(long, value_name = "U@FROM", requires = "split", value_parser = parse_battery_stop)]
+    battery_stops: Option<(usize, u32)>,
+}
+
+/// `FROM..TO` of `--silent-base-station`.
+fn parse_slot_range(text: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("expected FROM..TO in slots (FROM < TO), got {text:?}");
+    let (a, b) = text.split_once("..").ok_or_else(bad)?;
+    let (a, b): (u32, u32) = (
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    );
+    if a >= b {
+        return Err(bad());
+    }
+    Ok((a, b))
+}
+
+/// `U@FROM` of `--battery-stops`.
+fn parse_battery_stop(text: &str) -> Result<(usize, u32), String> {
+    let bad = || format!("expected U@FROM (UAV index, slot), got {text:?}");
+    let (u, t) = text.split_once('@').ok_or_else(bad)?;
+    Ok((
+        u.trim().parse().map_err(|_| bad())?,
+        t.trim().parse().map_err(|_| bad())?,
+    ))
 }
 
 /// `LAT,LON[,ALT]` of `--origin`.
@@ -203,7 +247,15 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         realtime,
         reserve,
         energy_noise,
+        split,
+        link_faults,
+        fault_seed,
+        silent_base_station,
+        battery_stops,
     } = a;
+    if !(link_faults.is_finite() && (0.0..=1.0).contains(&link_faults)) {
+        bail!("--link-faults must be within [0, 1], got {link_faults}");
+    }
     if !(energy_noise.is_finite() && (0.0..=1.0).contains(&energy_noise)) {
         bail!("--energy-noise must be within [0, 1], got {energy_noise}");
     }
@@ -262,12 +314,40 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         reserve_percent: reserve,
         energy_noise,
     };
-    let summary = mission::simulate_with(dep, &spec, blob, &opts, &mut sink).with_context(
-        || match &model {
-            Some(p) => p.display().to_string(),
-            None => format!("policy {kind}"),
-        },
-    )?;
+    if let Some((u, _)) = battery_stops {
+        if u >= usize::from(dep.config.uavs) {
+            bail!(
+                "--battery-stops: UAV {u} does not exist (the scenario has {} UAVs)",
+                dep.config.uavs
+            );
+        }
+    }
+    let what = || match &model {
+        Some(p) => p.display().to_string(),
+        None => format!("policy {kind}"),
+    };
+    let wall = std::time::Instant::now();
+    let (summary, split_report) = if split {
+        let split_opts = firmware_sim::plant::SplitOptions {
+            link: firmware_sim::plant::LinkFaults {
+                rate: link_faults,
+                seed: fault_seed,
+            },
+            silent_base_station,
+            battery_stops,
+            stale_battery_slots: None,
+        };
+        let r =
+            firmware_sim::plant::simulate_split(dep, &spec, blob, &opts, &split_opts, &mut sink)
+                .with_context(what)?;
+        (r.summary, Some((r, split_opts)))
+    } else {
+        (
+            mission::simulate_with(dep, &spec, blob, &opts, &mut sink).with_context(what)?,
+            None,
+        )
+    };
+    let wall_s = wall.elapsed().as_secs_f64();
     println!(
         "scenario {:08x} ({} UAVs, {} clusters), mission T = {} slots, policy {}, lambda = {}, {} start, test episode {episode} of seed {} (episode seed {:#018x})",
         file.scenario_hash,
@@ -285,6 +365,23 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         mission::summary_text(&summary, usize::from(dep.config.uavs))
     );
     let mut extra = serde_json::Map::new();
+    extra.insert("wall_s".into(), json!(wall_s));
+    if let Some((r, o)) = &split_report {
+        println!("{}", split_text(r));
+        let mut j = r.json();
+        if let Some(m) = j.as_object_mut() {
+            m.insert(
+                "faults".into(),
+                json!({
+                    "link_rate": o.link.rate,
+                    "link_seed": o.link.seed,
+                    "silent_base_station": o.silent_base_station,
+                    "battery_stops": o.battery_stops,
+                }),
+            );
+        }
+        extra.insert("split".into(), j);
+    }
     if let Some(f) = sink.file.take() {
         f.finish()?;
     }
@@ -472,4 +569,16 @@ fn cmd_replay(a: ReplayArgs) -> Result<bool> {
         }
         Ok(false)
     }
+}
+
+/// The split mission's own lines of the summary.
+fn split_text(r: &firmware_sim::plant::SplitReport) -> String {
+    let (v, p, d, u) = (&r.views, &r.plant, &r.link_down, &r.link_up);
+    format!(
+        "  split: {} turns, {} decided with the policy, {} holds, {} returns home, {} grants dropped on stale ages; {} turns unanswered; refused {} set-points and {} grants ({} double); plant shield corrections {}\n  link to the controllers: {} frames, {} lost, {} duplicated, {} delayed, {} corrupted; back: {} frames, {} lost, {} duplicated, {} delayed, {} corrupted; frames the controllers' decoders refused: {}",
+        p.turns, v.decisions, v.holds, v.homes, v.no_grant, p.missing, p.refused_moves,
+        p.refused_grants, p.double_grants, r.plant_overrides, d.frames, d.dropped,
+        d.duplicated, d.reordered, d.corrupted, u.frames, u.dropped, u.duplicated, u.reordered,
+        u.corrupted, r.decoders.bad_frames
+    )
 }

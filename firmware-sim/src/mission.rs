@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use policy_core::metrics::Metrics;
+use policy_core::policy::Policy;
 use policy_core::rng::{episode_seed, Stream};
 use policy_core::wire::{FrameRepr, Message};
 use policy_core::{Deployment, EpisodeMode, Starts, World};
@@ -101,8 +102,8 @@ pub fn simulate_logged<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     log: &mut L,
 ) -> Result<MissionSummary> {
     // As host_trainer::eval::make_policy builds it: the base seed, re-derived at reset.
-    let policy = Baseline::new(spec.policy, spec.lambda, spec.seed);
-    fly_with(dep, spec, policy, &FlightOptions::default(), sink, log)
+    let mut policy = Baseline::new(spec.policy, spec.lambda, spec.seed);
+    fly_with(dep, spec, &mut policy, &FlightOptions::default(), sink, log)
 }
 
 /// How a mission is flown beyond its [`MissionSpec`] (all off by default).
@@ -128,20 +129,30 @@ pub fn simulate_with<S: FrameSink + ?Sized>(
     opts: &FlightOptions,
     sink: &mut S,
 ) -> Result<MissionSummary> {
-    let policy = match blob {
+    let mut policy = mission_policy(dep, spec, blob)?;
+    fly_with(dep, spec, &mut policy, opts, sink, &mut ())
+}
+
+/// The policy of `spec`, or the Q-network of `blob` (which must be exported for `dep`).
+pub fn mission_policy(
+    dep: &Deployment,
+    spec: &MissionSpec,
+    blob: Option<&'static [u8]>,
+) -> Result<Baseline> {
+    Ok(match blob {
         Some(b) => Baseline::Qnet(
             policy_core::policy::QNetPolicy::from_blob(b, dep)
                 .map_err(|e| anyhow::anyhow!("model blob: {e}"))?,
         ),
         None => Baseline::new(spec.policy, spec.lambda, spec.seed),
-    };
-    fly_with(dep, spec, policy, opts, sink, &mut ())
+    })
 }
 
-fn fly_with<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
+/// Flies `spec`'s mission with `policy` deciding for every UAV, `opts` applied to the world.
+pub fn fly_with<P: Policy + ?Sized, S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     dep: &Deployment,
     spec: &MissionSpec,
-    mut policy: Baseline,
+    policy: &mut P,
     opts: &FlightOptions,
     sink: &mut S,
     log: &mut L,
@@ -157,17 +168,13 @@ fn fly_with<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
             )
         })?;
     world.set_energy_noise(opts.energy_noise);
-    fc::start_mission(&mut world, &mut policy, spec.episode_seed());
+    fc::start_mission(&mut world, policy, spec.episode_seed());
     let mut controller = FlightController::new(&world);
     if let Some(g) = opts.ground_station {
         controller = controller.with_ground_station(g);
     }
     Ok(fc::run_mission_with(
-        controller,
-        &mut world,
-        &mut policy,
-        sink,
-        log,
+        controller, &mut world, policy, sink, log,
     ))
 }
 
@@ -470,7 +477,11 @@ pub fn summary_text(s: &MissionSummary, uavs: usize) -> String {
 pub fn frames_text(c: &FrameCounts) -> String {
     let mut out = String::from("  frames\n");
     for k in FrameKind::ALL {
-        if matches!(k, FrameKind::GlobalPosition | FrameKind::HomePosition) && c.get(k) == 0 {
+        if matches!(
+            k,
+            FrameKind::GlobalPosition | FrameKind::HomePosition | FrameKind::LinkTelemetry
+        ) && c.get(k) == 0
+        {
             continue;
         }
         out.push_str(&format!("    {:<36} {:>8}\n", k.mavlink_name(), c.get(k)));

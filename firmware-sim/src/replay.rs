@@ -271,6 +271,8 @@ impl Replay {
             // Ground-station telemetry (`run --origin`): counted per kind; the trajectory
             // comes from the set-points.
             Message::GlobalPositionInt(_) | Message::HomePosition(_) => {}
+            // The telemetry link of a split mission: not part of a frame file's trajectory.
+            Message::LocalPositionNed(_) | Message::Tunnel(_) => {}
         }
     }
 

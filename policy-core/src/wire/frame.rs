@@ -317,7 +317,7 @@ impl FrameRepr {
     pub fn emit(&self, buf: &mut [u8]) -> Result<usize, WireError> {
         let payload = self.msg.encode_full();
         let payload = payload.truncated();
-        // At most MAX_PAYLOAD_LEN (54) bytes; the error cannot happen.
+        // At most MAX_PAYLOAD_LEN (133) bytes; the error cannot happen.
         let len = u8::try_from(payload.len()).map_err(|_| WireError::BadLength)?;
         let total = HEADER_LEN + payload.len() + CHECKSUM_LEN;
         let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;

@@ -1,0 +1,513 @@
+//! The plant of a split mission: the simulator owns the world and talks to one flight
+//! controller per UAV ([`crate::remote::UavController`]) only through MAVLink bytes over an
+//! in-memory link, which can lose, duplicate, reorder and corrupt frames.
+//!
+//! [`RemoteFleet`] is the policy the plant's flight-controller loop ([`crate::fc`]) asks: at
+//! the mission start it sends every controller the announcement of slot 0; at each UAV's turn
+//! it sends that UAV's controller the telemetry of the moment
+//! ([`policy_core::fleet::telemetry_for`]: every UAV's state report, the UAV's
+//! `LOCAL_POSITION_NED`, the base station's broadcast with the turn), delivers the bytes, and
+//! reads the answer back over the return link. It checks every command before it becomes an
+//! action:
+//!
+//! - the set-point must be of this slot, from this UAV, on the grid, and one cell away at most:
+//!   else it is refused and the UAV hovers;
+//! - a grant must be of this slot, from this UAV, of a cluster that exists and that nobody
+//!   claimed in the slot: else it is refused;
+//! - no answer (a lost frame, a controller without a turn) is a hover.
+//!
+//! The loop's shield then filters the action against the true state, as it does in process;
+//! what it changes is counted as the plant's correction ([`SplitReport::plant_overrides`]).
+//! Fault-free, a split mission's decisions, frames and summary are those of the in-process
+//! mission (tests/split.rs).
+
+use anyhow::{bail, Result};
+use policy_core::fleet::{telemetry_for, ViewConfig, ViewCounters};
+use policy_core::policy::Policy;
+use policy_core::rng::Pcg32;
+use policy_core::shield::{Action, ActionMask, Move};
+use policy_core::wire::{consts, Decoder, FrameRepr, Message, Sequencer};
+use policy_core::{Deployment, EpisodeMode, World};
+use serde_json::{json, Value};
+
+use crate::baseline::Baseline;
+use crate::fc::{sysid, FrameSink, MissionLog, MissionSummary, FRAME_BUF_LEN};
+use crate::mission::{self, FlightOptions, MissionSpec};
+use crate::remote::{LinkCounters, UavController};
+
+/// Faults of a link, drawn per frame from its own seeded stream.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LinkFaults {
+    /// Fraction of frames that suffer a fault, one kind drawn uniformly among: lost,
+    /// duplicated, delivered after the next frame (in the next exchange when it was the last
+    /// of its own), one bit flipped.
+    pub rate: f64,
+    /// Seed of the fault streams (each link derives its own).
+    pub seed: u64,
+}
+
+/// Faults of the mission beyond the links.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SplitOptions {
+    /// Per-frame faults on every link, both ways.
+    pub link: LinkFaults,
+    /// Slots `[from, to)` in which the base station sends nothing (no ages, no turns).
+    pub silent_base_station: Option<(u32, u32)>,
+    /// From this slot on, UAV `.0`'s state report (its battery) is no longer sent.
+    pub battery_stops: Option<(usize, u32)>,
+    /// Slots without an own battery report after which a controller flies home.
+    pub stale_battery_slots: Option<u32>,
+}
+
+/// What a link did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    /// Frames handed to the link.
+    pub frames: u64,
+    /// Bytes handed to the link.
+    pub bytes: u64,
+    /// Frames lost.
+    pub dropped: u64,
+    /// Frames delivered twice.
+    pub duplicated: u64,
+    /// Frames delivered after the next one.
+    pub reordered: u64,
+    /// Frames with a bit flipped.
+    pub corrupted: u64,
+}
+
+impl LinkStats {
+    fn add(&mut self, o: &LinkStats) {
+        self.frames += o.frames;
+        self.bytes += o.bytes;
+        self.dropped += o.dropped;
+        self.duplicated += o.duplicated;
+        self.reordered += o.reordered;
+        self.corrupted += o.corrupted;
+    }
+
+    fn json(&self) -> Value {
+        json!({
+            "frames": self.frames, "bytes": self.bytes, "dropped": self.dropped,
+            "duplicated": self.duplicated, "reordered": self.reordered, "corrupted": self.corrupted,
+        })
+    }
+}
+
+/// One direction of one UAV's link.
+#[derive(Clone, Debug)]
+struct Link {
+    rate: f64,
+    rng: Pcg32,
+    stats: LinkStats,
+    /// A frame held back: delivered after the next one, in the next exchange if this one has
+    /// no next frame.
+    held: Option<Vec<u8>>,
+}
+
+impl Link {
+    fn new(faults: &LinkFaults, stream: u64) -> Link {
+        Link {
+            rate: faults.rate,
+            rng: Pcg32::new(faults.seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
+            stats: LinkStats::default(),
+            held: None,
+        }
+    }
+
+    fn uniform(&mut self) -> f64 {
+        f64::from(self.rng.next_u32()) / 4_294_967_296.0
+    }
+
+    /// The bytes the far end receives for `frames`.
+    fn carry(&mut self, frames: &[Vec<u8>], out: &mut Vec<u8>) {
+        out.clear();
+        let mut held = self.held.take();
+        for f in frames {
+            self.stats.frames += 1;
+            self.stats.bytes += f.len() as u64;
+            let mut frame = f.clone();
+            let fault = self.rate > 0.0 && self.uniform() < self.rate;
+            let kind = if fault { self.rng.below(4) } else { 4 };
+            match kind {
+                0 => {
+                    self.stats.dropped += 1;
+                    continue;
+                }
+                1 => {
+                    self.stats.duplicated += 1;
+                    out.extend_from_slice(&frame);
+                }
+                2 => {
+                    self.stats.reordered += 1;
+                    if let Some(h) = held.replace(frame) {
+                        out.extend_from_slice(&h);
+                    }
+                    continue;
+                }
+                3 => {
+                    self.stats.corrupted += 1;
+                    let i = self.rng.below(frame.len() as u32) as usize;
+                    let bit = self.rng.below(8);
+                    if let Some(b) = frame.get_mut(i) {
+                        *b ^= 1 << bit;
+                    }
+                }
+                _ => {}
+            }
+            out.extend_from_slice(&frame);
+            if let Some(h) = held.take() {
+                out.extend_from_slice(&h);
+            }
+        }
+        self.held = held;
+    }
+}
+
+/// What the plant counted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PlantCounters {
+    /// Turns given.
+    pub turns: u32,
+    /// Turns without an answer of the slot (the UAV hovered).
+    pub missing: u32,
+    /// Set-points refused (off the grid, more than one cell away, not of this slot).
+    pub refused_moves: u32,
+    /// Grants refused (an unknown cluster, or one already claimed in the slot).
+    pub refused_grants: u32,
+    /// Of those, grants of a cluster already claimed in the slot.
+    pub double_grants: u32,
+}
+
+/// The plant's policy: each decision asked of the UAV's controller over its link.
+pub struct RemoteFleet {
+    controllers: Vec<UavController<Baseline>>,
+    down: Vec<Link>,
+    up: Vec<Link>,
+    decoders: Vec<Decoder>,
+    /// The plant's senders by system id: the UAVs' autopilots and the base station.
+    seqs: Vec<Sequencer>,
+    opts: SplitOptions,
+    seed: u64,
+    tau_ms: u32,
+    counters: PlantCounters,
+    frames: Vec<Vec<u8>>,
+    bytes: Vec<u8>,
+    buf: [u8; FRAME_BUF_LEN],
+}
+
+impl RemoteFleet {
+    /// One controller per UAV of `dep`, each with its own `policies[u]`, the view set up as
+    /// the plant's world is (`reserve_percent`, `lambda`).
+    pub fn new(
+        dep: &Deployment,
+        mode: EpisodeMode,
+        policies: Vec<Baseline>,
+        reserve_percent: Option<u8>,
+        lambda: f32,
+        opts: &SplitOptions,
+    ) -> Result<RemoteFleet> {
+        let mut controllers = Vec::new();
+        for (u, p) in policies.into_iter().enumerate() {
+            let mut cfg = ViewConfig::new(u as u8);
+            cfg.reserve_percent = reserve_percent;
+            cfg.lambda = lambda;
+            if let Some(n) = opts.stale_battery_slots {
+                cfg.stale_battery_slots = n;
+            }
+            controllers.push(
+                UavController::new(dep, mode, cfg, p)
+                    .map_err(|e| anyhow::anyhow!("flight controller {u}: {e:?}"))?,
+            );
+        }
+        let n = controllers.len() as u64;
+        let tau_ms = controllers.first().map_or(0, |c| c.view().tau_ms());
+        Ok(RemoteFleet {
+            down: (0..n).map(|u| Link::new(&opts.link, 2 * u)).collect(),
+            up: (0..n).map(|u| Link::new(&opts.link, 2 * u + 1)).collect(),
+            decoders: (0..n).map(|_| Decoder::new()).collect(),
+            seqs: (0..=255u8)
+                .map(|id| Sequencer::new(id, consts::MAV_COMP_ID_AUTOPILOT1))
+                .collect(),
+            controllers,
+            opts: opts.clone(),
+            seed: 0,
+            tau_ms,
+            counters: PlantCounters::default(),
+            frames: Vec::new(),
+            bytes: Vec::new(),
+            buf: [0; FRAME_BUF_LEN],
+        })
+    }
+
+    /// Sends UAV `u`'s controller the telemetry of `world` now (a turn, or the slot's
+    /// announcement) and returns the frames of its answer as they arrive.
+    fn exchange(&mut self, world: &World, u: usize, turn: bool) -> Vec<FrameRepr> {
+        let t = world.slot();
+        let silent = self
+            .opts
+            .silent_base_station
+            .is_some_and(|(a, b)| (a..b).contains(&t));
+        let stopped = self
+            .opts
+            .battery_stops
+            .filter(|&(v, from)| t >= from && v < world.n_uavs())
+            .map(|(v, _)| sysid(v));
+        self.frames.clear();
+        let (seqs, buf, frames) = (&mut self.seqs, &mut self.buf, &mut self.frames);
+        telemetry_for(world, u, self.seed, turn, self.tau_ms, |id, msg| {
+            let bs = id == policy_core::fleet::payload::BASE_STATION_SYSID;
+            if (bs && silent) || (Some(id) == stopped && matches!(msg, Message::Tunnel(_))) {
+                return;
+            }
+            if let Some(seq) = seqs.get_mut(usize::from(id)) {
+                if let Ok(n) = seq.frame(msg).emit(buf) {
+                    frames.push(buf[..n].to_vec());
+                }
+            }
+        });
+        let (Some(down), Some(fc)) = (self.down.get_mut(u), self.controllers.get_mut(u)) else {
+            return Vec::new();
+        };
+        down.carry(&self.frames, &mut self.bytes);
+        let mut answer: Vec<Vec<u8>> = Vec::new();
+        let mut sink = |_: &FrameRepr, b: &[u8]| answer.push(b.to_vec());
+        fc.on_bytes(&self.bytes, &mut FnSink(&mut sink));
+        let (Some(up), Some(dec)) = (self.up.get_mut(u), self.decoders.get_mut(u)) else {
+            return Vec::new();
+        };
+        up.carry(&answer, &mut self.bytes);
+        dec.decode(&self.bytes).filter_map(Result::ok).collect()
+    }
+
+    /// The action UAV `u`'s answer commands in slot `t`, checked (see the module docs).
+    fn action_of(&mut self, world: &World, u: usize, answer: &[FrameRepr]) -> Action {
+        let t = world.slot();
+        let id = sysid(u);
+        let cfg = world.config();
+        let Some(me) = world.uav(u).copied() else {
+            return Action::IDLE;
+        };
+        let c = &mut self.counters;
+        let mut mv = None;
+        let mut schedule = None;
+        for f in answer.iter().filter(|f| f.sysid == id) {
+            match &f.msg {
+                Message::SetPositionTargetLocalNed(sp)
+                    if mv.is_none() && sp.time_boot_ms == t.wrapping_mul(self.tau_ms) =>
+                {
+                    let target = policy_core::grid::cell_at_offset_m(cfg, [sp.y, sp.x]);
+                    let m = target.and_then(|to| {
+                        Move::ALL
+                            .into_iter()
+                            .find(|m| m.apply(me.cell, cfg.grid_n) == Some(to))
+                    });
+                    match m {
+                        Some(m) => mv = Some(m),
+                        None => {
+                            c.refused_moves += 1;
+                            mv = Some(Move::Hover);
+                        }
+                    }
+                }
+                Message::CommandLong(cmd)
+                    if schedule.is_none()
+                        && cmd.command == consts::MAV_CMD_USER_1
+                        && cmd.param2 == t as f32 =>
+                {
+                    let l = cmd.param1;
+                    let n = world.n_clusters();
+                    if !(l >= 0.0 && l < n as f32 && l.fract() == 0.0) {
+                        c.refused_grants += 1;
+                    } else if (world.claimed() >> (l as u32)) & 1 == 1 {
+                        c.refused_grants += 1;
+                        c.double_grants += 1;
+                    } else {
+                        schedule = Some(l as u8);
+                    }
+                }
+                _ => {}
+            }
+        }
+        if mv.is_none() {
+            c.missing += 1;
+        }
+        Action {
+            mv: mv.unwrap_or(Move::Hover),
+            // A grant without the set-point of its decision is not applied.
+            schedule: schedule.filter(|_| mv.is_some()),
+        }
+    }
+
+    /// What the controllers' views counted, summed.
+    pub fn view_counters(&self) -> ViewCounters {
+        let mut s = ViewCounters::default();
+        for c in &self.controllers {
+            let v = c.view_counters();
+            s.applied += v.applied;
+            s.ignored += v.ignored;
+            s.malformed += v.malformed;
+            s.decisions += v.decisions;
+            s.shield_overrides += v.shield_overrides;
+            s.no_grant += v.no_grant;
+            s.holds += v.holds;
+            s.homes += v.homes;
+        }
+        s
+    }
+
+    /// What the controllers' decoders counted, summed.
+    pub fn link_counters(&self) -> LinkCounters {
+        let mut s = LinkCounters::default();
+        for c in &self.controllers {
+            let v = c.link_counters();
+            s.frames_in += v.frames_in;
+            s.bad_frames += v.bad_frames;
+            s.frames_out += v.frames_out;
+        }
+        s
+    }
+
+    /// What the plant counted.
+    pub fn counters(&self) -> PlantCounters {
+        self.counters
+    }
+
+    /// The links, both directions summed: to the controllers, and back.
+    pub fn link_stats(&self) -> (LinkStats, LinkStats) {
+        let (mut down, mut up) = (LinkStats::default(), LinkStats::default());
+        self.down.iter().for_each(|l| down.add(&l.stats));
+        self.up.iter().for_each(|l| up.add(&l.stats));
+        (down, up)
+    }
+}
+
+struct FnSink<'a, F: FnMut(&FrameRepr, &[u8])>(&'a mut F);
+
+impl<F: FnMut(&FrameRepr, &[u8])> FrameSink for FnSink<'_, F> {
+    fn frame(&mut self, repr: &FrameRepr, bytes: &[u8]) {
+        (self.0)(repr, bytes)
+    }
+}
+
+impl Policy for RemoteFleet {
+    fn name(&self) -> &'static str {
+        "remote"
+    }
+
+    fn reset(&mut self, world: &World, seed: u64) {
+        self.seed = seed;
+        for u in 0..world.n_uavs().min(self.controllers.len()) {
+            // The announcement asks nothing: an answer to it is ignored.
+            let _ = self.exchange(world, u, false);
+        }
+    }
+
+    fn decide(&mut self, world: &World, u: usize, _mask: &ActionMask) -> Action {
+        self.counters.turns += 1;
+        let answer = self.exchange(world, u, true);
+        self.action_of(world, u, &answer)
+    }
+}
+
+/// A split mission's outcome.
+#[derive(Clone, Debug)]
+pub struct SplitReport {
+    /// The plant's summary: the world's metrics and the frames its loop sent (what a ground
+    /// station sees), with `shield_overrides` the controllers' own (their shields on their
+    /// views), as in process.
+    pub summary: MissionSummary,
+    /// Actions the plant's shield changed (commands illegal in the true state).
+    pub plant_overrides: u32,
+    /// What the plant counted.
+    pub plant: PlantCounters,
+    /// What the controllers' views counted.
+    pub views: ViewCounters,
+    /// What the controllers' decoders counted.
+    pub decoders: LinkCounters,
+    /// The links to the controllers and back.
+    pub link_down: LinkStats,
+    /// The links back.
+    pub link_up: LinkStats,
+}
+
+impl SplitReport {
+    /// The split-specific counters as JSON (the summary is written as for any mission).
+    pub fn json(&self) -> Value {
+        let v = &self.views;
+        let p = &self.plant;
+        json!({
+            "plant_overrides": self.plant_overrides,
+            "turns": p.turns,
+            "missing_answers": p.missing,
+            "refused_moves": p.refused_moves,
+            "refused_grants": p.refused_grants,
+            "double_grants_refused": p.double_grants,
+            "view": {
+                "frames_applied": v.applied, "frames_ignored": v.ignored,
+                "frames_malformed": v.malformed, "decisions": v.decisions,
+                "holds": v.holds, "homes": v.homes, "grants_dropped_stale_ages": v.no_grant,
+            },
+            "bad_frames_at_controllers": self.decoders.bad_frames,
+            "link_to_controllers": self.link_down.json(),
+            "link_to_plant": self.link_up.json(),
+        })
+    }
+}
+
+/// Flies `spec`'s mission split: the plant here, one controller per UAV behind the link,
+/// each deciding with its own copy of the policy (`blob`'s network, else `spec`'s baseline).
+pub fn simulate_split<S: FrameSink + ?Sized>(
+    dep: &Deployment,
+    spec: &MissionSpec,
+    blob: Option<&'static [u8]>,
+    opts: &FlightOptions,
+    split: &SplitOptions,
+    sink: &mut S,
+) -> Result<SplitReport> {
+    simulate_split_logged(dep, spec, blob, opts, split, sink, &mut ())
+}
+
+/// [`simulate_split`] with a [`MissionLog`] of the actions the plant applied.
+pub fn simulate_split_logged<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
+    dep: &Deployment,
+    spec: &MissionSpec,
+    blob: Option<&'static [u8]>,
+    opts: &FlightOptions,
+    split: &SplitOptions,
+    sink: &mut S,
+    log: &mut L,
+) -> Result<SplitReport> {
+    if !(0.0..=1.0).contains(&split.link.rate) {
+        bail!(
+            "the link fault rate must be within [0, 1], got {}",
+            split.link.rate
+        );
+    }
+    let world = mission::mission_world(dep, spec)?;
+    let policies = (0..world.n_uavs())
+        .map(|_| mission::mission_policy(dep, spec, blob))
+        .collect::<Result<Vec<_>>>()?;
+    let mut fleet = RemoteFleet::new(
+        dep,
+        world.mode(),
+        policies,
+        opts.reserve_percent,
+        spec.lambda,
+        split,
+    )?;
+    let mut summary = mission::fly_with(dep, spec, &mut fleet, opts, sink, log)?;
+    let views = fleet.view_counters();
+    let plant_overrides = summary.shield_overrides;
+    summary.shield_overrides = views.shield_overrides;
+    let (link_down, link_up) = fleet.link_stats();
+    Ok(SplitReport {
+        summary,
+        plant_overrides,
+        plant: fleet.counters(),
+        views,
+        decoders: fleet.link_counters(),
+        link_down,
+        link_up,
+    })
+}
