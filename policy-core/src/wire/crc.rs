@@ -13,10 +13,49 @@ pub const fn accumulate(crc: u16, byte: u8) -> u16 {
     (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
 }
 
-/// Folds a byte slice into a running checksum.
+/// Tables of [`accumulate_slice`] (2 KiB): `TABLES[0][b]` is `accumulate(0, b)`, and
+/// `TABLES[k][b]` the same byte followed by `k` zero bytes. Evaluated at compile time, where
+/// an index out of range is a build error, never a panic.
+#[allow(clippy::indexing_slicing)]
+const TABLES: [[u16; 256]; 4] = {
+    let mut t = [[0u16; 256]; 4];
+    let mut i = 0;
+    while i < 256 {
+        t[0][i] = accumulate(0, i as u8);
+        i += 1;
+    }
+    let mut k = 1;
+    while k < 4 {
+        let mut i = 0;
+        while i < 256 {
+            let c = t[k - 1][i];
+            t[k][i] = (c >> 8) ^ t[0][(c & 0xFF) as usize];
+            i += 1;
+        }
+        k += 1;
+    }
+    t
+};
+
+/// Folds a byte slice into a running checksum, four bytes per step from tables, the same
+/// value as [`accumulate`] byte by byte (the CRC is linear: `accumulate(c, b)` is
+/// `(c >> 8) ^ accumulate(0, b ^ c as u8)`).
 #[inline]
 pub fn accumulate_slice(crc: u16, data: &[u8]) -> u16 {
-    data.iter().fold(crc, |crc, &b| accumulate(crc, b))
+    let [t0, t1, t2, t3] = &TABLES;
+    let at = |t: &[u16; 256], i: u8| t.get(usize::from(i)).copied().unwrap_or(0);
+    let mut crc = crc;
+    let mut chunks = data.chunks_exact(4);
+    for c in &mut chunks {
+        if let [a, b, d, e] = *c {
+            let [lo, hi] = crc.to_le_bytes();
+            crc = at(t3, a ^ lo) ^ at(t2, b ^ hi) ^ at(t1, d) ^ at(t0, e);
+        }
+    }
+    chunks
+        .remainder()
+        .iter()
+        .fold(crc, |crc, &b| (crc >> 8) ^ at(t0, b ^ crc as u8))
 }
 
 /// CRC-16/MCRF4XX of `data`, starting from [`CRC_INIT`].
@@ -28,6 +67,31 @@ pub fn mcrf4xx(data: &[u8]) -> u16 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn table_equals_the_bitwise_update() {
+        let mut c = 0x1D0Fu16;
+        let mut data = [0u8; 64];
+        for step in 0..20_000u32 {
+            let b = (step.wrapping_mul(2_654_435_761) >> 13) as u8;
+            assert_eq!(
+                accumulate_slice(c, &[b]),
+                accumulate(c, b),
+                "crc {c:#06x} byte {b}"
+            );
+            c = accumulate(c, b) ^ (step as u16);
+            data[step as usize % 64] = b;
+            // Every length, so that both the four-byte steps and the tail are covered.
+            let n = step as usize % 65;
+            let bitwise = data[..n].iter().fold(c, |c, &x| accumulate(c, x));
+            assert_eq!(accumulate_slice(c, &data[..n]), bitwise, "length {n}");
+        }
+        for c in [0u16, 0xFFFF, 0x8408, 0x1234] {
+            for b in 0..=255u8 {
+                assert_eq!(accumulate_slice(c, &[b]), accumulate(c, b));
+            }
+        }
+    }
 
     #[test]
     fn test_check_value() {

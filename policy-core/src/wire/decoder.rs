@@ -1,6 +1,6 @@
 //! Stream decoder: frames out of an arbitrary byte stream (serial link, UDP, a log file).
 
-use super::frame::{check_header, parse_frame, FrameRepr, MAGIC, MAX_FRAME_LEN};
+use super::frame::{check_header, parse_frame, FrameRepr, HEADER_LEN, MAGIC, MAX_FRAME_LEN};
 use super::WireError;
 
 /// Size of the decoder's buffer: the longest MAVLink 2 frame, signature included.
@@ -109,6 +109,35 @@ impl Decoder {
         self.len = 0;
     }
 
+    /// Bytes still missing from a frame whose header is complete and valid (0 otherwise).
+    fn pending(&self) -> usize {
+        let len = self.len.min(DECODER_BUF_LEN);
+        if len < HEADER_LEN {
+            return 0;
+        }
+        match check_header(self.buf.get(..len).unwrap_or(&[])) {
+            Ok(Some((frame_len, _))) => frame_len.saturating_sub(len),
+            _ => 0,
+        }
+    }
+
+    /// [`Decoder::append`] of each byte of `bytes`; in one copy when they fit behind the
+    /// buffered start of a frame.
+    fn append_slice(&mut self, bytes: &[u8]) {
+        let end = self.len.saturating_add(bytes.len());
+        match self.buf.get_mut(self.len..end) {
+            Some(dst) if self.len > 0 => {
+                dst.copy_from_slice(bytes);
+                self.len = end;
+            }
+            _ => {
+                for &b in bytes {
+                    self.append(b);
+                }
+            }
+        }
+    }
+
     fn append(&mut self, byte: u8) {
         // Nothing buffered and not a start marker: skip without touching the buffer.
         if self.len == 0 && byte != MAGIC {
@@ -168,9 +197,15 @@ impl Iterator for Decode<'_, '_> {
             if let Some(result) = self.decoder.poll() {
                 return Some(result);
             }
-            let (&byte, rest) = self.input.split_first()?;
+            if self.input.is_empty() {
+                return None;
+            }
+            // Once a frame's header is judged, its remaining bytes cannot change the verdict
+            // before the frame is complete: take them at once instead of judging after each.
+            let take = self.decoder.pending().clamp(1, self.input.len());
+            let (head, rest) = self.input.split_at(take);
             self.input = rest;
-            self.decoder.append(byte);
+            self.decoder.append_slice(head);
         }
     }
 }

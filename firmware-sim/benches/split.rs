@@ -1,0 +1,83 @@
+//! Split against in-process missions: wall time of a 2000-slot mission of 2 UAVs, the flight
+//! controllers behind the MAVLink link or in the loop, for Tour and the int8 network.
+//!
+//! `cargo bench -p firmware-sim --bench split` (a bench binary, not a timed test). Each
+//! configuration flies the same missions (test episodes 0..N of seed 1, random starts) and
+//! hands the frames to a sink that keeps only their byte count, as a frame file would cost.
+//! Prints the median wall time per mission and the split / in-process ratio.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use firmware_sim::mission::{self, FlightOptions, MissionSpec};
+use firmware_sim::plant::{self, SplitOptions};
+use firmware_sim::BaselineKind;
+use host_trainer::scenario::ScenarioFile;
+use policy_core::Starts;
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../host-trainer/tests/fixtures")
+        .join(name)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let file = ScenarioFile::load(&fixture("paper-seed1.json")).expect("fixture scenario");
+    let dep = &file.deployment;
+    let blob: &'static [u8] = Box::leak(
+        std::fs::read(fixture("fixture-h32.bin"))
+            .expect("fixture blob")
+            .into_boxed_slice(),
+    );
+    let opts = FlightOptions::default();
+    let missions = 15u64;
+    println!("2000-slot missions of 2 UAVs (paper-seed1), median of {missions} missions");
+    for (name, blob) in [("tour", None), ("int8 h32", Some(blob))] {
+        let (mut here, mut there) = (Vec::new(), Vec::new());
+        for episode in 0..missions {
+            let spec = MissionSpec {
+                policy: BaselineKind::Tour,
+                mission_slots: 2000,
+                lambda: 25.0,
+                seed: 1,
+                episode,
+                starts: Starts::Random,
+            };
+            let mut bytes = 0usize;
+            let t = Instant::now();
+            let a =
+                mission::simulate_with(dep, &spec, blob, &opts, &mut |b: &[u8]| bytes += b.len())
+                    .expect("mission");
+            here.push(t.elapsed().as_secs_f64());
+            let t = Instant::now();
+            let b = plant::simulate_split(
+                dep,
+                &spec,
+                blob,
+                &opts,
+                &SplitOptions::default(),
+                &mut |b: &[u8]| bytes += b.len(),
+            )
+            .expect("split mission");
+            there.push(t.elapsed().as_secs_f64());
+            assert_eq!(
+                a.metrics, b.summary.metrics,
+                "the split mission is the same mission"
+            );
+            black_box(bytes);
+        }
+        let (h, s) = (median(here), median(there));
+        println!(
+            "  {name:<9} in process {:>7.2} ms   split {:>7.2} ms   ratio {:.2}",
+            h * 1e3,
+            s * 1e3,
+            s / h
+        );
+    }
+}
