@@ -105,11 +105,11 @@ if [ -n "$skipped" ]; then
     exit 1
 fi
 
-step "fuzz targets: MAVLink decoder and model blob (cargo-fuzz on nightly, \${FUZZ_SECONDS:-60} s each)"
+step "fuzz targets: MAVLink decoder, model blob and telemetry view (cargo-fuzz on nightly, \${FUZZ_SECONDS:-60} s each)"
 # Bounded runs: any crash libFuzzer finds fails the suite (its input lands in fuzz/artifacts/).
 rustup toolchain list | grep -q '^nightly' || rustup toolchain install nightly --profile minimal
 command -v cargo-fuzz >/dev/null || cargo install --locked --quiet cargo-fuzz
-(cd fuzz && for target in fuzz_decoder fuzz_blob; do
+(cd fuzz && for target in fuzz_decoder fuzz_blob fuzz_telemetry; do
     cargo +nightly fuzz run "$target" -- -max_total_time="${FUZZ_SECONDS:-60}" 2>&1 | tail -n 3
 done)
 

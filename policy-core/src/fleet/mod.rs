@@ -148,6 +148,8 @@ pub struct FleetView {
     last: Option<Decision>,
     /// The mission started and the policy has not been reset for it.
     reset_pending: bool,
+    /// Missions started (new seeds seen).
+    missions: u32,
     counters: ViewCounters,
 }
 
@@ -171,6 +173,7 @@ impl FleetView {
             turn: None,
             last: None,
             reset_pending: false,
+            missions: 0,
             counters: ViewCounters::default(),
         })
     }
@@ -193,6 +196,11 @@ impl FleetView {
     /// The slot length tau in ms (`LOCAL_POSITION_NED.time_boot_ms` of slot `t` is `t` tau).
     pub fn tau_ms(&self) -> u32 {
         self.tau_ms
+    }
+
+    /// Missions started so far: each new seed a base station announces starts one.
+    pub fn missions(&self) -> u32 {
+        self.missions
     }
 
     /// The mission seed, once a base station announced one.
@@ -241,6 +249,7 @@ impl FleetView {
             self.turn = None;
             self.last = None;
             self.reset_pending = true;
+            self.missions = self.missions.saturating_add(1);
             self.world.sync_slot(bs.slot, 0);
         }
         if bs.slot < self.bs_slot {
