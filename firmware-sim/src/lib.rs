@@ -12,6 +12,12 @@
 //! - [`fc`] (`no_std`, no heap): the slot loop ([`fc::FlightController`], [`fc::run_mission`]),
 //!   the frame sink ([`fc::FrameSink`], any `FnMut(&[u8])`) and the mission summary;
 //! - [`baseline`] (`no_std`): the baselines RW, GA, NN and Tour behind one enum;
+//! - [`remote`] (`no_std`): the flight controller of one UAV behind the wire
+//!   ([`remote::UavController`]): MAVLink bytes in, its decision out as MAVLink bytes, from a
+//!   fleet view built from decoded telemetry only (`policy_core::fleet`);
+//! - [`plant`] (host): split missions (`run --split`): the world, the autopilots and the base
+//!   station here, one [`remote::UavController`] per UAV behind an in-memory link with
+//!   injectable faults, every command checked before it is applied;
 //! - [`mission`] (host): a mission from a scenario file, exactly as `host-trainer eval`
 //!   runs episode 0, the frame file and UDP sinks, the summary JSON;
 //! - [`replay`] (host): frames back to trajectories, grants, take-offs and landings, and the
@@ -19,7 +25,7 @@
 //!   in pymavlink's field names (for the referee test and `replay --jsonl`).
 //!
 //! With `default-features = false` (no `host` feature) the crate is `#![no_std]` and holds
-//! only [`fc`] and [`baseline`], for an MCU image.
+//! only [`fc`], [`remote`] and [`baseline`], for an MCU image.
 //!
 //! ## The loop
 //!

@@ -337,10 +337,18 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
             battery_stops,
             stale_battery_slots: None,
         };
-        let r =
-            firmware_sim::plant::simulate_split(dep, &spec, blob, &opts, &split_opts, &mut sink)
-                .with_context(what)?;
-        (r.summary, Some((r, split_opts)))
+        let mut grants = GrantLog::default();
+        let r = firmware_sim::plant::simulate_split_logged(
+            dep,
+            &spec,
+            blob,
+            &opts,
+            &split_opts,
+            &mut sink,
+            &mut grants,
+        )
+        .with_context(what)?;
+        (r.summary, Some((r, split_opts, grants.twice)))
     } else {
         (
             mission::simulate_with(dep, &spec, blob, &opts, &mut sink).with_context(what)?,
@@ -366,10 +374,12 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
     );
     let mut extra = serde_json::Map::new();
     extra.insert("wall_s".into(), json!(wall_s));
-    if let Some((r, o)) = &split_report {
+    if let Some((r, o, twice)) = &split_report {
         println!("{}", split_text(r));
+        println!("  clusters granted twice in a slot (applied actions): {twice}");
         let mut j = r.json();
         if let Some(m) = j.as_object_mut() {
+            m.insert("double_grants_applied".into(), json!(twice));
             m.insert(
                 "faults".into(),
                 json!({
@@ -581,4 +591,28 @@ fn split_text(r: &firmware_sim::plant::SplitReport) -> String {
         d.duplicated, d.reordered, d.corrupted, u.frames, u.dropped, u.duplicated, u.reordered,
         u.corrupted, r.decoders.bad_frames
     )
+}
+
+/// Counts clusters granted more than once in a slot among the actions the plant applied.
+#[derive(Default)]
+struct GrantLog {
+    slot: u32,
+    granted: u64,
+    twice: u32,
+}
+
+impl firmware_sim::fc::MissionLog for GrantLog {
+    fn action(&mut self, slot: u32, _u: usize, action: policy_core::shield::Action, _cell: [u8; 2]) {
+        if slot != self.slot {
+            self.slot = slot;
+            self.granted = 0;
+        }
+        if let Some(l) = action.schedule {
+            let bit = 1u64.checked_shl(u32::from(l)).unwrap_or(0);
+            if self.granted & bit != 0 {
+                self.twice += 1;
+            }
+            self.granted |= bit;
+        }
+    }
 }

@@ -12,8 +12,9 @@
 //! zero-truncated on emit (trailing zero bytes dropped, at least one byte kept) and
 //! zero-extended on parse, so stock tools (pymavlink, QGroundControl, MAVProxy) and this
 //! decoder read each other's frames. Signed frames (any `incompat_flags`) are rejected as
-//! [`WireError::Unsupported`]; `compat_flags` are ignored. Messages other than the four
-//! below are [`WireError::UnknownMessage`].
+//! [`WireError::Unsupported`]; `compat_flags` are ignored. Messages other than those below
+//! (and `GLOBAL_POSITION_INT` and `HOME_POSITION` for a ground station) are
+//! [`WireError::UnknownMessage`].
 //!
 //! # Message mapping
 //!
@@ -28,6 +29,8 @@
 //! | take-off / landing / going home | [`CommandLong`] (id 76) | `MAV_CMD_NAV_TAKEOFF` with `param7` = `h_u`, `MAV_CMD_NAV_LAND`, `MAV_CMD_NAV_RETURN_TO_LAUNCH`, addressed to the UAV's own system id, component 1 ([`CommandLong::takeoff`], [`CommandLong::land`], [`CommandLong::return_to_launch`]) |
 //! | every slot | [`BatteryStatus`] (id 147) | `battery_remaining` = battery level in percent of `e_max`, `energy_consumed` = energy used since the last charge in hJ, `charge_state` from the battery margin (OK / LOW / CRITICAL, CHARGING at the depot); fields the model does not have keep their "unknown" values ([`BatteryStatus::unknown`]) |
 //! | uplink grant | [`CommandLong`] (id 76) | `MAV_CMD_USER_1`, `param1` = cluster id as `f32` (exact below 2^24), `target_system` = the granted UAV ([`CommandLong::uplink_grant`]) |
+//! | split missions: own position | [`LocalPositionNed`] (id 32) | as the set-point's mapping, `time_boot_ms` = slot × tau ([`crate::fleet`]) |
+//! | split missions: base station, UAV states | [`Tunnel`] (id 385) | payload types `0x8A51` and `0x8A52` ([`crate::fleet::payload`]) |
 //!
 //! # Example
 //!
