@@ -602,7 +602,13 @@ struct GrantLog {
 }
 
 impl firmware_sim::fc::MissionLog for GrantLog {
-    fn action(&mut self, slot: u32, _u: usize, action: policy_core::shield::Action, _cell: [u8; 2]) {
+    fn action(
+        &mut self,
+        slot: u32,
+        _u: usize,
+        action: policy_core::shield::Action,
+        _cell: [u8; 2],
+    ) {
         if slot != self.slot {
             self.slot = slot;
             self.granted = 0;

@@ -99,6 +99,19 @@ fn check(ours: &Message, theirs: &MavMessage) -> Result<(), String> {
                 && m.q.iter().zip(t.q).all(|(&a, b)| same_f32(a, b))
                 && m.time_usec == t.time_usec
         }
+        (Message::LocalPositionNed(m), MavMessage::LOCAL_POSITION_NED(t)) => {
+            m.time_boot_ms == t.time_boot_ms
+                && [m.x, m.y, m.z, m.vx, m.vy, m.vz]
+                    .iter()
+                    .zip([t.x, t.y, t.z, t.vx, t.vy, t.vz])
+                    .all(|(&a, b)| same_f32(a, b))
+        }
+        (Message::Tunnel(m), MavMessage::TUNNEL(t)) => {
+            u32::from(m.payload_type) == t.payload_type as u32
+                && (m.target_system, m.target_component, m.payload_length)
+                    == (t.target_system, t.target_component, t.payload_length)
+                && m.payload == t.payload
+        }
         _ => false,
     };
     if ok {
@@ -167,4 +180,59 @@ fn rust_mavlink_reads_every_frame_as_we_wrote_it() {
         kinds.into_iter().collect::<Vec<_>>(),
         [0, 33, 76, 84, 147, 242]
     );
+}
+
+/// The telemetry link of a split mission (the plant's state reports, positions and base-station
+/// chunks, the controllers' answers) as rust-mavlink reads it: every frame, every field.
+#[test]
+fn rust_mavlink_reads_the_telemetry_link() {
+    use policy_core::fleet::telemetry_for;
+    use policy_core::wire::Sequencer;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../host-trainer/tests/fixtures/paper-seed1.json");
+    let file = ScenarioFile::load(&path).expect("scenario");
+    let spec = MissionSpec {
+        policy: BaselineKind::Tour,
+        mission_slots: 300,
+        lambda: 25.0,
+        seed: 4,
+        episode: 0,
+        starts: policy_core::Starts::Random,
+    };
+    let mut world = mission::mission_world(&file.deployment, &spec).expect("world");
+    world.reset(spec.episode_seed());
+    let mut seqs: Vec<Sequencer> = (0..=255u8).map(|id| Sequencer::new(id, 1)).collect();
+    let mut rec = Recorder::default();
+    let mut buf = [0u8; 300];
+    let mut kinds = std::collections::BTreeSet::new();
+    while !world.is_done() {
+        for u in 0..world.n_uavs() {
+            telemetry_for(&world, u, 77, u == 0, 4000, |id, msg| {
+                let repr = seqs[usize::from(id)].frame(msg);
+                let n = repr.emit(&mut buf).expect("fits");
+                rec.frame(&repr, &buf[..n]);
+            });
+            if world.needs_decision(u) {
+                let a = world.mask(u).fallback();
+                world.act(u, a).expect("legal");
+            }
+        }
+        world.end_slot();
+    }
+    let mut reader = mavlink::MavlinkReader::new(&rec.bytes[..]);
+    for (i, ours) in rec.frames.iter().enumerate() {
+        let (header, theirs) = reader
+            .read_message::<MavMessage>(mavlink::MavlinkVersion::V2)
+            .unwrap_or_else(|e| panic!("frame {i} ({ours:?}): {e:?}"));
+        assert_eq!(
+            (header.system_id, header.sequence),
+            (u32::from(ours.sysid), ours.seq),
+            "frame {i}"
+        );
+        if let Err(e) = check(&ours.msg, &theirs) {
+            panic!("frame {i} differs:\n{e}");
+        }
+        kinds.insert(ours.msg.msg_id());
+    }
+    assert_eq!(kinds.into_iter().collect::<Vec<_>>(), [32, 385]);
 }

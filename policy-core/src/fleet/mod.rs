@@ -9,8 +9,8 @@
 //! | source | message | what the view takes |
 //! |---|---|---|
 //! | own autopilot | `LOCAL_POSITION_NED` (`time_boot_ms` = slot × tau, `x` north = grid y, `y` east = grid x, m from the BS) | own cell |
-//! | every UAV (own included) | `TUNNEL` [`payload::PAYLOAD_UAV_STATE`] | cell, battery in quanta, status |
-//! | base station | `TUNNEL` [`payload::PAYLOAD_BASE_STATION`] | mission seed, slot, cluster ages, this slot's claims, whose turn it is |
+//! | every UAV (own included) | `TUNNEL`, [`payload::KIND_UAV_STATE`] | cell, battery in quanta, status |
+//! | base station | `TUNNEL`, [`payload::KIND_BASE_STATION`] | mission seed, slot, cluster ages, this slot's claims, whose turn it is |
 //!
 //! Messages are ordered by their slot (and, within a slot, a UAV's report after it acted
 //! replaces the one from before): an older one than the view holds is ignored, so duplicated

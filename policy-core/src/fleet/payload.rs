@@ -2,11 +2,14 @@
 //!
 //! MAVLink's common dialect has no message for a base station's cluster ages nor for a
 //! battery level as exact as the model's quanta (`BATTERY_STATUS.battery_remaining` is whole
-//! percent), so both travel in `TUNNEL` (id 385), under payload types of the range the
-//! definition leaves to local experiments (above 32767). Stock tools decode the frame and
-//! show the payload as bytes. Every field is little-endian.
+//! percent), so both travel in `TUNNEL` (id 385). Its `payload_type` stays
+//! `MAV_TUNNEL_PAYLOAD_TYPE_UNKNOWN` (0): the definition leaves the codes above 32767 to local
+//! use, but rust-mavlink refuses a frame whose `payload_type` is not a value of its enum, so
+//! the payload names itself instead with a 4-byte tag, `A`, `o`, `I` and its kind
+//! ([`KIND_BASE_STATION`], [`KIND_UAV_STATE`]). Stock tools decode the frames and show the
+//! payload as bytes. Every field is little-endian; offsets below are after the tag.
 //!
-//! [`PAYLOAD_BASE_STATION`], from the base station (system [`BASE_STATION_SYSID`]):
+//! Base station ([`KIND_BASE_STATION`], from system [`BASE_STATION_SYSID`]):
 //!
 //! | offset | type | field |
 //! |---|---|---|
@@ -16,10 +19,10 @@
 //! | 20 | u8 | turn: the UAV index that decides now, [`NO_TURN`] for none |
 //! | 21 | u8 | clusters `L` |
 //! | 22 | u8 | first cluster of this chunk |
-//! | 23 | u8 | ages in this chunk, `n <= 52` |
+//! | 23 | u8 | ages in this chunk, `n <=` [`AGES_PER_CHUNK`] |
 //! | 24 | `n` × u16 | ages `A_first .. A_first+n-1` |
 //!
-//! [`PAYLOAD_UAV_STATE`], each UAV's own broadcast (its system id):
+//! UAV state ([`KIND_UAV_STATE`], each UAV's own broadcast, its system id):
 //!
 //! | offset | type | field |
 //! |---|---|---|
@@ -33,19 +36,46 @@
 use crate::wire::Tunnel;
 use crate::world::UavStatus;
 
-/// `TUNNEL.payload_type` of the base station's broadcast.
-pub const PAYLOAD_BASE_STATION: u16 = 0x8A51;
-/// `TUNNEL.payload_type` of a UAV's state broadcast.
-pub const PAYLOAD_UAV_STATE: u16 = 0x8A52;
+/// `TUNNEL.payload_type` of both payloads: `MAV_TUNNEL_PAYLOAD_TYPE_UNKNOWN`.
+pub const TUNNEL_PAYLOAD_TYPE: u16 = 0;
+/// The first three bytes of both payloads.
+pub const TAG: [u8; 3] = *b"AoI";
+/// The fourth byte of the base station's broadcast.
+pub const KIND_BASE_STATION: u8 = 1;
+/// The fourth byte of a UAV's state broadcast.
+pub const KIND_UAV_STATE: u8 = 2;
+const TAG_LEN: usize = 4;
 /// MAVLink system id of the base station (the UAVs are 1..=8, a ground station usually 255).
 pub const BASE_STATION_SYSID: u8 = 200;
 /// `turn` of a broadcast that gives no UAV a turn (the mission start, an announcement).
 pub const NO_TURN: u8 = 0xFF;
-/// Ages per base-station chunk: `(128 - 24) / 2`.
-pub const AGES_PER_CHUNK: usize = 52;
+/// Ages per base-station chunk: `(128 - 4 - 24) / 2`.
+pub const AGES_PER_CHUNK: usize = 50;
 
 const BS_HEADER: usize = 24;
 const UAV_STATE_LEN: usize = 16;
+
+/// The payload of `t` after its tag, if `t` carries one of kind `kind`.
+fn tagged(t: &Tunnel, kind: u8) -> Option<&[u8]> {
+    if t.payload_type != TUNNEL_PAYLOAD_TYPE {
+        return None;
+    }
+    let p = t.payload.get(..usize::from(t.payload_length))?;
+    let (tag, body) = p.split_at_checked(TAG_LEN)?;
+    (tag.get(..3) == Some(&TAG[..]) && tag.get(3) == Some(&kind)).then_some(body)
+}
+
+/// A `TUNNEL` broadcast (target system 0) tagged with `kind`, its body still zero.
+fn tunnel(kind: u8) -> Tunnel {
+    let mut t = Tunnel {
+        payload_type: TUNNEL_PAYLOAD_TYPE,
+        ..Tunnel::default()
+    };
+    for (d, s) in t.payload.iter_mut().zip(TAG.iter().chain(&[kind])) {
+        *d = *s;
+    }
+    t
+}
 
 /// One chunk of the base station's broadcast.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -71,14 +101,11 @@ pub struct BaseStation {
 impl BaseStation {
     /// The chunk as a `TUNNEL` broadcast (target system 0).
     pub fn to_tunnel(&self) -> Tunnel {
-        let mut t = Tunnel {
-            payload_type: PAYLOAD_BASE_STATION,
-            ..Tunnel::default()
-        };
+        let mut t = tunnel(KIND_BASE_STATION);
         let count = usize::from(self.count).min(AGES_PER_CHUNK);
         let mut w = Writer {
             buf: &mut t.payload,
-            at: 0,
+            at: TAG_LEN,
         };
         w.put(&self.seed.to_le_bytes());
         w.put(&self.slot.to_le_bytes());
@@ -94,10 +121,7 @@ impl BaseStation {
     /// The chunk in `t`, if it is one: the payload type, a length that holds its ages, at
     /// most [`AGES_PER_CHUNK`] of them, and none beyond cluster `L`.
     pub fn from_tunnel(t: &Tunnel) -> Option<BaseStation> {
-        if t.payload_type != PAYLOAD_BASE_STATION {
-            return None;
-        }
-        let p = t.payload.get(..usize::from(t.payload_length))?;
+        let p = tagged(t, KIND_BASE_STATION)?;
         let r = Reader { buf: p };
         let (turn, clusters, first, count) = (r.u8(20)?, r.u8(21)?, r.u8(22)?, r.u8(23)?);
         if usize::from(count) > AGES_PER_CHUNK
@@ -143,10 +167,7 @@ pub struct UavReport {
 impl UavReport {
     /// The report as a `TUNNEL` broadcast.
     pub fn to_tunnel(&self) -> Tunnel {
-        let mut t = Tunnel {
-            payload_type: PAYLOAD_UAV_STATE,
-            ..Tunnel::default()
-        };
+        let mut t = tunnel(KIND_UAV_STATE);
         let (status, left) = match self.status {
             UavStatus::Flying => (0u8, 0u32),
             UavStatus::Homing => (1, 0),
@@ -154,7 +175,7 @@ impl UavReport {
         };
         let mut w = Writer {
             buf: &mut t.payload,
-            at: 0,
+            at: TAG_LEN,
         };
         w.put(&self.slot.to_le_bytes());
         let flags = status | if self.acted { 0x80 } else { 0 };
@@ -167,12 +188,11 @@ impl UavReport {
 
     /// The report in `t`, if it is one (payload type, exact length, a known status).
     pub fn from_tunnel(t: &Tunnel) -> Option<UavReport> {
-        if t.payload_type != PAYLOAD_UAV_STATE || usize::from(t.payload_length) != UAV_STATE_LEN {
+        let p = tagged(t, KIND_UAV_STATE)?;
+        if p.len() != UAV_STATE_LEN {
             return None;
         }
-        let r = Reader {
-            buf: t.payload.get(..UAV_STATE_LEN)?,
-        };
+        let r = Reader { buf: p };
         let flags = r.u8(5)?;
         let status = match flags & 0x7F {
             0 => UavStatus::Flying,
@@ -246,21 +266,24 @@ mod tests {
             turn: 1,
             clusters: 60,
             first: 8,
-            count: 52,
+            count: 50,
             ages,
         };
         let t = bs.to_tunnel();
-        assert_eq!(usize::from(t.payload_length), 24 + 104);
+        assert_eq!(usize::from(t.payload_length), 4 + 24 + 100);
         assert_eq!(BaseStation::from_tunnel(&t), Some(bs));
         // Not a UAV report; a chunk past cluster L, a wrong length, another type are refused.
         assert_eq!(UavReport::from_tunnel(&t), None);
-        let mut bad = BaseStation { first: 9, ..bs }.to_tunnel();
+        let mut bad = BaseStation { first: 11, ..bs }.to_tunnel();
         assert_eq!(BaseStation::from_tunnel(&bad), None);
         bad = t;
         bad.payload_length -= 1;
         assert_eq!(BaseStation::from_tunnel(&bad), None);
         bad = t;
-        bad.payload_type = 0;
+        bad.payload_type = 0x8A51;
+        assert_eq!(BaseStation::from_tunnel(&bad), None);
+        bad = t;
+        bad.payload[0] = b'a';
         assert_eq!(BaseStation::from_tunnel(&bad), None);
     }
 
@@ -293,7 +316,7 @@ mod tests {
             acted: false,
         }
         .to_tunnel();
-        t.payload[5] = 3;
+        t.payload[4 + 5] = 3;
         assert_eq!(UavReport::from_tunnel(&t), None);
     }
 }

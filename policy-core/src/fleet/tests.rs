@@ -226,10 +226,8 @@ fn duplicates_and_old_frames_change_nothing_and_no_turn_no_decision() {
     let mut seq = Sequencer::new(1, 1);
     for m in &old {
         let sysid = match m {
-            Message::Tunnel(t) if t.payload_type == payload::PAYLOAD_BASE_STATION => {
-                BASE_STATION_SYSID
-            }
-            Message::Tunnel(t) => t.payload[4] + 1,
+            Message::Tunnel(t) if t.payload[3] == payload::KIND_BASE_STATION => BASE_STATION_SYSID,
+            Message::Tunnel(t) => t.payload[4 + 4] + 1,
             _ => 2,
         };
         let mut r = seq.frame(*m);

@@ -30,7 +30,7 @@
 //! | every slot | [`BatteryStatus`] (id 147) | `battery_remaining` = battery level in percent of `e_max`, `energy_consumed` = energy used since the last charge in hJ, `charge_state` from the battery margin (OK / LOW / CRITICAL, CHARGING at the depot); fields the model does not have keep their "unknown" values ([`BatteryStatus::unknown`]) |
 //! | uplink grant | [`CommandLong`] (id 76) | `MAV_CMD_USER_1`, `param1` = cluster id as `f32` (exact below 2^24), `target_system` = the granted UAV ([`CommandLong::uplink_grant`]) |
 //! | split missions: own position | [`LocalPositionNed`] (id 32) | as the set-point's mapping, `time_boot_ms` = slot × tau ([`crate::fleet`]) |
-//! | split missions: base station, UAV states | [`Tunnel`] (id 385) | payload types `0x8A51` and `0x8A52` ([`crate::fleet::payload`]) |
+//! | split missions: base station, UAV states | [`Tunnel`] (id 385) | `payload_type` 0, payloads tagged `AoI` and a kind ([`crate::fleet::payload`]) |
 //!
 //! # Example
 //!
