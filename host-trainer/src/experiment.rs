@@ -64,6 +64,19 @@ pub struct Job {
     /// Train on recharge missions of this many slots instead of paper episodes (`None`:
     /// paper episodes).
     pub mission_slots: Option<u32>,
+    /// Budget and DQN settings of this job in place of the runner's template (`None`: the
+    /// template's).
+    pub settings: Option<JobSettings>,
+}
+
+/// A job's own budget and DQN settings, where they differ from the runner's template (the
+/// reproduction's flight policies train longer than its paper-trained runs).
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobSettings {
+    /// Training budget.
+    pub budget: RunBudget,
+    /// DQN settings file (`None`: the trainer's defaults).
+    pub dqn_config: Option<PathBuf>,
 }
 
 impl Job {
@@ -79,9 +92,42 @@ impl Job {
             scenario_path: s.path.clone(),
             run_dir: PathBuf::new(),
             mission_slots,
+            settings: None,
         };
         j.run_dir = root.join(j.name());
         j
+    }
+
+    /// This job with its own budget and DQN settings.
+    pub fn with_settings(mut self, settings: JobSettings) -> Job {
+        self.settings = Some(settings);
+        self
+    }
+
+    /// The budget this job trains for under `template` (its own, else the template's, else
+    /// the trainer's default).
+    pub fn budget(&self, template: &TrainOptions) -> RunBudget {
+        let b = self.settings.as_ref().map_or(template.budget, |s| s.budget);
+        if b.is_empty() {
+            RunBudget::default_slots()
+        } else {
+            b
+        }
+    }
+
+    /// The DQN settings file of this job under `template`.
+    pub fn dqn_config(&self, template: &TrainOptions) -> Option<PathBuf> {
+        match &self.settings {
+            Some(s) => s.dqn_config.clone(),
+            None => template.dqn_config.clone(),
+        }
+    }
+
+    /// The training slots of this job under `template`.
+    pub fn slots(&self, template: &TrainOptions) -> u64 {
+        self.budget(template)
+            .slots
+            .unwrap_or(crate::dqn::config::DEFAULT_SLOTS)
     }
 
     /// Run name: [`run_name`], with [`mission_suffix`].
@@ -291,20 +337,15 @@ impl Runner {
         Ok(out)
     }
 
-    fn budget_slots(&self) -> u64 {
-        self.template
-            .budget
-            .slots
-            .unwrap_or(crate::dqn::config::DEFAULT_SLOTS)
-    }
-
     /// Runs the training jobs, `self.jobs` at a time, with one progress bar per running job.
     pub fn train_all(&self, jobs: &[Job]) -> Result<Vec<TrainRecord>> {
-        let slots = self.budget_slots();
+        let total_slots: u64 = jobs.iter().map(|j| j.slots(&self.template)).sum();
         let done = AtomicBool::new(false);
-        let active: Mutex<Vec<(ProgressBar, PathBuf, f32)>> = Mutex::new(Vec::new());
+        let active: Mutex<Vec<(ProgressBar, PathBuf, f32, u64)>> = Mutex::new(Vec::new());
         let finished = AtomicUsize::new(0);
-        let overall = self.mp.add(ProgressBar::new(jobs.len() as u64 * slots));
+        // Slots of the finished jobs, for the overall bar.
+        let finished_slots = std::sync::atomic::AtomicU64::new(0);
+        let overall = self.mp.add(ProgressBar::new(total_slots));
         overall.set_style(style(
             "  training {msg:<13} [{bar:30}] {percent:>3}% {elapsed_precise} eta {eta}",
         ));
@@ -313,9 +354,10 @@ impl Runner {
             // The poller: progress of every running job from the tail of its metrics.csv.
             s.spawn(|| {
                 while !done.load(Ordering::SeqCst) {
-                    let mut total = finished.load(Ordering::SeqCst) as u64 * slots;
+                    let mut total = finished_slots.load(Ordering::SeqCst);
                     if let Ok(a) = active.lock() {
-                        for (bar, dir, lambda) in a.iter() {
+                        for (bar, dir, lambda, slots) in a.iter() {
+                            let slots = *slots;
                             if let Some(v) = rows::last_row::<MetricsRow>(&dir.join("metrics.csv"))
                             {
                                 let slot = v.global_slot.min(slots);
@@ -334,6 +376,7 @@ impl Runner {
             });
             let r = self.par_map(jobs, |job| {
                 let r = self.train_one(job, &active);
+                finished_slots.fetch_add(job.slots(&self.template), Ordering::SeqCst);
                 finished.fetch_add(1, Ordering::SeqCst);
                 overall.set_message(format!(
                     "{}/{} runs",
@@ -352,13 +395,14 @@ impl Runner {
     fn train_one(
         &self,
         job: &Job,
-        active: &Mutex<Vec<(ProgressBar, PathBuf, f32)>>,
+        active: &Mutex<Vec<(ProgressBar, PathBuf, f32, u64)>>,
     ) -> Result<TrainRecord> {
-        let slots = self.budget_slots();
+        let budget = job.budget(&self.template);
+        let slots = job.slots(&self.template);
         let name = job.name();
         let record = |outcome: Option<RunOutcome>, reused: bool, resumed: bool| {
-            let stopped_by_cap = self.template.budget.slots.is_some()
-                && outcome.as_ref().is_some_and(|r| r.slots < slots);
+            let stopped_by_cap =
+                budget.slots.is_some() && outcome.as_ref().is_some_and(|r| r.slots < slots);
             TrainRecord {
                 deployment: job.deployment,
                 uavs: job.uavs,
@@ -371,11 +415,6 @@ impl Runner {
                 outcome,
                 stopped_by_cap,
             }
-        };
-        let budget = if self.template.budget.is_empty() {
-            RunBudget::default_slots()
-        } else {
-            self.template.budget
         };
         let has_run = job.run_dir.join("latest.ckpt").is_file();
         let mut resume = false;
@@ -409,7 +448,7 @@ impl Runner {
         ));
         bar.set_prefix(name.clone());
         if let Ok(mut a) = active.lock() {
-            a.push((bar.clone(), job.run_dir.clone(), job.lambda));
+            a.push((bar.clone(), job.run_dir.clone(), job.lambda, slots));
         }
         let opts = TrainOptions {
             scenario: job.scenario_path.clone(),
@@ -419,12 +458,13 @@ impl Runner {
             seed: if resume { None } else { self.template.seed },
             resume,
             mission_slots: job.mission_slots.or(self.template.mission_slots),
+            dqn_config: job.dqn_config(&self.template),
             quiet: true,
             ..self.template.clone()
         };
         let r = training::run(&opts).with_context(|| format!("training {}", job.run_dir.display()));
         if let Ok(mut a) = active.lock() {
-            a.retain(|(_, d, _)| d != &job.run_dir);
+            a.retain(|(_, d, _, _)| d != &job.run_dir);
         }
         bar.finish_and_clear();
         let r = r?;

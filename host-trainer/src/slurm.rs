@@ -119,10 +119,10 @@ impl Task {
             scenario: absolute(&job.scenario_path)?,
             lambda: job.lambda,
             run_dir: absolute(&job.run_dir)?,
-            budget: t.budget,
+            budget: job.budget(t),
             seed: t.seed,
             hidden: t.hidden.clone(),
-            dqn_config: t.dqn_config.as_deref().map(absolute).transpose()?,
+            dqn_config: job.dqn_config(t).as_deref().map(absolute).transpose()?,
             mission_slots: job.mission_slots.or(t.mission_slots),
             starts: t.starts.name().to_string(),
             eval_every: t.eval_every,
@@ -374,18 +374,10 @@ pub fn train_all(runner: &Runner, jobs: &[Job], out: &Path, o: &SlurmOptions) ->
     let dir = slurm_dir(out);
     std::fs::create_dir_all(dir.join("logs"))
         .with_context(|| format!("cannot create {}", dir.display()))?;
-    let template = TrainOptions {
-        budget: if runner.template.budget.is_empty() {
-            RunBudget::default_slots()
-        } else {
-            runner.template.budget
-        },
-        ..runner.template.clone()
-    };
     let tasks = jobs
         .iter()
         .enumerate()
-        .map(|(i, j)| Task::of(i, j, &template))
+        .map(|(i, j)| Task::of(i, j, &runner.template))
         .collect::<Result<Vec<_>>>()?;
     let plan = tasks
         .iter()

@@ -187,6 +187,42 @@ fn quick_reproduction_writes_every_promised_file() {
     );
     assert_eq!(doc["mission"]["missions"], 2);
     assert_eq!(doc["mission"]["deployment"], 0);
+    // Every run trained for its own budget: the flight runs for the plan's flight budget, with
+    // the overrides of that budget, the paper-trained ones for the plan's.
+    let plan = &doc["plan"];
+    let (paper_slots, flight_slots) = (
+        plan["train_slots"].as_u64().unwrap(),
+        plan["flight_train_slots"].as_u64().unwrap(),
+    );
+    assert!(flight_slots > paper_slots);
+    let training = doc["training"].as_array().unwrap();
+    assert_eq!(training.len(), 6);
+    for r in training {
+        let want = if r["mission_slots"].is_null() {
+            paper_slots
+        } else {
+            flight_slots
+        };
+        let got = r["outcome"]["slots"].as_u64().unwrap();
+        // A run stops at the end of the episode in which it spends its budget: a mission run
+        // at a whole number of missions, a paper one within an episode (far below 1000 slots).
+        match r["mission_slots"].as_u64() {
+            Some(t) => assert_eq!(got, want.div_ceil(t) * t, "{}", r["run_dir"]),
+            None => assert!(
+                got >= want && got < want + 1000,
+                "{}: {got} slots, budget {want}",
+                r["run_dir"]
+            ),
+        }
+        assert_eq!(r["stopped_by_cap"], false);
+        let config: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(Path::new(r["run_dir"].as_str().unwrap()).join("config.json"))
+                .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(config["budget"]["slots"].as_u64(), Some(want));
+        assert_eq!(config["dqn"]["exploration_slots"].as_u64(), Some(want / 2));
+    }
     assert_eq!(mission[0]["episodes"], 2);
     assert_eq!(doc["mission"]["comparisons"].as_array().unwrap().len(), 7);
     let others = doc["mission_others"].as_array().unwrap();

@@ -170,25 +170,26 @@ pub(super) fn metric_ci(r: &PolicyResult, m: usize) -> f64 {
     }
 }
 
-/// "N training slots" per run, or the range reached when the wall-clock cap stopped runs.
+/// "N training slots" per paper-trained run, or the range reached when the wall-clock cap
+/// stopped runs.
 pub(super) fn training_note(plan: &Plan, training: &[TrainRecord]) -> String {
-    let slots: Vec<u64> = training
-        .iter()
+    let paper = || training.iter().filter(|r| r.mission_slots.is_none());
+    let slots: Vec<u64> = paper()
         .filter_map(|r| r.outcome.as_ref().map(|o| o.slots))
         .collect();
     let (lo, hi) = (
         slots.iter().copied().min().unwrap_or(0),
         slots.iter().copied().max().unwrap_or(0),
     );
-    if slots.is_empty() || training.iter().all(|r| !r.stopped_by_cap) {
+    if slots.is_empty() || paper().all(|r| !r.stopped_by_cap) {
         format!("{} training slots", plan.train_slots)
     } else {
         format!(
             "{lo}..{hi} training slots (budget {}; the {}-min wall-clock cap stopped {} of {} runs)",
             plan.train_slots,
             plan.train_minutes_cap,
-            training.iter().filter(|r| r.stopped_by_cap).count(),
-            training.len()
+            paper().filter(|r| r.stopped_by_cap).count(),
+            paper().count()
         )
     }
 }

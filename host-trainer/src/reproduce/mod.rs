@@ -36,7 +36,7 @@ use serde_json::{json, Value};
 
 use crate::eval::{self, EvalSettings, PolicySpec};
 use crate::experiment::{
-    self, run_name, Existing, Job, PointResult, Runner, Scenario, TrainRecord,
+    self, run_name, Existing, Job, JobSettings, PointResult, Runner, Scenario, TrainRecord,
 };
 use crate::export::{self, ExportOutcome, ExportSettings};
 use crate::scenario::{self, Overrides, ScenarioFile};
@@ -159,6 +159,13 @@ pub struct Plan {
     /// `export_lambda`, beside the paper-trained runs of the figures (`None`: fly the
     /// paper-trained policy).
     pub flight_mission_slots: Option<u32>,
+    /// Training slots of each flight policy (twice the paper-trained runs': the trainer's
+    /// default budget at the default fidelity, where it dominates the 300 000-slot policy on
+    /// every deployment, docs/TRAINING.md).
+    pub flight_train_slots: u64,
+    /// DQN settings that replace the trainer's defaults in the flight runs
+    /// (`dqn_overrides_flight.json`).
+    pub flight_dqn_overrides: serde_json::Map<String, Value>,
     /// Calibration episodes of the integer export.
     pub calib_episodes: u32,
     /// Episodes of the integer-vs-float agreement check.
@@ -240,18 +247,8 @@ impl Plan {
                 None,
             ),
         };
-        let defaults = crate::dqn::DqnConfig::default();
-        let mut over = serde_json::Map::new();
-        // Explore over at most half of the run, so that every fidelity ends greedy.
-        if defaults.exploration_slots > slots / 2 {
-            over.insert("exploration_slots".into(), json!(slots / 2));
-        }
-        if defaults.learning_starts > slots / 10 {
-            over.insert("learning_starts".into(), json!(slots / 10));
-        }
-        if f == Fidelity::Test {
-            over.insert("buffer_size".into(), json!(5_000));
-        }
+        let over = budget_overrides(f, slots);
+        let flight_slots = 2 * slots;
         let mut variants = vec![base];
         if f == Fidelity::Full || with_variants {
             for v in [(1, base.1), (3, base.1), (base.0, 50)] {
@@ -290,6 +287,8 @@ impl Plan {
             heldout_episodes: heldout,
             mission_slots: mission,
             flight_mission_slots,
+            flight_train_slots: flight_slots,
+            flight_dqn_overrides: budget_overrides(f, flight_slots),
             calib_episodes: calib,
             agreement_episodes: agree,
             agreement_missions: missions.min(5),
@@ -344,9 +343,11 @@ impl Plan {
     }
 
     /// The training jobs of this plan on `scenarios` (as `make_scenarios` orders them), run
-    /// folders under `root`: the paper-trained ones (one per point, in the points' order), and
-    /// the flight policies (one per deployment of the base variant).
-    pub fn jobs(&self, scenarios: &[Scenario], root: &Path) -> (Vec<Job>, Vec<Job>) {
+    /// folders under `report/runs`: the paper-trained ones (one per point, in the points'
+    /// order), and the flight policies (one per deployment of the base variant, with
+    /// [`Plan::flight_settings`]).
+    pub fn jobs(&self, scenarios: &[Scenario], report: &Path) -> (Vec<Job>, Vec<Job>) {
+        let root = &report.join("runs");
         let paper = experiment::jobs_of(scenarios, &self.lambdas, root);
         let base: Vec<(usize, &Scenario)> = scenarios
             .iter()
@@ -354,10 +355,37 @@ impl Plan {
             .filter(|(_, s)| (s.uavs, s.devices) == self.variants[0])
             .collect();
         let flight = match self.flight_mission_slots {
-            Some(t) => experiment::mission_jobs(&base, self.export_lambda, t, root),
+            Some(t) => experiment::mission_jobs(&base, self.export_lambda, t, root)
+                .into_iter()
+                .map(|j| j.with_settings(self.flight_settings(report)))
+                .collect(),
             None => Vec::new(),
         };
         (paper, flight)
+    }
+
+    /// The budget and DQN settings of the flight runs of the report in `report`: a wall-clock
+    /// cap scaled with the slots, and the overrides in `report/dqn_overrides_flight.json`
+    /// (written by step 3).
+    pub fn flight_settings(&self, report: &Path) -> JobSettings {
+        let scale = self.flight_train_slots as f64 / self.train_slots.max(1) as f64;
+        JobSettings {
+            budget: RunBudget {
+                minutes: Some(self.train_minutes_cap * scale),
+                episodes: None,
+                slots: Some(self.flight_train_slots),
+            },
+            dqn_config: (!self.flight_dqn_overrides.is_empty())
+                .then(|| report.join(FLIGHT_OVERRIDES_FILE)),
+        }
+    }
+
+    /// The training slots of `job`, one of [`Plan::jobs`].
+    pub fn slots_of(&self, job: &Job) -> u64 {
+        job.settings
+            .as_ref()
+            .and_then(|s| s.budget.slots)
+            .unwrap_or(self.train_slots)
     }
 
     /// Expected wall-clock time in seconds: rounds of `jobs` parallel runs at
@@ -366,12 +394,35 @@ impl Plan {
         self.expected_training_s() + self.expected_evaluation_s()
     }
 
-    /// The training part of [`Plan::expected_s`].
+    /// The training part of [`Plan::expected_s`]: [`Plan::training_wall_s`] with `jobs`
+    /// workers.
     pub fn expected_training_s(&self) -> f64 {
-        let rounds = self.runs().div_ceil(self.jobs) as f64;
-        let per_run =
-            (self.train_slots as f64 / NOMINAL_SLOTS_PER_S).min(self.train_minutes_cap * 60.0);
-        rounds * per_run
+        self.training_wall_s(self.jobs)
+    }
+
+    /// Expected seconds of each run at [`NOMINAL_SLOTS_PER_S`] (or its wall-clock cap), the
+    /// flight runs first, in the order step 3 starts them.
+    pub fn run_seconds(&self) -> Vec<f64> {
+        let run_s =
+            |slots: u64, cap_min: f64| (slots as f64 / NOMINAL_SLOTS_PER_S).min(cap_min * 60.0);
+        let scale = self.flight_train_slots as f64 / self.train_slots.max(1) as f64;
+        let flight = run_s(self.flight_train_slots, self.train_minutes_cap * scale);
+        let paper = run_s(self.train_slots, self.train_minutes_cap);
+        std::iter::repeat_n(flight, self.flight_runs())
+            .chain(std::iter::repeat_n(paper, self.paper_runs()))
+            .collect()
+    }
+
+    /// Expected wall-clock seconds of training with `workers` runs at a time: each run, in
+    /// [`Plan::run_seconds`]' order, to the first free worker.
+    pub fn training_wall_s(&self, workers: usize) -> f64 {
+        let mut free = vec![0.0f64; workers.max(1)];
+        for r in self.run_seconds() {
+            if let Some(w) = free.iter_mut().min_by(|a, b| a.total_cmp(b)) {
+                *w += r;
+            }
+        }
+        free.into_iter().fold(0.0, f64::max)
     }
 
     /// The rest of [`Plan::expected_s`]: evaluations, export, figures.
@@ -401,6 +452,27 @@ impl Plan {
             / 30_000.0;
         paper + missions + export + 10.0
     }
+}
+
+/// The flight runs' DQN overrides, in the report folder.
+pub const FLIGHT_OVERRIDES_FILE: &str = "dqn_overrides_flight.json";
+
+/// The DQN settings of fidelity `f` that replace the trainer's defaults for a run of `slots`
+/// slots.
+fn budget_overrides(f: Fidelity, slots: u64) -> serde_json::Map<String, Value> {
+    let defaults = crate::dqn::DqnConfig::default();
+    let mut over = serde_json::Map::new();
+    // Explore over at most half of the run, so that every fidelity ends greedy.
+    if defaults.exploration_slots > slots / 2 {
+        over.insert("exploration_slots".into(), json!(slots / 2));
+    }
+    if defaults.learning_starts > slots / 10 {
+        over.insert("learning_starts".into(), json!(slots / 10));
+    }
+    if f == Fidelity::Test {
+        over.insert("buffer_size".into(), json!(5_000));
+    }
+    over
 }
 
 /// Results of the integer blob's missions and their references.
@@ -645,7 +717,7 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
     ctx.log(base.summary());
     times.scenario_s = t.elapsed().as_secs_f64();
 
-    let (jobs, flight_jobs) = plan.jobs(&scenarios, &o.out.join("runs"));
+    let (jobs, flight_jobs) = plan.jobs(&scenarios, &o.out);
     let all_jobs: Vec<Job> = jobs.iter().chain(&flight_jobs).cloned().collect();
     if let Some(p) = &pretrained {
         p.check_jobs(&all_jobs, &scenarios)?;
@@ -684,8 +756,14 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
             plan.runs(),
             plan.jobs
         ));
-        let gathered =
-            experiment::train_with(&ctx.runner, &o.executor, &all_jobs, &o.out.join("runs"))?;
+        // The flight runs are the longest: first, so that the others fill around them.
+        let longest_first: Vec<Job> = flight_jobs.iter().chain(&jobs).cloned().collect();
+        let gathered = experiment::train_with(
+            &ctx.runner,
+            &o.executor,
+            &longest_first,
+            &o.out.join("runs"),
+        )?;
         if gathered.in_flight {
             ctx.steps.finish_and_clear();
             ctx.log(format!(
@@ -700,8 +778,11 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
                 crate::slurm::missing_message(&gathered.missing)
             );
         }
-        let training: Vec<experiment::TrainRecord> =
+        let mut training: Vec<experiment::TrainRecord> =
             gathered.records.into_iter().flatten().collect();
+        // Back in the order of `all_jobs`.
+        let first = flight_jobs.len().min(training.len());
+        training.rotate_left(first);
         let policies: Vec<PathBuf> = all_jobs.iter().map(|j| j.run_dir.clone()).collect();
         let curves = curve_jobs(&plan, &jobs)
             .into_iter()
@@ -902,9 +983,10 @@ fn plan_of(o: &ReproduceOptions, base_cfg: &policy_core::ScenarioConfig) -> Resu
 fn flight_note(plan: &Plan) -> String {
     plan.flight_mission_slots.map_or(String::new(), |t| {
         format!(
-            " + {} flight policies (λ = {}) on {t}-slot missions",
+            " + {} flight policies (λ = {}) on {t}-slot missions, of {} slots",
             plan.flight_runs(),
-            plan.export_lambda
+            plan.export_lambda,
+            plan.flight_train_slots
         )
     })
 }
@@ -929,30 +1011,28 @@ fn announce(o: &ReproduceOptions, plan: &Plan) -> f64 {
     }
     let expected = plan.expected_s();
     eprintln!(
-        "reproduce ({} run): paper preset, seed {}, {} lambda x {} scenario variant(s) x {} deployment(s) = {} DQN runs{}, of {} slots, {} at a time; expect about {:.0} min on 2 cores (estimated at {:.0} training slots/s per core)",
+        "reproduce ({} run): paper preset, seed {}, {} lambda x {} scenario variant(s) x {} deployment(s) = {} DQN runs of {} slots{}, {} at a time; expect about {:.0} min on 2 cores (estimated at {:.0} training slots/s per core)",
         plan.fidelity.name(),
         o.seed,
         plan.lambdas.len(),
         plan.variants.len(),
         plan.deployments,
         plan.paper_runs(),
-        flight_note(plan),
         plan.train_slots,
+        flight_note(plan),
         plan.jobs,
         (expected / 60.0).ceil(),
         NOMINAL_SLOTS_PER_S
     );
     if let crate::slurm::Executor::Slurm(s) = &o.executor {
-        let per_point_h = (plan.train_slots as f64 / NOMINAL_SLOTS_PER_S)
-            .min(plan.train_minutes_cap * 60.0)
-            / 3600.0;
+        let cpu_h = plan.run_seconds().iter().sum::<f64>() / 3600.0;
         let points = plan.runs();
         let at_once = s.parallel.unwrap_or(points).clamp(1, points.max(1));
         eprintln!(
             "slurm plan: {points} points (array tasks of one core each), {:.1} CPU-hours of training; expected wall time {:.1} h with {at_once} task(s) at a time (--slurm-parallel; that many cores over the nodes), {:.1} h on one 16-core node; then the evaluation here",
-            points as f64 * per_point_h,
-            points.div_ceil(at_once) as f64 * per_point_h,
-            points.div_ceil(16) as f64 * per_point_h,
+            cpu_h,
+            plan.training_wall_s(at_once) / 3600.0,
+            plan.training_wall_s(16) / 3600.0,
         );
     }
     expected
@@ -1073,8 +1153,14 @@ fn baseline_points(ctx: &Ctx<'_>, scenarios: &[Scenario]) -> Result<Vec<PointRes
 }
 
 /// Step 3's run settings, common to every run (the plan's DQN overrides go to a file the runs
-/// read).
+/// read, the flight runs' to another, [`Plan::flight_settings`]).
 fn train_template(o: &ReproduceOptions, plan: &Plan) -> Result<TrainOptions> {
+    if !plan.flight_dqn_overrides.is_empty() {
+        write_atomic(
+            &o.out.join(FLIGHT_OVERRIDES_FILE),
+            serde_json::to_string_pretty(&plan.flight_dqn_overrides)?.as_bytes(),
+        )?;
+    }
     let overrides_path = o.out.join("dqn_overrides.json");
     let dqn_config = if plan.dqn_overrides.is_empty() {
         None

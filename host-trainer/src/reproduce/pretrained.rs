@@ -192,7 +192,7 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
         );
     }
     let scenarios = load_scenarios(report, &plan)?;
-    let (paper, flight) = plan.jobs(&scenarios, &report.join("runs"));
+    let (paper, flight) = plan.jobs(&scenarios, report);
     let curves: Vec<&Job> = curve_jobs(&plan, &paper);
     let jobs: Vec<&Job> = paper.iter().chain(&flight).collect();
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -211,12 +211,12 @@ pub fn pack(report: &Path, out: &Path, command_line: Vec<String>) -> Result<Pack
         let (d, uavs, devices, lambda) = (job.deployment, job.uavs, job.devices, job.lambda);
         let o = experiment::outcome_of_run_dir(&job.run_dir)
             .with_context(|| format!("{} holds no finished training run", job.run_dir.display()))?;
-        if o.slots < plan.train_slots {
+        if o.slots < plan.slots_of(job) {
             bail!(
                 "{} stopped at {} of its {} slots (the wall-clock cap or an interruption): a failed run is not shipped; retrain it",
                 job.run_dir.display(),
                 o.slots,
-                plan.train_slots
+                plan.slots_of(job)
             );
         }
         let dep = &scenarios[job.scenario].file.deployment;

@@ -359,6 +359,19 @@ fn md_training(r: &Report<'_>, s: &mut String) {
             format!(" Overrides of the defaults for this budget (`dqn_overrides.json`): `{}`.", Value::Object(plan.dqn_overrides.clone()))
         }
     ));
+    if let Some(t) = plan.flight_mission_slots {
+        s.push_str(&format!(
+            "The {} flight policies (`_m{t}`, trained on {t}-slot recharge missions) train for {} slots each (safety cap {} min){}.\n\n",
+            plan.flight_runs(),
+            plan.flight_train_slots,
+            plan.train_minutes_cap * plan.flight_train_slots as f64 / plan.train_slots.max(1) as f64,
+            if plan.flight_dqn_overrides.is_empty() {
+                ", with the trainer's DQN defaults".to_string()
+            } else {
+                format!(", overrides `{}` (`{FLIGHT_OVERRIDES_FILE}`)", Value::Object(plan.flight_dqn_overrides.clone()))
+            }
+        ));
+    }
     if let Some(p) = &r.pretrained {
         s.push_str(&format!(
             "This run trained nothing: its policies are the pretrained ones in `{}`, trained by `{}` (host-trainer {}); the table shows how those runs went, their wall times on the machine that trained them.\n\n",
@@ -467,7 +480,8 @@ fn md_integer_mission(r: &Report<'_>, s: &mut String) {
     ));
     if let Some(t) = r.plan.flight_mission_slots {
         s.push_str(&format!(
-            "The flight policy of each deployment is trained on recharge missions of {t} slots (`runs/d{{d}}_u{{U}}_k{{K}}_l{}_m{t}`), with the shield's reserve; *DQN paper-trained* is the same deployment's λ = {} policy of the paper figures, flown here as its f32 weights.\n\n",
+            "The flight policy of each deployment is trained on recharge missions of {t} slots for {} slots (`runs/d{{d}}_u{{U}}_k{{K}}_l{}_m{t}`), with the shield's reserve; *DQN paper-trained* is the same deployment's λ = {} policy of the paper figures, flown here as its f32 weights.\n\n",
+            r.plan.flight_train_slots,
             experiment::lambda_tag(mission.lambda),
             mission.lambda
         ));
