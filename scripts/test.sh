@@ -66,6 +66,7 @@ step "MCU image (firmware-sim/mcu, its own workspace): cargo fmt --check, clippy
     && cargo clippy --release -- -D warnings \
     && cargo clippy --release --features defmt -- -D warnings \
     && cargo clippy --release --features fast-math -- -D warnings \
+    && cargo clippy --release --features uart-link -- -D warnings \
     && cargo clippy --release --target thumbv7m-none-eabi -- -D warnings \
     && cargo clippy --release --target thumbv6m-none-eabi -- -D warnings)
 

@@ -164,6 +164,25 @@ impl Link {
     }
 }
 
+/// A flight controller outside this process (the MCU image under QEMU, on its serial line):
+/// it gets the bytes of each exchange and returns the bytes of its answer.
+pub trait ExternalController {
+    /// Delivers `bytes`; for a turn of slot `turn_slot` (`None`: an announcement, no answer
+    /// expected) returns the answer's bytes, empty when none came in time.
+    fn exchange(&mut self, bytes: &[u8], turn_slot: Option<u32>) -> Vec<u8>;
+    /// What the controller reports of its own counts, if it can (the shield overrides of its
+    /// policy; an external one reports none).
+    fn shield_overrides(&self) -> Option<u32> {
+        None
+    }
+}
+
+/// One UAV's flight controller: here, behind the in-memory link, or outside.
+enum Endpoint {
+    Local(Box<UavController<Baseline>>),
+    External(Box<dyn ExternalController>),
+}
+
 /// What the plant counted.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct PlantCounters {
@@ -181,7 +200,7 @@ pub struct PlantCounters {
 
 /// The plant's policy: each decision asked of the UAV's controller over its link.
 pub struct RemoteFleet {
-    controllers: Vec<UavController<Baseline>>,
+    controllers: Vec<Endpoint>,
     down: Vec<Link>,
     up: Vec<Link>,
     decoders: Vec<Decoder>,
@@ -215,13 +234,16 @@ impl RemoteFleet {
             if let Some(n) = opts.stale_battery_slots {
                 cfg.stale_battery_slots = n;
             }
-            controllers.push(
+            controllers.push(Endpoint::Local(Box::new(
                 UavController::new(dep, mode, cfg, p)
                     .map_err(|e| anyhow::anyhow!("flight controller {u}: {e:?}"))?,
-            );
+            )));
         }
         let n = controllers.len() as u64;
-        let tau_ms = controllers.first().map_or(0, |c| c.view().tau_ms());
+        let tau_ms = match controllers.first() {
+            Some(Endpoint::Local(c)) => c.view().tau_ms(),
+            _ => 0,
+        };
         Ok(RemoteFleet {
             down: (0..n).map(|u| Link::new(&opts.link, 2 * u)).collect(),
             up: (0..n).map(|u| Link::new(&opts.link, 2 * u + 1)).collect(),
@@ -271,8 +293,18 @@ impl RemoteFleet {
         };
         down.carry(&self.frames, &mut self.bytes);
         let mut answer: Vec<Vec<u8>> = Vec::new();
-        let mut sink = |_: &FrameRepr, b: &[u8]| answer.push(b.to_vec());
-        fc.on_bytes(&self.bytes, &mut FnSink(&mut sink));
+        match fc {
+            Endpoint::Local(fc) => {
+                let mut sink = |_: &FrameRepr, b: &[u8]| answer.push(b.to_vec());
+                fc.on_bytes(&self.bytes, &mut FnSink(&mut sink));
+            }
+            Endpoint::External(x) => {
+                let bytes = x.exchange(&self.bytes, turn.then_some(t));
+                if !bytes.is_empty() {
+                    answer.push(bytes);
+                }
+            }
+        }
         let (Some(up), Some(dec)) = (self.up.get_mut(u), self.decoders.get_mut(u)) else {
             return Vec::new();
         };
@@ -339,10 +371,33 @@ impl RemoteFleet {
         }
     }
 
-    /// What the controllers' views counted, summed.
+    /// Puts `controller` in place of UAV `u`'s in-process controller.
+    pub fn set_external(
+        &mut self,
+        u: usize,
+        controller: Box<dyn ExternalController>,
+    ) -> Result<()> {
+        match self.controllers.get_mut(u) {
+            Some(c) => {
+                *c = Endpoint::External(controller);
+                Ok(())
+            }
+            None => bail!("no UAV {u} to fly from outside"),
+        }
+    }
+
+    /// What the in-process controllers' views counted, summed (an external controller's
+    /// shield overrides, if it reports them, are added to `shield_overrides`).
     pub fn view_counters(&self) -> ViewCounters {
         let mut s = ViewCounters::default();
         for c in &self.controllers {
+            let c = match c {
+                Endpoint::Local(c) => c,
+                Endpoint::External(x) => {
+                    s.shield_overrides += x.shield_overrides().unwrap_or(0);
+                    continue;
+                }
+            };
             let v = c.view_counters();
             s.applied += v.applied;
             s.ignored += v.ignored;
@@ -360,6 +415,7 @@ impl RemoteFleet {
     pub fn link_counters(&self) -> LinkCounters {
         let mut s = LinkCounters::default();
         for c in &self.controllers {
+            let Endpoint::Local(c) = c else { continue };
             let v = c.link_counters();
             s.frames_in += v.frames_in;
             s.bad_frames += v.bad_frames;
@@ -478,6 +534,22 @@ pub fn simulate_split_logged<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
     sink: &mut S,
     log: &mut L,
 ) -> Result<SplitReport> {
+    simulate_split_with(dep, spec, blob, opts, split, Vec::new(), sink, log)
+}
+
+/// [`simulate_split_logged`] with some UAVs' controllers outside this process
+/// (`(UAV, controller)`).
+#[allow(clippy::too_many_arguments)]
+pub fn simulate_split_with<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
+    dep: &Deployment,
+    spec: &MissionSpec,
+    blob: Option<&'static [u8]>,
+    opts: &FlightOptions,
+    split: &SplitOptions,
+    external: Vec<(usize, Box<dyn ExternalController>)>,
+    sink: &mut S,
+    log: &mut L,
+) -> Result<SplitReport> {
     if !(0.0..=1.0).contains(&split.link.rate) {
         bail!(
             "the link fault rate must be within [0, 1], got {}",
@@ -496,6 +568,9 @@ pub fn simulate_split_logged<S: FrameSink + ?Sized, L: MissionLog + ?Sized>(
         spec.lambda,
         split,
     )?;
+    for (u, x) in external {
+        fleet.set_external(u, x)?;
+    }
     let mut summary = mission::fly_with(dep, spec, &mut fleet, opts, sink, log)?;
     let views = fleet.view_counters();
     let plant_overrides = summary.shield_overrides;

@@ -7,8 +7,8 @@
 //!
 //! | command | message | fields |
 //! |---|---|---|
-//! | every decision | `SET_POSITION_TARGET_LOCAL_NED` | the cell after the move (the own cell for hovering), as [`SetPositionTargetLocalNed::cell_move`]; `time_boot_ms` = slot × tau (the plant takes only the answer of the slot it asked) |
-//! | a grant | `COMMAND_LONG` `MAV_CMD_USER_1` | `param1` cluster, `param2` the slot |
+//! | a grant (first) | `COMMAND_LONG` `MAV_CMD_USER_1` | `param1` cluster, `param2` the slot |
+//! | every decision (last: it ends the answer) | `SET_POSITION_TARGET_LOCAL_NED` | the cell after the move (the own cell for hovering), as [`SetPositionTargetLocalNed::cell_move`]; `time_boot_ms` = slot × tau (the plant takes only the answer of the slot it asked) |
 //!
 //! The plant ([`crate::plant`]) applies the command only after checking it.
 #![deny(
@@ -111,12 +111,10 @@ impl<P: Policy> UavController<P> {
         Some(d)
     }
 
+    /// The answer to a turn: the grant, if any, then the set-point, which ends the answer (a
+    /// plant reading a serial line stops at it).
     fn command<S: FrameSink + ?Sized>(&mut self, d: &Decision, out: &mut S) {
         let id = sysid(self.view.me());
-        let [gx, gy] = policy_core::grid::cell_offset_m(self.view.world().config(), d.target);
-        let time_boot_ms = d.slot.wrapping_mul(self.view.tau_ms());
-        let target = SetPositionTargetLocalNed::cell_move(time_boot_ms, id, gx, gy, self.height_m);
-        self.send(target.into(), out);
         if let Some(l) = d.action.schedule {
             let grant = CommandLong::new(
                 id,
@@ -127,6 +125,10 @@ impl<P: Policy> UavController<P> {
             );
             self.send(grant.into(), out);
         }
+        let [gx, gy] = policy_core::grid::cell_offset_m(self.view.world().config(), d.target);
+        let time_boot_ms = d.slot.wrapping_mul(self.view.tau_ms());
+        let target = SetPositionTargetLocalNed::cell_move(time_boot_ms, id, gx, gy, self.height_m);
+        self.send(target.into(), out);
     }
 
     fn send<S: FrameSink + ?Sized>(&mut self, msg: Message, out: &mut S) {

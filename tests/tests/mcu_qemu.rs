@@ -12,6 +12,9 @@
 //! and flies with `QNetPolicy::from_blob`, as `simulate_model` does). A blob made for
 //! another scenario is refused by the image with exit status 1.
 //!
+//! The `uart-link` image as UAV 0's flight controller on its USART1 (a Unix-socket serial line),
+//! fed by `firmware_sim::plant`, flies the same mission as in process, decision for decision.
+//!
 //! Needs `qemu-system-arm`, `arm-none-eabi-size` and the `thumbv7em-none-eabihf`,
 //! `thumbv7m-none-eabi` and `thumbv6m-none-eabi` targets (`scripts/test.sh` installs them). Without them the tests print a `SKIPPED:` line and pass, unless
 //! `MCU_TESTS_REQUIRED=1`, which turns a missing tool into a failure (the defmt test also
@@ -903,4 +906,245 @@ fn mcu_defmt_variant_decodes_to_the_text_report() {
         "defmt report differs (defmt-print stderr: {})",
         String::from_utf8_lossy(&out.stderr)
     );
+}
+
+/// The image as UAV 0's flight controller behind its USART1, under QEMU, on a Unix socket
+/// (`-serial unix:..`): the plant (`firmware_sim::plant`) sends it the telemetry of each turn
+/// and applies the answer it reads back; UAV 1's controller runs in process.
+struct QemuUart {
+    child: std::process::Child,
+    stream: std::os::unix::net::UnixStream,
+    decoder: policy_core::wire::Decoder,
+    tau_ms: u32,
+}
+
+impl Drop for QemuUart {
+    /// The image serves turns until it is switched off: SIGTERM, so that QEMU shuts down
+    /// cleanly (a TCG plugin writes its counts then), SIGKILL if it has not after 10 s.
+    fn drop(&mut self) {
+        let _ = Command::new("kill")
+            .arg(self.child.id().to_string())
+            .status();
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(10) {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl QemuUart {
+    /// Starts `elf` with `append`, connects to its serial line and waits for its HEARTBEAT;
+    /// with the reader of its semihosting output (ends when QEMU is stopped).
+    fn start(
+        elf: &Path,
+        append: &str,
+        tau_ms: u32,
+        socket: &Path,
+    ) -> (QemuUart, std::thread::JoinHandle<Vec<u8>>) {
+        let _ = std::fs::remove_file(socket);
+        let mut child = Command::new("qemu-system-arm")
+            .args(["-machine", M4F.machine, "-cpu", M4F.cpu])
+            .args(["-display", "none", "-monitor", "none"])
+            .arg("-serial")
+            .arg(format!("unix:{},server=on,wait=on", socket.display()))
+            .args(["-semihosting-config", "enable=on,target=native"])
+            .arg("-kernel")
+            .arg(elf)
+            .args(["-append", append])
+            // Extra QEMU arguments, e.g. the instruction-count plugin (docs/RESULTS.md).
+            .args(
+                std::env::var("MCU_UART_QEMU_ARGS")
+                    .unwrap_or_default()
+                    .split_whitespace(),
+            )
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start qemu-system-arm");
+        let mut out = child.stdout.take().expect("piped stdout");
+        let stdout = std::thread::spawn(move || {
+            let mut s = Vec::new();
+            let _ = out.read_to_end(&mut s);
+            s
+        });
+        let start = Instant::now();
+        let stream = loop {
+            match std::os::unix::net::UnixStream::connect(socket) {
+                Ok(s) => break s,
+                Err(_) if start.elapsed() < QEMU_TIMEOUT => {
+                    std::thread::sleep(Duration::from_millis(20))
+                }
+                Err(e) => panic!("cannot connect to the image's serial line: {e}"),
+            }
+        };
+        stream
+            .set_read_timeout(Some(Duration::from_secs(20)))
+            .expect("read timeout");
+        let mut q = QemuUart {
+            child,
+            stream,
+            decoder: policy_core::wire::Decoder::new(),
+            tau_ms,
+        };
+        let hello = q.read_until(|m| matches!(m, policy_core::wire::Message::Heartbeat(_)));
+        assert!(
+            !hello.is_empty(),
+            "the image sent no HEARTBEAT on its serial line"
+        );
+        (q, stdout)
+    }
+
+    /// Reads the line until a frame `stop` accepts; the bytes read (empty on a timeout).
+    fn read_until(&mut self, stop: impl Fn(&policy_core::wire::Message) -> bool) -> Vec<u8> {
+        use std::io::Read;
+        let mut got = Vec::new();
+        let mut buf = [0u8; 256];
+        loop {
+            let n = match self.stream.read(&mut buf) {
+                Ok(0) | Err(_) => return Vec::new(),
+                Ok(n) => n,
+            };
+            got.extend_from_slice(&buf[..n]);
+            let done = self
+                .decoder
+                .decode(&buf[..n])
+                .flatten()
+                .any(|f| stop(&f.msg));
+            if done {
+                return got;
+            }
+        }
+    }
+}
+
+impl firmware_sim::plant::ExternalController for QemuUart {
+    fn exchange(&mut self, bytes: &[u8], turn_slot: Option<u32>) -> Vec<u8> {
+        use std::io::Write;
+        self.stream
+            .write_all(bytes)
+            .expect("write to the serial line");
+        let Some(t) = turn_slot else {
+            return Vec::new();
+        };
+        let want = t.wrapping_mul(self.tau_ms);
+        self.read_until(|m| {
+            matches!(m, policy_core::wire::Message::SetPositionTargetLocalNed(sp) if sp.time_boot_ms == want)
+        })
+    }
+}
+
+/// Records every applied action.
+#[derive(Default)]
+struct Stream {
+    actions: Vec<(u32, usize, Action, [u8; 2])>,
+}
+
+impl MissionLog for Stream {
+    fn action(&mut self, slot: u32, u: usize, action: Action, cell: [u8; 2]) {
+        self.actions.push((slot, u, action, cell));
+    }
+}
+
+#[test]
+fn mcu_as_uav0_flight_controller_over_its_uart_matches_in_process() {
+    let test = "mcu_as_uav0_flight_controller_over_its_uart_matches_in_process";
+    if !tools_present(test) {
+        return;
+    }
+    let v = Variant {
+        core: &M4F,
+        features: &["uart-link"],
+        default_features: true,
+        blob: None,
+    };
+    let elf = build_variant("uart", &v).unwrap_or_else(|e| panic!("{e}"));
+    let dep = deployment();
+    let blob: &'static [u8] = Box::leak(fixture_blob().into_boxed_slice());
+    let tau_ms = {
+        let c = &dep.config;
+        (c.cell_m / c.physics.speed_mps * 1000.0 + 0.5) as u32
+    };
+    for (name, policy, blob) in [("tour", "tour", None), ("int8", "dqn", Some(blob))] {
+        let slots = 300;
+        let spec = MissionSpec {
+            policy: BaselineKind::Tour,
+            mission_slots: slots,
+            lambda: 25.0,
+            seed: 5,
+            episode: 1,
+            starts: policy_core::Starts::Random,
+        };
+        let opts = firmware_sim::mission::FlightOptions::default();
+        let mut here = Vec::new();
+        let mut log_here = Stream::default();
+        let mut p = firmware_sim::mission::mission_policy(&dep, &spec, blob).expect("policy");
+        let a = firmware_sim::mission::fly_with(
+            &dep,
+            &spec,
+            &mut p,
+            &opts,
+            &mut |b: &[u8]| here.extend_from_slice(b),
+            &mut log_here,
+        )
+        .expect("in-process mission");
+        let socket =
+            std::env::temp_dir().join(format!("uav-fc-uart-{}-{name}.sock", std::process::id()));
+        let append = format!("link=uart uav=0 policy={policy} slots={slots} lambda=25 seed=5");
+        let (mcu, stdout) = QemuUart::start(&elf, &append, tau_ms, &socket);
+        let t0 = Instant::now();
+        let mut there = Stream::default();
+        let mut sink = Vec::new();
+        let b = firmware_sim::plant::simulate_split_with(
+            &dep,
+            &spec,
+            blob,
+            &opts,
+            &firmware_sim::plant::SplitOptions::default(),
+            vec![(
+                0,
+                Box::new(mcu) as Box<dyn firmware_sim::plant::ExternalController>,
+            )],
+            &mut |b: &[u8]| sink.extend_from_slice(b),
+            &mut there,
+        )
+        .expect("split mission");
+        let wall = t0.elapsed();
+        let first = log_here
+            .actions
+            .iter()
+            .zip(&there.actions)
+            .position(|(a, b)| a != b);
+        assert!(
+            first.is_none() && log_here.actions.len() == there.actions.len(),
+            "{name}: decisions differ first at {first:?} of {} and {}: {:?} against {:?}; plant {:?}",
+            log_here.actions.len(),
+            there.actions.len(),
+            first.map(|i| log_here.actions[i]),
+            first.map(|i| there.actions[i]),
+            b.plant
+        );
+        assert!(here == sink, "{name}: frames");
+        assert_eq!(
+            b.plant.missing + b.plant.refused_moves + b.plant.refused_grants,
+            0,
+            "{name}"
+        );
+        assert_eq!(b.plant_overrides, 0, "{name}");
+        assert_eq!(a.metrics, b.summary.metrics, "{name}: metrics");
+        assert_eq!(a.frames, b.summary.frames, "{name}: frame counts");
+        let out = String::from_utf8_lossy(&stdout.join().unwrap_or_default()).into_owned();
+        assert!(out.contains("LINK uart uav=0"), "{name}: {out}");
+        eprintln!(
+            "{name}: {} decisions, {} of them by the image over its UART, identical to the in-process mission ({wall:?})",
+            there.actions.len(),
+            there.actions.iter().filter(|(_, u, _, _)| *u == 0).count()
+        );
+        let _ = std::fs::remove_file(&socket);
+    }
 }

@@ -8,6 +8,8 @@
 //! | `seed` | base seed (the mission is test episode 0 of it from the depots: `episode_seed(Stream::Test, seed, 0)`) | 1 |
 //! | `lambda` | power weight, a whole number | 25 |
 //! | `trace` | `1`: one line per decision, `0`: digest only | 1 |
+//! | `link` | `uart`: fly UAV `uav` as its flight controller behind USART1 (feature `uart-link`) instead of the whole mission | off |
+//! | `uav` | with `link=uart`: the UAV index, below 8 | 0 |
 
 #[cfg(feature = "baselines")]
 use firmware_sim::baseline::BaselineKind;
@@ -58,6 +60,10 @@ pub struct Settings {
     pub lambda: u32,
     /// One report line per decision.
     pub trace: bool,
+    /// Serve one UAV's turns over the serial line (`link=uart`).
+    pub link: bool,
+    /// The UAV of `link`.
+    pub uav: u8,
 }
 
 /// A bad command line.
@@ -71,19 +77,24 @@ pub enum ArgError {
     BadNumber,
     /// Not UTF-8.
     NotText,
+    /// `link=` other than `uart`, or an image without the `uart-link` feature.
+    NoLink,
 }
 
 impl ArgError {
     /// One-line description.
     pub const fn as_str(self) -> &'static str {
         match self {
-            ArgError::UnknownKey => "unknown argument (use policy= slots= seed= lambda= trace=)",
+            ArgError::UnknownKey => {
+                "unknown argument (use policy= slots= seed= lambda= trace= link= uav=)"
+            }
             #[cfg(feature = "baselines")]
             ArgError::UnknownPolicy => "unknown policy (use tour, ga, nn, rw or dqn)",
             #[cfg(not(feature = "baselines"))]
             ArgError::UnknownPolicy => "unknown policy (this image flies dqn only)",
             ArgError::BadNumber => "bad number (slots >= 1, lambda <= 1000000, trace 0 or 1)",
             ArgError::NotText => "command line is not UTF-8",
+            ArgError::NoLink => "link=uart needs an image built with the uart-link feature",
         }
     }
 }
@@ -100,6 +111,8 @@ impl Settings {
         seed: 1,
         lambda: 25,
         trace: true,
+        link: false,
+        uav: 0,
     };
 
     /// Parses a command line; the first word (the image's name) is skipped.
@@ -131,6 +144,18 @@ impl Settings {
                         "1" => true,
                         _ => return Err(ArgError::BadNumber),
                     }
+                }
+                "link" => {
+                    s.link = match value {
+                        "uart" if cfg!(feature = "uart-link") => true,
+                        _ => return Err(ArgError::NoLink),
+                    }
+                }
+                "uav" => {
+                    s.uav = number(value)
+                        .filter(|&n| n < 8)
+                        .map(|n| n as u8)
+                        .ok_or(ArgError::BadNumber)?
                 }
                 _ => return Err(ArgError::UnknownKey),
             }

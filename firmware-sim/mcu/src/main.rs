@@ -60,6 +60,8 @@ mod args;
 mod defmt_logger;
 mod deployment;
 mod host;
+#[cfg(feature = "uart-link")]
+mod link;
 mod markers;
 mod model;
 mod panic;
@@ -98,6 +100,10 @@ fn run() -> bool {
     let Some(s) = settings() else {
         return false;
     };
+    #[cfg(feature = "uart-link")]
+    if s.link {
+        return run_link(&s);
+    }
     // Both borrowed in place: moving a value out of its `Option` would copy it (the world is
     // over 2 KiB). The policy is built after `setup` returned, so the blob parser's frame
     // does not sit on top of the decoded deployment.
@@ -183,6 +189,25 @@ fn run() -> bool {
         );
     }
     ok
+}
+
+/// `link=uart`: the deployment decoded and kept for the view, the policy built as for a
+/// mission, then [`link::run`] until switched off.
+#[cfg(feature = "uart-link")]
+#[inline(never)]
+fn run_link(s: &Settings) -> bool {
+    let decoded = deployment::decode();
+    let dep = match deployment::check(&decoded) {
+        Ok(d) => d,
+        Err(e) => {
+            report!("ERROR deployment: {}", e);
+            return false;
+        }
+    };
+    match new_policy(s, &dep.fingerprint()) {
+        Some((policy, _)) => link::run(s, dep, policy),
+        None => false,
+    }
 }
 
 /// The settings from the semihosting command line (the defaults without one); `None` after

@@ -148,6 +148,9 @@ pub struct FleetView {
     last: Option<Decision>,
     /// The mission started and the policy has not been reset for it.
     reset_pending: bool,
+    /// The mission start's states arrived (a base-station chunk after the own report): the
+    /// policy can be reset on them.
+    reset_ready: bool,
     /// Missions started (new seeds seen).
     missions: u32,
     counters: ViewCounters,
@@ -173,6 +176,7 @@ impl FleetView {
             turn: None,
             last: None,
             reset_pending: false,
+            reset_ready: false,
             missions: 0,
             counters: ViewCounters::default(),
         })
@@ -249,6 +253,7 @@ impl FleetView {
             self.turn = None;
             self.last = None;
             self.reset_pending = true;
+            self.reset_ready = false;
             self.missions = self.missions.saturating_add(1);
             self.world.sync_slot(bs.slot, 0);
         }
@@ -274,6 +279,10 @@ impl FleetView {
         }
         if bs.turn != NO_TURN && usize::from(bs.turn) == self.me() {
             self.turn = Some(bs.slot);
+        }
+        // The announcement ends with the base station's chunks again, after the states.
+        if self.reset_pending && self.report.get(self.me()).copied().flatten().is_some() {
+            self.reset_ready = true;
         }
         Applied::Yes
     }
@@ -328,13 +337,25 @@ impl FleetView {
         Applied::Yes
     }
 
-    /// Resets `policy` for the view's mission once per mission, when the mission start
-    /// announced a new seed; returns whether it did. A flight controller calls it after each
-    /// batch of frames, before [`FleetView::decide`].
+    /// Resets `policy` for the view's mission, once per mission: when the mission start's
+    /// announcement is complete (its base-station chunks came again after the states, so the
+    /// policy plans on the fleet as it starts). Returns whether it did. A flight controller
+    /// calls it after each frame or batch of frames, before [`FleetView::decide`]; a turn that
+    /// comes without a complete announcement (it was lost) resets the policy on what the
+    /// view holds then.
     pub fn reset_policy<P: Policy + ?Sized>(&mut self, policy: &mut P) -> bool {
+        if self.reset_ready {
+            self.force_reset(policy)
+        } else {
+            false
+        }
+    }
+
+    fn force_reset<P: Policy + ?Sized>(&mut self, policy: &mut P) -> bool {
         match (self.reset_pending, self.seed) {
             (true, Some(seed)) => {
                 self.reset_pending = false;
+                self.reset_ready = false;
                 policy.reset(&self.world, seed);
                 true
             }
@@ -350,7 +371,7 @@ impl FleetView {
             return Some(d);
         }
         // A turn can come before the mission start's frames did (those were lost).
-        self.reset_policy(policy);
+        self.force_reset(policy);
         let me = self.me();
         let s = self.world.uav(me).copied()?;
         let battery_age = self
@@ -425,9 +446,10 @@ impl FleetView {
 /// message)` to `emit`: every UAV's [`UavReport`] (its state now), `u`'s `LOCAL_POSITION_NED`
 /// and the base station's chunks. For a turn (`turn` true) the base station's chunks come
 /// last, the turn in the last one, so that the controller decides with everything of the
-/// turn; for an announcement (`turn` false: the mission start) they come first, so that a new
-/// mission's seed resets the view before the states of that mission arrive. `seed` is the
-/// mission's, `tau_ms` the slot length.
+/// turn; an announcement (`turn` false: the mission start) sends them first, so that a new
+/// mission's seed resets the view before the states of that mission arrive, and again last,
+/// which tells the view that the states are complete (it resets its policy then). `seed` is
+/// the mission's, `tau_ms` the slot length.
 pub fn telemetry_for(
     world: &World,
     u: usize,
@@ -470,9 +492,7 @@ pub fn telemetry_for(
         };
         emit((u as u8).wrapping_add(1), Message::LocalPositionNed(p));
     }
-    if turn {
-        base_station_chunks(world, u, seed, true, &mut emit);
-    }
+    base_station_chunks(world, u, seed, turn, &mut emit);
 }
 
 /// The base station's broadcast of `world`'s slot, in chunks; the turn of `u` (with `turn`)

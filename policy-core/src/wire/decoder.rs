@@ -127,7 +127,9 @@ impl Decoder {
         let end = self.len.saturating_add(bytes.len());
         match self.buf.get_mut(self.len..end) {
             Some(dst) if self.len > 0 => {
-                dst.copy_from_slice(bytes);
+                for (d, s) in dst.iter_mut().zip(bytes) {
+                    *d = *s;
+                }
                 self.len = end;
             }
             _ => {
@@ -203,7 +205,10 @@ impl Iterator for Decode<'_, '_> {
             // Once a frame's header is judged, its remaining bytes cannot change the verdict
             // before the frame is complete: take them at once instead of judging after each.
             let take = self.decoder.pending().clamp(1, self.input.len());
-            let (head, rest) = self.input.split_at(take);
+            let (head, rest) = self
+                .input
+                .split_at_checked(take)
+                .unwrap_or((self.input, &[]));
             self.input = rest;
             self.decoder.append_slice(head);
         }
