@@ -87,14 +87,16 @@ fn pymavlink_decodes_every_frame_of_a_mission() {
         bytes.extend(one.bytes());
         rec.frames.extend(one.frames);
     }
-    // The stream exercises every kind of frame the loop sends.
+    // The stream exercises every kind of frame the loop sends (the telemetry link's frames
+    // belong to split missions, which rust_mavlink.rs referees).
     for k in FrameKind::ALL {
         let n = rec
             .frames
             .iter()
             .filter(|(r, _)| FrameKind::of(&r.msg) == k)
             .count();
-        assert_eq!(n > 0, k != FrameKind::OtherCommand, "{k:?}: {n} frames");
+        let sent = !matches!(k, FrameKind::OtherCommand | FrameKind::LinkTelemetry);
+        assert_eq!(n > 0, sent, "{k:?}: {n} frames");
     }
     let dir = tmp_dir("referee");
     let frames = dir.join("FRAMES.bin");
