@@ -10,6 +10,7 @@
 #   tools/split_faults.sh                    # 20 missions of 2000 slots, 1 % of the frames
 #   MISSIONS=5 SLOTS=500 FAULTS=0.05 tools/split_faults.sh
 #   BLOB=pretrained/d0_l25_m200.bin SCENARIO=scenario.json tools/split_faults.sh
+#   NOISE=0.1 tools/split_faults.sh          # and true energy costs within ±10 % of the model's
 #
 # Defaults: the fixture scenario (host-trainer/tests/fixtures/paper-seed1.json) and the int8
 # fixture trained on it (fixture-h64.bin). Missions are test episodes 0..MISSIONS-1 of seed 1
@@ -20,6 +21,7 @@ cd "$(dirname "$0")/.."
 missions="${MISSIONS:-20}"
 slots="${SLOTS:-2000}"
 faults="${FAULTS:-0.01}"
+noise="${NOISE:-0}"
 scenario="${SCENARIO:-host-trainer/tests/fixtures/paper-seed1.json}"
 blob="${BLOB:-host-trainer/tests/fixtures/fixture-h64.bin}"
 cargo build --release --quiet -p firmware-sim
@@ -31,22 +33,22 @@ for policy in tour ga nn rw int8; do
     for f in 0 "$faults"; do
         for ((e = 0; e < missions; e++)); do
             args=(run --split --scenario "$scenario" --mission-slots "$slots" --seed 1 --episode "$e"
-                --link-faults "$f" --fault-seed "$e" --json "$work/$policy-$f-$e.json")
+                --link-faults "$f" --fault-seed "$e" --energy-noise "$noise" --json "$work/$policy-$f-$e.json")
             if [ "$policy" = int8 ]; then args+=(--model "$blob"); else args+=(--policy "$policy"); fi
             "$bin" "${args[@]}" >/dev/null
         done
     done
 done
-python3 - "$work" "$missions" "$slots" "$faults" "$scenario" "$blob" <<'PY' | tee target/split_faults.md
+python3 - "$work" "$missions" "$slots" "$faults" "$scenario" "$blob" "$noise" <<'PY' | tee target/split_faults.md
 import glob, json, math, statistics, sys
-work, missions, slots, faults, scenario, blob = sys.argv[1:]
+work, missions, slots, faults, scenario, blob, noise = sys.argv[1:]
 def ci(xs):
     m = statistics.fmean(xs)
     h = 1.96 * statistics.stdev(xs) / math.sqrt(len(xs)) if len(xs) > 1 else 0.0
     return m, h
 print(f"Split missions under link faults: {missions} missions of {slots} slots per row "
       f"(test episodes 0..{int(missions) - 1} of seed 1, random starts, fault seed = episode), "
-      f"scenario {scenario}, int8 = {blob}.\n")
+      f"scenario {scenario}, int8 = {blob}, true energy costs within ±{float(noise) * 100:g} % of the model's.\n")
 print("| policy | frames hit | strandings | double grants | unanswered turns | holds | homes | refused frames | ergodic age | power (mW) | age change | power change |")
 print("|---|---|---:|---:|---:|---:|---:|---:|---|---|---|---|")
 for policy in ["tour", "ga", "nn", "rw", "int8"]:
