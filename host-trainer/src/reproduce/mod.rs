@@ -159,9 +159,9 @@ pub struct Plan {
     /// `export_lambda`, beside the paper-trained runs of the figures (`None`: fly the
     /// paper-trained policy).
     pub flight_mission_slots: Option<u32>,
-    /// Training slots of each flight policy (twice the paper-trained runs': the trainer's
+    /// Training slots of each flight policy: twice the paper-trained runs' (the trainer's
     /// default budget at the default fidelity, where it dominates the 300 000-slot policy on
-    /// every deployment, docs/TRAINING.md).
+    /// every deployment, docs/TRAINING.md), the same with `--quick`.
     pub flight_train_slots: u64,
     /// DQN settings that replace the trainer's defaults in the flight runs
     /// (`dqn_overrides_flight.json`).
@@ -248,7 +248,13 @@ impl Plan {
             ),
         };
         let over = budget_overrides(f, slots);
-        let flight_slots = 2 * slots;
+        // Twice the paper-trained runs' budget where it was measured to pay (the default:
+        // docs/TRAINING.md); `--quick` stays a first look, and the test fidelity keeps the
+        // two budgets apart so that the per-job budget is exercised.
+        let flight_slots = match f {
+            Fidelity::Quick => slots,
+            _ => 2 * slots,
+        };
         let mut variants = vec![base];
         if f == Fidelity::Full || with_variants {
             for v in [(1, base.1), (3, base.1), (base.0, 50)] {
