@@ -20,7 +20,7 @@
     clippy::panic
 )]
 
-use policy_core::fleet::{Decision, FleetView, ViewConfig, ViewCounters};
+use policy_core::fleet::{Decision, FleetView, ViewConfig, ViewCounters, TELEMETRY_MESSAGES};
 use policy_core::policy::Policy;
 use policy_core::wire::{
     consts, CommandLong, Decoder, Message, Sequencer, SetPositionTargetLocalNed, WireError,
@@ -96,7 +96,7 @@ impl<P: Policy> UavController<P> {
         bytes: &[u8],
         out: &mut S,
     ) -> Option<Decision> {
-        for r in self.decoder.decode(bytes) {
+        for r in self.decoder.decode_only::<TELEMETRY_MESSAGES>(bytes) {
             match r {
                 Ok(f) => {
                     self.counters.frames_in = self.counters.frames_in.saturating_add(1);

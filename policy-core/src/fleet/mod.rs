@@ -67,6 +67,11 @@ impl ViewConfig {
     }
 }
 
+/// The messages a flight controller reads from the telemetry link (their `BIT`s): decode
+/// only these ([`crate::wire::Decoder::decode_only`]) and the other decoders stay out of
+/// the image.
+pub const TELEMETRY_MESSAGES: u32 = LocalPositionNed::BIT | crate::wire::Tunnel::BIT;
+
 /// Slots without an own battery report after which the view flies home.
 pub const DEFAULT_STALE_BATTERY_SLOTS: u32 = 3;
 

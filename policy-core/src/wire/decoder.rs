@@ -1,6 +1,7 @@
 //! Stream decoder: frames out of an arbitrary byte stream (serial link, UDP, a log file).
 
-use super::frame::{check_header, parse_frame, FrameRepr, HEADER_LEN, MAGIC, MAX_FRAME_LEN};
+use super::frame::{check_header, parse_frame_only, FrameRepr, HEADER_LEN, MAGIC, MAX_FRAME_LEN};
+use super::generated::ALL_MESSAGES;
 use super::WireError;
 
 /// Size of the decoder's buffer: the longest MAVLink 2 frame, signature included.
@@ -52,6 +53,16 @@ impl Decoder {
 
     /// Everything that the bytes of `data` complete, in stream order.
     pub fn decode<'d, 'b>(&'d mut self, data: &'b [u8]) -> Decode<'d, 'b> {
+        self.decode_only::<ALL_MESSAGES>(data)
+    }
+
+    /// [`Decoder::decode`] decoding only the messages of `SET` (their `BIT`s, see
+    /// [`super::Message::parse_payload_only`]): a whole, checksummed frame of another
+    /// message is [`WireError::UnknownMessage`].
+    pub fn decode_only<'d, 'b, const SET: u32>(
+        &'d mut self,
+        data: &'b [u8],
+    ) -> Decode<'d, 'b, SET> {
         Decode {
             decoder: self,
             input: data,
@@ -61,6 +72,11 @@ impl Decoder {
     /// Judges the buffered bytes without new input: returns the next result if the buffer
     /// holds one, `None` once it holds nothing or only the start of a frame.
     pub fn poll(&mut self) -> Option<Result<FrameRepr, WireError>> {
+        self.poll_only::<ALL_MESSAGES>()
+    }
+
+    /// [`Decoder::poll`] decoding only the messages of `SET`.
+    pub fn poll_only<const SET: u32>(&mut self) -> Option<Result<FrameRepr, WireError>> {
         loop {
             let len = self.len.min(DECODER_BUF_LEN);
             let buf = self.buf.get(..len).unwrap_or(&[]);
@@ -68,7 +84,7 @@ impl Decoder {
                 Ok(None) => return None,
                 Ok(Some((frame_len, _))) if frame_len > len => return None,
                 Ok(Some(_)) => {
-                    return match parse_frame(buf) {
+                    return match parse_frame_only::<SET>(buf) {
                         Ok((repr, n)) => {
                             self.consume(n);
                             Some(Ok(repr))
@@ -167,8 +183,18 @@ impl Decoder {
         if n >= live.len() {
             self.len = 0;
         } else {
-            live.copy_within(n.., 0);
-            self.len = live.len() - n;
+            // Element by element rather than `copy_within`: a shift is rare (garbage, or a
+            // frame behind another in one read), and the loop spares a small image the
+            // 1.5 KiB `memmove` of compiler-builtins.
+            let rest = live.len() - n;
+            for i in 0..rest {
+                if let Some(v) = live.get(i + n).copied() {
+                    if let Some(d) = live.get_mut(i) {
+                        *d = v;
+                    }
+                }
+            }
+            self.len = rest;
         }
     }
 }
@@ -177,26 +203,26 @@ const _: () = assert!(MAX_FRAME_LEN < DECODER_BUF_LEN);
 
 /// Iterator returned by [`Decoder::decode`].
 #[derive(Debug)]
-pub struct Decode<'d, 'b> {
+pub struct Decode<'d, 'b, const SET: u32 = ALL_MESSAGES> {
     decoder: &'d mut Decoder,
     input: &'b [u8],
 }
 
-impl Decode<'_, '_> {
+impl<const SET: u32> Decode<'_, '_, SET> {
     /// The input bytes not fed to the decoder yet.
     pub fn remaining(&self) -> &[u8] {
         self.input
     }
 }
 
-impl core::iter::FusedIterator for Decode<'_, '_> {}
+impl<const SET: u32> core::iter::FusedIterator for Decode<'_, '_, SET> {}
 
-impl Iterator for Decode<'_, '_> {
+impl<const SET: u32> Iterator for Decode<'_, '_, SET> {
     type Item = Result<FrameRepr, WireError>;
 
     fn next(&mut self) -> Option<Self::Item> {
         loop {
-            if let Some(result) = self.decoder.poll() {
+            if let Some(result) = self.decoder.poll_only::<SET>() {
                 return Some(result);
             }
             if self.input.is_empty() {
@@ -218,6 +244,7 @@ impl Iterator for Decode<'_, '_> {
 #[cfg(test)]
 mod tests {
     use super::super::frame::tests::{fixtures, heartbeat_repr, same, HEARTBEAT_BYTES};
+    use super::super::frame::parse_frame;
     use super::super::message::{Heartbeat, Message};
     use super::*;
     use std::vec::Vec;

@@ -10,6 +10,7 @@
 //! incompatibility flag are rejected with [`WireError::Unsupported`].
 
 use super::crc;
+use super::generated::ALL_MESSAGES;
 use super::message::{message_info, Message, MessageInfo};
 use super::WireError;
 
@@ -291,6 +292,14 @@ impl FrameRepr {
     /// [`WireError::Unsupported`], [`WireError::UnknownMessage`], [`WireError::BadLength`],
     /// [`WireError::BadCrc`].
     pub fn parse<T: AsRef<[u8]> + ?Sized>(frame: &Frame<&T>) -> Result<FrameRepr, WireError> {
+        Self::parse_only::<ALL_MESSAGES, T>(frame)
+    }
+
+    /// [`FrameRepr::parse`] decoding only the messages of `SET`
+    /// ([`Message::parse_payload_only`]).
+    pub fn parse_only<const SET: u32, T: AsRef<[u8]> + ?Sized>(
+        frame: &Frame<&T>,
+    ) -> Result<FrameRepr, WireError> {
         let bytes = frame.buffer.as_ref();
         let (_, info) = check_header(bytes)?.ok_or(WireError::Truncated)?;
         frame.check_len()?;
@@ -301,7 +310,7 @@ impl FrameRepr {
             seq: frame.seq(),
             sysid: frame.sysid(),
             compid: frame.compid(),
-            msg: Message::parse_payload(info.id, frame.payload())?,
+            msg: Message::parse_payload_only::<SET>(info.id, frame.payload())?,
         })
     }
 
@@ -344,9 +353,14 @@ impl FrameRepr {
 /// Errors as [`FrameRepr::parse`]; [`WireError::Truncated`] when `bytes` ends inside the
 /// frame (the header is checked first, so a bad header is reported even then).
 pub fn parse_frame(bytes: &[u8]) -> Result<(FrameRepr, usize), WireError> {
+    parse_frame_only::<ALL_MESSAGES>(bytes)
+}
+
+/// [`parse_frame`] decoding only the messages of `SET` ([`Message::parse_payload_only`]).
+pub fn parse_frame_only<const SET: u32>(bytes: &[u8]) -> Result<(FrameRepr, usize), WireError> {
     let (len, _) = check_header(bytes)?.ok_or(WireError::Truncated)?;
     let frame = Frame::new_checked(bytes.get(..len).ok_or(WireError::Truncated)?)?;
-    Ok((FrameRepr::parse(&frame)?, len))
+    Ok((FrameRepr::parse_only::<SET, [u8]>(&frame)?, len))
 }
 
 #[cfg(test)]

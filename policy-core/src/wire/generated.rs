@@ -203,6 +203,8 @@ impl Heartbeat {
         base_len: Self::BASE_LEN as u8,
         len: Self::LEN as u8,
     };
+    /// Its bit in a set of messages ([`Message::parse_payload_only`]).
+    pub const BIT: u32 = 1 << 0;
 
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
@@ -282,6 +284,8 @@ impl CommandLong {
         base_len: Self::BASE_LEN as u8,
         len: Self::LEN as u8,
     };
+    /// Its bit in a set of messages ([`Message::parse_payload_only`]).
+    pub const BIT: u32 = 1 << 1;
 
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
@@ -382,6 +386,8 @@ impl SetPositionTargetLocalNed {
         base_len: Self::BASE_LEN as u8,
         len: Self::LEN as u8,
     };
+    /// Its bit in a set of messages ([`Message::parse_payload_only`]).
+    pub const BIT: u32 = 1 << 2;
 
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
@@ -498,6 +504,8 @@ impl BatteryStatus {
         base_len: Self::BASE_LEN as u8,
         len: Self::LEN as u8,
     };
+    /// Its bit in a set of messages ([`Message::parse_payload_only`]).
+    pub const BIT: u32 = 1 << 3;
 
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
@@ -590,6 +598,8 @@ impl GlobalPositionInt {
         base_len: Self::BASE_LEN as u8,
         len: Self::LEN as u8,
     };
+    /// Its bit in a set of messages ([`Message::parse_payload_only`]).
+    pub const BIT: u32 = 1 << 4;
 
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
@@ -689,6 +699,8 @@ impl HomePosition {
         base_len: Self::BASE_LEN as u8,
         len: Self::LEN as u8,
     };
+    /// Its bit in a set of messages ([`Message::parse_payload_only`]).
+    pub const BIT: u32 = 1 << 5;
 
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
@@ -769,6 +781,8 @@ impl LocalPositionNed {
         base_len: Self::BASE_LEN as u8,
         len: Self::LEN as u8,
     };
+    /// Its bit in a set of messages ([`Message::parse_payload_only`]).
+    pub const BIT: u32 = 1 << 6;
 
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
@@ -848,6 +862,8 @@ impl Tunnel {
         base_len: Self::BASE_LEN as u8,
         len: Self::LEN as u8,
     };
+    /// Its bit in a set of messages ([`Message::parse_payload_only`]).
+    pub const BIT: u32 = 1 << 7;
 
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
@@ -899,6 +915,9 @@ pub enum FieldValue<'a> {
 
 /// Full payload length of the longest generated message.
 pub const MAX_PAYLOAD_LEN: usize = 133;
+
+/// The set of every generated message ([`Message::parse_payload_only`]).
+pub const ALL_MESSAGES: u32 = 255;
 
 /// Looks up a message id; `None` for ids this layer does not know.
 pub const fn message_info(id: u32) -> Option<&'static MessageInfo> {
@@ -1058,19 +1077,29 @@ impl Message {
     /// Errors: [`WireError::UnknownMessage`] for an id this layer does not know,
     /// [`WireError::BadLength`] for a payload longer than the message.
     pub fn parse_payload(msg_id: u32, payload: &[u8]) -> Result<Message, WireError> {
+        Self::parse_payload_only::<ALL_MESSAGES>(msg_id, payload)
+    }
+
+    /// [`Message::parse_payload`] for the messages of `SET` (their `BIT`s) only; the others
+    /// are [`WireError::UnknownMessage`]. The decoders of the others are not linked in, which
+    /// saves a reader that needs few messages (a flight controller's telemetry) their flash.
+    pub fn parse_payload_only<const SET: u32>(
+        msg_id: u32,
+        payload: &[u8],
+    ) -> Result<Message, WireError> {
         let info = message_info(msg_id).ok_or(WireError::UnknownMessage(msg_id))?;
         if payload.len() > usize::from(info.len) {
             return Err(WireError::BadLength);
         }
         Ok(match msg_id {
-            Heartbeat::ID => Message::Heartbeat(Heartbeat::decode(payload)),
-            CommandLong::ID => Message::CommandLong(CommandLong::decode(payload)),
-            SetPositionTargetLocalNed::ID => Message::SetPositionTargetLocalNed(SetPositionTargetLocalNed::decode(payload)),
-            BatteryStatus::ID => Message::BatteryStatus(BatteryStatus::decode(payload)),
-            GlobalPositionInt::ID => Message::GlobalPositionInt(GlobalPositionInt::decode(payload)),
-            HomePosition::ID => Message::HomePosition(HomePosition::decode(payload)),
-            LocalPositionNed::ID => Message::LocalPositionNed(LocalPositionNed::decode(payload)),
-            Tunnel::ID => Message::Tunnel(Tunnel::decode(payload)),
+            Heartbeat::ID if SET & Heartbeat::BIT != 0 => Message::Heartbeat(Heartbeat::decode(payload)),
+            CommandLong::ID if SET & CommandLong::BIT != 0 => Message::CommandLong(CommandLong::decode(payload)),
+            SetPositionTargetLocalNed::ID if SET & SetPositionTargetLocalNed::BIT != 0 => Message::SetPositionTargetLocalNed(SetPositionTargetLocalNed::decode(payload)),
+            BatteryStatus::ID if SET & BatteryStatus::BIT != 0 => Message::BatteryStatus(BatteryStatus::decode(payload)),
+            GlobalPositionInt::ID if SET & GlobalPositionInt::BIT != 0 => Message::GlobalPositionInt(GlobalPositionInt::decode(payload)),
+            HomePosition::ID if SET & HomePosition::BIT != 0 => Message::HomePosition(HomePosition::decode(payload)),
+            LocalPositionNed::ID if SET & LocalPositionNed::BIT != 0 => Message::LocalPositionNed(LocalPositionNed::decode(payload)),
+            Tunnel::ID if SET & Tunnel::BIT != 0 => Message::Tunnel(Tunnel::decode(payload)),
             _ => return Err(WireError::UnknownMessage(msg_id)),
         })
     }

@@ -472,8 +472,12 @@ fn generate(defs: &Definitions) -> Result<String, String> {
              /// Full payload length, extensions included.\n    pub const LEN: usize = {len};\n    \
              /// Framing information.\n    pub const INFO: MessageInfo = MessageInfo {{\n        \
              id: Self::ID,\n        name: \"{}\",\n        crc_extra: Self::CRC_EXTRA,\n        \
-             base_len: Self::BASE_LEN as u8,\n        len: Self::LEN as u8,\n    }};\n",
-            m.id, m.name
+             base_len: Self::BASE_LEN as u8,\n        len: Self::LEN as u8,\n    }};\n    \
+             /// Its bit in a set of messages ([`Message::parse_payload_only`]).\n    \
+             pub const BIT: u32 = 1 << {};\n",
+            m.id,
+            m.name,
+            names.len()
         );
         out.push_str(
             "    /// Decodes a payload; missing trailing bytes (extensions included) read as zero,\n    \
@@ -580,6 +584,11 @@ fn generate(defs: &Definitions) -> Result<String, String> {
         out,
         "/// Full payload length of the longest generated message.\npub const MAX_PAYLOAD_LEN: usize = {max_len};\n"
     );
+    let _ = writeln!(
+        out,
+        "/// The set of every generated message ([`Message::parse_payload_only`]).\npub const ALL_MESSAGES: u32 = {};\n",
+        if names.len() >= 32 { u32::MAX } else { (1u32 << names.len()) - 1 }
+    );
     out.push_str(
         "/// Looks up a message id; `None` for ids this layer does not know.\n\
          pub const fn message_info(id: u32) -> Option<&'static MessageInfo> {\n    match id {\n",
@@ -612,6 +621,11 @@ fn generate(defs: &Definitions) -> Result<String, String> {
          ///\n    /// Errors: [`WireError::UnknownMessage`] for an id this layer does not know,\n    \
          /// [`WireError::BadLength`] for a payload longer than the message.\n    \
          pub fn parse_payload(msg_id: u32, payload: &[u8]) -> Result<Message, WireError> {\n        \
+         Self::parse_payload_only::<ALL_MESSAGES>(msg_id, payload)\n    }\n\n    \
+         /// [`Message::parse_payload`] for the messages of `SET` (their `BIT`s) only; the others\n    \
+         /// are [`WireError::UnknownMessage`]. The decoders of the others are not linked in, which\n    \
+         /// saves a reader that needs few messages (a flight controller's telemetry) their flash.\n    \
+         pub fn parse_payload_only<const SET: u32>(\n        msg_id: u32,\n        payload: &[u8],\n    ) -> Result<Message, WireError> {\n        \
          let info = message_info(msg_id).ok_or(WireError::UnknownMessage(msg_id))?;\n        \
          if payload.len() > usize::from(info.len) {\n            return Err(WireError::BadLength);\n        }\n        \
          Ok(match msg_id {\n",
@@ -619,7 +633,7 @@ fn generate(defs: &Definitions) -> Result<String, String> {
     for (_, r) in &names {
         let _ = writeln!(
             out,
-            "            {r}::ID => Message::{r}({r}::decode(payload)),"
+            "            {r}::ID if SET & {r}::BIT != 0 => Message::{r}({r}::decode(payload)),"
         );
     }
     out.push_str(
