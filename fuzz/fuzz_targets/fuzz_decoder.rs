@@ -49,7 +49,9 @@ enum Answer {
 
 fn emit(repr: &FrameRepr) -> ([u8; MAX_FRAME_LEN], usize) {
     let mut buf = [0u8; MAX_FRAME_LEN];
-    let n = repr.emit(&mut buf).expect("a parsed frame always fits MAX_FRAME_LEN");
+    let n = repr
+        .emit(&mut buf)
+        .expect("a parsed frame always fits MAX_FRAME_LEN");
     assert_eq!(n, repr.buffer_len());
     (buf, n)
 }
@@ -63,8 +65,8 @@ fn check_reemit(repr: &FrameRepr, original: Option<&[u8]>) -> Answer {
     assert_eq!(&buf[..n], &buf2[..n2], "re-emit is not stable");
     if let Some(original) = original {
         let frame = Frame::new_checked(original).expect("accepted frame is whole");
-        let canonical = frame.compat_flags() == 0
-            && usize::from(frame.payload_len()) == repr.msg.payload_len();
+        let canonical =
+            frame.compat_flags() == 0 && usize::from(frame.payload_len()) == repr.msg.payload_len();
         if canonical {
             assert_eq!(original, &buf[..n], "canonical frame re-emits differently");
         }
@@ -98,7 +100,11 @@ fuzz_target!(|data: &[u8]| {
     all.extend(answers(core::iter::from_fn(|| whole.poll())));
 
     if let Some(first) = first {
-        assert_eq!(all.first(), Some(&first), "decoder missed the leading frame");
+        assert_eq!(
+            all.first(),
+            Some(&first),
+            "decoder missed the leading frame"
+        );
     }
 
     // Chunk sizes taken from the input itself: same answers.

@@ -101,7 +101,9 @@ fuzz_target!(|data: &[u8]| {
                     status: match s.u8() % 3 {
                         0 => UavStatus::Flying,
                         1 => UavStatus::Homing,
-                        _ => UavStatus::Charging { left: u32::from(s.u8()) },
+                        _ => UavStatus::Charging {
+                            left: u32::from(s.u8()),
+                        },
                     },
                     acted: s.u8() % 2 == 1,
                 };
@@ -159,8 +161,9 @@ fuzz_target!(|data: &[u8]| {
                 // A slot of a mission is decided once: asked again (a duplicated turn), the
                 // view repeats that decision, made from the state it had then.
                 let mission = view.missions();
-                if let Some((_, earlier)) =
-                    decided.iter().find(|(m, e)| *m == mission && e.slot == d.slot)
+                if let Some((_, earlier)) = decided
+                    .iter()
+                    .find(|(m, e)| *m == mission && e.slot == d.slot)
                 {
                     assert_eq!(*earlier, d, "slot {} decided twice", d.slot);
                     continue;

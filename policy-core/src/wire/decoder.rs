@@ -243,8 +243,8 @@ impl<const SET: u32> Iterator for Decode<'_, '_, SET> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::frame::tests::{fixtures, heartbeat_repr, same, HEARTBEAT_BYTES};
     use super::super::frame::parse_frame;
+    use super::super::frame::tests::{fixtures, heartbeat_repr, same, HEARTBEAT_BYTES};
     use super::super::message::{Heartbeat, Message};
     use super::*;
     use std::vec::Vec;
