@@ -126,7 +126,6 @@ impl Link {
         for f in frames {
             self.stats.frames += 1;
             self.stats.bytes += f.len() as u64;
-            let mut frame = f.clone();
             let fault = self.rate > 0.0 && self.uniform() < self.rate;
             let kind = if fault { self.rng.below(4) } else { 4 };
             match kind {
@@ -136,26 +135,28 @@ impl Link {
                 }
                 1 => {
                     self.stats.duplicated += 1;
-                    out.extend_from_slice(&frame);
+                    out.extend_from_slice(f);
+                    out.extend_from_slice(f);
                 }
                 2 => {
                     self.stats.reordered += 1;
-                    if let Some(h) = held.replace(frame) {
+                    if let Some(h) = held.replace(f.clone()) {
                         out.extend_from_slice(&h);
                     }
                     continue;
                 }
                 3 => {
                     self.stats.corrupted += 1;
-                    let i = self.rng.below(frame.len() as u32) as usize;
+                    let i = self.rng.below(f.len() as u32) as usize;
                     let bit = self.rng.below(8);
-                    if let Some(b) = frame.get_mut(i) {
+                    let at = out.len() + i;
+                    out.extend_from_slice(f);
+                    if let Some(b) = out.get_mut(at) {
                         *b ^= 1 << bit;
                     }
                 }
-                _ => {}
+                _ => out.extend_from_slice(f),
             }
-            out.extend_from_slice(&frame);
             if let Some(h) = held.take() {
                 out.extend_from_slice(&h);
             }
@@ -295,8 +296,7 @@ impl RemoteFleet {
         let mut answer: Vec<Vec<u8>> = Vec::new();
         match fc {
             Endpoint::Local(fc) => {
-                let mut sink = |_: &FrameRepr, b: &[u8]| answer.push(b.to_vec());
-                fc.on_bytes(&self.bytes, &mut FnSink(&mut sink));
+                fc.on_bytes(&self.bytes, &mut |b: &[u8]| answer.push(b.to_vec()));
             }
             Endpoint::External(x) => {
                 let bytes = x.exchange(&self.bytes, turn.then_some(t));
@@ -398,15 +398,7 @@ impl RemoteFleet {
                     continue;
                 }
             };
-            let v = c.view_counters();
-            s.applied += v.applied;
-            s.ignored += v.ignored;
-            s.malformed += v.malformed;
-            s.decisions += v.decisions;
-            s.shield_overrides += v.shield_overrides;
-            s.no_grant += v.no_grant;
-            s.holds += v.holds;
-            s.homes += v.homes;
+            s.add(&c.view_counters());
         }
         s
     }
@@ -415,11 +407,9 @@ impl RemoteFleet {
     pub fn link_counters(&self) -> LinkCounters {
         let mut s = LinkCounters::default();
         for c in &self.controllers {
-            let Endpoint::Local(c) = c else { continue };
-            let v = c.link_counters();
-            s.frames_in += v.frames_in;
-            s.bad_frames += v.bad_frames;
-            s.frames_out += v.frames_out;
+            if let Endpoint::Local(c) = c {
+                s.add(&c.link_counters());
+            }
         }
         s
     }
@@ -435,14 +425,6 @@ impl RemoteFleet {
         self.down.iter().for_each(|l| down.add(&l.stats));
         self.up.iter().for_each(|l| up.add(&l.stats));
         (down, up)
-    }
-}
-
-struct FnSink<'a, F: FnMut(&FrameRepr, &[u8])>(&'a mut F);
-
-impl<F: FnMut(&FrameRepr, &[u8])> FrameSink for FnSink<'_, F> {
-    fn frame(&mut self, repr: &FrameRepr, bytes: &[u8]) {
-        (self.0)(repr, bytes)
     }
 }
 

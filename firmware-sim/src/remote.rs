@@ -41,6 +41,15 @@ pub struct LinkCounters {
     pub frames_out: u32,
 }
 
+impl LinkCounters {
+    /// Adds another controller's counts (a fleet's sum).
+    pub fn add(&mut self, o: &LinkCounters) {
+        self.frames_in = self.frames_in.saturating_add(o.frames_in);
+        self.bad_frames = self.bad_frames.saturating_add(o.bad_frames);
+        self.frames_out = self.frames_out.saturating_add(o.frames_out);
+    }
+}
+
 /// The flight controller of one UAV (see the module docs).
 #[derive(Clone, Debug)]
 pub struct UavController<P: Policy> {

@@ -344,17 +344,25 @@ pub fn mask(s: &ShieldInput<'_>) -> ActionMask {
             sched |= bit;
         }
     }
-    let all = if l >= 64 { u64::MAX } else { (1u64 << l) - 1 };
     let mask = ActionMask {
         moves_plain: plain,
         moves_sched: sched,
-        clusters: all & !s.claimed,
+        clusters: cluster_set(usize::from(l)) & !s.claimed,
         n_clusters: l,
     };
     if mask.count() == 0 {
         return ActionMask::idle(l);
     }
     mask
+}
+
+/// The set of clusters `0..l` (bit `l`), all 64 for `l >= 64`.
+pub const fn cluster_set(l: usize) -> u64 {
+    if l >= 64 {
+        u64::MAX
+    } else {
+        (1u64 << l) - 1
+    }
 }
 
 /// Why the world refused an action.

@@ -374,16 +374,21 @@ impl Plan {
     /// cap scaled with the slots, and the overrides in `report/dqn_overrides_flight.json`
     /// (written by step 3).
     pub fn flight_settings(&self, report: &Path) -> JobSettings {
-        let scale = self.flight_train_slots as f64 / self.train_slots.max(1) as f64;
         JobSettings {
             budget: RunBudget {
-                minutes: Some(self.train_minutes_cap * scale),
+                minutes: Some(self.flight_minutes_cap()),
                 episodes: None,
                 slots: Some(self.flight_train_slots),
             },
             dqn_config: (!self.flight_dqn_overrides.is_empty())
                 .then(|| report.join(FLIGHT_OVERRIDES_FILE)),
         }
+    }
+
+    /// The flight runs' wall-clock cap (minutes): the paper-trained runs' scaled with the
+    /// slots.
+    pub fn flight_minutes_cap(&self) -> f64 {
+        self.train_minutes_cap * (self.flight_train_slots as f64 / self.train_slots.max(1) as f64)
     }
 
     /// The training slots of `job`, one of [`Plan::jobs`].
@@ -411,8 +416,7 @@ impl Plan {
     pub fn run_seconds(&self) -> Vec<f64> {
         let run_s =
             |slots: u64, cap_min: f64| (slots as f64 / NOMINAL_SLOTS_PER_S).min(cap_min * 60.0);
-        let scale = self.flight_train_slots as f64 / self.train_slots.max(1) as f64;
-        let flight = run_s(self.flight_train_slots, self.train_minutes_cap * scale);
+        let flight = run_s(self.flight_train_slots, self.flight_minutes_cap());
         let paper = run_s(self.train_slots, self.train_minutes_cap);
         std::iter::repeat_n(flight, self.flight_runs())
             .chain(std::iter::repeat_n(paper, self.paper_runs()))

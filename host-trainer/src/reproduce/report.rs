@@ -364,7 +364,7 @@ fn md_training(r: &Report<'_>, s: &mut String) {
             "The {} flight policies (`_m{t}`, trained on {t}-slot recharge missions) train for {} slots each (safety cap {} min){}.\n\n",
             plan.flight_runs(),
             plan.flight_train_slots,
-            plan.train_minutes_cap * plan.flight_train_slots as f64 / plan.train_slots.max(1) as f64,
+            plan.flight_minutes_cap(),
             if plan.flight_dqn_overrides.is_empty() {
                 ", with the trainer's DQN defaults".to_string()
             } else {

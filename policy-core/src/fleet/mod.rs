@@ -126,6 +126,20 @@ pub struct ViewCounters {
     pub homes: u32,
 }
 
+impl ViewCounters {
+    /// Adds another view's counts (a fleet's sum).
+    pub fn add(&mut self, o: &ViewCounters) {
+        self.applied = self.applied.saturating_add(o.applied);
+        self.ignored = self.ignored.saturating_add(o.ignored);
+        self.malformed = self.malformed.saturating_add(o.malformed);
+        self.decisions = self.decisions.saturating_add(o.decisions);
+        self.shield_overrides = self.shield_overrides.saturating_add(o.shield_overrides);
+        self.no_grant = self.no_grant.saturating_add(o.no_grant);
+        self.holds = self.holds.saturating_add(o.holds);
+        self.homes = self.homes.saturating_add(o.homes);
+    }
+}
+
 /// The ordering key of a UAV report: slot, then before / after acting.
 fn report_key(slot: u32, acted: bool) -> u64 {
     u64::from(slot) << 1 | u64::from(acted)
@@ -406,8 +420,7 @@ impl FleetView {
                 if action != proposed {
                     c.shield_overrides = c.shield_overrides.saturating_add(1);
                 }
-                let l = self.world.n_clusters();
-                let all_ages = if l >= 64 { u64::MAX } else { (1u64 << l) - 1 };
+                let all_ages = crate::shield::cluster_set(self.world.n_clusters());
                 let ages_fresh = self.bs_slot == t && self.ages_have & all_ages == all_ages;
                 if action.schedule.is_some() && !ages_fresh {
                     action = mask.shield(Action {

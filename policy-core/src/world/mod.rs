@@ -616,9 +616,7 @@ impl World {
     /// clusters dropped). The replica's episode is not over while the base station gives
     /// turns, so a slot at or past a mission's end is kept at its last slot.
     pub fn sync_slot(&mut self, slot: u32, claimed: u64) {
-        let l = self.clusters.len();
-        let valid = if l >= 64 { u64::MAX } else { (1u64 << l) - 1 };
-        self.claimed = claimed & valid;
+        self.claimed = claimed & crate::shield::cluster_set(self.clusters.len());
         self.slot = match self.mode {
             EpisodeMode::Mission { slots } => slot.min(slots.saturating_sub(1)),
             EpisodeMode::Paper => slot,
