@@ -38,7 +38,15 @@ fn main() {
     let opts = FlightOptions::default();
     let missions = 15u64;
     println!("2000-slot missions of 2 UAVs (paper-seed1), median of {missions} missions");
+    // `cargo bench --bench split -- tour` (or `int8`) runs one configuration only.
+    let only: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
     for (name, blob) in [("tour", None), ("int8 h32", Some(blob))] {
+        if !only.is_empty() && !only.iter().any(|o| name.starts_with(o.as_str())) {
+            continue;
+        }
         let (mut here, mut there) = (Vec::new(), Vec::new());
         for episode in 0..missions {
             let spec = MissionSpec {

@@ -210,7 +210,7 @@ struct EvalArgs {
     #[arg(long, required = true)]
     scenario: Vec<PathBuf>,
     /// Comma-separated policies: rw, ga, nn, tour, rollout[:H[:BASE]] (the planning reference,
-    /// H slots of look-ahead over BASE = tour, ga or nn; default 10 and tour), dqn:RUN_DIR,
+    /// H slots of look-ahead over BASE = tour, ga or nn; default 30 and tour), dqn:RUN_DIR,
     /// blob:FILE.
     #[arg(long, default_value = "rw,ga,nn,tour")]
     policy: String,
@@ -324,8 +324,8 @@ struct SweepArgs {
     /// Where training, validation and test episodes start: random (default) or depots.
     #[arg(long, default_value = "random", value_parser = host_common::cli::parse_starts)]
     starts: policy_core::Starts,
-    /// Leave the rollout planning reference out of the baselines (it costs about 80 ms per
-    /// paper episode from a random start, 1.4 ms per decision, on one core).
+    /// Leave the rollout planning reference out of the baselines (it costs about 25 ms per
+    /// paper episode from a random start, 0.4 ms per decision, on one core).
     #[arg(long)]
     no_rollout: bool,
     /// No progress bars.

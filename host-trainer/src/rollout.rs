@@ -22,7 +22,7 @@
 
 use anyhow::{bail, Result};
 use policy_core::policy::{step_slot, Greedy, NearestNeighbour, Policy, Scores, Tour};
-use policy_core::{Action, ActionMask, EpisodeMode, World};
+use policy_core::{Action, ActionMask, EpisodeMode, World, MAX_CLUSTERS};
 
 /// Tour's scores with the static part tabulated: `g * w_l` per cluster and
 /// `lambda * P_l(cell) / K` per cell and cluster, each computed as [`Tour`]'s own
@@ -87,6 +87,24 @@ impl Scores for TourTable {
             (Some(gw), Some(pt)) => gw * f32::from(world.cluster_age(l)) - pt,
             _ => f32::NEG_INFINITY,
         }
+    }
+
+    const FILLS: bool = true;
+
+    fn fill(&self, world: &World, at: usize, out: &mut [f32; MAX_CLUSTERS]) -> bool {
+        let l = self.l;
+        let (Some(gain), Some(power), Some(ages), Some(out)) = (
+            self.gain_weight.get(..l),
+            self.power_term.get(at..at + l),
+            world.ages().get(..l),
+            out.get_mut(..l),
+        ) else {
+            return false;
+        };
+        for (((o, &gw), &a), &pt) in out.iter_mut().zip(gain).zip(ages).zip(power) {
+            *o = gw * f32::from(a) - pt;
+        }
+        true
     }
 }
 

@@ -314,12 +314,25 @@ pub fn mask(s: &ShieldInput<'_>) -> ActionMask {
     let here = if s.homing { depot_distance(s.cell) } else { 0 };
     let mut plain = 0u8;
     let mut sched = 0u8;
+    let costs = s.costs;
+    // A plain slot's cost does not depend on the cell.
+    let plain_cost = |moved: bool| costs.slot_cost(moved, false, 0.0);
+    // With a battery that covers the dearest slot (scheduling from the far corner) and the
+    // longest way home on the grid (2 (N - 1) cells), every move on the grid is kept for both
+    // kinds of slot: the checks below could not fail.
+    let roomy = s.cfg.battery_enabled && !s.homing && {
+        let dearest = costs
+            .slot_cost(true, true, costs.max_c2)
+            .max(costs.slot_cost(false, true, costs.max_c2));
+        let longest = 2 * i64::from(n.saturating_sub(1));
+        i64::from(s.battery) - i64::from(dearest) - longest * i64::from(costs.c_move) >= 0
+    };
     for mv in Move::ALL {
         let Some(next) = mv.apply(s.cell, n) else {
             continue;
         };
         let bit = 1u8 << mv as u8;
-        if !s.cfg.battery_enabled && !s.homing {
+        if roomy || (!s.cfg.battery_enabled && !s.homing) {
             plain |= bit;
             sched |= bit;
             continue;
@@ -337,7 +350,7 @@ pub fn mask(s: &ShieldInput<'_>) -> ActionMask {
         let p = grid::cell_offset_m(s.cfg, next);
         let c2 = p[0] * p[0] + p[1] * p[1];
         let reserve = h_next as i32 * s.costs.c_move;
-        if s.battery - s.costs.slot_cost(moved, false, c2) - reserve >= 0 {
+        if s.battery - plain_cost(moved) - reserve >= 0 {
             plain |= bit;
         }
         if s.battery - s.costs.slot_cost(moved, true, c2) - reserve >= 0 {
@@ -452,6 +465,84 @@ mod tests {
             for a in 0..mask.n_actions() + 70 {
                 proptest::prop_assert_eq!(set.contains(a), mask.is_legal_index(a), "index {}", a);
             }
+        }
+    }
+
+    /// The shield rule as the module docs state it, move by move, without [`mask`]'s
+    /// shortcuts: the reference the fast rule is checked against.
+    fn mask_by_the_rule(s: &ShieldInput<'_>) -> ActionMask {
+        let n = s.cfg.grid_n;
+        let home = |cell| grid::depot_distance(n, s.cfg.depots, cell);
+        let (mut plain, mut sched) = (0u8, 0u8);
+        for mv in Move::ALL {
+            let Some(next) = mv.apply(s.cell, n) else {
+                continue;
+            };
+            let bit = 1u8 << mv as u8;
+            if s.homing && home(next) >= home(s.cell) {
+                continue;
+            }
+            if !s.cfg.battery_enabled {
+                plain |= bit;
+                sched |= bit;
+                continue;
+            }
+            let p = grid::cell_offset_m(s.cfg, next);
+            let c2 = p[0] * p[0] + p[1] * p[1];
+            let reserve = home(next) as i32 * s.costs.c_move;
+            let moved = mv != Move::Hover;
+            if s.battery - s.costs.slot_cost(moved, false, c2) - reserve >= 0 {
+                plain |= bit;
+            }
+            if s.battery - s.costs.slot_cost(moved, true, c2) - reserve >= 0 {
+                sched |= bit;
+            }
+        }
+        let m = ActionMask {
+            moves_plain: plain,
+            moves_sched: sched,
+            clusters: cluster_set(usize::from(s.n_clusters)) & !s.claimed,
+            n_clusters: s.n_clusters,
+        };
+        if m.count() == 0 {
+            ActionMask::idle(s.n_clusters)
+        } else {
+            m
+        }
+    }
+
+    proptest::proptest! {
+        /// [`mask`] (with its shortcut for a roomy battery) gives the rule's mask for every
+        /// cell, battery, homing flag, depot count and grid of the paper's physics, battery on
+        /// and off.
+        #[test]
+        fn mask_is_the_rule(
+            grid_n in 2u8..=16,
+            depots in 0u8..=4,
+            x in 0u8..16,
+            y in 0u8..16,
+            battery in -20i32..400,
+            homing: bool,
+            battery_enabled in proptest::prelude::prop::bool::weighted(0.9),
+            claimed in proptest::prelude::any::<u64>(),
+            cell_m in 20.0f32..300.0,
+        ) {
+            let mut cfg = crate::config::ScenarioConfig::paper();
+            cfg.grid_n = grid_n;
+            cfg.depots = depots;
+            cfg.cell_m = cell_m;
+            cfg.battery_enabled = battery_enabled;
+            let costs = crate::physics::EnergyCosts::new(&cfg);
+            let input = ShieldInput {
+                cfg: &cfg,
+                costs: &costs,
+                cell: [x % grid_n, y % grid_n],
+                battery,
+                homing,
+                claimed,
+                n_clusters: 25,
+            };
+            proptest::prop_assert_eq!(mask(&input), mask_by_the_rule(&input));
         }
     }
 

@@ -439,17 +439,17 @@ impl Plan {
     pub fn expected_evaluation_s(&self) -> f64 {
         let jobs = self.jobs as f64;
         // Paper mode, at every point: ~20 slots per randomised episode, ~12 000 DQN decisions
-        // per second; the rollout reference ~45 ms per episode (benches/evaluation.rs).
+        // per second; the rollout reference ~33 ms per episode (benches/evaluation.rs).
         let paper = self.paper_runs() as f64
             * f64::from(self.eval_episodes)
-            * (20.0 * 2.0 / 12_000.0 + 0.045)
+            * (20.0 * 2.0 / 12_000.0 + 0.033)
             / jobs;
-        // Missions: the rollout reference on deployment 0, ~8.7 s per 2000 slots; on each
+        // Missions: the rollout reference on deployment 0, ~6.3 s per 2000 slots; on each
         // flight deployment the blob, its f32 sibling and the paper-trained policy (2 decisions
         // per slot at ~60 000 per second; the other baselines cost little beside them).
         let flights = self.flight_runs().max(1);
         let mission_slots = f64::from(self.missions) * f64::from(self.mission_slots);
-        let missions = (mission_slots * 8.7 / 2000.0
+        let missions = (mission_slots * 6.3 / 2000.0
             + flights as f64 * 3.0 * mission_slots * 2.0 / 60_000.0)
             / jobs;
         // Export of each flight policy, `jobs` at a time: both schemes against the reference

@@ -90,6 +90,51 @@ pub fn step_toward(from: [u8; 2], to: [u8; 2], allowed: u8, n: u8) -> Option<Mov
     best.map(|(_, _, m)| m)
 }
 
+/// [`best_cluster`] over scores computed beforehand (`scores[l]` for cluster `l`, overwritten
+/// here): the same cluster, found without a loop-carried comparison per cluster. Clusters that
+/// are not free, not above `floor` or NaN drop out; the best remaining score wins, the lowest
+/// index among equal ones (as `best_cluster`'s strict `>` in index order keeps the first).
+pub(crate) fn best_cluster_of(
+    mask: &ActionMask,
+    scores: &mut [f32; crate::MAX_CLUSTERS],
+    floor: f32,
+) -> Option<u8> {
+    let n = usize::from(mask.n_clusters).min(crate::MAX_CLUSTERS);
+    let scores = scores.get_mut(..n)?;
+    // `v > floor` is false for NaN: every value left is above the floor or -inf.
+    for v in scores.iter_mut() {
+        *v = if *v > floor { *v } else { f32::NEG_INFINITY };
+    }
+    // The claimed clusters (few: the other UAVs' grants of this slot) drop out.
+    let mut taken = !mask.clusters & crate::shield::cluster_set(n);
+    while taken != 0 {
+        let l = taken.trailing_zeros() as usize;
+        taken &= taken - 1;
+        if let Some(v) = scores.get_mut(l) {
+            *v = f32::NEG_INFINITY;
+        }
+    }
+    // The maximum, eight lanes at a time (no NaN is left, so the order of the comparisons
+    // does not change it).
+    let mut lanes = [f32::NEG_INFINITY; 8];
+    let chunks = scores.chunks_exact(8);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        for (m, &v) in lanes.iter_mut().zip(chunk) {
+            *m = if v > *m { v } else { *m };
+        }
+    }
+    let best = lanes
+        .iter()
+        .chain(rest)
+        .fold(f32::NEG_INFINITY, |m, &v| if v > m { v } else { m });
+    if best == f32::NEG_INFINITY {
+        // Nothing above the floor (a score of -inf never beats `best_cluster`'s floor either).
+        return None;
+    }
+    scores.iter().position(|&v| v == best).map(|l| l as u8)
+}
+
 /// The free cluster maximising `score`, among those with `score > floor` (ties: lowest index).
 pub(crate) fn best_cluster(
     mask: &ActionMask,
@@ -113,4 +158,43 @@ pub(crate) fn best_cluster(
         }
     }
     best.map(|(_, l)| l)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A score drawn from what matters to the comparisons: ties, signed zeros, infinities,
+    /// NaN and ordinary values.
+    fn score() -> impl Strategy<Value = f32> {
+        prop_oneof![
+            Just(0.0f32),
+            Just(-0.0f32),
+            Just(1.5f32),
+            Just(f32::INFINITY),
+            Just(f32::NEG_INFINITY),
+            Just(f32::NAN),
+            -100.0f32..100.0,
+        ]
+    }
+
+    proptest! {
+        /// The vectorised pick over scores computed beforehand is `best_cluster`'s: the same
+        /// cluster (ties to the lowest index, NaN never, nothing at or below the floor) for
+        /// every free set, floor and cluster count.
+        #[test]
+        fn best_cluster_of_is_best_cluster(
+            scores in proptest::collection::vec(score(), crate::MAX_CLUSTERS),
+            clusters in any::<u64>(),
+            n in 0u8..=(crate::MAX_CLUSTERS as u8),
+            floor in prop_oneof![Just(0.0f32), Just(f32::NEG_INFINITY), -50.0f32..50.0],
+        ) {
+            let mask = ActionMask { moves_plain: 1, moves_sched: 1, clusters, n_clusters: n };
+            let mut table = [0.0f32; crate::MAX_CLUSTERS];
+            table.copy_from_slice(&scores);
+            let expected = best_cluster(&mask, |l| scores[l], floor);
+            prop_assert_eq!(best_cluster_of(&mask, &mut table, floor), expected);
+        }
+    }
 }

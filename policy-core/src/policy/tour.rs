@@ -20,7 +20,7 @@
 
 use heapless::Vec;
 
-use super::{best_cluster, step_toward, Policy};
+use super::{best_cluster, best_cluster_of, step_toward, Policy};
 use crate::grid::{depot_cell, manhattan};
 use crate::shield::{Action, ActionMask, Move};
 use crate::world::World;
@@ -201,6 +201,17 @@ pub trait Scores {
     fn from(&self, world: &World, cell: [u8; 2]) -> Self::From;
     /// The score of cluster `l` from `at`, with the world's current ages.
     fn score(&self, world: &World, l: usize, at: Self::From) -> f32;
+    /// Whether [`Scores::fill`] computes every cluster's score at once: Tour then scores
+    /// into a buffer of [`MAX_CLUSTERS`] floats (never made otherwise, so a flight
+    /// controller's stack does not hold it).
+    const FILLS: bool = false;
+    /// Writes every cluster's score from `at` into `out[l]` (the values of
+    /// [`Scores::score`], to the bit) and returns true, or returns false to be asked cluster by
+    /// cluster. A table's scores are a multiply and a subtraction per cluster, which the
+    /// compiler vectorises when they are computed together.
+    fn fill(&self, _world: &World, _at: Self::From, _out: &mut [f32; MAX_CLUSTERS]) -> bool {
+        false
+    }
 }
 
 /// Tour's scores computed from the world's closed-form power ([`World::cluster_power_at_mw`]).
@@ -271,18 +282,14 @@ impl Tour {
         if !self.circuit {
             // Fly towards the own cluster with the best trade-off seen from here.
             let here = scores.from(world, me.cell);
-            let mut best = f32::NEG_INFINITY;
-            for &c in tour.iter() {
-                let l = usize::from(c);
-                if (mask.clusters >> l) & 1 == 0 {
-                    continue;
-                }
-                let score = scores.score(world, l, here);
-                if score > best {
-                    best = score;
-                    target = world.centroid_cell(l);
-                }
-            }
+            let mut buf = [0.0f32; MAX_CLUSTERS];
+            target = if S::FILLS && scores.fill(world, here, &mut buf) {
+                best_own(tour, mask, target, world, |l| {
+                    buf.get(l).copied().unwrap_or(f32::NEG_INFINITY)
+                })
+            } else {
+                best_own(tour, mask, target, world, |l| scores.score(world, l, here))
+            };
         }
         let mv = step_toward(me.cell, target, moves, n).unwrap_or(Move::Hover);
         let next_cell = mv.apply(me.cell, n).unwrap_or(me.cell);
@@ -293,12 +300,41 @@ impl Tour {
                 f32::NEG_INFINITY
             };
             let there = scores.from(world, next_cell);
-            best_cluster(mask, |l| scores.score(world, l, there), floor)
+            let mut buf = [0.0f32; MAX_CLUSTERS];
+            if S::FILLS && scores.fill(world, there, &mut buf) {
+                best_cluster_of(mask, &mut buf, floor)
+            } else {
+                best_cluster(mask, |l| scores.score(world, l, there), floor)
+            }
         } else {
             None
         };
         Action { mv, schedule }
     }
+}
+
+/// The centroid of the free cluster of `tour` with the best `score` (the first among equals),
+/// `target` when none scores above -inf.
+fn best_own(
+    tour: &[u8],
+    mask: &ActionMask,
+    mut target: [u8; 2],
+    world: &World,
+    mut score: impl FnMut(usize) -> f32,
+) -> [u8; 2] {
+    let mut best = f32::NEG_INFINITY;
+    for &c in tour {
+        let l = usize::from(c);
+        if (mask.clusters >> l) & 1 == 0 {
+            continue;
+        }
+        let s = score(l);
+        if s > best {
+            best = s;
+            target = world.centroid_cell(l);
+        }
+    }
+    target
 }
 
 impl Policy for Tour {
