@@ -26,7 +26,9 @@ use policy_core::fleet::{telemetry_for, ViewConfig, ViewCounters};
 use policy_core::policy::Policy;
 use policy_core::rng::Pcg32;
 use policy_core::shield::{Action, ActionMask, Move};
-use policy_core::wire::{consts, Decoder, FrameRepr, Message, Sequencer};
+use policy_core::wire::{
+    consts, CommandLong, Decoder, FrameRepr, Message, Sequencer, SetPositionTargetLocalNed,
+};
 use policy_core::{Deployment, EpisodeMode, World};
 use serde_json::{json, Value};
 
@@ -34,6 +36,10 @@ use crate::baseline::Baseline;
 use crate::fc::{sysid, FrameSink, MissionLog, MissionSummary, FRAME_BUF_LEN};
 use crate::mission::{self, FlightOptions, MissionSpec};
 use crate::remote::{LinkCounters, UavController};
+
+/// The messages the plant reads from a controller's answer (their `BIT`s): the others are
+/// not decoded.
+const ANSWER_MESSAGES: u32 = CommandLong::BIT | SetPositionTargetLocalNed::BIT;
 
 /// Faults of a link, drawn per frame from its own seeded stream.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -100,9 +106,10 @@ struct Link {
     rate: f64,
     rng: Pcg32,
     stats: LinkStats,
-    /// A frame held back: delivered after the next one, in the next exchange if this one has
-    /// no next frame.
-    held: Option<Vec<u8>>,
+    /// A frame held back (when `holding`): delivered after the next one, in the next
+    /// exchange if this one has no next frame.
+    held: Vec<u8>,
+    holding: bool,
 }
 
 impl Link {
@@ -111,7 +118,8 @@ impl Link {
             rate: faults.rate,
             rng: Pcg32::new(faults.seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
             stats: LinkStats::default(),
-            held: None,
+            held: Vec::new(),
+            holding: false,
         }
     }
 
@@ -120,10 +128,9 @@ impl Link {
     }
 
     /// The bytes the far end receives for `frames`.
-    fn carry(&mut self, frames: &[Vec<u8>], out: &mut Vec<u8>) {
+    fn carry(&mut self, frames: &Frames, out: &mut Vec<u8>) {
         out.clear();
-        let mut held = self.held.take();
-        for f in frames {
+        for f in frames.iter() {
             self.stats.frames += 1;
             self.stats.bytes += f.len() as u64;
             let fault = self.rate > 0.0 && self.uniform() < self.rate;
@@ -140,9 +147,12 @@ impl Link {
                 }
                 2 => {
                     self.stats.reordered += 1;
-                    if let Some(h) = held.replace(f.clone()) {
-                        out.extend_from_slice(&h);
+                    if self.holding {
+                        out.extend_from_slice(&self.held);
                     }
+                    self.held.clear();
+                    self.held.extend_from_slice(f);
+                    self.holding = true;
                     continue;
                 }
                 3 => {
@@ -157,11 +167,38 @@ impl Link {
                 }
                 _ => out.extend_from_slice(f),
             }
-            if let Some(h) = held.take() {
-                out.extend_from_slice(&h);
+            if self.holding {
+                out.extend_from_slice(&self.held);
+                self.holding = false;
             }
         }
-        self.held = held;
+    }
+}
+
+/// Frames one after the other in one buffer (reused from exchange to exchange: a turn
+/// allocates nothing once the buffers have grown).
+#[derive(Clone, Debug, Default)]
+struct Frames {
+    bytes: Vec<u8>,
+    ends: Vec<usize>,
+}
+
+impl Frames {
+    fn clear(&mut self) {
+        self.bytes.clear();
+        self.ends.clear();
+    }
+
+    fn push(&mut self, frame: &[u8]) {
+        self.bytes.extend_from_slice(frame);
+        self.ends.push(self.bytes.len());
+    }
+
+    fn iter(&self) -> impl Iterator<Item = &[u8]> + '_ {
+        let starts = core::iter::once(0).chain(self.ends.iter().copied());
+        starts
+            .zip(self.ends.iter().copied())
+            .map(|(a, b)| self.bytes.get(a..b).unwrap_or(&[]))
     }
 }
 
@@ -211,8 +248,12 @@ pub struct RemoteFleet {
     seed: u64,
     tau_ms: u32,
     counters: PlantCounters,
-    frames: Vec<Vec<u8>>,
+    /// The frames of the exchange under way (telemetry, then the answer).
+    frames: Frames,
+    /// What the link delivers.
     bytes: Vec<u8>,
+    /// The answer's frames, decoded.
+    answer: Vec<FrameRepr>,
     buf: [u8; FRAME_BUF_LEN],
 }
 
@@ -257,15 +298,17 @@ impl RemoteFleet {
             seed: 0,
             tau_ms,
             counters: PlantCounters::default(),
-            frames: Vec::new(),
+            frames: Frames::default(),
             bytes: Vec::new(),
+            answer: Vec::new(),
             buf: [0; FRAME_BUF_LEN],
         })
     }
 
     /// Sends UAV `u`'s controller the telemetry of `world` now (a turn, or the slot's
-    /// announcement) and returns the frames of its answer as they arrive.
-    fn exchange(&mut self, world: &World, u: usize, turn: bool) -> Vec<FrameRepr> {
+    /// announcement) and leaves the frames of its answer, as they arrive, in `self.answer`.
+    fn exchange(&mut self, world: &World, u: usize, turn: bool) {
+        self.answer.clear();
         let t = world.slot();
         let silent = self
             .opts
@@ -285,35 +328,39 @@ impl RemoteFleet {
             }
             if let Some(seq) = seqs.get_mut(usize::from(id)) {
                 if let Ok(n) = seq.frame(msg).emit(buf) {
-                    frames.push(buf[..n].to_vec());
+                    frames.push(buf.get(..n).unwrap_or(&[]));
                 }
             }
         });
         let (Some(down), Some(fc)) = (self.down.get_mut(u), self.controllers.get_mut(u)) else {
-            return Vec::new();
+            return;
         };
         down.carry(&self.frames, &mut self.bytes);
-        let mut answer: Vec<Vec<u8>> = Vec::new();
+        let answer = &mut self.frames;
+        answer.clear();
         match fc {
             Endpoint::Local(fc) => {
-                fc.on_bytes(&self.bytes, &mut |b: &[u8]| answer.push(b.to_vec()));
+                fc.on_bytes(&self.bytes, &mut |b: &[u8]| answer.push(b));
             }
             Endpoint::External(x) => {
                 let bytes = x.exchange(&self.bytes, turn.then_some(t));
                 if !bytes.is_empty() {
-                    answer.push(bytes);
+                    answer.push(&bytes);
                 }
             }
         }
         let (Some(up), Some(dec)) = (self.up.get_mut(u), self.decoders.get_mut(u)) else {
-            return Vec::new();
+            return;
         };
-        up.carry(&answer, &mut self.bytes);
-        dec.decode(&self.bytes).filter_map(Result::ok).collect()
+        up.carry(&self.frames, &mut self.bytes);
+        self.answer.extend(
+            dec.decode_only::<ANSWER_MESSAGES>(&self.bytes)
+                .filter_map(Result::ok),
+        );
     }
 
     /// The action UAV `u`'s answer commands in slot `t`, checked (see the module docs).
-    fn action_of(&mut self, world: &World, u: usize, answer: &[FrameRepr]) -> Action {
+    fn action_of(&mut self, world: &World, u: usize) -> Action {
         let t = world.slot();
         let id = sysid(u);
         let cfg = world.config();
@@ -323,7 +370,7 @@ impl RemoteFleet {
         let c = &mut self.counters;
         let mut mv = None;
         let mut schedule = None;
-        for f in answer.iter().filter(|f| f.sysid == id) {
+        for f in self.answer.iter().filter(|f| f.sysid == id) {
             match &f.msg {
                 Message::SetPositionTargetLocalNed(sp)
                     if mv.is_none() && sp.time_boot_ms == t.wrapping_mul(self.tau_ms) =>
@@ -437,14 +484,14 @@ impl Policy for RemoteFleet {
         self.seed = seed;
         for u in 0..world.n_uavs().min(self.controllers.len()) {
             // The announcement asks nothing: an answer to it is ignored.
-            let _ = self.exchange(world, u, false);
+            self.exchange(world, u, false);
         }
     }
 
     fn decide(&mut self, world: &World, u: usize, _mask: &ActionMask) -> Action {
         self.counters.turns += 1;
-        let answer = self.exchange(world, u, true);
-        self.action_of(world, u, &answer)
+        self.exchange(world, u, true);
+        self.action_of(world, u)
     }
 }
 

@@ -13,19 +13,26 @@ pub const fn accumulate(crc: u16, byte: u8) -> u16 {
     (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
 }
 
-/// Tables of [`accumulate_slice`] (2 KiB): `TABLES[0][b]` is `accumulate(0, b)`, and
+/// Bytes per step of [`accumulate_slice`]: 8 on 64-bit hosts (4 KiB of tables), 4 on the
+/// 32-bit microcontrollers (2 KiB of flash).
+#[cfg(target_pointer_width = "64")]
+const STEP: usize = 8;
+#[cfg(not(target_pointer_width = "64"))]
+const STEP: usize = 4;
+
+/// Tables of [`accumulate_slice`] (`STEP` x 512 B): `TABLES[0][b]` is `accumulate(0, b)`, and
 /// `TABLES[k][b]` the same byte followed by `k` zero bytes. Evaluated at compile time, where
 /// an index out of range is a build error, never a panic.
 #[allow(clippy::indexing_slicing)]
-const TABLES: [[u16; 256]; 4] = {
-    let mut t = [[0u16; 256]; 4];
+const TABLES: [[u16; 256]; STEP] = {
+    let mut t = [[0u16; 256]; STEP];
     let mut i = 0;
     while i < 256 {
         t[0][i] = accumulate(0, i as u8);
         i += 1;
     }
     let mut k = 1;
-    while k < 4 {
+    while k < STEP {
         let mut i = 0;
         while i < 256 {
             let c = t[k - 1][i];
@@ -37,25 +44,38 @@ const TABLES: [[u16; 256]; 4] = {
     t
 };
 
-/// Folds a byte slice into a running checksum, four bytes per step from tables, the same
+/// Folds a byte slice into a running checksum, `STEP` bytes per step from tables, the same
 /// value as [`accumulate`] byte by byte (the CRC is linear: `accumulate(c, b)` is
-/// `(c >> 8) ^ accumulate(0, b ^ c as u8)`).
+/// `(c >> 8) ^ accumulate(0, b ^ c as u8)`, and a byte followed by `k` others contributes
+/// its table entry of `k` zero bytes).
 #[inline]
 pub fn accumulate_slice(crc: u16, data: &[u8]) -> u16 {
-    let [t0, t1, t2, t3] = &TABLES;
-    let at = |t: &[u16; 256], i: u8| t.get(usize::from(i)).copied().unwrap_or(0);
+    let at = |k: usize, i: u8| {
+        TABLES
+            .get(k)
+            .and_then(|t| t.get(usize::from(i)))
+            .copied()
+            .unwrap_or(0)
+    };
     let mut crc = crc;
-    let mut chunks = data.chunks_exact(4);
+    let mut chunks = data.chunks_exact(STEP);
     for c in &mut chunks {
-        if let [a, b, d, e] = *c {
-            let [lo, hi] = crc.to_le_bytes();
-            crc = at(t3, a ^ lo) ^ at(t2, b ^ hi) ^ at(t1, d) ^ at(t0, e);
+        let [lo, hi] = crc.to_le_bytes();
+        let mut x = 0u16;
+        for (i, &b) in c.iter().enumerate() {
+            let b = match i {
+                0 => b ^ lo,
+                1 => b ^ hi,
+                _ => b,
+            };
+            x ^= at(STEP - 1 - i, b);
         }
+        crc = x;
     }
     chunks
         .remainder()
         .iter()
-        .fold(crc, |crc, &b| (crc >> 8) ^ at(t0, b ^ crc as u8))
+        .fold(crc, |crc, &b| (crc >> 8) ^ at(0, b ^ crc as u8))
 }
 
 /// CRC-16/MCRF4XX of `data`, starting from [`CRC_INIT`].
@@ -81,7 +101,7 @@ mod tests {
             );
             c = accumulate(c, b) ^ (step as u16);
             data[step as usize % 64] = b;
-            // Every length, so that both the four-byte steps and the tail are covered.
+            // Every length, so that both the steps of STEP bytes and the tail are covered.
             let n = step as usize % 65;
             let bitwise = data[..n].iter().fold(c, |c, &x| accumulate(c, x));
             assert_eq!(accumulate_slice(c, &data[..n]), bitwise, "length {n}");

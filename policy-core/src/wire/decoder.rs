@@ -125,11 +125,14 @@ impl Decoder {
         self.len = 0;
     }
 
-    /// Bytes still missing from a frame whose header is complete and valid (0 otherwise).
+    /// How many bytes the decoder can take before its verdict may change: the rest of the
+    /// header while it is incomplete (its checks run in the order of the bytes they read, so
+    /// judging the whole header at once gives the verdict byte-by-byte judging gives), then the
+    /// bytes still missing from a frame whose header is complete and valid (0 otherwise).
     fn pending(&self) -> usize {
         let len = self.len.min(DECODER_BUF_LEN);
         if len < HEADER_LEN {
-            return 0;
+            return HEADER_LEN - len;
         }
         match check_header(self.buf.get(..len).unwrap_or(&[])) {
             Ok(Some((frame_len, _))) => frame_len.saturating_sub(len),
@@ -228,8 +231,9 @@ impl<const SET: u32> Iterator for Decode<'_, '_, SET> {
             if self.input.is_empty() {
                 return None;
             }
-            // Once a frame's header is judged, its remaining bytes cannot change the verdict
-            // before the frame is complete: take them at once instead of judging after each.
+            // The header's bytes, then (once it is judged) the frame's remaining ones cannot
+            // change the verdict before they are all in: take them at once instead of judging
+            // after each.
             let take = self.decoder.pending().clamp(1, self.input.len());
             let (head, rest) = self
                 .input

@@ -35,7 +35,18 @@ pub struct MessageInfo {
 /// Length of `payload` after MAVLink 2 zero-truncation: trailing zero bytes removed, but at
 /// least one byte kept.
 pub fn truncated_len(payload: &[u8]) -> usize {
+    // Whole words of trailing zeros first (a short message in a long field, as a TUNNEL
+    // report, ends in a hundred of them), then byte by byte.
+    let mut end = payload.len();
+    while end >= 8 {
+        match payload.get(end - 8..end) {
+            Some(w) if w.iter().all(|&b| b == 0) => end -= 8,
+            _ => break,
+        }
+    }
     payload
+        .get(..end)
+        .unwrap_or(&[])
         .iter()
         .rposition(|&b| b != 0)
         .map_or(1, |i| i.saturating_add(1))
@@ -251,6 +262,21 @@ impl Message {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// The word-at-a-time scan gives MAVLink 2's truncated length: the last non-zero byte
+        /// kept, at least one byte, for payloads of every length with zeros anywhere.
+        #[test]
+        fn truncated_len_is_the_last_non_zero_byte(
+            bytes in proptest::collection::vec(
+                proptest::prop_oneof![3 => proptest::strategy::Just(0u8), 1 => 1u8..=255],
+                0..140,
+            ),
+        ) {
+            let expected = bytes.iter().rposition(|&b| b != 0).map_or(1, |i| i + 1).min(bytes.len());
+            proptest::prop_assert_eq!(truncated_len(&bytes), expected);
+        }
+    }
 
     /// One instance of every message with every field non-zero and distinct.
     pub(crate) fn samples() -> [Message; 6] {
