@@ -60,22 +60,45 @@ pub fn accumulate_slice(crc: u16, data: &[u8]) -> u16 {
     let mut crc = crc;
     let mut chunks = data.chunks_exact(STEP);
     for c in &mut chunks {
-        let [lo, hi] = crc.to_le_bytes();
-        let mut x = 0u16;
-        for (i, &b) in c.iter().enumerate() {
-            let b = match i {
-                0 => b ^ lo,
-                1 => b ^ hi,
-                _ => b,
-            };
-            x ^= at(STEP - 1 - i, b);
-        }
-        crc = x;
+        crc = step(crc, c, &at);
     }
     chunks
         .remainder()
         .iter()
         .fold(crc, |crc, &b| (crc >> 8) ^ at(0, b ^ crc as u8))
+}
+
+/// One step of [`accumulate_slice`] over `STEP` bytes, written out (a loop over the bytes
+/// costs the microcontrollers a fifth more instructions per frame).
+#[cfg(target_pointer_width = "64")]
+#[inline(always)]
+fn step(crc: u16, c: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
+    match *c {
+        [a, b, d, e, f, g, h, i] => {
+            let [lo, hi] = crc.to_le_bytes();
+            at(7, a ^ lo)
+                ^ at(6, b ^ hi)
+                ^ at(5, d)
+                ^ at(4, e)
+                ^ at(3, f)
+                ^ at(2, g)
+                ^ at(1, h)
+                ^ at(0, i)
+        }
+        _ => crc,
+    }
+}
+
+#[cfg(not(target_pointer_width = "64"))]
+#[inline(always)]
+fn step(crc: u16, c: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
+    match *c {
+        [a, b, d, e] => {
+            let [lo, hi] = crc.to_le_bytes();
+            at(3, a ^ lo) ^ at(2, b ^ hi) ^ at(1, d) ^ at(0, e)
+        }
+        _ => crc,
+    }
 }
 
 /// CRC-16/MCRF4XX of `data`, starting from [`CRC_INIT`].

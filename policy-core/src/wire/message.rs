@@ -39,8 +39,8 @@ pub fn truncated_len(payload: &[u8]) -> usize {
     // report, ends in a hundred of them), then byte by byte.
     let mut end = payload.len();
     while end >= 8 {
-        match payload.get(end - 8..end) {
-            Some(w) if w.iter().all(|&b| b == 0) => end -= 8,
+        match payload.get(end - 8..end).map(<[u8; 8]>::try_from) {
+            Some(Ok(w)) if u64::from_ne_bytes(w) == 0 => end -= 8,
             _ => break,
         }
     }
