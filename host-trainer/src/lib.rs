@@ -11,6 +11,7 @@
 #![deny(unsafe_code)]
 
 pub mod cluster;
+pub mod distill;
 pub mod dqn;
 pub mod dqn_policy;
 pub mod eval;

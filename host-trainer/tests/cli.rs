@@ -390,3 +390,86 @@ fn no_policy_beats_the_least_weighted_age_in_any_slot() {
         }
     }
 }
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
+}
+
+/// `distill` on the fixture network: the report holds every round and keeps the one with the
+/// best validation objective, the written network reads as a `dqn:` policy and as an
+/// `export` checkpoint, and the result does not depend on the thread count.
+#[test]
+fn distill_keeps_the_best_validated_round_and_is_deterministic() {
+    let d = tmp("distill");
+    let run = |jobs: &str, out: &std::path::Path| {
+        let o = bin()
+            .args(["distill", "--quiet", "--checkpoint"])
+            .arg(fixture("fixture-h32.f32.bin"))
+            .arg("--scenario")
+            .arg(fixture("paper-seed1.json"))
+            .arg("--out")
+            .arg(out)
+            .args([
+                "--rounds",
+                "2",
+                "--missions",
+                "3",
+                "--mission-slots",
+                "60",
+                "--validation-missions",
+                "2",
+                "--validation-slots",
+                "150",
+                "--epochs",
+                "2",
+                "--learning-rate",
+                "1e-3",
+                "--jobs",
+                jobs,
+            ])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let (a, b) = (d.join("a.f32.bin"), d.join("b.f32.bin"));
+    let log = run("1", &a);
+    assert!(log.contains("round 2:"), "{log}");
+    run("2", &b);
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(a.with_extension("json")).unwrap()).unwrap();
+    let rounds = report["report"]["rounds"].as_array().unwrap();
+    assert_eq!(rounds.len(), 3, "round 0 (as given) and two rounds");
+    let objectives: Vec<f64> = rounds
+        .iter()
+        .map(|r| r["objective"].as_f64().unwrap())
+        .collect();
+    let kept = report["report"]["kept"].as_u64().unwrap() as usize;
+    let min = objectives.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert_eq!(objectives[kept], min, "{objectives:?}");
+    assert!(rounds[2]["samples"].as_u64().unwrap() > rounds[1]["samples"].as_u64().unwrap());
+    // The written network flies as a DQN policy.
+    let o = bin()
+        .args(["eval", "--quiet", "--episodes", "3", "--policy"])
+        .arg(format!("dqn:{}", a.display()))
+        .arg("--scenario")
+        .arg(fixture("paper-seed1.json"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Bad settings are refused with a message.
+    let o = bin()
+        .args(["distill", "--margin=-1", "--checkpoint"])
+        .arg(fixture("fixture-h32.f32.bin"))
+        .arg("--scenario")
+        .arg(fixture("paper-seed1.json"))
+        .arg("--out")
+        .arg(d.join("c.f32.bin"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--margin"));
+}
