@@ -324,6 +324,35 @@ impl FrameRepr {
     ///
     /// Errors: [`WireError::BufferTooSmall`]; `buf` is then left unchanged.
     pub fn emit(&self, buf: &mut [u8]) -> Result<usize, WireError> {
+        // Encoded in place when the buffer holds the frame of the full payload (the usual
+        // frame buffer), else through a payload buffer of its own: a buffer too small for the
+        // frame is left untouched.
+        let room = HEADER_LEN + usize::from(self.msg.info().len) + CHECKSUM_LEN;
+        let full = if buf.len() >= room {
+            buf.get_mut(HEADER_LEN..)
+                .and_then(|out| self.msg.encode_into(out))
+        } else {
+            None
+        };
+        if let Some(full) = full {
+            let len = buf
+                .get(HEADER_LEN..HEADER_LEN + full)
+                .map_or(full, super::message::truncated_len);
+            let total = HEADER_LEN + len + CHECKSUM_LEN;
+            let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;
+            let mut frame = Frame::new_unchecked(out);
+            frame.set_magic(MAGIC);
+            // At most MAX_PAYLOAD_LEN (255) bytes; the error cannot happen.
+            frame.set_payload_len(u8::try_from(len).map_err(|_| WireError::BadLength)?);
+            frame.set_incompat_flags(0);
+            frame.set_compat_flags(0);
+            frame.set_seq(self.seq);
+            frame.set_sysid(self.sysid);
+            frame.set_compid(self.compid);
+            frame.set_msg_id(self.msg.msg_id());
+            frame.fill_checksum(self.msg.crc_extra());
+            return Ok(total);
+        }
         let payload = self.msg.encode_full();
         let payload = payload.truncated();
         // At most MAX_PAYLOAD_LEN (133) bytes; the error cannot happen.
@@ -577,6 +606,28 @@ pub(crate) mod tests {
             assert_eq!(n, repr.buffer_len());
             assert_eq!(n, 12 + usize::from(msg.info().len));
             assert_eq!(parse_frame(&buf[..n]), Ok((repr, n)));
+        }
+    }
+
+    /// In place (a buffer with room for the full payload) and through the payload buffer (a
+    /// buffer of the frame's own length), a frame has the same bytes, zero tails included.
+    #[test]
+    fn emit_in_place_equals_emit_through_a_payload_buffer() {
+        let mut msgs: std::vec::Vec<Message> = samples().to_vec();
+        // All zeros: truncated to one byte.
+        msgs.push(Message::CommandLong(CommandLong::new(0, 0, 0, [0.0; 7])));
+        for (i, msg) in msgs.into_iter().enumerate() {
+            let repr = FrameRepr {
+                seq: i as u8,
+                sysid: 3,
+                compid: 1,
+                msg,
+            };
+            let mut big = [0xAAu8; MAX_FRAME_LEN];
+            let n = repr.emit(&mut big).expect("fits");
+            let mut exact = std::vec![0x55u8; n];
+            assert_eq!(repr.emit(&mut exact), Ok(n));
+            assert_eq!(&big[..n], &exact[..], "message {i}");
         }
     }
 

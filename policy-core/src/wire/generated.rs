@@ -6,7 +6,7 @@
 //! Codecs and enum values generated from the MAVLink XML definitions.
 
 use super::bytes::{Reader, Writer};
-use super::message::{MessageInfo, Payload};
+use super::message::{write_payload, MessageInfo, Payload};
 use super::WireError;
 
 /// `MAVLINK_VERSION` of the dialect (`<version>` of the definitions), sent in
@@ -1115,6 +1115,21 @@ impl Message {
             Message::HomePosition(m) => Payload::from_array(m.encode()),
             Message::LocalPositionNed(m) => Payload::from_array(m.encode()),
             Message::Tunnel(m) => Payload::from_array(m.encode()),
+        }
+    }
+
+    /// Writes the full (untruncated) payload at the start of `out` and returns its length;
+    /// `None` (nothing written) when `out` is shorter.
+    pub(crate) fn encode_into(&self, out: &mut [u8]) -> Option<usize> {
+        match self {
+            Message::Heartbeat(m) => write_payload(m.encode(), out),
+            Message::CommandLong(m) => write_payload(m.encode(), out),
+            Message::SetPositionTargetLocalNed(m) => write_payload(m.encode(), out),
+            Message::BatteryStatus(m) => write_payload(m.encode(), out),
+            Message::GlobalPositionInt(m) => write_payload(m.encode(), out),
+            Message::HomePosition(m) => write_payload(m.encode(), out),
+            Message::LocalPositionNed(m) => write_payload(m.encode(), out),
+            Message::Tunnel(m) => write_payload(m.encode(), out),
         }
     }
 }

@@ -203,6 +203,14 @@ impl BatteryStatus {
     }
 }
 
+/// Copies an encoded payload to the start of `out`; its length, or `None` when `out` is
+/// shorter (nothing written).
+#[inline]
+pub(crate) fn write_payload<const N: usize>(src: [u8; N], out: &mut [u8]) -> Option<usize> {
+    out.get_mut(..N)?.copy_from_slice(&src);
+    Some(N)
+}
+
 /// A full-length payload in a fixed buffer.
 pub(crate) struct Payload {
     bytes: [u8; MAX_PAYLOAD_LEN],

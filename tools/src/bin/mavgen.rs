@@ -362,7 +362,7 @@ fn generate(defs: &Definitions) -> Result<String, String> {
          //! Codecs and enum values generated from the MAVLink XML definitions.\n\
          \n\
          use super::bytes::{Reader, Writer};\n\
-         use super::message::{MessageInfo, Payload};\n\
+         use super::message::{write_payload, MessageInfo, Payload};\n\
          use super::WireError;\n\n",
     );
     let version = defs.version.ok_or("no <version> in the definitions")?;
@@ -646,6 +646,18 @@ fn generate(defs: &Definitions) -> Result<String, String> {
         let _ = writeln!(
             out,
             "            Message::{r}(m) => Payload::from_array(m.encode()),"
+        );
+    }
+    out.push_str("        }\n    }\n\n");
+    out.push_str(
+        "    /// Writes the full (untruncated) payload at the start of `out` and returns its length;\n    \
+         /// `None` (nothing written) when `out` is shorter.\n    \
+         pub(crate) fn encode_into(&self, out: &mut [u8]) -> Option<usize> {\n        match self {\n",
+    );
+    for (_, r) in &names {
+        let _ = writeln!(
+            out,
+            "            Message::{r}(m) => write_payload(m.encode(), out),"
         );
     }
     out.push_str("        }\n    }\n}\n");
