@@ -11,7 +11,6 @@
 #![deny(unsafe_code)]
 
 pub mod cluster;
-pub mod distill;
 pub mod dqn;
 pub mod dqn_policy;
 pub mod eval;

@@ -51,11 +51,6 @@ enum Command {
     /// reproduction's settings, deployment 0's training curves, a manifest and the
     /// reproduction's results.json (what `reproduce --pretrained` reads).
     Pack(PackArgs),
-    /// Distil the rollout reference into a trained Q-network for recharge missions (expert
-    /// iteration: fly missions with the network, label every state with the rollout's action,
-    /// fine-tune on all labels so far with a large-margin loss, keep the round that flies the
-    /// validation missions best). Writes an f32 model blob, which `export --checkpoint` quantises.
-    Distill(DistillArgs),
     /// One point of a Slurm plan (what each array task of `--executor slurm` runs): skips a
     /// finished point, resumes an unfinished one from its latest.ckpt, else trains it.
     RunPoint(RunPointArgs),
@@ -205,72 +200,6 @@ struct ScenarioArgs {
     /// k-means++ restarts of the clustering.
     #[arg(long, default_value_t = 8)]
     starts: usize,
-}
-
-/// The arguments of `host-trainer distill`.
-#[derive(clap::Args, Debug)]
-struct DistillArgs {
-    /// The trained network to start from: a run folder (its best.ckpt), a checkpoint file or an
-    /// f32 model blob.
-    #[arg(long)]
-    checkpoint: PathBuf,
-    /// Scenario file the network was trained on (default: the run folder's).
-    #[arg(long)]
-    scenario: Option<PathBuf>,
-    /// Where to write the distilled network (an f32 model blob; a JSON report beside it).
-    #[arg(long)]
-    out: PathBuf,
-    /// Reward weight of power (the rollout's cost and the validation objective).
-    #[arg(long, default_value_t = 25.0)]
-    lambda: f32,
-    /// Length of the training missions flown for labels.
-    #[arg(long, default_value_t = 200)]
-    mission_slots: u32,
-    /// Rounds of fly, label, fine-tune, validate.
-    #[arg(long, default_value_t = 3)]
-    rounds: u32,
-    /// Training missions per round.
-    #[arg(long, default_value_t = 100)]
-    missions: u32,
-    /// Validation missions after each round.
-    #[arg(long, default_value_t = 10)]
-    validation_missions: u32,
-    /// Length of the validation missions.
-    #[arg(long, default_value_t = 2000)]
-    validation_slots: u32,
-    /// Passes over all labels so far per round.
-    #[arg(long, default_value_t = 4)]
-    epochs: u32,
-    /// Minibatch size.
-    #[arg(long, default_value_t = 64)]
-    batch_size: usize,
-    /// Adam learning rate.
-    #[arg(long, default_value_t = 1e-4)]
-    learning_rate: f32,
-    /// Margin by which the rollout's action should lead every other legal action (`--loss
-    /// margin`).
-    #[arg(long, default_value_t = 0.1)]
-    margin: f32,
-    /// What the network is fitted to: `costs` (every legal action's Q-value difference to the
-    /// rollout's choice, to -KAPPA times their simulated cost difference) or `margin` (the
-    /// rollout's choice leads every other action by the margin).
-    #[arg(long, default_value = "costs")]
-    loss: String,
-    /// KAPPA of `--loss costs`: Q-value difference per unit of simulated cost.
-    #[arg(long, default_value_t = 0.05)]
-    cost_scale: f32,
-    /// Look-ahead of the rollout reference (slots).
-    #[arg(long, default_value_t = host_trainer::rollout::DEFAULT_HORIZON)]
-    horizon: u32,
-    /// Master seed (training and validation missions, minibatch order).
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Threads that fly and label (default: the cores).
-    #[arg(long)]
-    jobs: Option<usize>,
-    /// No progress bars.
-    #[arg(long)]
-    quiet: bool,
 }
 
 /// The arguments of `host-trainer eval`.
@@ -593,7 +522,6 @@ fn run(cli: Cli) -> Result<()> {
         Command::Sweep(a) => cmd_sweep(a),
         Command::Reproduce(a) => cmd_reproduce(a),
         Command::Pack(a) => cmd_pack(a),
-        Command::Distill(a) => cmd_distill(a),
         Command::RunPoint(a) => {
             training::stop_on_ctrl_c();
             host_trainer::slurm::run_point(&a.plan, a.index)
@@ -692,58 +620,6 @@ fn cmd_scenario(a: ScenarioArgs) -> Result<()> {
     file.save(&out)?;
     println!("{}", file.summary());
     println!("wrote {}", out.display());
-    Ok(())
-}
-
-fn cmd_distill(a: DistillArgs) -> Result<()> {
-    let scenario = match a.scenario {
-        Some(s) => s,
-        None => run_scenario_file(&a.checkpoint)?,
-    };
-    let file = ScenarioFile::load(&scenario)?;
-    let dep = &file.deployment;
-    let (net, _) = host_trainer::dqn_policy::load_network(&a.checkpoint, dep)?;
-    let settings = host_trainer::distill::DistillSettings {
-        lambda: a.lambda,
-        mission_slots: a.mission_slots,
-        rounds: a.rounds,
-        missions_per_round: a.missions,
-        validation_missions: a.validation_missions,
-        validation_slots: a.validation_slots,
-        epochs: a.epochs,
-        batch_size: a.batch_size,
-        learning_rate: a.learning_rate,
-        margin: a.margin,
-        loss: host_trainer::distill::Loss::parse(&a.loss)?,
-        cost_scale: a.cost_scale,
-        horizon: a.horizon,
-        seed: a.seed,
-        jobs: a
-            .jobs
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
-    };
-    let started = std::time::Instant::now();
-    let (net, report) =
-        host_trainer::distill::distill(dep, net, &settings, a.quiet, &mut |l| eprintln!("{l}"))?;
-    host_trainer::distill::write_network(&net, dep, &a.out)?;
-    let json_path = a.out.with_extension("json");
-    let json = serde_json::json!({
-        "command": std::env::args().collect::<Vec<_>>().join(" "),
-        "checkpoint": a.checkpoint,
-        "scenario": scenario,
-        "scenario_hash": host_trainer::dqn_policy::hash_hex(dep.scenario_hash()),
-        "wall_s": started.elapsed().as_secs_f64(),
-        "report": report,
-    });
-    host_common::fsio::write_atomic(&json_path, serde_json::to_string_pretty(&json)?.as_bytes())?;
-    println!(
-        "kept round {} of {}; wrote {} and {} ({:.1} min)",
-        report.kept,
-        settings.rounds,
-        a.out.display(),
-        json_path.display(),
-        started.elapsed().as_secs_f64() / 60.0
-    );
     Ok(())
 }
 

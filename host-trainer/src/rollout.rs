@@ -252,38 +252,6 @@ impl Rollout {
     }
 }
 
-impl Rollout {
-    /// The simulated cost of every legal action of UAV `u` (as [`Policy::decide`] weighs
-    /// them), in the mask's order, with the action `decide` would take: the cheapest, the
-    /// base policy's own on ties. Advances the base policy's state as `decide` does.
-    pub fn costs(
-        &mut self,
-        world: &World,
-        u: usize,
-        mask: &ActionMask,
-        out: &mut Vec<(Action, f64)>,
-    ) -> Action {
-        out.clear();
-        let base_action = mask.shield(self.base.policy().decide(world, u, mask));
-        let mut best = (self.cost(world, u, base_action, mask), base_action);
-        out.push((base_action, best.0));
-        for k in 0..mask.count() {
-            let Some(a) = mask.nth_legal(k) else {
-                continue;
-            };
-            if a == base_action {
-                continue;
-            }
-            let c = self.cost(world, u, a, mask);
-            out.push((a, c));
-            if c < best.0 {
-                best = (c, a);
-            }
-        }
-        best.1
-    }
-}
-
 impl Policy for Rollout {
     fn name(&self) -> &'static str {
         "rollout"
