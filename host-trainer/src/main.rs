@@ -44,7 +44,8 @@ enum Command {
     /// int8 export, recharge missions of the int8 policy, figures
     /// (trajectories, metrics vs lambda, achievable region, learning curves), results.md and
     /// results.json, every figure with its 95 % interval over randomised test episodes of
-    /// several deployments. Default run (6 lambda x 3 deployments) 38 minutes on 2 cores.
+    /// several deployments. Default run (6 lambda x 3 deployments, 21 trainings): 25 to about
+    /// 80 minutes on 2 cores, by the machine (docs/RESULTS.md, Timings).
     Reproduce(ReproduceArgs),
     /// Pack a finished reproduction's policies into a pretrained folder: per deployment and
     /// lambda the integer blob and the trained weights (an f32 blob) exported with the
