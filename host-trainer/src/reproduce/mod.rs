@@ -159,9 +159,10 @@ pub struct Plan {
     /// `export_lambda`, beside the paper-trained runs of the figures (`None`: fly the
     /// paper-trained policy).
     pub flight_mission_slots: Option<u32>,
-    /// Training slots of each flight policy: twice the paper-trained runs' (the trainer's
-    /// default budget at the default fidelity, where it dominates the 300 000-slot policy on
-    /// every deployment, docs/TRAINING.md), the same with `--quick`.
+    /// Training slots of each flight policy: four times the paper-trained runs' at the
+    /// default fidelity (1 200 000, twice the trainer's default budget: its objective is below
+    /// the 600 000-slot policy's and Tour's on every deployment, docs/TRAINING.md), twice with
+    /// the test fidelity, the same with `--quick`.
     pub flight_train_slots: u64,
     /// DQN settings that replace the trainer's defaults in the flight runs
     /// (`dqn_overrides_flight.json`).
@@ -248,12 +249,14 @@ impl Plan {
             ),
         };
         let over = budget_overrides(f, slots);
-        // Twice the paper-trained runs' budget where it was measured to pay (the default:
-        // docs/TRAINING.md); `--quick` stays a first look, and the test fidelity keeps the
+        // Four times the paper-trained runs' budget (1 200 000 slots at the default fidelity,
+        // twice the trainer's default), where each doubling was measured to pay
+        // (docs/TRAINING.md); `--quick` stays a first look, and the test fidelity keeps the
         // two budgets apart so that the per-job budget is exercised.
         let flight_slots = match f {
             Fidelity::Quick => slots,
-            _ => 2 * slots,
+            Fidelity::Test => 2 * slots,
+            Fidelity::Default | Fidelity::Full => 4 * slots,
         };
         let mut variants = vec![base];
         if f == Fidelity::Full || with_variants {
@@ -426,15 +429,37 @@ impl Plan {
     /// Expected wall-clock seconds of training with `workers` runs at a time: each run, in
     /// [`Plan::run_seconds`]' order, to the first free worker.
     pub fn training_wall_s(&self, workers: usize) -> f64 {
-        let mut free = vec![0.0f64; workers.max(1)];
-        for r in self.run_seconds() {
-            if let Some(w) = free.iter_mut().min_by(|a, b| a.total_cmp(b)) {
-                *w += r;
-            }
-        }
-        free.into_iter().fold(0.0, f64::max)
+        list_schedule_s(&self.run_seconds(), workers)
     }
 
+    /// [`Plan::expected_training_s`] of only `flight_left` flight runs and `paper_left`
+    /// paper-trained runs: what a `--reuse` still has to train.
+    pub fn expected_training_left_s(&self, flight_left: usize, paper_left: usize) -> f64 {
+        let secs = self.run_seconds();
+        let (flight, paper) = secs.split_at(self.flight_runs().min(secs.len()));
+        let runs: Vec<f64> = flight
+            .iter()
+            .take(flight_left)
+            .chain(paper.iter().take(paper_left))
+            .copied()
+            .collect();
+        list_schedule_s(&runs, self.jobs)
+    }
+}
+
+/// Wall-clock seconds of `runs` (seconds each) with `workers` at a time, each run in order to
+/// the first free worker.
+fn list_schedule_s(runs: &[f64], workers: usize) -> f64 {
+    let mut free = vec![0.0f64; workers.max(1)];
+    for &r in runs {
+        if let Some(w) = free.iter_mut().min_by(|a, b| a.total_cmp(b)) {
+            *w += r;
+        }
+    }
+    free.into_iter().fold(0.0, f64::max)
+}
+
+impl Plan {
     /// The rest of [`Plan::expected_s`]: evaluations, export, figures.
     pub fn expected_evaluation_s(&self) -> f64 {
         let jobs = self.jobs as f64;
@@ -729,6 +754,20 @@ pub fn run(o: &ReproduceOptions) -> Result<Value> {
 
     let (jobs, flight_jobs) = plan.jobs(&scenarios, &o.out);
     let all_jobs: Vec<Job> = jobs.iter().chain(&flight_jobs).cloned().collect();
+    if o.reuse {
+        // The announcement counted every run; say what is left.
+        let finished =
+            |j: &Job| training::run_finished(&j.run_dir, &j.budget(&template)) == Some(true);
+        let done = all_jobs.iter().filter(|j| finished(j)).count();
+        let left = |js: &[Job]| js.iter().filter(|j| !finished(j)).count();
+        let left_s = plan.expected_training_left_s(left(&flight_jobs), left(&jobs))
+            + plan.expected_evaluation_s();
+        ctx.log(format!(
+            "--reuse: {done} of {} runs finished already; expect about {:.0} min for the rest",
+            all_jobs.len(),
+            (left_s / 60.0).ceil()
+        ));
+    }
     if let Some(p) = &pretrained {
         p.check_jobs(&all_jobs, &scenarios)?;
     }
@@ -1402,4 +1441,32 @@ fn missions(ctx: &Ctx<'_>, base: &ScenarioFile, flight: &Flight) -> Result<Missi
         results,
         comparisons,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn list_schedule_gives_each_run_to_the_first_free_worker() {
+        assert_eq!(list_schedule_s(&[], 2), 0.0);
+        assert_eq!(list_schedule_s(&[2.0, 2.0, 2.0], 2), 4.0);
+        assert_eq!(list_schedule_s(&[4.0, 1.0, 1.0, 1.0, 1.0], 2), 4.0);
+        assert_eq!(list_schedule_s(&[1.0, 1.0, 1.0], 0), 3.0);
+    }
+
+    /// What is left of a `--reuse`: everything is the whole training, nothing is nothing,
+    /// and the flight runs (the longer ones) weigh more than the paper-trained ones.
+    #[test]
+    fn training_left_counts_only_the_unfinished_runs() {
+        let plan = Plan::new(Fidelity::Default, (2, 100), Some(2), false);
+        let (f, p) = (plan.flight_runs(), plan.paper_runs());
+        assert_eq!(
+            plan.expected_training_left_s(f, p),
+            plan.expected_training_s()
+        );
+        assert_eq!(plan.expected_training_left_s(0, 0), 0.0);
+        assert!(plan.expected_training_left_s(1, 0) > plan.expected_training_left_s(0, 1));
+        assert!(plan.expected_training_left_s(f, 0) < plan.expected_training_s());
+    }
 }
