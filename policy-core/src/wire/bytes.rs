@@ -15,7 +15,8 @@ impl<'a> Reader<'a> {
         Reader { buf, pos: 0 }
     }
 
-    fn array<const N: usize>(&mut self) -> [u8; N] {
+    /// The next `N` bytes (a `uint8_t[N]` field in one copy).
+    pub(crate) fn array<const N: usize>(&mut self) -> [u8; N] {
         let mut out = [0u8; N];
         if let Some(src) = self.buf.get(self.pos..) {
             for (d, s) in out.iter_mut().zip(src) {
@@ -70,7 +71,8 @@ impl<'a> Writer<'a> {
         Writer { buf, pos: 0 }
     }
 
-    fn bytes(&mut self, src: &[u8]) {
+    /// Writes `src` as is (a `uint8_t[N]` field in one copy).
+    pub(crate) fn bytes(&mut self, src: &[u8]) {
         if let Some(dst) = self.buf.get_mut(self.pos..) {
             for (d, s) in dst.iter_mut().zip(src) {
                 *d = *s;

@@ -874,7 +874,7 @@ impl Tunnel {
             target_system: r.u8(),
             target_component: r.u8(),
             payload_length: r.u8(),
-            payload: core::array::from_fn(|_| r.u8()),
+            payload: r.array(),
         }
     }
 
@@ -886,9 +886,7 @@ impl Tunnel {
         w.u8(self.target_system);
         w.u8(self.target_component);
         w.u8(self.payload_length);
-        for &v in &self.payload {
-            w.u8(v);
-        }
+        w.bytes(&self.payload);
         out
     }
 }

@@ -489,6 +489,10 @@ fn generate(defs: &Definitions) -> Result<String, String> {
             let (ty, _) = f.rust()?;
             let name = field_name(renames, f);
             match f.array {
+                Some(_) if ty == "u8" => {
+                    // A byte array in one copy.
+                    let _ = writeln!(out, "            {name}: r.array(),");
+                }
                 Some(_) => {
                     let _ = writeln!(
                         out,
@@ -510,6 +514,9 @@ fn generate(defs: &Definitions) -> Result<String, String> {
             let (ty, _) = f.rust()?;
             let name = field_name(renames, f);
             match f.array {
+                Some(_) if ty == "u8" => {
+                    let _ = writeln!(out, "        w.bytes(&self.{name});");
+                }
                 Some(_) => {
                     let _ = writeln!(
                         out,
