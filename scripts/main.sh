@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The main job: the paper's results on the `paper` preset (seed 1) in one command.
 #
-# By default it evaluates the shipped policies of pretrained/ (the default reproduction's 18
-# DQNs: 3 deployments x 6 lambda, trained once and packed with `host-trainer pack`) and
+# By default it evaluates the shipped policies of pretrained/ (the default reproduction's 21
+# DQNs: 3 deployments x 6 lambda for the paper's figures and one flight policy per
+# deployment, trained once and packed with `host-trainer pack`) and
 # regenerates every table and figure of that reproduction without training:
 # `host-trainer reproduce --pretrained --out report/` (scenarios, baselines with the rollout
 # planner, each DQN on 200 randomised test episodes per deployment, the integer export checked
@@ -10,7 +11,7 @@
 # report/results.md and report/results.json).
 #
 # REPRODUCE_FLAGS picks another reproduction, which trains: REPRODUCE_FLAGS= (empty) retrains
-# the default run (about 40 minutes on 2 cores), REPRODUCE_FLAGS=--quick a first look with
+# the default run (about 35 to 100 minutes on 2 cores, by the machine), REPRODUCE_FLAGS=--quick a first look with
 # short trainings (about 4 minutes), --full adds the U and K variants of Fig. 4.
 set -euo pipefail
 cd "$(dirname "$0")/.."
