@@ -349,11 +349,11 @@ pub fn mask(s: &ShieldInput<'_>) -> ActionMask {
         let moved = mv != Move::Hover;
         let p = grid::cell_offset_m(s.cfg, next);
         let c2 = p[0] * p[0] + p[1] * p[1];
-        let reserve = h_next as i32 * s.costs.c_move;
+        let reserve = h_next as i32 * costs.c_move;
         if s.battery - plain_cost(moved) - reserve >= 0 {
             plain |= bit;
         }
-        if s.battery - s.costs.slot_cost(moved, true, c2) - reserve >= 0 {
+        if s.battery - costs.slot_cost(moved, true, c2) - reserve >= 0 {
             sched |= bit;
         }
     }

@@ -445,21 +445,7 @@ impl Plan {
             .collect();
         list_schedule_s(&runs, self.jobs)
     }
-}
 
-/// Wall-clock seconds of `runs` (seconds each) with `workers` at a time, each run in order to
-/// the first free worker.
-fn list_schedule_s(runs: &[f64], workers: usize) -> f64 {
-    let mut free = vec![0.0f64; workers.max(1)];
-    for &r in runs {
-        if let Some(w) = free.iter_mut().min_by(|a, b| a.total_cmp(b)) {
-            *w += r;
-        }
-    }
-    free.into_iter().fold(0.0, f64::max)
-}
-
-impl Plan {
     /// The rest of [`Plan::expected_s`]: evaluations, export, figures.
     pub fn expected_evaluation_s(&self) -> f64 {
         let jobs = self.jobs as f64;
@@ -1441,6 +1427,18 @@ fn missions(ctx: &Ctx<'_>, base: &ScenarioFile, flight: &Flight) -> Result<Missi
         results,
         comparisons,
     })
+}
+
+/// Wall-clock seconds of `runs` (seconds each) with `workers` at a time, each run in order to
+/// the first free worker.
+fn list_schedule_s(runs: &[f64], workers: usize) -> f64 {
+    let mut free = vec![0.0f64; workers.max(1)];
+    for &r in runs {
+        if let Some(w) = free.iter_mut().min_by(|a, b| a.total_cmp(b)) {
+            *w += r;
+        }
+    }
+    free.into_iter().fold(0.0, f64::max)
 }
 
 #[cfg(test)]

@@ -202,8 +202,9 @@ pub trait Scores {
     /// The score of cluster `l` from `at`, with the world's current ages.
     fn score(&self, world: &World, l: usize, at: Self::From) -> f32;
     /// Whether [`Scores::fill`] computes every cluster's score at once: Tour then scores
-    /// into a buffer of [`MAX_CLUSTERS`] floats (never made otherwise, so a flight
-    /// controller's stack does not hold it).
+    /// into a buffer of [`MAX_CLUSTERS`] floats (with `false` the buffer is never read, and
+    /// the optimiser drops it: a flight controller's release image neither fills nor holds
+    /// it).
     const FILLS: bool = false;
     /// Writes every cluster's score from `at` into `out[l]` (the values of
     /// [`Scores::score`], to the bit) and returns true, or returns false to be asked cluster by

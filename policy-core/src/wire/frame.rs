@@ -328,48 +328,42 @@ impl FrameRepr {
         // frame buffer), else through a payload buffer of its own: a buffer too small for the
         // frame is left untouched.
         let room = HEADER_LEN + usize::from(self.msg.info().len) + CHECKSUM_LEN;
-        let full = if buf.len() >= room {
+        let in_place = if buf.len() >= room {
             buf.get_mut(HEADER_LEN..)
                 .and_then(|out| self.msg.encode_into(out))
         } else {
             None
         };
-        if let Some(full) = full {
-            let len = buf
-                .get(HEADER_LEN..HEADER_LEN + full)
-                .map_or(full, super::message::truncated_len);
-            let total = HEADER_LEN + len + CHECKSUM_LEN;
-            let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;
-            let mut frame = Frame::new_unchecked(out);
-            frame.set_magic(MAGIC);
-            // At most MAX_PAYLOAD_LEN (255) bytes; the error cannot happen.
-            frame.set_payload_len(u8::try_from(len).map_err(|_| WireError::BadLength)?);
-            frame.set_incompat_flags(0);
-            frame.set_compat_flags(0);
-            frame.set_seq(self.seq);
-            frame.set_sysid(self.sysid);
-            frame.set_compid(self.compid);
-            frame.set_msg_id(self.msg.msg_id());
-            frame.fill_checksum(self.msg.crc_extra());
-            return Ok(total);
-        }
-        let payload = self.msg.encode_full();
-        let payload = payload.truncated();
-        // At most MAX_PAYLOAD_LEN (133) bytes; the error cannot happen.
-        let len = u8::try_from(payload.len()).map_err(|_| WireError::BadLength)?;
-        let total = HEADER_LEN + payload.len() + CHECKSUM_LEN;
+        let separate;
+        let (len, copy) = match in_place {
+            Some(full) => (
+                buf.get(HEADER_LEN..HEADER_LEN + full)
+                    .map_or(full, super::message::truncated_len),
+                None,
+            ),
+            None => {
+                separate = self.msg.encode_full();
+                let payload = separate.truncated();
+                (payload.len(), Some(payload))
+            }
+        };
+        // At most MAX_PAYLOAD_LEN (255) bytes; the error cannot happen.
+        let len_byte = u8::try_from(len).map_err(|_| WireError::BadLength)?;
+        let total = HEADER_LEN + len + CHECKSUM_LEN;
         let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;
         let mut frame = Frame::new_unchecked(out);
         frame.set_magic(MAGIC);
-        frame.set_payload_len(len);
+        frame.set_payload_len(len_byte);
         frame.set_incompat_flags(0);
         frame.set_compat_flags(0);
         frame.set_seq(self.seq);
         frame.set_sysid(self.sysid);
         frame.set_compid(self.compid);
         frame.set_msg_id(self.msg.msg_id());
-        for (d, s) in frame.payload_mut().iter_mut().zip(payload) {
-            *d = *s;
+        if let Some(payload) = copy {
+            for (d, s) in frame.payload_mut().iter_mut().zip(payload) {
+                *d = *s;
+            }
         }
         frame.fill_checksum(self.msg.crc_extra());
         Ok(total)
