@@ -370,6 +370,7 @@ pub struct FlightController {
     k: FrameConsts,
     buf: [u8; FRAME_BUF_LEN],
     summary: MissionSummary,
+    #[cfg(feature = "ground-station")]
     geo: Option<GeoOrigin>,
 }
 
@@ -397,16 +398,28 @@ impl FlightController {
             },
             buf: [0; FRAME_BUF_LEN],
             summary: MissionSummary::new(),
+            #[cfg(feature = "ground-station")]
             geo: None,
         }
     }
 
     /// Also sends what a ground station needs to put the fleet on a map: each UAV's
     /// `HOME_POSITION` (its depot) in slot 0 and every [`GeoOrigin::HOME_EVERY`] slots, and
-    /// its `GLOBAL_POSITION_INT` after every slot, relative to `origin`.
+    /// its `GLOBAL_POSITION_INT` after every slot, relative to `origin`. (Feature
+    /// `ground-station`, part of `host`: without it the two frames' code is not in the image.)
+    #[cfg(feature = "ground-station")]
     pub fn with_ground_station(mut self, origin: GeoOrigin) -> Self {
         self.geo = Some(origin);
         self
+    }
+
+    /// The ground station's origin, if its frames are sent.
+    #[inline(always)]
+    fn geo(&self) -> Option<GeoOrigin> {
+        #[cfg(feature = "ground-station")]
+        return self.geo;
+        #[cfg(not(feature = "ground-station"))]
+        return None;
     }
 
     /// The slot length `tau` in ms (`time_boot_ms` of slot `t` is `t * tau`).
@@ -471,7 +484,7 @@ impl FlightController {
                 }
             }
             self.send(u, heartbeat(&s, world.scenario_hash()).into(), sink);
-            if let Some(geo) = self.geo {
+            if let Some(geo) = self.geo() {
                 if t % GeoOrigin::HOME_EVERY == 0 {
                     let home = self.home(world, u, &geo);
                     self.send(u, home.into(), sink);
@@ -546,7 +559,7 @@ impl FlightController {
             };
             let battery = self.battery(u, &s, world.beta(u));
             self.send(u, battery.into(), sink);
-            if let Some(geo) = self.geo {
+            if let Some(geo) = self.geo() {
                 let position = self.global_position(world, u, t, &s, &geo);
                 self.send(u, position.into(), sink);
             }

@@ -25,7 +25,9 @@
 //!   in pymavlink's field names (for the referee test and `replay --jsonl`).
 //!
 //! With `default-features = false` (no `host` feature) the crate is `#![no_std]` and holds
-//! only [`fc`], [`remote`] and [`baseline`], for an MCU image.
+//! only [`fc`], [`remote`] and [`baseline`], for an MCU image. The ground-station frames
+//! (`FlightController::with_ground_station`) are the feature `ground-station`, part of `host`:
+//! an MCU image that wants them enables it, one that does not saves about 800 bytes of flash.
 //!
 //! ## The loop
 //!

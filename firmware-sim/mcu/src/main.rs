@@ -77,7 +77,7 @@ use policy_core::rng::{episode_seed, Stream};
 use policy_core::{EpisodeMode, World};
 
 use crate::args::{PolicyChoice, Settings};
-use crate::fmt::report;
+use crate::fmt::{report, Text, Wide};
 use crate::model::ModelInfo;
 use crate::policy::FleetPolicy;
 use crate::report::{FrameDigest, Trace};
@@ -117,9 +117,9 @@ fn run() -> bool {
     };
     report!(
         "MISSION policy={} slots={} seed={} lambda={} scenario={:x} uavs={} clusters={}",
-        s.policy.name(),
+        Text(s.policy.name()),
         s.slots,
-        s.seed,
+        Wide::from(s.seed),
         s.lambda,
         deployment::SCENARIO_HASH,
         st.world.n_uavs(),
@@ -128,7 +128,7 @@ fn run() -> bool {
     if let (Some(m), FleetPolicy::QNet(_)) = (&model, &policy) {
         report!(
             "MODEL kind={} bytes={} crc={:x} layers={} macs={}",
-            m.kind,
+            Text(m.kind),
             m.bytes,
             m.crc,
             m.layers,
@@ -200,7 +200,7 @@ fn run_link(s: &Settings) -> bool {
     let dep = match deployment::check(&decoded) {
         Ok(d) => d,
         Err(e) => {
-            report!("ERROR deployment: {}", e);
+            report!("ERROR deployment: {}", Text(e));
             return false;
         }
     };
@@ -222,7 +222,7 @@ fn settings() -> Option<Settings> {
     match settings {
         Ok(s) => Some(s),
         Err(e) => {
-            report!("ERROR arguments: {}", e.as_str());
+            report!("ERROR arguments: {}", Text(e.as_str()));
             None
         }
     }
@@ -241,7 +241,7 @@ fn setup(s: &Settings) -> Option<Setup> {
     let dep = match deployment::check(&decoded) {
         Ok(d) => d,
         Err(e) => {
-            report!("ERROR deployment: {}", e);
+            report!("ERROR deployment: {}", Text(e));
             return None;
         }
     };
@@ -282,7 +282,7 @@ fn new_policy(s: &Settings, fingerprint: &Fingerprint) -> Option<(FleetPolicy, O
         PolicyChoice::Dqn => match model::load(fingerprint) {
             Ok((q, info)) => Some((FleetPolicy::QNet(q), Some(info))),
             Err(e) => {
-                report!("ERROR model: {}", model::error_str(e));
+                report!("ERROR model: {}", Text(model::error_str(e)));
                 None
             }
         },

@@ -30,7 +30,7 @@ fn panic(_info: &core::panic::PanicInfo<'_>) -> ! {
 #[panic_handler]
 fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
     match info.location() {
-        Some(l) => crate::fmt::report!("PANIC at {}:{}", l.file(), l.line()),
+        Some(l) => crate::fmt::report!("PANIC at {}:{}", crate::fmt::Text(l.file()), l.line()),
         None => crate::fmt::report!("PANIC"),
     }
     crate::host::exit(false)

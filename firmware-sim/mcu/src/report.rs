@@ -8,7 +8,7 @@ use policy_core::shield::Action;
 use policy_core::wire::FrameRepr;
 use policy_core::MAX_UAVS;
 
-use crate::fmt::report;
+use crate::fmt::{report, Wide};
 
 /// 32-bit FNV-1a.
 #[derive(Clone, Copy, Debug)]
@@ -94,7 +94,8 @@ impl Trace {
     pub fn flush(&mut self) {
         if self.print {
             for &(slot, u, a) in &self.pending {
-                report!("D {} {} {}", slot, u, a);
+                // Widened: one integer formatter (u32's) serves every line.
+                report!("D {} {} {}", slot, u32::from(u), u32::from(a));
             }
         }
         self.pending.clear();
@@ -115,9 +116,9 @@ impl MissionLog for Trace {
 }
 
 /// Rounds `v * scale` to the nearest integer (saturating), for human-readable lines.
-fn fixed(v: f64, scale: f64) -> i64 {
+fn fixed(v: f64, scale: f64) -> Wide {
     let x = v * scale;
-    (if x < 0.0 { x - 0.5 } else { x + 0.5 }) as i64
+    Wide::from((if x < 0.0 { x - 0.5 } else { x + 0.5 }) as i64)
 }
 
 /// The mission summary lines (after the trace).
@@ -125,7 +126,7 @@ pub fn mission_report(s: &MissionSummary, frames: &FrameDigest, trace: &Trace, u
     report!(
         "FRAMES count={} bytes={} fnv1a={:x}",
         frames.count,
-        frames.bytes,
+        Wide::from(frames.bytes),
         frames.hash.value()
     );
     let c = &s.frames;
@@ -149,9 +150,9 @@ pub fn mission_report(s: &MissionSummary, frames: &FrameDigest, trace: &Trace, u
     let m = &s.metrics;
     report!(
         "SUMMARY slots={} episodes={} updates={} faults={}",
-        m.slots,
-        m.episodes,
-        m.updates,
+        Wide::from(m.slots),
+        Wide::from(m.episodes),
+        Wide::from(m.updates),
         s.faults
     );
     for (u, n) in m.recharges.iter().take(uavs).enumerate() {

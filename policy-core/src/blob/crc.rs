@@ -1,16 +1,21 @@
 //! CRC-32/IEEE (ISO-HDLC): reflected, polynomial 0xEDB88320, init and final XOR 0xFFFFFFFF.
-//! The check value of `b"123456789"` is 0xCBF43926. One 1 KiB table, built at compile time.
+//! The check value of `b"123456789"` is 0xCBF43926. Tables built at compile time: on 64-bit
+//! hosts a 1 KiB table, a byte per lookup (checkpoints of megabytes); on the 32-bit
+//! microcontrollers, which check one blob once at start, a 64-byte table, half a byte per
+//! lookup (the flight image of a 64 KiB part keeps the 960 bytes).
 
-/// The byte-wise lookup table, `TABLE[i]` = CRC register after shifting byte `i` through.
-const TABLE: [u32; 256] = make_table();
+/// `TABLE8[i]`: the CRC register after shifting byte `i` through (bit by bit).
+const TABLE8: [u32; 256] = make_table::<256>(8);
+/// `TABLE4[i]`: the same for the nibble `i`.
+const TABLE4: [u32; 16] = make_table::<16>(4);
 
-const fn make_table() -> [u32; 256] {
-    let mut table = [0u32; 256];
+const fn make_table<const N: usize>(bits: u32) -> [u32; N] {
+    let mut table = [0u32; N];
     let mut i = 0;
-    while i < 256 {
+    while i < N {
         let mut c = i as u32;
         let mut k = 0;
-        while k < 8 {
+        while k < bits {
             c = if c & 1 != 0 {
                 0xEDB8_8320 ^ (c >> 1)
             } else {
@@ -24,12 +29,34 @@ const fn make_table() -> [u32; 256] {
     table
 }
 
-/// CRC-32/IEEE of `data`.
-pub fn crc32(data: &[u8]) -> u32 {
+/// CRC-32/IEEE of `data`, a byte per lookup ([`TABLE8`]).
+#[cfg_attr(not(any(test, target_pointer_width = "64")), allow(dead_code))]
+fn crc32_bytes(data: &[u8]) -> u32 {
     !data.iter().fold(!0u32, |c, &b| {
-        let idx = usize::from((c as u8) ^ b);
-        TABLE.get(idx).copied().unwrap_or(0) ^ (c >> 8)
+        let i = usize::from((c as u8) ^ b);
+        TABLE8.get(i).copied().unwrap_or(0) ^ (c >> 8)
     })
+}
+
+/// CRC-32/IEEE of `data`, half a byte per lookup ([`TABLE4`]).
+#[cfg_attr(all(not(test), target_pointer_width = "64"), allow(dead_code))]
+fn crc32_nibbles(data: &[u8]) -> u32 {
+    let look = |c: u32| TABLE4.get((c & 0xF) as usize).copied().unwrap_or(0) ^ (c >> 4);
+    !data
+        .iter()
+        .fold(!0u32, |c, &b| look(look(c ^ u32::from(b))))
+}
+
+/// CRC-32/IEEE of `data`.
+#[cfg(target_pointer_width = "64")]
+pub fn crc32(data: &[u8]) -> u32 {
+    crc32_bytes(data)
+}
+
+/// CRC-32/IEEE of `data`.
+#[cfg(not(target_pointer_width = "64"))]
+pub fn crc32(data: &[u8]) -> u32 {
+    crc32_nibbles(data)
 }
 
 #[cfg(test)]
@@ -65,15 +92,19 @@ mod tests {
             crc32(b"The quick brown fox jumps over the lazy dog"),
             0x414F_A339
         );
-        assert_eq!(TABLE[1], 0x7707_3096);
-        assert_eq!(TABLE[255], 0x2D02_EF8D);
+        assert_eq!(TABLE8[1], 0x7707_3096);
+        assert_eq!(TABLE8[255], 0x2D02_EF8D);
     }
 
     #[test]
     fn test_matches_bitwise() {
         let data: std::vec::Vec<u8> = (0..1000u32).map(|i| (i * 7 + i / 3) as u8).collect();
         for n in [0, 1, 2, 3, 100, 999, 1000] {
-            assert_eq!(crc32(&data[..n]), crc32_bitwise(&data[..n]));
+            let want = crc32_bitwise(&data[..n]);
+            assert_eq!(crc32(&data[..n]), want);
+            // Both lookups, whichever this target uses.
+            assert_eq!(crc32_bytes(&data[..n]), want, "bytes, length {n}");
+            assert_eq!(crc32_nibbles(&data[..n]), want, "nibbles, length {n}");
         }
     }
 }

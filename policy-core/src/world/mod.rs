@@ -212,7 +212,40 @@ impl World {
         dep.validate()?;
         let cfg = dep.config;
         let costs = EnergyCosts::new(&cfg);
-        let mut clusters: Vec<ClusterInfo, MAX_CLUSTERS> = Vec::new();
+        let h = cfg.physics.uav_height_m;
+        let mut world = World {
+            cfg,
+            scenario_hash: dep.scenario_hash(),
+            mode,
+            costs,
+            threshold: costs.recharge_threshold(),
+            power_coef_mw: physics::tx_power_coefficient_mw(&cfg.physics),
+            height2: h * h,
+            energy_move_j: physics::slot_energy_j(&cfg, true, false, 0.0),
+            energy_hover_j: physics::slot_energy_j(&cfg, false, false, 0.0),
+            relay_j_coef: cfg.physics.noise_w / cfg.physics.g0
+                * physics::snr_threshold(&cfg.physics),
+            inv_k: 1.0 / f32::from(cfg.devices),
+            lambda: 0.0,
+            starts: Starts::Depots,
+            reserve_percent: None,
+            reserve: 0,
+            energy_noise: 0.0,
+            noise_rng: Pcg32::new(0),
+            below_zero: 0,
+            // Filled in place below (a firmware's stack holds one cluster table, not two).
+            clusters: Vec::new(),
+            ages: [1; MAX_CLUSTERS],
+            uavs: Vec::new(),
+            claimed: 0,
+            slot: 0,
+            done: false,
+            slot_power_mw: 0.0,
+            slot_energy_j: 0.0,
+            slot_updates: 0,
+            episode_reward: 0.0,
+            rng: Pcg32::new(0),
+        };
         for l in 0..cfg.clusters {
             let members = dep.devices.iter().filter(|d| d.cluster == l);
             let (mut sx, mut sy, mut w, mut n) = (0.0f32, 0.0f32, 0.0f32, 0u16);
@@ -243,46 +276,13 @@ impl World {
                 centroid_cell: nearest_cell(&cfg, c),
             };
             // Capacity is guaranteed by validation (L <= MAX_CLUSTERS).
-            let _ = clusters.push(info);
+            let _ = world.clusters.push(info);
         }
         // Normalise weights so that sum delta = 1 (the age term is then in slots).
-        let total: f32 = clusters.iter().map(|c| c.weight).sum();
-        for c in clusters.iter_mut() {
+        let total: f32 = world.clusters.iter().map(|c| c.weight).sum();
+        for c in world.clusters.iter_mut() {
             c.weight /= total;
         }
-        let h = cfg.physics.uav_height_m;
-        let mut world = World {
-            cfg,
-            scenario_hash: dep.scenario_hash(),
-            mode,
-            costs,
-            threshold: costs.recharge_threshold(),
-            power_coef_mw: physics::tx_power_coefficient_mw(&cfg.physics),
-            height2: h * h,
-            energy_move_j: physics::slot_energy_j(&cfg, true, false, 0.0),
-            energy_hover_j: physics::slot_energy_j(&cfg, false, false, 0.0),
-            relay_j_coef: cfg.physics.noise_w / cfg.physics.g0
-                * physics::snr_threshold(&cfg.physics),
-            inv_k: 1.0 / f32::from(cfg.devices),
-            lambda: 0.0,
-            starts: Starts::Depots,
-            reserve_percent: None,
-            reserve: 0,
-            energy_noise: 0.0,
-            noise_rng: Pcg32::new(0),
-            below_zero: 0,
-            clusters,
-            ages: [1; MAX_CLUSTERS],
-            uavs: Vec::new(),
-            claimed: 0,
-            slot: 0,
-            done: false,
-            slot_power_mw: 0.0,
-            slot_energy_j: 0.0,
-            slot_updates: 0,
-            episode_reward: 0.0,
-            rng: Pcg32::new(0),
-        };
         world.update_reserve();
         world.reset(0);
         Ok(world)
