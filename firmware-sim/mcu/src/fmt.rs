@@ -29,7 +29,7 @@ macro_rules! report {
 pub(crate) use report;
 
 /// A 64-bit integer for [`report!`]'s `{}`, printed in decimal like `u64`/`i64` but without
-/// core's 64-bit `Display`, which divides through the 64-bit division routine (1.4 KB of
+/// core's 64-bit `Display`, which divides through the 64-bit division routine (1.1 KB of
 /// flash together): the digits come from 32-bit divisions (the Cortex-M4's `UDIV`) of the
 /// number's 16-bit limbs. Under `defmt` it is sent as the integer itself.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
