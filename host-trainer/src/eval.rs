@@ -59,7 +59,39 @@ impl PolicySpec {
     pub fn is_trained(&self) -> bool {
         matches!(self, PolicySpec::Dqn(_) | PolicySpec::Blob(_))
     }
+
+    /// Whether the trained policy's path names one network per deployment: it holds
+    /// [`DEPLOYMENT_PLACEHOLDER`].
+    pub fn is_per_deployment(&self) -> bool {
+        match self {
+            PolicySpec::Dqn(p) | PolicySpec::Blob(p) => {
+                p.to_string_lossy().contains(DEPLOYMENT_PLACEHOLDER)
+            }
+            _ => false,
+        }
+    }
+
+    /// The policy of the deployment at position `d` of the evaluation: the trained policy's
+    /// path with [`DEPLOYMENT_PLACEHOLDER`] replaced by `d`; the others as they are.
+    pub fn for_deployment(&self, d: usize) -> PolicySpec {
+        let at = |p: &PathBuf| {
+            PathBuf::from(
+                p.to_string_lossy()
+                    .replace(DEPLOYMENT_PLACEHOLDER, &d.to_string()),
+            )
+        };
+        match self {
+            PolicySpec::Dqn(p) => PolicySpec::Dqn(at(p)),
+            PolicySpec::Blob(p) => PolicySpec::Blob(at(p)),
+            other => other.clone(),
+        }
+    }
 }
+
+/// In a `dqn:` or `blob:` path, the position of the deployment in the evaluation (its
+/// `--scenario` from 0): `blob:pretrained/d{d}_l25_m200.bin` flies each deployment's own blob,
+/// so that several deployments pool.
+pub const DEPLOYMENT_PLACEHOLDER: &str = "{d}";
 
 /// Parses `rollout`, `rollout:H` or `rollout:H:BASE`.
 fn parse_rollout(p: &str) -> Result<PolicySpec> {
@@ -303,9 +335,12 @@ pub fn evaluate_deployments(
     quiet: bool,
 ) -> Result<MultiEval> {
     if deps.len() > 1 {
-        if let Some(t) = specs.iter().find(|p| p.is_trained()) {
+        if let Some(t) = specs
+            .iter()
+            .find(|p| p.is_trained() && !p.is_per_deployment())
+        {
             bail!(
-                "{} was trained on one deployment; evaluate it with that deployment's scenario alone",
+                "{} was trained on one deployment; evaluate it with that deployment's scenario alone, or name one file per deployment with {DEPLOYMENT_PLACEHOLDER} (the position of its --scenario, from 0)",
                 t.name()
             );
         }
@@ -315,10 +350,10 @@ pub fn evaluate_deployments(
         quiet,
     );
     let mut out = MultiEval::default();
-    for dep in deps {
+    for (d, dep) in deps.iter().enumerate() {
         let mut row = Vec::new();
         for spec in specs {
-            let mut p = make_policy(spec, dep, s.lambda, s.seed)?;
+            let mut p = make_policy(&spec.for_deployment(d), dep, s.lambda, s.seed)?;
             bar.set_prefix(spec.name());
             row.push(evaluate(dep, p.as_mut(), spec.name(), s, || bar.inc(1))?);
         }

@@ -172,6 +172,47 @@ fn eval_pools_several_deployments() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("trained on one deployment"));
 }
 
+/// `blob:…{d}…` flies each deployment's own blob (`{d}` is the position of its `--scenario`),
+/// so that trained policies pool: a missing file of deployment 1 is named, and with both
+/// present the pooled table holds the blob.
+#[test]
+fn eval_pools_one_blob_per_deployment() {
+    let d = tmp("pool-blobs");
+    let fixtures = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let scenario = fixtures.join("paper-seed1.json");
+    std::fs::copy(fixtures.join("fixture-h32.bin"), d.join("net0.bin")).unwrap();
+    let template = format!("blob:{}", d.join("net{d}.bin").display());
+    let run = || {
+        bin()
+            .args(["eval", "--episodes", "3", "--quiet", "--policy"])
+            .arg(format!("{template},tour"))
+            .arg("--scenario")
+            .arg(&scenario)
+            .arg("--scenario")
+            .arg(&scenario)
+            .output()
+            .unwrap()
+    };
+    let out = run();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("net1.bin"), "{err}");
+    std::fs::copy(fixtures.join("fixture-h32.bin"), d.join("net1.bin")).unwrap();
+    let out = run();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    let pooled = table
+        .split("pooled over 2 deployments")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no pooled table: {table}"));
+    assert!(pooled.contains("net{d}.bin"), "{table}");
+    assert!(pooled.contains(" vs tour"), "{table}");
+}
+
 #[test]
 fn bad_input_is_a_clear_error_not_a_panic() {
     let d = tmp("bad");
