@@ -44,6 +44,22 @@ fn result_of(
     eval::evaluate(dep, p.as_mut(), spec.name(), &s, || {}).expect("evaluation")
 }
 
+/// Bytes of the files under `dir`, its subfolders included.
+fn tree_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            let meta = e.metadata().unwrap();
+            if meta.is_dir() {
+                tree_bytes(&e.path())
+            } else {
+                meta.len()
+            }
+        })
+        .sum()
+}
+
 fn close(a: f64, b: &Value, what: &str) {
     let b = b
         .as_f64()
@@ -81,11 +97,8 @@ fn shipped_policies_reproduce_the_shipped_figures() {
         lambdas.len() * deployments as usize + flights
     );
 
-    // Size: what a clone carries.
-    let bytes: u64 = std::fs::read_dir(folder())
-        .unwrap()
-        .map(|e| e.unwrap().metadata().unwrap().len())
-        .sum();
+    // Size: what a clone carries (the default reproduction's files, then the extra folders).
+    let bytes = tree_bytes(&folder());
     assert!(bytes <= 20_000_000, "pretrained/ holds {bytes} bytes");
 
     let points = doc["points"].as_array().unwrap();
@@ -191,5 +204,87 @@ fn shipped_policies_reproduce_the_shipped_figures() {
                 "mission power of the blob",
             );
         }
+    }
+}
+
+/// `pretrained/flight-l7.5/`: each blob binds to its own deployment only, and flying the
+/// folder's evaluation again (each deployment's own blobs through `{d}`, the baselines) gives
+/// every figure and verdict of its `missions.json`, per deployment and pooled.
+#[test]
+fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
+    let dir = folder().join("flight-l7.5");
+    let doc: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("missions.json")).unwrap()).unwrap();
+    let set = &doc["settings"];
+    let seed = set["seed"].as_u64().unwrap();
+    let s = EvalSettings {
+        episodes: set["episodes"].as_u64().unwrap() as u32,
+        lambda: set["lambda"].as_f64().unwrap() as f32,
+        mission_slots: Some(set["mission_slots"].as_u64().unwrap() as u32),
+        seed,
+        starts: Starts::Random,
+        stream: Stream::Test,
+    };
+    let cfg = scenario::configure("paper", &Overrides::default()).unwrap();
+    let files: Vec<_> = (0..3u64)
+        .map(|d| scenario::generate(cfg, "paper", 1 + d, 8).unwrap())
+        .collect();
+    let deps: Vec<&policy_core::Deployment> = files.iter().map(|f| &f.deployment).collect();
+    for (d, dep) in deps.iter().enumerate() {
+        let bytes = std::fs::read(dir.join(format!("d{d}_l7.5_m200.bin"))).unwrap();
+        policy_core::policy::QNetPolicy::from_blob(&bytes, dep)
+            .unwrap_or_else(|e| panic!("d{d}: {e}"));
+        let other = deps[(d + 1) % deps.len()];
+        assert!(
+            policy_core::policy::QNetPolicy::from_blob(&bytes, other).is_err(),
+            "d{d}'s blob loads on another deployment"
+        );
+    }
+    let specs = eval::parse_policies(&format!(
+        "blob:{},blob:{},tour,ga,nn,rw",
+        dir.join("d{d}_l7.5_m200.bin").display(),
+        folder().join("d{d}_l25_m200.bin").display()
+    ))
+    .unwrap();
+    let multi = eval::evaluate_deployments(&deps, &specs, &s, true).unwrap();
+    let shipped = doc["deployments"].as_array().unwrap();
+    assert_eq!(shipped.len(), deps.len());
+    for (d, (row, want)) in multi.per_deployment.iter().zip(shipped).enumerate() {
+        let hash = format!("{:08x}", deps[d].scenario_hash());
+        assert_eq!(want["scenario_hash"], hash.as_str());
+        for (r, w) in row.iter().zip(want["results"].as_array().unwrap()) {
+            let what = format!("d{d} {}", r.policy);
+            close(r.ergodic_age, &w["ergodic_age"], &what);
+            close(r.ergodic_power_mw, &w["ergodic_power_mw"], &what);
+        }
+    }
+    let pooled = &doc["pooled"];
+    for (r, w) in multi
+        .pooled
+        .iter()
+        .zip(pooled["results"].as_array().unwrap())
+    {
+        close(
+            r.ergodic_age,
+            &w["ergodic_age"],
+            &format!("pooled {}", r.policy),
+        );
+        close(
+            r.ergodic_power_mw,
+            &w["ergodic_power_mw"],
+            &format!("pooled {} power", r.policy),
+        );
+    }
+    let cmp = host_common::result::Comparison::all_pairs(&multi.pooled).unwrap();
+    let want = pooled["comparisons"].as_array().unwrap();
+    assert_eq!(cmp.len(), want.len());
+    for (c, w) in cmp.iter().zip(want) {
+        assert_eq!(
+            serde_json::to_value(c.verdict).unwrap(),
+            w["verdict"],
+            "{} vs {}",
+            c.a,
+            c.b
+        );
     }
 }
