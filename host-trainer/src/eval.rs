@@ -89,8 +89,9 @@ impl PolicySpec {
 }
 
 /// In a `dqn:` or `blob:` path, the position of the deployment in the evaluation (its
-/// `--scenario` from 0): `blob:pretrained/d{d}_l25_m200.bin` flies each deployment's own blob,
-/// so that several deployments pool.
+/// `--scenario` from 0, so 0 with a single scenario): `blob:pretrained/d{d}_l25_m200.bin`
+/// flies each deployment's own blob, so that several deployments pool. A path that holds
+/// these three characters literally cannot be named.
 pub const DEPLOYMENT_PLACEHOLDER: &str = "{d}";
 
 /// Parses `rollout`, `rollout:H` or `rollout:H:BASE`.
@@ -327,7 +328,9 @@ fn progress(total: u64, quiet: bool) -> ProgressBar {
 
 /// Evaluates every policy on every deployment, each on the same test episodes, with one
 /// progress bar. A trained policy (`dqn:`, `blob:`) belongs to one deployment: with several
-/// deployments it is refused.
+/// deployments it is refused unless its path names one file per deployment
+/// ([`DEPLOYMENT_PLACEHOLDER`]). Every policy of every deployment is loaded before the first
+/// episode, so that a missing or foreign file is reported at once.
 pub fn evaluate_deployments(
     deps: &[&Deployment],
     specs: &[PolicySpec],
@@ -345,15 +348,22 @@ pub fn evaluate_deployments(
             );
         }
     }
+    let mut policies = Vec::new();
+    for (d, dep) in deps.iter().enumerate() {
+        let row: Vec<Box<dyn Policy>> = specs
+            .iter()
+            .map(|spec| make_policy(&spec.for_deployment(d), dep, s.lambda, s.seed))
+            .collect::<Result<_>>()?;
+        policies.push(row);
+    }
     let bar = progress(
         u64::from(s.episodes) * specs.len() as u64 * deps.len() as u64,
         quiet,
     );
     let mut out = MultiEval::default();
-    for (d, dep) in deps.iter().enumerate() {
+    for (dep, row_policies) in deps.iter().zip(policies.iter_mut()) {
         let mut row = Vec::new();
-        for spec in specs {
-            let mut p = make_policy(&spec.for_deployment(d), dep, s.lambda, s.seed)?;
+        for (spec, p) in specs.iter().zip(row_policies.iter_mut()) {
             bar.set_prefix(spec.name());
             row.push(evaluate(dep, p.as_mut(), spec.name(), s, || bar.inc(1))?);
         }

@@ -213,7 +213,8 @@ struct EvalArgs {
     /// Comma-separated policies: rw, ga, nn, tour, rollout[:H[:BASE]] (the planning reference,
     /// H slots of look-ahead over BASE = tour, ga or nn; default 30 and tour), dqn:RUN_DIR,
     /// blob:FILE. With several --scenario, a trained policy names one file per deployment
-    /// with {d}, the position of its --scenario from 0 (e.g. blob:pretrained/d{d}_l25_m200.bin).
+    /// with {d}, the position of its --scenario from 0 (e.g. blob:pretrained/d{d}_l25_m200.bin;
+    /// with one --scenario, {d} is 0).
     #[arg(long, default_value = "rw,ga,nn,tour")]
     policy: String,
     /// Where episodes start: `random` (cell, battery and ages drawn from each episode's seed;

@@ -180,7 +180,6 @@ fn eval_pools_one_blob_per_deployment() {
     let d = tmp("pool-blobs");
     let fixtures = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
     let scenario = fixtures.join("paper-seed1.json");
-    std::fs::copy(fixtures.join("fixture-h32.bin"), d.join("net0.bin")).unwrap();
     let template = format!("blob:{}", d.join("net{d}.bin").display());
     let run = || {
         bin()
@@ -193,10 +192,16 @@ fn eval_pools_one_blob_per_deployment() {
             .output()
             .unwrap()
     };
-    let out = run();
-    assert_eq!(out.status.code(), Some(1));
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("net1.bin"), "{err}");
+    // Neither file: deployment 0's is named; then only deployment 1's is missing.
+    for (have, missing) in [(None, "net0.bin"), (Some("net0.bin"), "net1.bin")] {
+        if let Some(f) = have {
+            std::fs::copy(fixtures.join("fixture-h32.bin"), d.join(f)).unwrap();
+        }
+        let out = run();
+        assert_eq!(out.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(missing), "{err}");
+    }
     std::fs::copy(fixtures.join("fixture-h32.bin"), d.join("net1.bin")).unwrap();
     let out = run();
     assert!(

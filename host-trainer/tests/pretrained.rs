@@ -209,7 +209,8 @@ fn shipped_policies_reproduce_the_shipped_figures() {
 
 /// `pretrained/flight-l7.5/`: each blob binds to its own deployment only, and flying the
 /// folder's evaluation again (each deployment's own blobs through `{d}`, the baselines) gives
-/// every figure and verdict of its `missions.json`, per deployment and pooled.
+/// its `missions.json`: every policy's age and power per deployment and pooled, and every
+/// pooled comparison's mean differences and verdict.
 #[test]
 fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
     let dir = folder().join("flight-l7.5");
@@ -234,11 +235,12 @@ fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
         let bytes = std::fs::read(dir.join(format!("d{d}_l7.5_m200.bin"))).unwrap();
         policy_core::policy::QNetPolicy::from_blob(&bytes, dep)
             .unwrap_or_else(|e| panic!("d{d}: {e}"));
-        let other = deps[(d + 1) % deps.len()];
-        assert!(
-            policy_core::policy::QNetPolicy::from_blob(&bytes, other).is_err(),
-            "d{d}'s blob loads on another deployment"
-        );
+        for (o, other) in deps.iter().enumerate().filter(|&(o, _)| o != d) {
+            assert!(
+                policy_core::policy::QNetPolicy::from_blob(&bytes, other).is_err(),
+                "d{d}'s blob loads on deployment {o}"
+            );
+        }
     }
     let specs = eval::parse_policies(&format!(
         "blob:{},blob:{},tour,ga,nn,rw",
@@ -249,21 +251,29 @@ fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
     let multi = eval::evaluate_deployments(&deps, &specs, &s, true).unwrap();
     let shipped = doc["deployments"].as_array().unwrap();
     assert_eq!(shipped.len(), deps.len());
+    // The JSON names the files relative to the repository: each name ends as the spec's.
+    let same_policy = |ours: &str, shipped: &Value| {
+        let shipped = shipped.as_str().unwrap();
+        let tail = |n: &str| n.rsplit('/').next().unwrap_or(n).to_string();
+        assert_eq!(tail(ours), tail(shipped), "policy order");
+    };
     for (d, (row, want)) in multi.per_deployment.iter().zip(shipped).enumerate() {
         let hash = format!("{:08x}", deps[d].scenario_hash());
         assert_eq!(want["scenario_hash"], hash.as_str());
-        for (r, w) in row.iter().zip(want["results"].as_array().unwrap()) {
+        let want = want["results"].as_array().unwrap();
+        assert_eq!(row.len(), want.len(), "d{d}: policies");
+        for (r, w) in row.iter().zip(want) {
+            same_policy(&r.policy, &w["policy"]);
             let what = format!("d{d} {}", r.policy);
             close(r.ergodic_age, &w["ergodic_age"], &what);
             close(r.ergodic_power_mw, &w["ergodic_power_mw"], &what);
         }
     }
     let pooled = &doc["pooled"];
-    for (r, w) in multi
-        .pooled
-        .iter()
-        .zip(pooled["results"].as_array().unwrap())
-    {
+    let want = pooled["results"].as_array().unwrap();
+    assert_eq!(multi.pooled.len(), want.len(), "pooled policies");
+    for (r, w) in multi.pooled.iter().zip(want) {
+        same_policy(&r.policy, &w["policy"]);
         close(
             r.ergodic_age,
             &w["ergodic_age"],
@@ -279,6 +289,11 @@ fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
     let want = pooled["comparisons"].as_array().unwrap();
     assert_eq!(cmp.len(), want.len());
     for (c, w) in cmp.iter().zip(want) {
+        same_policy(&c.a, &w["a"]);
+        same_policy(&c.b, &w["b"]);
+        let what = format!("{} vs {}", c.a, c.b);
+        close(c.age.diff.mean, &w["age"]["diff"]["mean"], &what);
+        close(c.power_mw.diff.mean, &w["power_mw"]["diff"]["mean"], &what);
         assert_eq!(
             serde_json::to_value(c.verdict).unwrap(),
             w["verdict"],

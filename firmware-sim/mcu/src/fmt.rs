@@ -31,7 +31,8 @@ pub(crate) use report;
 /// A 64-bit integer for [`report!`]'s `{}`, printed in decimal like `u64`/`i64` but without
 /// core's 64-bit `Display`, which divides through the 64-bit division routine (1.1 KB of
 /// flash together): the digits come from 32-bit divisions (the Cortex-M4's `UDIV`) of the
-/// number's 16-bit limbs. Under `defmt` it is sent as the integer itself.
+/// number's 16-bit limbs. Under `defmt` it is sent as a sign (`{=str}`) and the magnitude
+/// (`{=u64}`), which decode to the same text.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Wide {
     negative: bool,

@@ -1,8 +1,9 @@
 //! CRC-32/IEEE (ISO-HDLC): reflected, polynomial 0xEDB88320, init and final XOR 0xFFFFFFFF.
 //! The check value of `b"123456789"` is 0xCBF43926. Tables built at compile time: on 64-bit
-//! hosts a 1 KiB table, a byte per lookup (checkpoints of megabytes); on the 32-bit
-//! microcontrollers, which check one blob once at start, a 64-byte table, half a byte per
-//! lookup (the flight image of a 64 KiB part keeps the 960 bytes).
+//! targets (the hosts, which check checkpoints of megabytes) a 1 KiB table, a byte per
+//! lookup; on 32-bit targets (the microcontrollers, which check one blob once at start) a
+//! 64-byte table, half a byte per lookup (the flight image of a 64 KiB part keeps the 960
+//! bytes). Both give the same CRC; the choice is by pointer width only.
 
 /// `TABLE8[i]`: the CRC register after shifting byte `i` through (bit by bit).
 const TABLE8: [u32; 256] = make_table::<256>(8);
