@@ -6,11 +6,14 @@
 //! bytes). Both give the same CRC; the choice is by pointer width only.
 
 /// `TABLE8[i]`: the CRC register after shifting byte `i` through (bit by bit).
-const TABLE8: [u32; 256] = make_table::<256>(8);
+const TABLE8: [u32; 256] = make_table::<256>();
 /// `TABLE4[i]`: the same for the nibble `i`.
-const TABLE4: [u32; 16] = make_table::<16>(4);
+const TABLE4: [u32; 16] = make_table::<16>();
 
-const fn make_table<const N: usize>(bits: u32) -> [u32; N] {
+/// The table of `N` entries (a power of two): entry `i` is `i` shifted through
+/// `log2(N)` bits.
+const fn make_table<const N: usize>() -> [u32; N] {
+    let bits = N.trailing_zeros();
     let mut table = [0u32; N];
     let mut i = 0;
     while i < N {
@@ -31,7 +34,6 @@ const fn make_table<const N: usize>(bits: u32) -> [u32; N] {
 }
 
 /// CRC-32/IEEE of `data`, a byte per lookup ([`TABLE8`]).
-#[cfg_attr(not(any(test, target_pointer_width = "64")), allow(dead_code))]
 fn crc32_bytes(data: &[u8]) -> u32 {
     !data.iter().fold(!0u32, |c, &b| {
         let i = usize::from((c as u8) ^ b);
@@ -40,7 +42,6 @@ fn crc32_bytes(data: &[u8]) -> u32 {
 }
 
 /// CRC-32/IEEE of `data`, half a byte per lookup ([`TABLE4`]).
-#[cfg_attr(all(not(test), target_pointer_width = "64"), allow(dead_code))]
 fn crc32_nibbles(data: &[u8]) -> u32 {
     let look = |c: u32| TABLE4.get((c & 0xF) as usize).copied().unwrap_or(0) ^ (c >> 4);
     !data
@@ -48,16 +49,14 @@ fn crc32_nibbles(data: &[u8]) -> u32 {
         .fold(!0u32, |c, &b| look(look(c ^ u32::from(b))))
 }
 
-/// CRC-32/IEEE of `data`.
-#[cfg(target_pointer_width = "64")]
+/// CRC-32/IEEE of `data` (the lookup of this target's pointer width; the other is compiled
+/// out).
 pub fn crc32(data: &[u8]) -> u32 {
-    crc32_bytes(data)
-}
-
-/// CRC-32/IEEE of `data`.
-#[cfg(not(target_pointer_width = "64"))]
-pub fn crc32(data: &[u8]) -> u32 {
-    crc32_nibbles(data)
+    if cfg!(target_pointer_width = "64") {
+        crc32_bytes(data)
+    } else {
+        crc32_nibbles(data)
+    }
 }
 
 #[cfg(test)]
