@@ -71,6 +71,17 @@ fn close(a: f64, b: &Value, what: &str) {
     );
 }
 
+/// `r`'s ergodic age and power against the shipped object `w` (its `ergodic_age` and
+/// `ergodic_power_mw`), each with [`close`].
+fn close_result(r: &host_common::result::PolicyResult, w: &Value, what: &str) {
+    close(r.ergodic_age, &w["ergodic_age"], &format!("{what} age"));
+    close(
+        r.ergodic_power_mw,
+        &w["ergodic_power_mw"],
+        &format!("{what} power"),
+    );
+}
+
 #[test]
 fn shipped_policies_reproduce_the_shipped_figures() {
     let p = Pretrained::load(&folder()).expect("the pretrained folder loads");
@@ -137,9 +148,7 @@ fn shipped_policies_reproduce_the_shipped_figures() {
                 None,
                 seed,
             );
-            let what = format!("{} DQN", e.name);
-            close(r.ergodic_age, &point["dqn"]["ergodic_age"], &what);
-            close(r.ergodic_power_mw, &point["dqn"]["ergodic_power_mw"], &what);
+            close_result(&r, &point["dqn"], &format!("{} DQN", e.name));
             if lambda == lambdas[0] || d == 0 {
                 for (spec, name) in [(PolicySpec::Tour, "tour"), (PolicySpec::Ga, "ga")] {
                     let b = point["baselines"]
@@ -149,16 +158,7 @@ fn shipped_policies_reproduce_the_shipped_figures() {
                         .find(|b| b["policy"] == name)
                         .unwrap();
                     let r = result_of(dep, &spec, lambda, episodes, None, seed);
-                    close(
-                        r.ergodic_age,
-                        &b["ergodic_age"],
-                        &format!("{} {name}", e.name),
-                    );
-                    close(
-                        r.ergodic_power_mw,
-                        &b["ergodic_power_mw"],
-                        &format!("{} {name} power", e.name),
-                    );
+                    close_result(&r, b, &format!("{} {name}", e.name));
                 }
             }
         }
@@ -193,16 +193,7 @@ fn shipped_policies_reproduce_the_shipped_figures() {
                 Some(missions["mission_slots"].as_u64().unwrap() as u32),
                 seed,
             );
-            close(
-                r.ergodic_age,
-                &first["ergodic_age"],
-                "mission age of the blob",
-            );
-            close(
-                r.ergodic_power_mw,
-                &first["ergodic_power_mw"],
-                "mission power of the blob",
-            );
+            close_result(&r, first, "mission of the blob");
         }
     }
 }
@@ -264,9 +255,7 @@ fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
         assert_eq!(row.len(), want.len(), "d{d}: policies");
         for (r, w) in row.iter().zip(want) {
             same_policy(&r.policy, &w["policy"]);
-            let what = format!("d{d} {}", r.policy);
-            close(r.ergodic_age, &w["ergodic_age"], &what);
-            close(r.ergodic_power_mw, &w["ergodic_power_mw"], &what);
+            close_result(r, w, &format!("d{d} {}", r.policy));
         }
     }
     let pooled = &doc["pooled"];
@@ -274,16 +263,7 @@ fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
     assert_eq!(multi.pooled.len(), want.len(), "pooled policies");
     for (r, w) in multi.pooled.iter().zip(want) {
         same_policy(&r.policy, &w["policy"]);
-        close(
-            r.ergodic_age,
-            &w["ergodic_age"],
-            &format!("pooled {}", r.policy),
-        );
-        close(
-            r.ergodic_power_mw,
-            &w["ergodic_power_mw"],
-            &format!("pooled {} power", r.policy),
-        );
+        close_result(r, w, &format!("pooled {}", r.policy));
     }
     let cmp = host_common::result::Comparison::all_pairs(&multi.pooled).unwrap();
     let want = pooled["comparisons"].as_array().unwrap();
