@@ -231,6 +231,15 @@ impl<const SET: u32> Iterator for Decode<'_, '_, SET> {
             if self.input.is_empty() {
                 return None;
             }
+            // Nothing buffered and a whole, valid frame at the start of the input: parsed
+            // where it lies, without the copy into the buffer. Anything else (a partial frame,
+            // a bad one) takes the buffered path, which resynchronises and reports errors.
+            if self.decoder.len == 0 {
+                if let Ok((repr, n)) = parse_frame_only::<SET>(self.input) {
+                    self.input = self.input.get(n..).unwrap_or(&[]);
+                    return Some(Ok(repr));
+                }
+            }
             // The header's bytes, then (once it is judged) the frame's remaining ones cannot
             // change the verdict before they are all in: take them at once instead of judging
             // after each.
@@ -379,6 +388,28 @@ mod tests {
                         "flip {i}:{bit}: {got:?}"
                     );
                     assert!(got.iter().any(|r| r.is_err()) || i == 0, "flip {i}:{bit}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn test_bulk_decoding_equals_byte_by_byte() {
+        // A whole frame at the start of the input is parsed where it lies (no copy into the
+        // buffer); any other input goes through the buffer. Both must give the same results,
+        // errors included: every bit flip of every fixture, between two intact frames.
+        for (bytes, _) in fixtures() {
+            for i in 0..bytes.len() {
+                for bit in 0..8 {
+                    let mut stream = HEARTBEAT_BYTES.to_vec();
+                    stream.extend_from_slice(bytes);
+                    stream[HEARTBEAT_BYTES.len() + i] ^= 1 << bit;
+                    stream.extend_from_slice(&HEARTBEAT_BYTES);
+                    let bulk = decode_all(&stream);
+                    let mut d = Decoder::new();
+                    let mut single: Vec<_> = stream.iter().filter_map(|&b| d.push(b)).collect();
+                    single.extend(core::iter::from_fn(|| d.poll()));
+                    assert_eq!(bulk, single, "flip {i}:{bit}");
                 }
             }
         }
