@@ -198,13 +198,32 @@ fn shipped_policies_reproduce_the_shipped_figures() {
     }
 }
 
-/// `pretrained/flight-l7.5/`: each blob binds to its own deployment only, and flying the
-/// folder's evaluation again (each deployment's own blobs through `{d}`, the baselines) gives
-/// its `missions.json`: every policy's age and power per deployment and pooled, and every
-/// pooled comparison's mean differences and verdict.
+/// `pretrained/flight-l7.5/`: see [`check_flight_folder`].
 #[test]
 fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
-    let dir = folder().join("flight-l7.5");
+    check_flight_folder(
+        "flight-l7.5",
+        "l7.5",
+        &["tour", "ga", "nn", "rw"],
+        Some("d{d}_l25_m200.bin"),
+    );
+}
+
+/// `pretrained/flight-l1000/`: see [`check_flight_folder`].
+#[test]
+fn flight_policies_at_lambda_1000_fly_their_shipped_missions() {
+    check_flight_folder("flight-l1000", "l1000", &["nn", "tour", "ga", "rw"], None);
+}
+
+/// A folder of flight policies beside the reproduction's (`pretrained/NAME/`, blobs
+/// `d{d}_TAG_m200.bin`): each blob binds to its own deployment only, and flying the folder's
+/// evaluation again (each deployment's own blobs through `{d}`, then `other`, one of the
+/// reproduction's shipped blobs, if any, then the baselines) gives its `missions.json`: every
+/// policy's age and power per deployment and pooled, and every pooled comparison's mean
+/// differences and verdict.
+fn check_flight_folder(name: &str, tag: &str, baselines: &[&str], other: Option<&str>) {
+    let dir = folder().join(name);
+    let blob = format!("d{{d}}_{tag}_m200.bin");
     let doc: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("missions.json")).unwrap()).unwrap();
     let set = &doc["settings"];
@@ -223,7 +242,7 @@ fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
         .collect();
     let deps: Vec<&policy_core::Deployment> = files.iter().map(|f| &f.deployment).collect();
     for (d, dep) in deps.iter().enumerate() {
-        let bytes = std::fs::read(dir.join(format!("d{d}_l7.5_m200.bin"))).unwrap();
+        let bytes = std::fs::read(dir.join(blob.replace("{d}", &d.to_string()))).unwrap();
         policy_core::policy::QNetPolicy::from_blob(&bytes, dep)
             .unwrap_or_else(|e| panic!("d{d}: {e}"));
         for (o, other) in deps.iter().enumerate().filter(|&(o, _)| o != d) {
@@ -233,12 +252,10 @@ fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
             );
         }
     }
-    let specs = eval::parse_policies(&format!(
-        "blob:{},blob:{},tour,ga,nn,rw",
-        dir.join("d{d}_l7.5_m200.bin").display(),
-        folder().join("d{d}_l25_m200.bin").display()
-    ))
-    .unwrap();
+    let mut list = vec![format!("blob:{}", dir.join(&blob).display())];
+    list.extend(other.map(|o| format!("blob:{}", folder().join(o).display())));
+    list.extend(baselines.iter().map(|b| b.to_string()));
+    let specs = eval::parse_policies(&list.join(",")).unwrap();
     let multi = eval::evaluate_deployments(&deps, &specs, &s, true).unwrap();
     let shipped = doc["deployments"].as_array().unwrap();
     assert_eq!(shipped.len(), deps.len());
