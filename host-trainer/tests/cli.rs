@@ -436,3 +436,76 @@ fn no_policy_beats_the_least_weighted_age_in_any_slot() {
         }
     }
 }
+
+/// `tools/flight-policies.sh`, at a test budget: the folder holds, per deployment, the blob
+/// (bound to that deployment only), its f32 weights, the export's report and the run's
+/// configuration, and `missions.json` pools the three deployments' own blobs with the
+/// baselines. A budget that is not a number is refused before anything runs.
+#[test]
+fn flight_policies_tool_writes_a_folder_of_three_deployments() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let dir = tmp("flight-tool");
+    let out = dir.join("flight-l25");
+    let run = |slots: &str| {
+        Command::new("bash")
+            .arg(root.join("tools/flight-policies.sh"))
+            .env("HOST_TRAINER", env!("CARGO_BIN_EXE_host-trainer"))
+            .env("LAMBDA", "25")
+            .env("SLOTS", slots)
+            .env("MISSIONS", "2")
+            .env("MISSION_SLOTS", "100")
+            .env("POLICIES", "tour,nn")
+            .env("OUT", &out)
+            .output()
+            .unwrap()
+    };
+    let bad = run("many");
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("'many' is not a positive whole number"));
+    assert!(!out.exists(), "nothing is written for a refused budget");
+
+    let ok = run("2000");
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let scenarios: Vec<_> = (0..3)
+        .map(|d| {
+            host_common::scenario::ScenarioFile::load(&out.join(format!("runs/s{d}.json")))
+                .unwrap()
+                .deployment
+        })
+        .collect();
+    let doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("missions.json")).unwrap()).unwrap();
+    let deps = doc["deployments"].as_array().unwrap();
+    assert_eq!(deps.len(), 3);
+    for (d, dep) in deps.iter().enumerate() {
+        for ext in ["bin", "f32.bin", "export.json", "config.json"] {
+            let f = out.join(format!("d{d}_l25_m200.{ext}"));
+            assert!(f.is_file(), "{} missing", f.display());
+        }
+        let blob = std::fs::read(out.join(format!("d{d}_l25_m200.bin"))).unwrap();
+        for (o, other) in scenarios.iter().enumerate() {
+            let loads = policy_core::policy::QNetPolicy::from_blob(&blob, other).is_ok();
+            assert_eq!(loads, o == d, "d{d}'s blob on deployment {o}");
+        }
+        let config: serde_json::Value = serde_json::from_slice(
+            &std::fs::read(out.join(format!("d{d}_l25_m200.config.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(config["budget"]["slots"], 2000);
+        assert_eq!(config["mission_slots"], 200);
+        assert_eq!(config["scenario_hash"], dep["scenario_hash"]);
+        let names: Vec<&str> = dep["results"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r["policy"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["blob:d{d}_l25_m200.bin", "tour", "nn"]);
+    }
+    assert_eq!(doc["pooled"]["results"].as_array().unwrap().len(), 3);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
