@@ -437,20 +437,22 @@ fn no_policy_beats_the_least_weighted_age_in_any_slot() {
     }
 }
 
-/// `tools/flight-policies.sh`, at a test budget: the folder holds, per deployment, the blob
-/// (bound to that deployment only), its f32 weights, the export's report and the run's
-/// configuration, and `missions.json` pools the three deployments' own blobs with the
-/// baselines. A budget that is not a number is refused before anything runs.
+/// `tools/flight-policies.sh`, at a test budget: the folder holds, per deployment of the
+/// paper preset (the shipped flight folders' deployments), the blob (bound to that deployment
+/// only), its f32 weights, the export's report and the run's configuration (λ, budget,
+/// exploration over half of it, the trainer's reward scale), and `missions.json` pools the three
+/// deployments' own blobs with the baselines. A bad budget or λ is refused before anything is
+/// written, and so is a second run into the same folder.
 #[test]
 fn flight_policies_tool_writes_a_folder_of_three_deployments() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let dir = tmp("flight-tool");
-    let out = dir.join("flight-l25");
-    let run = |slots: &str| {
+    let out = dir.join("flight-l7.5");
+    let run = |lambda: &str, slots: &str| {
         Command::new("bash")
             .arg(root.join("tools/flight-policies.sh"))
             .env("HOST_TRAINER", env!("CARGO_BIN_EXE_host-trainer"))
-            .env("LAMBDA", "25")
+            .env("LAMBDA", lambda)
             .env("SLOTS", slots)
             .env("MISSIONS", "2")
             .env("MISSION_SLOTS", "100")
@@ -459,17 +461,27 @@ fn flight_policies_tool_writes_a_folder_of_three_deployments() {
             .output()
             .unwrap()
     };
-    let bad = run("many");
-    assert_eq!(bad.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("'many' is not a positive whole number"));
-    assert!(!out.exists(), "nothing is written for a refused budget");
+    for (lambda, slots, why) in [
+        ("7.5", "many", "'many' is not a positive whole number"),
+        ("7.5", "010", "'010' is not a positive whole number"),
+        ("-1", "2000", "LAMBDA '-1' is not a decimal number"),
+    ] {
+        let bad = run(lambda, slots);
+        assert_eq!(bad.status.code(), Some(2), "{lambda} {slots}");
+        assert!(String::from_utf8_lossy(&bad.stderr).contains(why), "{why}");
+        assert!(!out.exists(), "nothing is written for a refused setting");
+    }
 
-    let ok = run("2000");
+    let ok = run("7.5", "2000");
     assert!(
         ok.status.success(),
         "{}",
         String::from_utf8_lossy(&ok.stderr)
     );
+    let load = |p: PathBuf| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap()
+    };
+    let shipped = load(root.join("pretrained/flight-l1000/missions.json"));
     let scenarios: Vec<_> = (0..3)
         .map(|d| {
             host_common::scenario::ScenarioFile::load(&out.join(format!("runs/s{d}.json")))
@@ -477,26 +489,33 @@ fn flight_policies_tool_writes_a_folder_of_three_deployments() {
                 .deployment
         })
         .collect();
-    let doc: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(out.join("missions.json")).unwrap()).unwrap();
+    let doc = load(out.join("missions.json"));
     let deps = doc["deployments"].as_array().unwrap();
     assert_eq!(deps.len(), 3);
     for (d, dep) in deps.iter().enumerate() {
+        assert_eq!(
+            dep["scenario_hash"], shipped["deployments"][d]["scenario_hash"],
+            "deployment {d} is the shipped folders' deployment {d}"
+        );
         for ext in ["bin", "f32.bin", "export.json", "config.json"] {
-            let f = out.join(format!("d{d}_l25_m200.{ext}"));
+            let f = out.join(format!("d{d}_l7.5_m200.{ext}"));
             assert!(f.is_file(), "{} missing", f.display());
         }
-        let blob = std::fs::read(out.join(format!("d{d}_l25_m200.bin"))).unwrap();
+        let blob = std::fs::read(out.join(format!("d{d}_l7.5_m200.bin"))).unwrap();
         for (o, other) in scenarios.iter().enumerate() {
             let loads = policy_core::policy::QNetPolicy::from_blob(&blob, other).is_ok();
             assert_eq!(loads, o == d, "d{d}'s blob on deployment {o}");
         }
-        let config: serde_json::Value = serde_json::from_slice(
-            &std::fs::read(out.join(format!("d{d}_l25_m200.config.json"))).unwrap(),
-        )
-        .unwrap();
+        let config = load(out.join(format!("d{d}_l7.5_m200.config.json")));
+        assert_eq!(config["lambda"], 7.5);
         assert_eq!(config["budget"]["slots"], 2000);
         assert_eq!(config["mission_slots"], 200);
+        assert_eq!(config["dqn"]["exploration_slots"], 1000);
+        let scale = config["dqn"]["reward_scale"].as_f64().unwrap();
+        assert!(
+            (scale - 0.2).abs() < 1e-6,
+            "the trainer's reward scale, got {scale}"
+        );
         assert_eq!(config["scenario_hash"], dep["scenario_hash"]);
         let names: Vec<&str> = dep["results"]
             .as_array()
@@ -504,8 +523,13 @@ fn flight_policies_tool_writes_a_folder_of_three_deployments() {
             .iter()
             .map(|r| r["policy"].as_str().unwrap())
             .collect();
-        assert_eq!(names, ["blob:d{d}_l25_m200.bin", "tour", "nn"]);
+        assert_eq!(names, ["blob:d{d}_l7.5_m200.bin", "tour", "nn"]);
     }
     assert_eq!(doc["pooled"]["results"].as_array().unwrap().len(), 3);
+    assert_eq!(doc["settings"]["lambda"], 25.0);
+
+    let again = run("7.5", "2000");
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already exists"));
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -393,23 +393,98 @@ mod tests {
         }
     }
 
+    /// What decoding `stream` in pieces of `chunk` bytes with `decode_only::<SET>` gives
+    /// (results as text: a fixture carries a NaN field), and the decoder's counts after it.
+    fn decoded<const SET: u32>(stream: &[u8], chunk: usize) -> (Vec<String>, u32, usize) {
+        let mut d = Decoder::new();
+        let mut out = Vec::new();
+        for piece in stream.chunks(chunk) {
+            out.extend(d.decode_only::<SET>(piece).map(|r| std::format!("{r:?}")));
+        }
+        (out, d.skipped(), d.buffered())
+    }
+
+    /// [`decoded`] in two pieces, split at `at`.
+    fn decoded_split<const SET: u32>(stream: &[u8], at: usize) -> (Vec<String>, u32, usize) {
+        let mut d = Decoder::new();
+        let (a, b) = stream.split_at(at);
+        let mut out: Vec<_> = d
+            .decode_only::<SET>(a)
+            .map(|r| std::format!("{r:?}"))
+            .collect();
+        out.extend(d.decode_only::<SET>(b).map(|r| std::format!("{r:?}")));
+        (out, d.skipped(), d.buffered())
+    }
+
+    /// The buffered path alone: one byte appended at a time, polled after each.
+    fn reference<const SET: u32>(stream: &[u8]) -> (Vec<String>, u32, usize) {
+        let mut d = Decoder::new();
+        let mut out = Vec::new();
+        for &b in stream {
+            d.append(b);
+            out.extend(core::iter::from_fn(|| d.poll_only::<SET>()).map(|r| std::format!("{r:?}")));
+        }
+        (out, d.skipped(), d.buffered())
+    }
+
     #[test]
     fn test_bulk_decoding_equals_byte_by_byte() {
-        // A whole frame at the start of the input is parsed where it lies (no copy into the
-        // buffer); any other input goes through the buffer. Both must give the same results,
-        // errors included: every bit flip of every fixture, between two intact frames.
+        // A whole frame at the start of the input, with nothing buffered, is parsed where it
+        // lies (no copy into the buffer); any other input goes through the buffer. Both must
+        // give the same results, errors included, and leave the same counts: every bit flip of
+        // every fixture between intact frames and garbage, in pieces of several sizes, with
+        // every message decoded, with heartbeats only, and with none.
+        const HB: u32 = super::super::generated::Heartbeat::BIT;
+        let mut x: u32 = 0x9E37_79B9;
         for (bytes, _) in fixtures() {
             for i in 0..bytes.len() {
                 for bit in 0..8 {
-                    let mut stream = HEARTBEAT_BYTES.to_vec();
-                    stream.extend_from_slice(bytes);
-                    stream[HEARTBEAT_BYTES.len() + i] ^= 1 << bit;
+                    x ^= x << 13;
+                    x ^= x >> 17;
+                    x ^= x << 5;
+                    let mut stream = if x % 3 == 0 {
+                        std::vec![0x55, MAGIC, 3]
+                    } else {
+                        Vec::new()
+                    };
                     stream.extend_from_slice(&HEARTBEAT_BYTES);
-                    let bulk = decode_all(&stream);
-                    let mut d = Decoder::new();
-                    let mut single: Vec<_> = stream.iter().filter_map(|&b| d.push(b)).collect();
-                    single.extend(core::iter::from_fn(|| d.poll()));
-                    assert_eq!(bulk, single, "flip {i}:{bit}");
+                    let at = stream.len() + i;
+                    stream.extend_from_slice(bytes);
+                    stream[at] ^= 1 << bit;
+                    stream.extend_from_slice(bytes);
+                    stream.extend_from_slice(&HEARTBEAT_BYTES);
+                    let chunk = 1 + (x as usize >> 8) % 80;
+                    let what = std::format!("flip {i}:{bit}, pieces of {chunk}");
+                    assert_eq!(
+                        decoded::<ALL_MESSAGES>(&stream, stream.len()),
+                        reference::<ALL_MESSAGES>(&stream),
+                        "{what}, whole"
+                    );
+                    assert_eq!(
+                        decoded::<ALL_MESSAGES>(&stream, chunk),
+                        reference::<ALL_MESSAGES>(&stream),
+                        "{what}"
+                    );
+                    assert_eq!(
+                        decoded::<HB>(&stream, chunk),
+                        reference::<HB>(&stream),
+                        "{what}, HB"
+                    );
+                    assert_eq!(
+                        decoded::<0>(&stream, chunk),
+                        reference::<0>(&stream),
+                        "{what}, none"
+                    );
+                    // Two pieces, split anywhere: a piece can start with a whole frame while
+                    // the decoder still holds the start of another.
+                    let all = reference::<ALL_MESSAGES>(&stream);
+                    for at in 0..=stream.len() {
+                        assert_eq!(
+                            decoded_split::<ALL_MESSAGES>(&stream, at),
+                            all,
+                            "{what}, split at {at}"
+                        );
+                    }
                 }
             }
         }
