@@ -274,6 +274,8 @@ fn check_flight_folder(name: &str, tag: &str, baselines: &[&str], other: Option<
             same_policy(&r.policy, &w["policy"]);
             close_result(r, w, &format!("d{d} {}", r.policy));
         }
+        let cmp = host_common::result::Comparison::all_pairs(row).unwrap();
+        check_comparisons(&cmp, &shipped[d]["comparisons"], &format!("d{d}"));
     }
     let pooled = &doc["pooled"];
     let want = pooled["results"].as_array().unwrap();
@@ -283,20 +285,35 @@ fn check_flight_folder(name: &str, tag: &str, baselines: &[&str], other: Option<
         close_result(r, w, &format!("pooled {}", r.policy));
     }
     let cmp = host_common::result::Comparison::all_pairs(&multi.pooled).unwrap();
-    let want = pooled["comparisons"].as_array().unwrap();
-    assert_eq!(cmp.len(), want.len());
+    check_comparisons(&cmp, &pooled["comparisons"], "pooled");
+}
+
+/// Paired comparisons against a shipped list of them: the same pairs in the same order, the
+/// mean differences and their half-widths, and the verdicts.
+fn check_comparisons(cmp: &[host_common::result::Comparison], want: &Value, what: &str) {
+    let tail = |n: &str| n.rsplit('/').next().unwrap_or(n).to_string();
+    let want = want.as_array().unwrap();
+    assert_eq!(cmp.len(), want.len(), "{what}: comparisons");
     for (c, w) in cmp.iter().zip(want) {
-        same_policy(&c.a, &w["a"]);
-        same_policy(&c.b, &w["b"]);
-        let what = format!("{} vs {}", c.a, c.b);
+        assert_eq!(
+            tail(&c.a),
+            tail(w["a"].as_str().unwrap()),
+            "{what}: pair order"
+        );
+        assert_eq!(
+            tail(&c.b),
+            tail(w["b"].as_str().unwrap()),
+            "{what}: pair order"
+        );
+        let what = format!("{what} {} vs {}", c.a, c.b);
         close(c.age.diff.mean, &w["age"]["diff"]["mean"], &what);
+        close(c.age.diff.ci95, &w["age"]["diff"]["ci95"], &what);
         close(c.power_mw.diff.mean, &w["power_mw"]["diff"]["mean"], &what);
+        close(c.power_mw.diff.ci95, &w["power_mw"]["diff"]["ci95"], &what);
         assert_eq!(
             serde_json::to_value(c.verdict).unwrap(),
             w["verdict"],
-            "{} vs {}",
-            c.a,
-            c.b
+            "{what}"
         );
     }
 }
