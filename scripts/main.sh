@@ -19,3 +19,17 @@ cargo build --release -p host-trainer
 bin=target/release/host-trainer
 # shellcheck disable=SC2086 # the flags are words on purpose
 $bin reproduce --out report/ ${REPRODUCE_FLAGS---pretrained}
+# With the shipped policies: also fly the shipped flight folders (pretrained/flight-l7.5/,
+# which dominate Tour, and pretrained/flight-l1000/, which dominate NN) beside the
+# reproduction's flight policy and the baselines, in the same 20 recharge missions of 2000
+# slots per deployment, pooled (report/flight_policies.txt and .json).
+if [ "${REPRODUCE_FLAGS---pretrained}" = --pretrained ]; then
+    echo
+    echo "The shipped flight policies, pooled over the 3 deployments (20 missions of 2000 slots each):"
+    $bin eval --scenario report/scenario.json \
+        --scenario report/scenarios/scenario_d1_u2_k100.json \
+        --scenario report/scenarios/scenario_d2_u2_k100.json \
+        --lambda 25 --mission-slots 2000 --episodes 20 --quiet \
+        --policy 'blob:pretrained/flight-l7.5/d{d}_l7.5_m200.bin,blob:pretrained/flight-l1000/d{d}_l1000_m200.bin,blob:pretrained/d{d}_l25_m200.bin,tour,ga,nn,rw' \
+        --json report/flight_policies.json | sed -n '/^pooled/,$p' | tee report/flight_policies.txt
+fi
