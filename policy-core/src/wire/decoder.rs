@@ -393,26 +393,16 @@ mod tests {
         }
     }
 
-    /// What decoding `stream` in pieces of `chunk` bytes with `decode_only::<SET>` gives
-    /// (results as text: a fixture carries a NaN field), and the decoder's counts after it.
-    fn decoded<const SET: u32>(stream: &[u8], chunk: usize) -> (Vec<String>, u32, usize) {
+    /// What decoding `pieces` one after the other with `decode_only::<SET>` gives (results
+    /// as text: a fixture carries a NaN field), and the decoder's counts after them.
+    fn decoded<'a, const SET: u32>(
+        pieces: impl IntoIterator<Item = &'a [u8]>,
+    ) -> (Vec<String>, u32, usize) {
         let mut d = Decoder::new();
         let mut out = Vec::new();
-        for piece in stream.chunks(chunk) {
+        for piece in pieces {
             out.extend(d.decode_only::<SET>(piece).map(|r| std::format!("{r:?}")));
         }
-        (out, d.skipped(), d.buffered())
-    }
-
-    /// [`decoded`] in two pieces, split at `at`.
-    fn decoded_split<const SET: u32>(stream: &[u8], at: usize) -> (Vec<String>, u32, usize) {
-        let mut d = Decoder::new();
-        let (a, b) = stream.split_at(at);
-        let mut out: Vec<_> = d
-            .decode_only::<SET>(a)
-            .map(|r| std::format!("{r:?}"))
-            .collect();
-        out.extend(d.decode_only::<SET>(b).map(|r| std::format!("{r:?}")));
         (out, d.skipped(), d.buffered())
     }
 
@@ -455,32 +445,25 @@ mod tests {
                     stream.extend_from_slice(&HEARTBEAT_BYTES);
                     let chunk = 1 + (x as usize >> 8) % 80;
                     let what = std::format!("flip {i}:{bit}, pieces of {chunk}");
+                    let all = reference::<ALL_MESSAGES>(&stream);
+                    assert_eq!(decoded::<ALL_MESSAGES>([&stream[..]]), all, "{what}, whole");
+                    assert_eq!(decoded::<ALL_MESSAGES>(stream.chunks(chunk)), all, "{what}");
                     assert_eq!(
-                        decoded::<ALL_MESSAGES>(&stream, stream.len()),
-                        reference::<ALL_MESSAGES>(&stream),
-                        "{what}, whole"
-                    );
-                    assert_eq!(
-                        decoded::<ALL_MESSAGES>(&stream, chunk),
-                        reference::<ALL_MESSAGES>(&stream),
-                        "{what}"
-                    );
-                    assert_eq!(
-                        decoded::<HB>(&stream, chunk),
+                        decoded::<HB>(stream.chunks(chunk)),
                         reference::<HB>(&stream),
                         "{what}, HB"
                     );
                     assert_eq!(
-                        decoded::<0>(&stream, chunk),
+                        decoded::<0>(stream.chunks(chunk)),
                         reference::<0>(&stream),
                         "{what}, none"
                     );
                     // Two pieces, split anywhere: a piece can start with a whole frame while
                     // the decoder still holds the start of another.
-                    let all = reference::<ALL_MESSAGES>(&stream);
                     for at in 0..=stream.len() {
+                        let (a, b) = stream.split_at(at);
                         assert_eq!(
-                            decoded_split::<ALL_MESSAGES>(&stream, at),
+                            decoded::<ALL_MESSAGES>([a, b]),
                             all,
                             "{what}, split at {at}"
                         );
