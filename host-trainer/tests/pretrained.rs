@@ -242,7 +242,8 @@ fn check_flight_folder(name: &str, tag: &str, baselines: &[&str], other: Option<
         .collect();
     let deps: Vec<&policy_core::Deployment> = files.iter().map(|f| &f.deployment).collect();
     for (d, dep) in deps.iter().enumerate() {
-        let bytes = std::fs::read(dir.join(blob.replace("{d}", &d.to_string()))).unwrap();
+        let file = blob.replace(eval::DEPLOYMENT_PLACEHOLDER, &d.to_string());
+        let bytes = std::fs::read(dir.join(file)).unwrap();
         policy_core::policy::QNetPolicy::from_blob(&bytes, dep)
             .unwrap_or_else(|e| panic!("d{d}: {e}"));
         for (o, other) in deps.iter().enumerate().filter(|&(o, _)| o != d) {
@@ -259,19 +260,13 @@ fn check_flight_folder(name: &str, tag: &str, baselines: &[&str], other: Option<
     let multi = eval::evaluate_deployments(&deps, &specs, &s, true).unwrap();
     let shipped = doc["deployments"].as_array().unwrap();
     assert_eq!(shipped.len(), deps.len());
-    // The JSON names the files relative to the repository: each name ends as the spec's.
-    let same_policy = |ours: &str, shipped: &Value| {
-        let shipped = shipped.as_str().unwrap();
-        let tail = |n: &str| n.rsplit('/').next().unwrap_or(n).to_string();
-        assert_eq!(tail(ours), tail(shipped), "policy order");
-    };
     for (d, (row, want)) in multi.per_deployment.iter().zip(shipped).enumerate() {
         let hash = format!("{:08x}", deps[d].scenario_hash());
         assert_eq!(want["scenario_hash"], hash.as_str());
         let want = want["results"].as_array().unwrap();
         assert_eq!(row.len(), want.len(), "d{d}: policies");
         for (r, w) in row.iter().zip(want) {
-            same_policy(&r.policy, &w["policy"]);
+            same_policy(&r.policy, &w["policy"], &format!("d{d}"));
             close_result(r, w, &format!("d{d} {}", r.policy));
         }
         let cmp = host_common::result::Comparison::all_pairs(row).unwrap();
@@ -281,30 +276,32 @@ fn check_flight_folder(name: &str, tag: &str, baselines: &[&str], other: Option<
     let want = pooled["results"].as_array().unwrap();
     assert_eq!(multi.pooled.len(), want.len(), "pooled policies");
     for (r, w) in multi.pooled.iter().zip(want) {
-        same_policy(&r.policy, &w["policy"]);
+        same_policy(&r.policy, &w["policy"], "pooled");
         close_result(r, w, &format!("pooled {}", r.policy));
     }
     let cmp = host_common::result::Comparison::all_pairs(&multi.pooled).unwrap();
     check_comparisons(&cmp, &pooled["comparisons"], "pooled");
 }
 
+/// Whether our policy name `ours` and the shipped one name the same policy: the shipped JSON
+/// names files relative to the repository, so the file names are compared.
+fn same_policy(ours: &str, shipped: &Value, what: &str) {
+    let tail = |n: &str| n.rsplit('/').next().unwrap_or(n).to_string();
+    assert_eq!(
+        tail(ours),
+        tail(shipped.as_str().unwrap()),
+        "{what}: policy order"
+    );
+}
+
 /// Paired comparisons against a shipped list of them: the same pairs in the same order, the
 /// mean differences and their half-widths, and the verdicts.
 fn check_comparisons(cmp: &[host_common::result::Comparison], want: &Value, what: &str) {
-    let tail = |n: &str| n.rsplit('/').next().unwrap_or(n).to_string();
     let want = want.as_array().unwrap();
     assert_eq!(cmp.len(), want.len(), "{what}: comparisons");
     for (c, w) in cmp.iter().zip(want) {
-        assert_eq!(
-            tail(&c.a),
-            tail(w["a"].as_str().unwrap()),
-            "{what}: pair order"
-        );
-        assert_eq!(
-            tail(&c.b),
-            tail(w["b"].as_str().unwrap()),
-            "{what}: pair order"
-        );
+        same_policy(&c.a, &w["a"], what);
+        same_policy(&c.b, &w["b"], what);
         let what = format!("{what} {} vs {}", c.a, c.b);
         close(c.age.diff.mean, &w["age"]["diff"]["mean"], &what);
         close(c.age.diff.ci95, &w["age"]["diff"]["ci95"], &what);
