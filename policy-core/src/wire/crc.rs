@@ -62,10 +62,7 @@ pub fn accumulate_slice(crc: u16, data: &[u8]) -> u16 {
     for c in &mut chunks {
         crc = step(crc, c, &at);
     }
-    chunks
-        .remainder()
-        .iter()
-        .fold(crc, |crc, &b| (crc >> 8) ^ at(0, b ^ crc as u8))
+    tail(crc, chunks.remainder(), &at)
 }
 
 /// One step of [`accumulate_slice`] over `STEP` bytes, written out (a loop over the bytes
@@ -99,6 +96,42 @@ fn step(crc: u16, c: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
         }
         _ => crc,
     }
+}
+
+/// The last bytes of [`accumulate_slice`] (fewer than `STEP`) in one step as well: from two
+/// bytes on, the checksum is all folded into the first two, so the tables of `r - 1 - i`
+/// zero bytes after byte `i` give it, as in [`step`]; one byte is [`accumulate`] from the
+/// table.
+#[cfg(target_pointer_width = "64")]
+#[inline(always)]
+fn tail(crc: u16, rest: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
+    let [lo, hi] = crc.to_le_bytes();
+    match *rest {
+        [] => crc,
+        [a] => (crc >> 8) ^ at(0, a ^ lo),
+        [a, b] => at(1, a ^ lo) ^ at(0, b ^ hi),
+        [a, b, d] => at(2, a ^ lo) ^ at(1, b ^ hi) ^ at(0, d),
+        [a, b, d, e] => at(3, a ^ lo) ^ at(2, b ^ hi) ^ at(1, d) ^ at(0, e),
+        [a, b, d, e, f] => at(4, a ^ lo) ^ at(3, b ^ hi) ^ at(2, d) ^ at(1, e) ^ at(0, f),
+        [a, b, d, e, f, g] => {
+            at(5, a ^ lo) ^ at(4, b ^ hi) ^ at(3, d) ^ at(2, e) ^ at(1, f) ^ at(0, g)
+        }
+        [a, b, d, e, f, g, h] => {
+            at(6, a ^ lo) ^ at(5, b ^ hi) ^ at(4, d) ^ at(3, e) ^ at(2, f) ^ at(1, g) ^ at(0, h)
+        }
+        _ => rest
+            .iter()
+            .fold(crc, |crc, &b| (crc >> 8) ^ at(0, b ^ crc as u8)),
+    }
+}
+
+/// On the microcontrollers the last bytes (at most 3) go one at a time: the written-out step
+/// costs their flash more than it saves them instructions (+208 B for the `uart-link` image).
+#[cfg(not(target_pointer_width = "64"))]
+#[inline(always)]
+fn tail(crc: u16, rest: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
+    rest.iter()
+        .fold(crc, |crc, &b| (crc >> 8) ^ at(0, b ^ crc as u8))
 }
 
 /// CRC-16/MCRF4XX of `data`, starting from [`CRC_INIT`].
