@@ -198,40 +198,71 @@ fn shipped_policies_reproduce_the_shipped_figures() {
     }
 }
 
-/// `pretrained/flight-l7.5/`: see [`check_flight_folder`].
+/// `pretrained/flight-l7.5/`: see [`check_policy_folder`].
 #[test]
 fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
-    check_flight_folder(
+    check_policy_folder(
         "flight-l7.5",
-        "l7.5",
+        "d{d}_l7.5_m200.bin",
+        "missions.json",
         &["tour", "ga", "nn", "rw"],
-        Some("d{d}_l25_m200.bin"),
+        Some("blob:d{d}_l25_m200.bin"),
     );
 }
 
-/// `pretrained/flight-l1000/`: see [`check_flight_folder`].
+/// `pretrained/flight-l1000/`: see [`check_policy_folder`].
 #[test]
 fn flight_policies_at_lambda_1000_fly_their_shipped_missions() {
-    check_flight_folder("flight-l1000", "l1000", &["nn", "tour", "ga", "rw"], None);
+    check_policy_folder(
+        "flight-l1000",
+        "d{d}_l1000_m200.bin",
+        "missions.json",
+        &["nn", "tour", "ga", "rw"],
+        None,
+    );
 }
 
-/// A folder of flight policies beside the reproduction's (`pretrained/NAME/`, blobs
-/// `d{d}_TAG_m200.bin`): each blob binds to its own deployment only, and flying the folder's
-/// evaluation again (each deployment's own blobs through `{d}`, then `other`, one of the
-/// reproduction's shipped blobs, if any, then the baselines) gives its `missions.json`: every
-/// policy's age and power per deployment and pooled, and every pooled comparison's mean
-/// differences and verdict.
-fn check_flight_folder(name: &str, tag: &str, baselines: &[&str], other: Option<&str>) {
+/// `pretrained/paper-l10/` (paper episodes, the reproduction's `d{d}_l10` beside it): see
+/// [`check_policy_folder`].
+#[test]
+fn paper_policies_at_lambda_10_give_their_shipped_episodes() {
+    check_policy_folder(
+        "paper-l10",
+        "d{d}_l10.bin",
+        "episodes.json",
+        &["tour", "ga", "nn", "rw"],
+        Some("dqn:d{d}_l10.f32.bin"),
+    );
+}
+
+/// A folder of policies beside the reproduction's (`pretrained/NAME/`, blobs `blob`, one per
+/// deployment through `{d}`): each blob binds to its own deployment only, and running the
+/// folder's evaluation (`eval_file`: paper episodes or missions, as its settings say) again
+/// (each deployment's own blobs, then `other`, one of the reproduction's shipped policies as
+/// `KIND:FILE` under `pretrained/`, if any, then the baselines) gives every policy's age and
+/// power per deployment and pooled, and every comparison's mean differences, half-widths and
+/// verdict, per deployment and pooled.
+fn check_policy_folder(
+    name: &str,
+    blob: &str,
+    eval_file: &str,
+    baselines: &[&str],
+    other: Option<&str>,
+) {
     let dir = folder().join(name);
-    let blob = format!("d{{d}}_{tag}_m200.bin");
     let doc: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("missions.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join(eval_file)).unwrap()).unwrap();
     let set = &doc["settings"];
+    assert_eq!(
+        (&set["starts"], &set["stream"]),
+        (&Value::from("random"), &Value::from("test")),
+        "{name}: random starts of the test stream"
+    );
     let seed = set["seed"].as_u64().unwrap();
     let s = EvalSettings {
         episodes: set["episodes"].as_u64().unwrap() as u32,
         lambda: set["lambda"].as_f64().unwrap() as f32,
-        mission_slots: Some(set["mission_slots"].as_u64().unwrap() as u32),
+        mission_slots: set["mission_slots"].as_u64().map(|n| n as u32),
         seed,
         starts: Starts::Random,
         stream: Stream::Test,
@@ -253,8 +284,11 @@ fn check_flight_folder(name: &str, tag: &str, baselines: &[&str], other: Option<
             );
         }
     }
-    let mut list = vec![format!("blob:{}", dir.join(&blob).display())];
-    list.extend(other.map(|o| format!("blob:{}", folder().join(o).display())));
+    let mut list = vec![format!("blob:{}", dir.join(blob).display())];
+    list.extend(other.map(|o| {
+        let (kind, file) = o.split_once(':').unwrap();
+        format!("{kind}:{}", folder().join(file).display())
+    }));
     list.extend(baselines.iter().map(|b| b.to_string()));
     let specs = eval::parse_policies(&list.join(",")).unwrap();
     let multi = eval::evaluate_deployments(&deps, &specs, &s, true).unwrap();

@@ -164,6 +164,12 @@ pub struct DqnConfig {
     /// [`super::WorldEnv`] applies to the learner's reward (0 = none; the optimal policy does not
     /// depend on it, see [`super::world_env`]).
     pub age_potential: f32,
+    /// Added to every slot's reward before [`Self::reward_scale`] (0 = none). With terminal
+    /// episode ends (`bootstrap_at_end` false) an offset `rho` turns the episode average the
+    /// paper scores into a sum the learner can maximise (Dinkelbach's transform of a ratio): a
+    /// slot cheaper than `rho` pays, so ending an episode early no longer does. With
+    /// time-limit ends a constant offset only shifts the Q-values.
+    pub reward_offset: f32,
     /// Treat the end of an episode as a time limit and bootstrap from the state it ends in
     /// ([`super::WorldEnv::with_truncation`]); false makes it terminal (no bootstrap).
     pub bootstrap_at_end: bool,
@@ -227,6 +233,7 @@ impl Default for DqnConfig {
             gradient_steps: 1,
             reward_scale: 0.2,
             age_potential: 0.0,
+            reward_offset: 0.0,
             bootstrap_at_end: true,
             guide_fraction: 0.8,
         }
@@ -258,6 +265,8 @@ pub enum ConfigError {
     NotExportable,
     /// `reward_scale` not in `(0, 1e6]`.
     BadRewardScale,
+    /// `reward_offset` not finite or of magnitude above 1e6.
+    BadRewardOffset,
 }
 
 impl fmt::Display for ConfigError {
@@ -276,6 +285,7 @@ impl fmt::Display for ConfigError {
                 "the network must have at most 7 hidden layers of at most policy-core's MAX_WIDTH (512) units, the most a model blob holds"
             }
             Self::BadRewardScale => "reward_scale must be a positive number of at most 1e6",
+            Self::BadRewardOffset => "reward_offset must be a number within [-1e6, 1e6]",
             Self::DeviceNeedsBurn => {
                 "the native engine runs on the CPU only: use --engine burn for a GPU device"
             }
@@ -346,6 +356,9 @@ impl DqnConfig {
             || !self.age_potential.is_finite()
         {
             return Err(ConfigError::BadOptimizer);
+        }
+        if !(self.reward_offset.is_finite() && self.reward_offset.abs() <= 1e6) {
+            return Err(ConfigError::BadRewardOffset);
         }
         if !pos(self.reward_scale) || self.reward_scale > 1e6 {
             return Err(ConfigError::BadRewardScale);
@@ -466,6 +479,14 @@ mod tests {
         assert_eq!(bad(|c| c.gradient_steps = 0), ConfigError::BadFrequency);
         assert_eq!(bad(|c| c.reward_scale = -0.2), ConfigError::BadRewardScale);
         assert_eq!(bad(|c| c.reward_scale = 1e30), ConfigError::BadRewardScale);
+        assert_eq!(
+            bad(|c| c.reward_offset = f32::NAN),
+            ConfigError::BadRewardOffset
+        );
+        assert_eq!(
+            bad(|c| c.reward_offset = -2e6),
+            ConfigError::BadRewardOffset
+        );
         assert_eq!(
             bad(|c| c.hidden = vec![100_000, 100_000]),
             ConfigError::NotExportable

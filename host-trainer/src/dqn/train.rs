@@ -442,7 +442,7 @@ impl Trainer {
         }
         let report = env.end_slot();
         self.pending.reward(
-            env.train_reward(&report) * self.cfg.reward_scale,
+            (env.train_reward(&report) + self.cfg.reward_offset) * self.cfg.reward_scale,
             self.cfg.gamma,
         );
         if report.done {
@@ -777,6 +777,34 @@ mod tests {
             2,
             "one terminal per agent"
         );
+    }
+
+    #[test]
+    fn the_reward_offset_enters_every_stored_reward_before_the_scale() {
+        // No learn step in the episode: both runs take the same (random) actions.
+        let run = |reward_offset: f32, reward_scale: f32| {
+            let mut env = ToyEnv::new(ToySpec::reference_code());
+            let cfg = DqnConfig {
+                learning_starts: 1_000,
+                reward_offset,
+                reward_scale,
+                ..small_config(6)
+            };
+            let t = train(&mut env, cfg, Budget::episodes(1), &mut NoCallbacks).unwrap();
+            (0..t.replay().len())
+                .map(|i| t.replay().meta(i))
+                .collect::<Vec<_>>()
+        };
+        let plain = run(0.0, 1.0);
+        let shifted = run(3.0, 0.5);
+        assert_eq!(plain.len(), shifted.len());
+        assert!(!plain.is_empty());
+        for (p, s) in plain.iter().zip(&shifted) {
+            assert_eq!((p.0, p.2, p.3), (s.0, s.2, s.3), "same actions and spans");
+            assert_eq!(p.2, 1, "one slot per decision in the toy world");
+            let want = (p.1 + 3.0) * 0.5;
+            assert!((s.1 - want).abs() < 1e-5, "{} against {want}", s.1);
+        }
     }
 
     #[test]
