@@ -258,6 +258,12 @@ fn check_policy_folder(
         (&Value::from("random"), &Value::from("test")),
         "{name}: random starts of the test stream"
     );
+    let mode = if set["mission_slots"].is_null() {
+        "paper"
+    } else {
+        "mission"
+    };
+    assert_eq!(doc["mode"], mode, "{name}: mode and mission length");
     let seed = set["seed"].as_u64().unwrap();
     let s = EvalSettings {
         episodes: set["episodes"].as_u64().unwrap() as u32,
