@@ -327,6 +327,10 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     let file = ScenarioFile::load(&o.scenario)?;
     let dep = &file.deployment;
     check_options(o)?;
+    if !o.resume {
+        // A bad --dqn-config is refused before the run folder exists.
+        build_config(o)?;
+    }
     // Held until the run returns: a second process on the same folder stops here.
     let _lock = lock_run_folder(&o.out)?;
     let hash = hash_hex(dep.scenario_hash());

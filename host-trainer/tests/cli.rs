@@ -321,6 +321,29 @@ fn bad_input_is_a_clear_error_not_a_panic() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(needle), "{args:?}: {err}");
     }
+    // Bad DQN settings are refused before the run folder exists.
+    for (settings, needle) in [
+        (r#"{"reward_offset": 2e6}"#, "reward_offset"),
+        (r#"{"reward_offset": "x"}"#, "bad DQN settings"),
+        (r#"{"gamma": 2}"#, "gamma"),
+    ] {
+        let cfg = d.join("dqn.json");
+        std::fs::write(&cfg, settings).unwrap();
+        let run = d.join("run_bad_dqn");
+        let out = bin()
+            .args(["train", "--scenario"])
+            .arg(&s)
+            .args(["--lambda", "10", "--slots", "1000", "--dqn-config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&run)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1), "{settings}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{settings}: {err}");
+        assert!(!run.exists(), "{settings}: the run folder was created");
+    }
     // Unknown flags: one line, exit code 1, as every other bad input.
     let out = bin().args(["eval", "--bogus"]).output().unwrap();
     assert_eq!(out.status.code(), Some(1));
