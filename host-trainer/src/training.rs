@@ -327,10 +327,13 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     let file = ScenarioFile::load(&o.scenario)?;
     let dep = &file.deployment;
     check_options(o)?;
-    if !o.resume {
-        // A bad --dqn-config is refused before the run folder exists.
-        build_config(o)?;
-    }
+    // A fresh run's settings, built (and a bad --dqn-config refused) before the run folder
+    // exists.
+    let fresh = if o.resume {
+        None
+    } else {
+        Some(build_config(o)?)
+    };
     // Held until the run returns: a second process on the same folder stops here.
     let _lock = lock_run_folder(&o.out)?;
     let hash = hash_hex(dep.scenario_hash());
@@ -341,10 +344,9 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
         [env.obs_dim(), env.n_actions(), env.n_agents()]
     };
 
-    let (trainer, meta, budget) = if o.resume {
-        resumed_state(o, &latest, &hash)?
-    } else {
-        fresh_state(o, &latest, &hash, sizes)?
+    let (trainer, meta, budget) = match fresh {
+        None => resumed_state(o, &latest, &hash)?,
+        Some(cfg) => fresh_state(o, cfg, &latest, &hash, sizes)?,
     };
     let cfg = trainer.config().clone();
     let mut env = env
@@ -599,9 +601,11 @@ fn resumed_state(
     Ok((trainer, meta, budget))
 }
 
-/// A fresh trainer, metadata and budget; refused when the folder already holds a run.
+/// A fresh trainer of `cfg`, metadata and budget; refused when the folder already holds a
+/// run.
 fn fresh_state(
     o: &TrainOptions,
+    cfg: DqnConfig,
     latest: &std::path::Path,
     hash: &str,
     sizes: [usize; 3],
@@ -612,7 +616,6 @@ fn fresh_state(
             o.out.display()
         );
     }
-    let cfg = build_config(o)?;
     let trainer =
         Trainer::new(cfg, sizes[0], sizes[1], sizes[2]).map_err(|e| anyhow::anyhow!("{e}"))?;
     let meta = CheckpointMeta {
