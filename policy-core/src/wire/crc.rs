@@ -119,9 +119,7 @@ fn tail(crc: u16, rest: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
         [a, b, d, e, f, g, h] => {
             at(6, a ^ lo) ^ at(5, b ^ hi) ^ at(4, d) ^ at(3, e) ^ at(2, f) ^ at(1, g) ^ at(0, h)
         }
-        _ => rest
-            .iter()
-            .fold(crc, |crc, &b| (crc >> 8) ^ at(0, b ^ crc as u8)),
+        _ => bytewise(crc, rest, at),
     }
 }
 
@@ -130,6 +128,12 @@ fn tail(crc: u16, rest: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
 #[cfg(not(target_pointer_width = "64"))]
 #[inline(always)]
 fn tail(crc: u16, rest: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
+    bytewise(crc, rest, at)
+}
+
+/// `rest` folded in one byte at a time from the table of no zero bytes ([`accumulate`]).
+#[inline(always)]
+fn bytewise(crc: u16, rest: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
     rest.iter()
         .fold(crc, |crc, &b| (crc >> 8) ^ at(0, b ^ crc as u8))
 }
