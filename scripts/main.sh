@@ -25,11 +25,13 @@ $bin reproduce --out report/ ${REPRODUCE_FLAGS---pretrained}
 # slots per deployment, pooled (report/flight_policies.txt and .json); then the shipped
 # paper-mode folder (pretrained/paper-l10/).
 if [ "${REPRODUCE_FLAGS---pretrained}" = --pretrained ]; then
+    # The reproduction's three deployments.
+    deployments=(--scenario report/scenario.json
+        --scenario report/scenarios/scenario_d1_u2_k100.json
+        --scenario report/scenarios/scenario_d2_u2_k100.json)
     echo
     echo "The shipped flight policies, pooled over the 3 deployments (20 missions of 2000 slots each):"
-    $bin eval --scenario report/scenario.json \
-        --scenario report/scenarios/scenario_d1_u2_k100.json \
-        --scenario report/scenarios/scenario_d2_u2_k100.json \
+    $bin eval "${deployments[@]}" \
         --lambda 25 --mission-slots 2000 --episodes 20 --quiet \
         --policy 'blob:pretrained/flight-l7.5/d{d}_l7.5_m200.bin,blob:pretrained/flight-l1000/d{d}_l1000_m200.bin,blob:pretrained/d{d}_l25_m200.bin,tour,ga,nn,rw' \
         --json report/flight_policies.json | sed -n '/^pooled/,$p' | tee report/flight_policies.txt
@@ -38,9 +40,7 @@ if [ "${REPRODUCE_FLAGS---pretrained}" = --pretrained ]; then
     # per deployment (test seed 2, which chose nothing), pooled (report/paper_policies.txt and .json).
     echo
     echo "The shipped paper-mode policies at lambda = 10, pooled over the 3 deployments (2500 episodes each):"
-    $bin eval --scenario report/scenario.json \
-        --scenario report/scenarios/scenario_d1_u2_k100.json \
-        --scenario report/scenarios/scenario_d2_u2_k100.json \
+    $bin eval "${deployments[@]}" \
         --lambda 10 --episodes 2500 --seed 2 --quiet \
         --policy 'blob:pretrained/paper-l10/d{d}_l10.bin,dqn:pretrained/d{d}_l10.f32.bin,tour,ga,nn,rw' \
         --json report/paper_policies.json | sed -n '/^pooled/,$p' | tee report/paper_policies.txt
