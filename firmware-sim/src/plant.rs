@@ -127,8 +127,14 @@ impl Link {
         f64::from(self.rng.next_u32()) / 4_294_967_296.0
     }
 
-    /// The bytes the far end receives for `frames`.
-    fn carry(&mut self, frames: &Frames, out: &mut Vec<u8>) {
+    /// The bytes the far end receives for `frames`: `frames`' own bytes on a fault-free
+    /// link with nothing held back (no copy), else the link's delivery, built in `out`.
+    fn carry<'a>(&mut self, frames: &'a Frames, out: &'a mut Vec<u8>) -> &'a [u8] {
+        if self.rate <= 0.0 && !self.holding {
+            self.stats.frames += frames.ends.len() as u64;
+            self.stats.bytes += frames.bytes.len() as u64;
+            return &frames.bytes;
+        }
         out.clear();
         for f in frames.iter() {
             self.stats.frames += 1;
@@ -172,6 +178,7 @@ impl Link {
                 self.holding = false;
             }
         }
+        out
     }
 }
 
@@ -248,8 +255,10 @@ pub struct RemoteFleet {
     seed: u64,
     tau_ms: u32,
     counters: PlantCounters,
-    /// The frames of the exchange under way (telemetry, then the answer).
+    /// The telemetry frames of the exchange under way.
     frames: Frames,
+    /// The frames of the controller's answer.
+    answer_frames: Frames,
     /// What the link delivers.
     bytes: Vec<u8>,
     /// The answer's frames, decoded.
@@ -299,6 +308,7 @@ impl RemoteFleet {
             tau_ms,
             counters: PlantCounters::default(),
             frames: Frames::default(),
+            answer_frames: Frames::default(),
             bytes: Vec::new(),
             answer: Vec::new(),
             buf: [0; FRAME_BUF_LEN],
@@ -335,15 +345,15 @@ impl RemoteFleet {
         let (Some(down), Some(fc)) = (self.down.get_mut(u), self.controllers.get_mut(u)) else {
             return;
         };
-        down.carry(&self.frames, &mut self.bytes);
-        let answer = &mut self.frames;
+        let delivered = down.carry(&self.frames, &mut self.bytes);
+        let answer = &mut self.answer_frames;
         answer.clear();
         match fc {
             Endpoint::Local(fc) => {
-                fc.on_bytes(&self.bytes, &mut |b: &[u8]| answer.push(b));
+                fc.on_bytes(delivered, &mut |b: &[u8]| answer.push(b));
             }
             Endpoint::External(x) => {
-                let bytes = x.exchange(&self.bytes, turn.then_some(t));
+                let bytes = x.exchange(delivered, turn.then_some(t));
                 if !bytes.is_empty() {
                     answer.push(&bytes);
                 }
@@ -352,9 +362,9 @@ impl RemoteFleet {
         let (Some(up), Some(dec)) = (self.up.get_mut(u), self.decoders.get_mut(u)) else {
             return;
         };
-        up.carry(&self.frames, &mut self.bytes);
+        let delivered = up.carry(&self.answer_frames, &mut self.bytes);
         self.answer.extend(
-            dec.decode_only::<ANSWER_MESSAGES>(&self.bytes)
+            dec.decode_only::<ANSWER_MESSAGES>(delivered)
                 .filter_map(Result::ok),
         );
     }

@@ -121,6 +121,18 @@ fn split_missions_equal_in_process_ones() {
         );
         assert_eq!(b.views.malformed + b.decoders.bad_frames, 0, "{name}");
         assert_eq!(b.link_down.dropped + b.link_up.dropped, 0);
+        // A fault-free link delivers the frames as they are: every one is counted, and every
+        // one reaches the view; each turn is answered by a set-point at least.
+        assert_eq!(
+            b.link_down.frames,
+            u64::from(b.views.applied + b.views.ignored),
+            "{name}: frames carried to the controllers"
+        );
+        assert!(b.link_down.bytes > 0 && b.link_up.bytes > 0, "{name}");
+        assert!(
+            b.link_up.frames >= u64::from(b.plant.turns),
+            "{name}: answers carried back"
+        );
     }
 }
 

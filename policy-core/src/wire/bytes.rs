@@ -17,13 +17,17 @@ impl<'a> Reader<'a> {
 
     /// The next `N` bytes (a `uint8_t[N]` field in one copy).
     pub(crate) fn array<const N: usize>(&mut self) -> [u8; N] {
-        let mut out = [0u8; N];
-        if let Some(src) = self.buf.get(self.pos..) {
-            for (d, s) in out.iter_mut().zip(src) {
-                *d = *s;
-            }
-        }
+        let rest = self.buf.get(self.pos..).unwrap_or(&[]);
         self.pos = self.pos.saturating_add(N);
+        // The whole field present: one copy of a known length (the zero-extending copy
+        // below has a run-time length, a call to `memcpy` per field).
+        if let Some(whole) = rest.first_chunk::<N>() {
+            return *whole;
+        }
+        let mut out = [0u8; N];
+        for (d, s) in out.iter_mut().zip(rest) {
+            *d = *s;
+        }
         out
     }
 
@@ -73,7 +77,17 @@ impl<'a> Writer<'a> {
 
     /// Writes `src` as is (a `uint8_t[N]` field in one copy).
     pub(crate) fn bytes(&mut self, src: &[u8]) {
-        if let Some(dst) = self.buf.get_mut(self.pos..) {
+        // Room for all of `src`: a copy of exactly its length (known where the call is
+        // inlined, so no call to `memcpy`); else the bytes that fit.
+        let whole = self
+            .pos
+            .checked_add(src.len())
+            .and_then(|end| self.buf.get_mut(self.pos..end));
+        let dst = match whole {
+            Some(dst) => Some(dst),
+            None => self.buf.get_mut(self.pos..),
+        };
+        if let Some(dst) = dst {
             for (d, s) in dst.iter_mut().zip(src) {
                 *d = *s;
             }
