@@ -405,6 +405,34 @@ pub(crate) mod tests {
         }
     }
 
+    /// A payload encoded into a frame buffer covers every byte of it: a buffer holding an
+    /// earlier frame's bytes gets what a cleared one does (the default of each message, all
+    /// zeros, and the samples), and one too short gets nothing.
+    #[test]
+    fn test_encode_into_writes_every_payload_byte() {
+        let defaults = [
+            Message::Heartbeat(Heartbeat::default()),
+            Message::CommandLong(CommandLong::default()),
+            Message::SetPositionTargetLocalNed(SetPositionTargetLocalNed::default()),
+            Message::BatteryStatus(BatteryStatus::default()),
+            Message::GlobalPositionInt(GlobalPositionInt::default()),
+            Message::HomePosition(HomePosition::default()),
+            Message::LocalPositionNed(LocalPositionNed::default()),
+            Message::Tunnel(Tunnel::default()),
+        ];
+        for m in defaults.into_iter().chain(samples()) {
+            let p = m.encode_full();
+            let mut dirty = [0xA5u8; MAX_PAYLOAD_LEN];
+            assert_eq!(m.encode_into(&mut dirty), Some(p.len));
+            assert_eq!(&dirty[..p.len], &p.bytes[..p.len], "{m:?}");
+            let mut short = [0xA5u8; 4];
+            if p.len > short.len() {
+                assert_eq!(m.encode_into(&mut short), None);
+                assert_eq!(short, [0xA5; 4], "nothing written");
+            }
+        }
+    }
+
     #[test]
     fn test_heartbeat_layout() {
         let hb = Heartbeat::quadrotor(0x59, consts::MAV_STATE_ACTIVE, 0x1234_5678);
