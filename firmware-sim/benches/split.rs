@@ -4,7 +4,9 @@
 //! `cargo bench -p firmware-sim --bench split` (a bench binary, not a timed test). Each
 //! configuration flies the same missions (test episodes 0..N of seed 1, random starts) and
 //! hands the frames to a sink that keeps only their byte count, as a frame file would cost.
-//! Prints the median wall time per mission and the split / in-process ratio.
+//! Prints the median wall time per mission and the split / in-process ratio, then per turn
+//! (one UAV's decision) the in-process time and what the split adds to it (the 2x target
+//! leaves the in-process time for it).
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -48,6 +50,9 @@ fn main() {
             continue;
         }
         let (mut here, mut there) = (Vec::new(), Vec::new());
+        // Per turn (one UAV's decision): what the wire adds to it, against what 2x allows.
+        let mut added_per_turn = Vec::new();
+        let mut here_per_turn = Vec::new();
         for episode in 0..missions {
             let spec = MissionSpec {
                 policy: BaselineKind::Tour,
@@ -74,6 +79,11 @@ fn main() {
             )
             .expect("split mission");
             there.push(t.elapsed().as_secs_f64());
+            let turns = f64::from(b.plant.turns.max(1));
+            if let (Some(&h), Some(&s)) = (here.last(), there.last()) {
+                here_per_turn.push(h / turns);
+                added_per_turn.push((s - h) / turns);
+            }
             assert_eq!(
                 a.metrics, b.summary.metrics,
                 "the split mission is the same mission"
@@ -86,6 +96,13 @@ fn main() {
             h * 1e3,
             s * 1e3,
             s / h
+        );
+        println!(
+            "  {:<9} per turn: in process {:.2} us, the split adds {:.2} us (at most 2x leaves {:.2})",
+            "",
+            median(here_per_turn.clone()) * 1e6,
+            median(added_per_turn) * 1e6,
+            median(here_per_turn) * 1e6,
         );
     }
 }
