@@ -67,7 +67,7 @@ fn main() {
             let a =
                 mission::simulate_with(dep, &spec, blob, &opts, &mut |b: &[u8]| bytes += b.len())
                     .expect("mission");
-            here.push(t.elapsed().as_secs_f64());
+            let h = t.elapsed().as_secs_f64();
             let t = Instant::now();
             let b = plant::simulate_split(
                 dep,
@@ -78,12 +78,12 @@ fn main() {
                 &mut |b: &[u8]| bytes += b.len(),
             )
             .expect("split mission");
-            there.push(t.elapsed().as_secs_f64());
+            let s = t.elapsed().as_secs_f64();
             let turns = f64::from(b.plant.turns.max(1));
-            if let (Some(&h), Some(&s)) = (here.last(), there.last()) {
-                here_per_turn.push(h / turns);
-                added_per_turn.push((s - h) / turns);
-            }
+            here.push(h);
+            there.push(s);
+            here_per_turn.push(h / turns);
+            added_per_turn.push((s - h) / turns);
             assert_eq!(
                 a.metrics, b.summary.metrics,
                 "the split mission is the same mission"
@@ -97,12 +97,12 @@ fn main() {
             s * 1e3,
             s / h
         );
+        // At most 2x leaves the wire the in-process time of a turn.
         println!(
-            "  {:<9} per turn: in process {:.2} us, the split adds {:.2} us (at most 2x leaves {:.2})",
+            "  {:<9} per turn: in process {:.2} us, the split adds {:.2} us",
             "",
-            median(here_per_turn.clone()) * 1e6,
-            median(added_per_turn) * 1e6,
             median(here_per_turn) * 1e6,
+            median(added_per_turn) * 1e6,
         );
     }
 }
