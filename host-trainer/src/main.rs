@@ -44,8 +44,9 @@ enum Command {
     /// int8 export, recharge missions of the int8 policy, figures
     /// (trajectories, metrics vs lambda, achievable region, learning curves), results.md and
     /// results.json, every figure with its 95 % interval over randomised test episodes of
-    /// several deployments. Default run (6 lambda x 3 deployments, 21 trainings): 25 to about
-    /// 80 minutes on 2 cores, by the machine (docs/RESULTS.md, Timings).
+    /// several deployments. Default run (6 lambda x 3 deployments, 21 trainings): about 40
+    /// minutes to 2 hours on 2 cores, by the machine; it prints its own estimate first
+    /// (docs/RESULTS.md, Timings).
     Reproduce(ReproduceArgs),
     /// Pack a finished reproduction's policies into a pretrained folder: per deployment and
     /// lambda the integer blob and the trained weights (an f32 blob) exported with the
@@ -344,7 +345,8 @@ struct ReproduceArgs {
     /// Report folder.
     #[arg(long, default_value = "report")]
     out: PathBuf,
-    /// A first look in about 3 minutes: 4 lambda values, short training, fewer episodes.
+    /// A first look in a few minutes: 3 lambda values on 2 deployments, short training, fewer
+    /// episodes.
     #[arg(long, conflicts_with = "full")]
     quick: bool,
     /// Also the U in {1,2,3} and K in {50,100} variants of Fig. 4 (prints its expected time).

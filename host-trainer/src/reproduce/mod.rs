@@ -5,14 +5,15 @@
 //! evaluated at every `lambda` on randomised test episodes; one DQN trained per deployment and
 //! `lambda` ([`crate::experiment`]'s runner, the one `sweep` uses, two runs at a time on two
 //! cores); each DQN evaluated on the same test episodes as the baselines; every point pooled
-//! over the deployments with 95 % intervals and paired verdicts; the `lambda = 25` policy of
-//! deployment 0 quantised to an integer model blob ([`crate::export::export`], 16x8 by
-//! default); recharge missions of that blob exactly as `firmware-sim run --model` flies them,
-//! beside the f32 blob and
-//! the baselines; then the figures (trajectories, metrics vs `lambda` and the achievable
+//! over the deployments with 95 % intervals and paired verdicts; per deployment a flight
+//! policy trained on recharge missions at `lambda = 25`, quantised to an integer model blob
+//! ([`crate::export::export`], 16x8 by default); recharge missions of those blobs exactly as
+//! `firmware-sim run --model` flies them, beside the paper-trained policy and the baselines,
+//! pooled over the deployments; then the figures (trajectories, metrics vs `lambda` and the achievable
 //! region with error bars, learning curves), `results.md` and `results.json`.
 //!
-//! Fidelities: the default (6 `lambda` x 3 deployments, 300 000 training slots each),
+//! Fidelities: the default (6 `lambda` x 3 deployments, 300 000 training slots each, and per
+//! deployment a flight policy trained on recharge missions for 1 200 000 slots),
 //! `--quick` (3 `lambda` x 2 deployments, 60 000 slots, fewer episodes: the same outputs at
 //! lower fidelity) and `--full` (the default plus the U ∈ {1, 2, 3} and K ∈ {50, 100}
 //! scenario variants of Fig. 4).
@@ -71,9 +72,9 @@ pub const NOMINAL_SLOTS_PER_S: f64 = 1_000.0;
 pub enum Fidelity {
     /// The smallest run that still produces every output (tests).
     Test,
-    /// `--quick`: a first look in about 3 minutes.
+    /// `--quick`: a first look in a few minutes (3 `lambda` x 2 deployments).
     Quick,
-    /// The default: every `lambda` of the paper at a training budget that fits 20 minutes.
+    /// The default: every `lambda` of the paper, 300 000 slots per paper-mode run.
     Default,
     /// `--full`: the default plus the U and K variants of Fig. 4.
     Full,
