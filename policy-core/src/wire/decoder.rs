@@ -231,13 +231,23 @@ impl<const SET: u32> Iterator for Decode<'_, '_, SET> {
             if self.input.is_empty() {
                 return None;
             }
-            // Nothing buffered and a whole, valid frame at the start of the input: parsed
-            // where it lies, without the copy into the buffer. Anything else (a partial frame,
-            // a bad one) takes the buffered path, which resynchronises and reports errors.
+            // Nothing buffered and a frame starting the input: judged where it lies, without
+            // the copy into the buffer. A whole, valid frame is returned; one the buffered path
+            // would refuse with the bytes at hand (a bad header, a bad checksum) is reported
+            // here, once, and scanning goes on at the byte after its start marker, as it would
+            // there (so its checksum is not computed twice). Garbage before a start marker and
+            // a frame that goes on past the input take the buffered path.
             if self.decoder.len == 0 {
-                if let Ok((repr, n)) = parse_frame_only::<SET>(self.input) {
-                    self.input = self.input.get(n..).unwrap_or(&[]);
-                    return Some(Ok(repr));
+                match parse_frame_only::<SET>(self.input) {
+                    Ok((repr, n)) => {
+                        self.input = self.input.get(n..).unwrap_or(&[]);
+                        return Some(Ok(repr));
+                    }
+                    Err(WireError::BadMagic | WireError::Truncated) => {}
+                    Err(e) => {
+                        self.input = self.input.get(1..).unwrap_or(&[]);
+                        return Some(Err(e));
+                    }
                 }
             }
             // The header's bytes, then (once it is judged) the frame's remaining ones cannot
