@@ -57,7 +57,7 @@ struct RunArgs {
     #[arg(long)]
     udp_any: bool,
     /// Weight of the power term in the reward (and Tour's trade-off).
-    #[arg(long, default_value_t = 25.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 25.0)]
     lambda: f32,
     /// Base seed of the test stream: the mission is its episode --episode, as that episode of
     /// `host-trainer eval --seed SEED --mission-slots T` (the same start and random stream).
@@ -90,7 +90,7 @@ struct RunArgs {
     /// Pace the frames (UDP, files) at this many times real time: slot t goes out
     /// t tau / SPEED seconds after the start (1 = real time, tau = 4 s in the paper preset).
     /// Default: as fast as the simulation runs.
-    #[arg(long, value_name = "SPEED")]
+    #[arg(long, allow_negative_numbers = true, value_name = "SPEED")]
     realtime: Option<f64>,
     /// Battery reserve in percent of a full battery: the shield plans with the battery above
     /// it, so under the model's costs UAVs land with at least this much (flying home they may
@@ -99,7 +99,12 @@ struct RunArgs {
     reserve: Option<u8>,
     /// Make each slot's true energy cost differ from the model's by a uniform relative error
     /// in [-X, X] (0.1: within ±10 %), while the shield and the policy plan with the model.
-    #[arg(long, value_name = "X", default_value_t = 0.0)]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "X",
+        default_value_t = 0.0
+    )]
     energy_noise: f32,
     /// Fly the mission split: this process is the plant (the world, the autopilots, the base
     /// station) and each UAV's flight controller sits behind an in-memory MAVLink link,
@@ -110,7 +115,13 @@ struct RunArgs {
     /// With --split: the fraction of frames on every link (both ways) that is lost,
     /// duplicated, delayed past the next frame or has a bit flipped (one fault per frame,
     /// the kind drawn uniformly).
-    #[arg(long, value_name = "P", default_value_t = 0.0, requires = "split")]
+    #[arg(
+        long,
+        allow_negative_numbers = true,
+        value_name = "P",
+        default_value_t = 0.0,
+        requires = "split"
+    )]
     link_faults: f64,
     /// With --split: seed of the link faults.
     #[arg(long, value_name = "SEED", default_value_t = 1, requires = "split")]
@@ -260,6 +271,16 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         bail!("--energy-noise must be within [0, 1], got {energy_noise}");
     }
     let ground_station = origin.as_deref().map(parse_origin).transpose()?;
+    {
+        let mut inputs = vec![("--scenario", scenario.as_path())];
+        inputs.extend(model.as_deref().map(|m| ("--model", m)));
+        let outputs: Vec<(&str, &std::path::Path)> =
+            [("--out", &out), ("--json", &json), ("--tlog", &tlog)]
+                .into_iter()
+                .filter_map(|(f, p)| p.as_deref().map(|p| (f, p)))
+                .collect();
+        host_common::fsio::check_outputs(&inputs, &outputs)?;
+    }
     if let Some(speed) = realtime {
         if !(speed.is_finite() && speed > 0.0) {
             bail!("--realtime must be a number above 0, got {speed}");
@@ -471,6 +492,27 @@ fn cmd_replay(a: ReplayArgs) -> Result<bool> {
         jsonl,
         starts,
     } = a;
+    {
+        let mut inputs = vec![("frame file", frames.as_path())];
+        inputs.extend(scenario.as_deref().map(|p| ("--scenario", p)));
+        inputs.extend(summary.as_deref().map(|p| ("--summary", p)));
+        let outputs: Vec<(&str, &std::path::Path)> = [("--plot", &plot_path), ("--jsonl", &jsonl)]
+            .into_iter()
+            .filter_map(|(f, p)| p.as_deref().map(|p| (f, p)))
+            .collect();
+        host_common::fsio::check_outputs(&inputs, &outputs)?;
+    }
+    if let Some(p) = &plot_path {
+        if scenario.is_none() {
+            bail!("--plot needs --scenario (the grid, devices and clusters)");
+        }
+        if !p.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) {
+            bail!(
+                "--plot {}: the plot is a PNG file, name it *.png",
+                p.display()
+            );
+        }
+    }
     let summary_doc = match &summary {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -516,6 +558,16 @@ fn cmd_replay(a: ReplayArgs) -> Result<bool> {
                     "the summary is of scenario {h}, not {:08x}",
                     f.scenario_hash
                 ));
+            }
+        }
+        if let Some(h) = doc["scenario_hash"].as_str() {
+            // The frames name their scenario too (each HEARTBEAT's custom_mode).
+            for (id, t) in &r.uavs {
+                for f in t.scenario_hashes.iter().filter(|f| format!("{f:08x}") != h) {
+                    problems.push(format!(
+                        "system {id}: the frames were flown in scenario {f:08x}, the summary is of {h}"
+                    ));
+                }
             }
         }
         problems.extend(replay::check_summary(&r, doc));

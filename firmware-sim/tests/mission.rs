@@ -452,6 +452,103 @@ fn cli_run_and_replay() {
         .unwrap();
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--udp-any"));
+
+    // No output overwrites an input or another output; refused before the mission is flown.
+    let kept = [
+        (scenario.clone(), std::fs::read(&scenario).unwrap()),
+        (frames.clone(), std::fs::read(&frames).unwrap()),
+    ];
+    let new = dir.join("new.bin");
+    for (args, needle) in [
+        (
+            vec![
+                "run".into(),
+                "--scenario".into(),
+                scenario.clone(),
+                "--out".into(),
+                scenario.clone(),
+            ],
+            "--out",
+        ),
+        (
+            vec![
+                "run".into(),
+                "--scenario".into(),
+                scenario.clone(),
+                "--out".into(),
+                new.clone(),
+                "--tlog".into(),
+                new.clone(),
+            ],
+            "name the same file",
+        ),
+        (
+            vec![
+                "replay".into(),
+                frames.clone(),
+                "--jsonl".into(),
+                frames.clone(),
+            ],
+            "--jsonl",
+        ),
+        (
+            vec![
+                "replay".into(),
+                frames.clone(),
+                "--plot".into(),
+                dir.join("p.png"),
+            ],
+            "needs --scenario",
+        ),
+    ] {
+        let out = Command::new(exe).args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.starts_with("error: ") && err.contains(needle),
+            "{args:?}: {err}"
+        );
+    }
+    for (path, bytes) in &kept {
+        assert_eq!(&std::fs::read(path).unwrap(), bytes, "{}", path.display());
+    }
+    assert!(!new.exists());
+
+    // A summary of the same length but another scenario is named by the frames' heartbeats.
+    let other_scenario = dir.join("other_scenario.json");
+    small_scenario()
+        .save(&other_scenario)
+        .expect("save scenario");
+    let other = dir.join("other_scenario_summary.json");
+    let status = Command::new(exe)
+        .args(["run", "--scenario"])
+        .arg(&other_scenario)
+        .args([
+            "--mission-slots",
+            "300",
+            "--seed",
+            "1",
+            "--starts",
+            "depots",
+            "--json",
+        ])
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert!(status.status.success());
+    let out = Command::new(exe)
+        .arg("replay")
+        .arg(&frames)
+        .arg("--summary")
+        .arg(&other)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("the frames were flown in scenario"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -31,15 +31,24 @@ pub fn parse<C: clap::Parser>() -> Result<C, ExitCode> {
     })
 }
 
-/// The first line of clap's message, as `error: ... (see --help)`.
+/// Clap's message in one line, as `error: ... (see --help)`: its first line, then what it
+/// lists below it before the usage (the missing arguments, a tip), joined.
 fn one_line(text: &str) -> String {
-    let first = text
+    let mut lines = text
         .lines()
         .map(str::trim)
-        .find(|l| !l.is_empty())
-        .unwrap_or("bad command line");
+        .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+        .filter(|l| !l.is_empty());
+    let first = lines.next().unwrap_or("bad command line");
     let first = first.strip_prefix("error: ").unwrap_or(first);
-    format!("error: {first} (see --help)")
+    let rest: Vec<&str> = lines.collect();
+    if rest.is_empty() {
+        format!("error: {first} (see --help)")
+    } else if first.ends_with(':') {
+        format!("error: {first} {} (see --help)", rest.join(", "))
+    } else {
+        format!("error: {first}; {} (see --help)", rest.join("; "))
+    }
 }
 
 #[cfg(test)]
@@ -52,6 +61,16 @@ mod tests {
         assert_eq!(
             one_line(text),
             "error: unexpected argument '--bogus' found (see --help)"
+        );
+        let text = "error: the following required arguments were not provided:\n  --scenario <SCENARIO>\n  --out <OUT>\n\nUsage: x run --scenario <SCENARIO>\n\nFor more information, try '--help'.\n";
+        assert_eq!(
+            one_line(text),
+            "error: the following required arguments were not provided: --scenario <SCENARIO>, --out <OUT> (see --help)"
+        );
+        let text = "error: unexpected argument '-1' found\n\n  tip: to pass '-1' as a value, use '-- -1'\n\nUsage: x eval [OPTIONS]\n";
+        assert_eq!(
+            one_line(text),
+            "error: unexpected argument '-1' found; tip: to pass '-1' as a value, use '-- -1' (see --help)"
         );
     }
 }

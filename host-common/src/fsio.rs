@@ -82,6 +82,100 @@ pub fn remove_stale_temporaries(dir: &Path, prefix: &str) {
     }
 }
 
+/// Checks a command's output files before it does any work, so that a bad path never costs
+/// a finished computation and an output never destroys data:
+///
+/// - no output may be one of the `inputs` (the same file, by any path: a `--json` naming the
+///   scenario, an export over its own checkpoint);
+/// - no two outputs may be the same file (one would silently replace the other);
+/// - each output must be writable: not a directory, and a file can be created in its folder
+///   (or in the nearest existing folder above it, which the write will create).
+///
+/// Each entry is `(flag, path)`, the flag naming it in the error. Outputs that exist and are
+/// not regular files (`/dev/null`, a FIFO) are exempt from the first two rules.
+pub fn check_outputs(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Result<()> {
+    let special = |p: &Path| fs::metadata(p).is_ok_and(|m| !m.is_file() && !m.is_dir());
+    let inputs: Vec<(&str, PathBuf)> = inputs
+        .iter()
+        .filter_map(|&(f, p)| identity(p).map(|id| (f, id)))
+        .collect();
+    let mut seen: Vec<(&str, PathBuf)> = Vec::new();
+    for &(flag, path) in outputs {
+        if fs::metadata(path).is_ok_and(|m| m.is_dir()) {
+            bail!("{flag} {}: is a directory, not a file", path.display());
+        }
+        if special(path) {
+            continue;
+        }
+        let Some(id) = identity(path) else {
+            continue;
+        };
+        if let Some((what, _)) = inputs.iter().find(|(_, i)| *i == id) {
+            bail!(
+                "{flag} {} would overwrite the {what} input: name another file",
+                path.display()
+            );
+        }
+        if let Some((other, _)) = seen.iter().find(|(_, o)| *o == id) {
+            bail!(
+                "{flag} and {other} name the same file {}: name another one",
+                path.display()
+            );
+        }
+        probe_writable(flag, path)?;
+        seen.push((flag, id));
+    }
+    Ok(())
+}
+
+/// The file `p` names, independent of how it is written: its canonical path, or (for a file
+/// that does not exist yet) its folder's canonical path and its name.
+fn identity(p: &Path) -> Option<PathBuf> {
+    if let Ok(c) = fs::canonicalize(p) {
+        return Some(c);
+    }
+    let name = p.file_name()?;
+    let dir = p
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    match fs::canonicalize(dir) {
+        Ok(d) => Some(d.join(name)),
+        Err(_) => std::path::absolute(p).ok(),
+    }
+}
+
+/// Creates and removes a hidden file in the folder `path` will be written to (or, where that
+/// does not exist yet, the nearest existing folder above it).
+fn probe_writable(flag: &str, path: &Path) -> Result<()> {
+    let target = resolve(path)?;
+    let mut dir = target
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+        .to_path_buf();
+    while !dir.exists() {
+        match dir.parent() {
+            Some(up) if !up.as_os_str().is_empty() => dir = up.to_path_buf(),
+            _ => {
+                dir = PathBuf::from(".");
+                break;
+            }
+        }
+    }
+    if !dir.is_dir() {
+        bail!(
+            "{flag} {}: {} is not a folder",
+            path.display(),
+            dir.display()
+        );
+    }
+    let probe = Temp(dir.join(format!(".write-probe.tmp{}", std::process::id())));
+    File::create(&probe.0)
+        .with_context(|| format!("{flag} {}: cannot write there", path.display()))?;
+    Ok(())
+}
+
 /// The largest model blob the host tools read: about twice the largest the format holds (8 f32
 /// layers of 512 x 512).
 pub const MAX_BLOB_BYTES: u64 = 16 << 20;
@@ -174,6 +268,57 @@ mod tests {
         assert_eq!(read_capped(&p, 10, "x").unwrap(), b"0123456789");
         assert!(read_capped(&p, 9, "x").is_err());
         fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn outputs_never_overwrite_inputs_or_each_other() {
+        let d = dir("outputs");
+        let input = d.join("scenario.json");
+        fs::write(&input, b"{}").unwrap();
+        let ins = [("--scenario", input.as_path())];
+        // The same file by another path is still the input.
+        let other_way = d.join("sub/../scenario.json");
+        fs::create_dir_all(d.join("sub")).unwrap();
+        for out in [input.clone(), other_way] {
+            let err = format!(
+                "{:#}",
+                check_outputs(&ins, &[("--json", &out)]).unwrap_err()
+            );
+            assert!(
+                err.contains("--json") && err.contains("--scenario"),
+                "{err}"
+            );
+        }
+        assert_eq!(fs::read(&input).unwrap(), b"{}");
+        // Two outputs on one file, existing or not.
+        let a = d.join("a.json");
+        let err = format!(
+            "{:#}",
+            check_outputs(&ins, &[("--json", &a), ("--episodes-csv", &a)]).unwrap_err()
+        );
+        assert!(err.contains("--episodes-csv and --json"), "{err}");
+        // Distinct new files, also under a folder still to be created, are fine and leave
+        // nothing behind.
+        let deep = d.join("new/deeper/b.csv");
+        check_outputs(&ins, &[("--json", &a), ("--episodes-csv", &deep)]).unwrap();
+        assert!(!d.join("new").exists());
+        assert!(leftovers(&d).is_empty());
+        // A folder is not a file.
+        let err = format!("{:#}", check_outputs(&ins, &[("--out", &d)]).unwrap_err());
+        assert!(err.contains("directory"), "{err}");
+        fs::remove_dir_all(&d).ok();
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn unwritable_outputs_are_refused_and_devices_may_repeat() {
+        let null = Path::new("/dev/null");
+        check_outputs(&[("--in", null)], &[("--json", null), ("--out", null)]).unwrap();
+        let err = format!(
+            "{:#}",
+            check_outputs(&[], &[("--json", Path::new("/proc/x"))]).unwrap_err()
+        );
+        assert!(err.contains("--json /proc/x"), "{err}");
     }
 
     #[test]

@@ -132,7 +132,7 @@ struct ExportArgs {
     calib_episodes: u32,
     /// Probability of a random legal action in a calibration rollout (paper episodes of a
     /// greedy policy repeat one trajectory; 0 calibrates on exactly that).
-    #[arg(long, default_value_t = host_trainer::export::DEFAULT_CALIB_EPSILON)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = host_trainer::export::DEFAULT_CALIB_EPSILON)]
     calib_epsilon: f64,
     /// Where the calibration rollouts start: random (the evaluation's start distribution, so
     /// the int8 ranges cover the states the policy is judged on) or depots.
@@ -159,7 +159,7 @@ struct ExportArgs {
     #[arg(long, default_value_t = 200)]
     eval_episodes: u32,
     /// Reward weight used in the check's rollouts.
-    #[arg(long, default_value_t = 25.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 25.0)]
     lambda: f32,
     /// Base seed of the rollouts.
     #[arg(long, default_value_t = 1)]
@@ -231,7 +231,7 @@ struct EvalArgs {
     #[arg(long, default_value_t = 200)]
     episodes: u32,
     /// Weight of the power term in the reward (and Tour's trade-off).
-    #[arg(long, default_value_t = 25.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 25.0)]
     lambda: f32,
     /// Run recharge missions of this many slots instead of paper episodes.
     #[arg(long)]
@@ -254,7 +254,7 @@ struct TrainArgs {
     #[arg(long)]
     scenario: PathBuf,
     /// Weight of the power term in the reward.
-    #[arg(long, default_value_t = 25.0)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 25.0)]
     lambda: f32,
     /// Run folder.
     #[arg(long)]
@@ -398,7 +398,7 @@ struct PackArgs {
 #[derive(clap::Args, Debug)]
 struct BudgetArgs {
     /// Wall-clock minutes of training (all sessions of the run).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     budget_minutes: Option<f64>,
     /// Training episodes.
     #[arg(long)]
@@ -557,10 +557,32 @@ fn cmd_export(a: ExportArgs) -> Result<()> {
         "rust" => true,
         other => anyhow::bail!("--format must be `bin` or `rust`, got `{other}`"),
     };
+    if !checkpoint.exists() {
+        anyhow::bail!(
+            "cannot read checkpoint {}: no such file or folder",
+            checkpoint.display()
+        );
+    }
     let scenario = match scenario {
         Some(s) => s,
         None => run_scenario_file(&checkpoint)?,
     };
+    {
+        let f32_out = out.with_extension("f32.bin");
+        let rs_out = out.with_extension("rs");
+        let reads = read_files(&checkpoint);
+        let mut inputs: Vec<(&str, &std::path::Path)> = reads
+            .iter()
+            .map(|p| ("--checkpoint", p.as_path()))
+            .collect();
+        inputs.push(("--scenario", &scenario));
+        let mut outputs = vec![("--out", out.as_path()), ("--out's .f32.bin", &f32_out)];
+        if rust {
+            outputs.push(("--out's .rs", &rs_out));
+        }
+        outputs.extend(json.as_deref().map(|p| ("--json", p)));
+        fsio::check_outputs(&inputs, &outputs)?;
+    }
     let file = ScenarioFile::load(&scenario)?;
     let settings = host_trainer::export::ExportSettings {
         calib_episodes,
@@ -651,6 +673,26 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         anyhow::bail!("--mission-slots must be at least 1");
     }
     let specs = eval::parse_policies(&policy)?;
+    {
+        let mut reads: Vec<(&str, PathBuf)> =
+            scenario.iter().map(|p| ("--scenario", p.clone())).collect();
+        for spec in &specs {
+            if let eval::PolicySpec::Dqn(p) | eval::PolicySpec::Blob(p) = spec {
+                for d in 0..scenario.len() {
+                    let p = PathBuf::from(p.to_string_lossy().replace("{d}", &d.to_string()));
+                    reads.extend(read_files(&p).into_iter().map(|f| ("--policy", f)));
+                }
+            }
+        }
+        let inputs: Vec<(&str, &std::path::Path)> =
+            reads.iter().map(|(f, p)| (*f, p.as_path())).collect();
+        let outputs: Vec<(&str, &std::path::Path)> =
+            [("--json", &json), ("--episodes-csv", &episodes_csv)]
+                .into_iter()
+                .filter_map(|(f, p)| p.as_deref().map(|p| (f, p)))
+                .collect();
+        fsio::check_outputs(&inputs, &outputs)?;
+    }
     let files = scenario
         .iter()
         .map(|p| ScenarioFile::load(p))
@@ -956,6 +998,19 @@ fn cmd_reproduce(a: ReproduceArgs) -> Result<()> {
         println!("  {}", out.join(f).display());
     }
     Ok(())
+}
+
+/// The files a command reads through `p`: `p` itself, or for a run folder its checkpoints and
+/// `config.json` (which no output may overwrite).
+fn read_files(p: &std::path::Path) -> Vec<PathBuf> {
+    if p.is_dir() {
+        ["best.ckpt", "latest.ckpt", "config.json"]
+            .iter()
+            .map(|f| p.join(f))
+            .collect()
+    } else {
+        vec![p.to_path_buf()]
+    }
 }
 
 /// The scenario file a run folder (or a checkpoint inside one) was trained on, from its

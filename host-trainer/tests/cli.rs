@@ -358,6 +358,111 @@ fn bad_input_is_a_clear_error_not_a_panic() {
     assert!(out.status.success() && String::from_utf8_lossy(&out.stdout).contains("Usage"));
 }
 
+/// No output overwrites an input or another output, and a bad output path is refused before
+/// any work: the inputs stay byte for byte as they were.
+#[test]
+fn outputs_never_overwrite_inputs() {
+    let d = tmp("overwrite");
+    let s = scenario(&d, &[]);
+    let before = std::fs::read(&s).unwrap();
+    // The f32 blob of deployment 0 (the scenario of seed 1), as `export` reads a checkpoint.
+    let pretrained = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../pretrained");
+    let ckpt = d.join("d0_l25.f32.bin");
+    std::fs::copy(pretrained.join("d0_l25.f32.bin"), &ckpt).unwrap();
+    let ckpt_before = std::fs::read(&ckpt).unwrap();
+    let sp = s.display().to_string();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "eval",
+                "--quiet",
+                "--episodes",
+                "2",
+                "--scenario",
+                &sp,
+                "--json",
+                &sp,
+            ]
+            .into_iter()
+            .map(String::from)
+            .collect(),
+            "--json",
+        ),
+        (
+            vec![
+                "eval".into(),
+                "--quiet".into(),
+                "--scenario".into(),
+                sp.clone(),
+                "--json".into(),
+                d.join("a.json").display().to_string(),
+                "--episodes-csv".into(),
+                d.join("./a.json").display().to_string(),
+            ],
+            "name the same file",
+        ),
+        (
+            vec![
+                "eval".into(),
+                "--quiet".into(),
+                "--scenario".into(),
+                sp.clone(),
+                "--policy".into(),
+                format!("blob:{}", d.join("d{d}_l25.f32.bin").display()),
+                "--json".into(),
+                ckpt.display().to_string(),
+            ],
+            "--policy",
+        ),
+        (
+            // The integer blob's `.f32.bin` sibling is the checkpoint read.
+            vec![
+                "export".into(),
+                "--checkpoint".into(),
+                ckpt.display().to_string(),
+                "--scenario".into(),
+                sp.clone(),
+                "--out".into(),
+                d.join("d0_l25.bin").display().to_string(),
+            ],
+            "--checkpoint",
+        ),
+        (
+            vec![
+                "eval".into(),
+                "--quiet".into(),
+                "--scenario".into(),
+                sp.clone(),
+                "--json".into(),
+                "/proc/no-such-dir/out.json".into(),
+            ],
+            "cannot write there",
+        ),
+    ];
+    for (args, needle) in cases {
+        let out = bin().args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.starts_with("error: ") && err.contains(needle),
+            "{args:?}: {err}"
+        );
+        // Refused before the evaluation: no table was printed.
+        assert!(out.stdout.is_empty(), "{args:?}");
+    }
+    assert_eq!(std::fs::read(&s).unwrap(), before);
+    assert_eq!(std::fs::read(&ckpt).unwrap(), ckpt_before);
+    assert!(!d.join("a.json").exists() && !d.join("d0_l25.bin").exists());
+    // A missing required flag is named in the one-line error.
+    let out = bin().arg("eval").output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        err.contains("--scenario") && err.lines().count() == 1,
+        "{err}"
+    );
+}
+
 /// The sanity relations the baselines must show on the paper preset (seed 1, lambda = 25): the
 /// orderings the baselines are designed for (no tuned factors; the figures themselves are
 /// bounded below by `no_policy_beats_the_least_weighted_age_in_any_slot`).
