@@ -443,13 +443,15 @@ struct NetArgs {
     /// JSON object of DQN settings that replace the defaults (field names of config.json's `dqn`).
     #[arg(long)]
     dqn_config: Option<PathBuf>,
-    /// Slots between held-out greedy evaluations and checkpoints.
-    #[arg(long, default_value_t = 20_000)]
-    eval_every: u64,
+    /// Slots between held-out greedy evaluations and checkpoints [default: 20000; with
+    /// --resume, the run's own].
+    #[arg(long)]
+    eval_every: Option<u64>,
     /// Validation episodes per held-out evaluation (the same episodes every time, from the
-    /// validation seed stream; best.ckpt is the checkpoint that scored best on them).
-    #[arg(long, default_value_t = 50)]
-    heldout_episodes: u32,
+    /// validation seed stream; best.ckpt is the checkpoint that scored best on them)
+    /// [default: 50; with --resume, the run's own].
+    #[arg(long)]
+    heldout_episodes: Option<u32>,
     /// Leave the replay buffer out of latest.ckpt (smaller files; --resume then refills it).
     #[arg(long)]
     no_replay_checkpoint: bool,
@@ -474,6 +476,13 @@ impl NetArgs {
             .map(ComputeDevice::parse)
             .transpose()
             .map_err(anyhow::Error::msg)?;
+        // A resumed run keeps evaluating as it did: best.ckpt compares scores of one set of
+        // validation episodes.
+        let stored = if resume {
+            training::stored_eval_settings(&out)
+        } else {
+            None
+        };
         Ok(TrainOptions {
             device,
             scenario,
@@ -495,8 +504,8 @@ impl NetArgs {
             resume,
             mission_slots,
             starts: policy_core::Starts::Random,
-            eval_every: self.eval_every,
-            eval_episodes: self.heldout_episodes,
+            eval_every: self.eval_every.or(stored.map(|s| s.0)).unwrap_or(20_000),
+            eval_episodes: self.heldout_episodes.or(stored.map(|s| s.1)).unwrap_or(50),
             checkpoint_replay: !self.no_replay_checkpoint,
             quiet,
             command_line: std::env::args().collect(),

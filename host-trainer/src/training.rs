@@ -334,6 +334,14 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
     } else {
         Some(build_config(o)?)
     };
+    // Nothing to resume: said before the folder (and its lock file) is created.
+    if o.resume && !o.out.join("latest.ckpt").is_file() {
+        bail!(
+            "--resume: {} does not exist (nothing to resume in {})",
+            o.out.join("latest.ckpt").display(),
+            o.out.display()
+        );
+    }
     // Held until the run returns: a second process on the same folder stops here.
     let _lock = lock_run_folder(&o.out)?;
     let hash = hash_hex(dep.scenario_hash());
@@ -354,6 +362,18 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
         .with_truncation(cfg.bootstrap_at_end)
         .with_guide((cfg.guide_fraction > 0.0).then_some(o.lambda))
         .with_starts(o.starts);
+    {
+        // Refused before config.json is rewritten: a failed resume leaves the run as it was.
+        let c = trainer.counters();
+        if budget.reached(c.episode, c.global_slot, meta.elapsed_s) {
+            bail!(
+                "the run's budget ({}) is already spent at episode {} / slot {}; pass a larger budget to continue",
+                budget.describe(),
+                c.episode,
+                c.global_slot
+            );
+        }
+    }
     std::fs::create_dir_all(&o.out)
         .with_context(|| format!("cannot create run folder {}", o.out.display()))?;
     let eval_seed = cfg.seed;
@@ -420,15 +440,6 @@ pub fn run(o: &TrainOptions) -> Result<RunOutcome> {
         error: None,
     };
     let mut trainer = trainer;
-    if budget.reached(c.episode, c.global_slot, cb.meta.elapsed_s) {
-        cb.bar.finish_and_clear();
-        bail!(
-            "the run's budget ({}) is already spent at episode {} / slot {}; pass a larger budget to continue",
-            budget.describe(),
-            c.episode,
-            c.global_slot
-        );
-    }
     trainer
         .run(&mut env, Budget::default(), &mut cb)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -529,7 +540,7 @@ fn check_options(o: &TrainOptions) -> Result<()> {
         bail!("--mission-slots must be at least 1");
     }
     if o.eval_every == 0 || o.eval_episodes == 0 {
-        bail!("--eval-every and --eval-episodes must be at least 1");
+        bail!("--eval-every and --heldout-episodes must be at least 1");
     }
     Ok(())
 }
@@ -591,6 +602,15 @@ fn resumed_state(
             bail!("--resume continues the run's own configuration, and --seed / --hidden / --engine / --device / --dqn-config ask for another one; drop them (or start a new run)");
         }
     }
+    if let Some(c) = &stored {
+        if (c.eval_every, c.eval_episodes) != (o.eval_every, o.eval_episodes) {
+            bail!(
+                "--resume continues the run's held-out evaluation (every {} slots, {} episodes), which chose its best.ckpt; drop --eval-every / --heldout-episodes (or start a new run)",
+                c.eval_every,
+                c.eval_episodes
+            );
+        }
+    }
     let budget = if o.budget.is_empty() {
         stored
             .map(|c| c.budget)
@@ -599,6 +619,14 @@ fn resumed_state(
         o.budget
     };
     Ok((trainer, meta, budget))
+}
+
+/// The held-out evaluation of the run in `dir` (slots between evaluations, episodes), from
+/// its `config.json`; `None` without a readable one.
+pub fn stored_eval_settings(dir: &std::path::Path) -> Option<(u64, u32)> {
+    let text = std::fs::read_to_string(dir.join("config.json")).ok()?;
+    let c: RunConfig = serde_json::from_str(&text).ok()?;
+    Some((c.eval_every, c.eval_episodes))
 }
 
 /// A fresh trainer of `cfg`, metadata and budget; refused when the folder already holds a

@@ -188,6 +188,62 @@ fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenar
     let last: Vec<&str> = rows.last().unwrap().split(',').collect();
     assert!(last[1].parse::<u64>().unwrap() >= 500);
 
+    // A resume keeps the run's held-out evaluation (what chose best.ckpt): without the flags
+    // it takes the run's own, another one is refused; a resume whose budget is spent fails
+    // without touching config.json.
+    let config = std::fs::read(run.join("config.json")).unwrap();
+    let e = fails(
+        bin()
+            .args([
+                "train",
+                "--lambda",
+                "25",
+                "--resume",
+                "--slots",
+                "400",
+                "--scenario",
+            ])
+            .arg(&scen)
+            .arg("--out")
+            .arg(&run)
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("already spent"), "{e}");
+    assert_eq!(std::fs::read(run.join("config.json")).unwrap(), config);
+    let e = fails(
+        bin()
+            .args(["train", "--lambda", "25", "--resume", "--slots", "600"])
+            .args(["--heldout-episodes", "5", "--scenario"])
+            .arg(&scen)
+            .arg("--out")
+            .arg(&run)
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("held-out evaluation"), "{e}");
+    ok(bin()
+        .args([
+            "train",
+            "--lambda",
+            "25",
+            "--resume",
+            "--slots",
+            "600",
+            "--scenario",
+        ])
+        .arg(&scen)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap());
+    let cfg: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run.join("config.json")).unwrap()).unwrap();
+    assert_eq!(
+        (cfg["eval_every"].as_u64(), cfg["eval_episodes"].as_u64()),
+        (Some(100), Some(2))
+    );
+
     // A new run cannot overwrite it; resume refuses other settings or another scenario.
     let e = fails(train(&scen, &run, &settings, &["--slots", "100"]));
     assert!(e.contains("--resume"), "{e}");
