@@ -122,8 +122,17 @@ pub fn parse_policies(s: &str) -> Result<Vec<PolicySpec>> {
             "nn" => PolicySpec::Nn,
             "tour" => PolicySpec::Tour,
             p if p == "rollout" || p.starts_with("rollout:") => parse_rollout(p)?,
-            p if p.starts_with("dqn:") => PolicySpec::Dqn(PathBuf::from(&p[4..])),
-            p if p.starts_with("blob:") => PolicySpec::Blob(PathBuf::from(&p[5..])),
+            p if p.starts_with("dqn:") || p.starts_with("blob:") => {
+                let (kind, path) = p.split_once(':').unwrap_or((p, ""));
+                if path.trim().is_empty() {
+                    bail!("`{p}` names no file: write {kind}:PATH");
+                }
+                if kind == "dqn" {
+                    PolicySpec::Dqn(PathBuf::from(path))
+                } else {
+                    PolicySpec::Blob(PathBuf::from(path))
+                }
+            }
             other => {
                 bail!("unknown policy `{other}` (expected rw, ga, nn, tour, rollout[:H[:BASE]], dqn:RUN or blob:FILE)")
             }

@@ -212,8 +212,9 @@ struct EvalArgs {
     #[arg(long, required = true)]
     scenario: Vec<PathBuf>,
     /// Comma-separated policies: rw, ga, nn, tour, rollout[:H[:BASE]] (the planning reference,
-    /// H slots of look-ahead over BASE = tour, ga or nn; default 30 and tour), dqn:RUN_DIR,
-    /// blob:FILE. With several --scenario, a trained policy names one file per deployment
+    /// H slots of look-ahead over BASE = tour, ga or nn; default 30 and tour),
+    /// dqn:RUN_DIR (its best.ckpt), dqn:CHECKPOINT or dqn:F32_BLOB (the float network), and
+    /// blob:FILE (an integer or f32 blob as the flight controller runs it). With several --scenario, a trained policy names one file per deployment
     /// with {d}, the position of its --scenario from 0 (e.g. blob:pretrained/d{d}_l25_m200.bin;
     /// with one --scenario, {d} is 0).
     #[arg(long, default_value = "rw,ga,nn,tour")]
@@ -440,7 +441,8 @@ struct NetArgs {
     /// GPU backends are cargo features (`--features cuda` / `--features wgpu`).
     #[arg(long)]
     device: Option<String>,
-    /// JSON object of DQN settings that replace the defaults (field names of config.json's `dqn`).
+    /// File holding a JSON object of DQN settings that replace the defaults (field names of
+    /// config.json's `dqn`, e.g. `{"gamma": 0.9}`).
     #[arg(long)]
     dqn_config: Option<PathBuf>,
     /// Slots between held-out greedy evaluations and checkpoints [default: 20000; with

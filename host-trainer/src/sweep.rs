@@ -83,6 +83,19 @@ pub fn parse_list<T: std::str::FromStr>(s: &str, what: &str) -> Result<Vec<T>> {
     if v.is_empty() {
         bail!("empty {what} list");
     }
+    // Each value names one run folder: a repeated one (`5,5`, or `5,5.0`) would collide
+    // with its own run half-way through the sweep.
+    let values: Vec<(&str, f64)> = s
+        .split(',')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+        .map(|p| (p, p.parse::<f64>().unwrap_or(f64::NAN)))
+        .collect();
+    for (i, (a, x)) in values.iter().enumerate() {
+        if let Some((b, _)) = values.iter().skip(i + 1).find(|(_, y)| y == x) {
+            bail!("{what} lists `{a}` and `{b}`, the same value twice: give each value once");
+        }
+    }
     Ok(v)
 }
 
@@ -396,6 +409,22 @@ pub const NOMINAL_SLOTS_PER_S: f64 = 1_000.0;
 mod tests {
     use super::*;
     use crate::scenario::{configure, generate, Overrides};
+
+    #[test]
+    fn a_list_gives_each_value_once() {
+        assert_eq!(
+            parse_list::<f32>("0, 5,25", "--lambdas").unwrap(),
+            [0.0, 5.0, 25.0]
+        );
+        for (list, twice) in [("5,5", "`5` and `5`"), ("0,5,5.0", "`5` and `5.0`")] {
+            let e = parse_list::<f32>(list, "--lambdas")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(twice) && e.contains("--lambdas"), "{e}");
+        }
+        assert!(parse_list::<u8>("1,2,1", "--uavs").is_err());
+        assert!(parse_list::<u8>("1,x", "--uavs").is_err());
+    }
 
     #[test]
     fn another_deployment_is_the_scenario_of_its_seed() {

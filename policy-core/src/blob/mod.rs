@@ -31,6 +31,10 @@
 //! [`BlobError::UnsupportedVersion`], whose message says which (re-export the checkpoint
 //! with this build's `host-trainer export`).
 //!
+//! Every later version keeps the trailing CRC-32 of the bytes before it, so that a reader can
+//! tell a newer blob from a damaged one: a blob of a newer version whose CRC does not verify
+//! is refused as [`BlobError::ChecksumMismatch`].
+//!
 //! [`Blob::parse`] checks, in order: magic, version, length, CRC, postcard decoding, layer
 //! count, trailing bytes, each layer's capacity, byte lengths and quantisation parameters,
 //! that the layers chain, and that the fingerprint's observation and action sizes match the
@@ -259,6 +263,26 @@ pub struct Blob<'a> {
     byte_len: usize,
 }
 
+/// The bytes before the trailing CRC-32, once it verifies.
+fn split_checked(bytes: &[u8]) -> Result<&[u8], BlobError> {
+    let body_len = bytes
+        .len()
+        .checked_sub(CRC_LEN)
+        .filter(|&n| n >= PREFIX_LEN)
+        .ok_or(BlobError::Truncated)?;
+    let (body, crc) = bytes
+        .split_at_checked(body_len)
+        .ok_or(BlobError::Truncated)?;
+    let stored = match crc {
+        [a, b, c, d] => u32::from_le_bytes([*a, *b, *c, *d]),
+        _ => return Err(BlobError::Truncated),
+    };
+    if crc32(body) != stored {
+        return Err(BlobError::ChecksumMismatch);
+    }
+    Ok(body)
+}
+
 impl<'a> Blob<'a> {
     /// Parses and validates `bytes` (see the module docs for the checks). Never panics.
     pub fn parse(bytes: &'a [u8]) -> Result<Blob<'a>, BlobError> {
@@ -271,24 +295,16 @@ impl<'a> Blob<'a> {
             Some([a, b]) => u16::from_le_bytes([*a, *b]),
             _ => return Err(BlobError::Truncated),
         };
+        let checked = split_checked(bytes);
         if version != VERSION {
+            // Every later version keeps the trailing CRC-32 (a rule of the format): a "newer"
+            // blob that does not verify is a damaged one (a flipped version byte), not news.
+            if version > VERSION && matches!(checked, Err(BlobError::ChecksumMismatch)) {
+                return Err(BlobError::ChecksumMismatch);
+            }
             return Err(BlobError::UnsupportedVersion(version));
         }
-        let body_len = bytes
-            .len()
-            .checked_sub(CRC_LEN)
-            .filter(|&n| n >= PREFIX_LEN)
-            .ok_or(BlobError::Truncated)?;
-        let (body, crc) = bytes
-            .split_at_checked(body_len)
-            .ok_or(BlobError::Truncated)?;
-        let stored = match crc {
-            [a, b, c, d] => u32::from_le_bytes([*a, *b, *c, *d]),
-            _ => return Err(BlobError::Truncated),
-        };
-        if crc32(body) != stored {
-            return Err(BlobError::ChecksumMismatch);
-        }
+        let body = checked?;
         let payload = body.get(PREFIX_LEN..).ok_or(BlobError::Truncated)?;
         let (header, mut rest): (Header<'a>, &'a [u8]) =
             postcard::take_from_bytes(payload).map_err(from_postcard)?;

@@ -240,9 +240,20 @@ fn test_header_errors() {
     assert_eq!(Blob::parse(b"UAV"), Err(BlobError::Truncated));
     assert_eq!(Blob::parse(b"UAVX\x03\x00"), Err(BlobError::BadMagic));
     assert_eq!(Blob::parse(b"UAVQ\x03"), Err(BlobError::Truncated));
+    // A newer version is named when its CRC verifies; when it does not (a flipped version
+    // byte), the blob is damaged, not newer.
+    let mut newer = good.clone();
+    newer[4] = 4;
+    let n = newer.len() - 4;
+    let crc = crc32(&newer[..n]).to_le_bytes();
+    newer[n..].copy_from_slice(&crc);
+    assert_eq!(Blob::parse(&newer), Err(BlobError::UnsupportedVersion(4)));
+    let mut flipped = good.clone();
+    flipped[5] ^= 0xFF;
+    assert_eq!(Blob::parse(&flipped), Err(BlobError::ChecksumMismatch));
     assert_eq!(
         Blob::parse(b"UAVQ\x04\x00rest"),
-        Err(BlobError::UnsupportedVersion(4))
+        Err(BlobError::ChecksumMismatch)
     );
     // Versions 1 (zero-point-0 activations) and 2 (no 16x8 kind) are refused, not misread.
     for old in [1u8, 2] {
