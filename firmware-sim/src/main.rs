@@ -319,13 +319,13 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_micros() as u64),
     };
-    let mut sink = HostSink {
-        file: out.as_deref().map(FrameFile::create).transpose()?,
-        udp: udp.map(|a| UdpLink::open(a, udp_any)).transpose()?,
-        tlog: tlog.as_deref().map(FrameFile::create).transpose()?,
-        clock: (tlog.is_some() || realtime.is_some())
+    let mut sink = HostSink::new(
+        out.as_deref().map(FrameFile::create).transpose()?,
+        udp.map(|a| UdpLink::open(a, udp_any)).transpose()?,
+        tlog.as_deref().map(FrameFile::create).transpose()?,
+        (tlog.is_some() || realtime.is_some())
             .then(|| mission::SlotClock::new(tau_us, start_us, realtime)),
-    };
+    );
     let label = match &model {
         Some(p) => format!("model {}", p.display()),
         None => kind.to_string(),
@@ -427,7 +427,13 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         println!("wrote {}", path.display());
         extra.insert(
             "tlog".into(),
-            json!({"file": path.display().to_string(), "start_unix_us": start_us, "tau_us": tau_us}),
+            json!({
+                "file": path.display().to_string(),
+                "start_unix_us": start_us,
+                "tau_us": tau_us,
+                "repeated_heartbeats": sink.repeated_heartbeats,
+                "heartbeat_every_us": mission::HEARTBEAT_EVERY_US,
+            }),
         );
     }
     if let Some(g) = &ground_station {

@@ -216,7 +216,9 @@ impl FrameFile {
                 .with_context(|| format!("cannot create {}", dir.display()))?;
         }
         remove_stale_temporaries(path);
-        let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+        // The whole name in the temporary's (`.frames.bin.tmpPID`): `--out m.bin --tlog
+        // m.tlog` must not share one.
+        let tmp = temporary_of(path);
         let f = File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
         if let Ok(mut t) = PENDING.lock() {
             t.push(tmp.clone());
@@ -301,13 +303,22 @@ pub fn remove_pending() {
 /// Removes `STEM.tmpPID` files beside `path` left by a `run` that was killed (its process
 /// `PID` no longer exists), so a killed run costs no disk space once the next one starts.
 fn remove_stale_temporaries(path: &Path) {
-    if let Some(stem) = path.file_stem().and_then(|s| s.to_str()) {
+    if let Some(name) = path.file_name().and_then(|s| s.to_str()) {
         let dir = path
             .parent()
             .filter(|d| !d.as_os_str().is_empty())
             .unwrap_or(Path::new("."));
-        host_common::fsio::remove_stale_temporaries(dir, &format!("{stem}.tmp"));
+        host_common::fsio::remove_stale_temporaries(dir, &format!(".{name}.tmp"));
     }
+}
+
+/// The temporary a frame file is written to before it is renamed into place:
+/// `DIR/.NAME.tmpPID`.
+pub fn temporary_of(path: &Path) -> PathBuf {
+    let mut name = std::ffi::OsString::from(".");
+    name.push(path.file_name().unwrap_or_default());
+    name.push(format!(".tmp{}", std::process::id()));
+    path.with_file_name(name)
 }
 
 /// Sends each frame as one UDP datagram. A missing listener never stops the mission: send
@@ -387,29 +398,77 @@ impl SlotClock {
         }
     }
 
+    /// Whether `repr` starts a slot (UAV 0's `HEARTBEAT`).
+    fn starts_slot(repr: &FrameRepr) -> bool {
+        matches!(repr.msg, Message::Heartbeat(_)) && repr.sysid == fc::sysid(0)
+    }
+
     /// Sees one frame; returns its mission time (Unix microseconds).
     fn tick(&mut self, repr: &FrameRepr) -> u64 {
-        if matches!(repr.msg, Message::Heartbeat(_)) && repr.sysid == fc::sysid(0) {
+        if Self::starts_slot(repr) {
             let slot = self.slot.map_or(0, |s| s + 1);
             self.slot = Some(slot);
-            if let Some(speed) = self.speed {
-                let start = *self.wall_start.get_or_insert_with(std::time::Instant::now);
-                // A due time too far to represent (an absurdly slow --realtime) waits not at all
-                // rather than panicking.
-                let due = std::time::Duration::try_from_secs_f64(
-                    slot as f64 * self.tau_us as f64 / 1e6 / speed,
-                );
-                if let Some(wait) = due.ok().and_then(|d| d.checked_sub(start.elapsed())) {
-                    std::thread::sleep(wait);
-                }
-            }
+            self.wait_until(slot.saturating_mul(self.tau_us));
         }
         self.start_us
             .saturating_add(self.slot.unwrap_or(0).saturating_mul(self.tau_us))
     }
+
+    /// When pacing, sleeps until mission time `mission_us` (from slot 0) is due in wall time.
+    fn wait_until(&mut self, mission_us: u64) {
+        if let Some(speed) = self.speed {
+            let start = *self.wall_start.get_or_insert_with(std::time::Instant::now);
+            // A due time too far to represent (an absurdly slow --realtime) waits not at all
+            // rather than panicking.
+            let due = std::time::Duration::try_from_secs_f64(mission_us as f64 / 1e6 / speed);
+            if let Some(wait) = due.ok().and_then(|d| d.checked_sub(start.elapsed())) {
+                std::thread::sleep(wait);
+            }
+        }
+    }
+}
+
+/// Interval of the repeated `HEARTBEAT`s on a live stream, microseconds of mission time:
+/// MAVLink's 1 Hz (a slot of the paper preset lasts 4 s, longer than QGroundControl's 3.5 s
+/// and MAVProxy's link timeouts).
+pub const HEARTBEAT_EVERY_US: u64 = 1_000_000;
+
+/// The live outputs' own framing (the `.tlog` and UDP): every UAV's last `HEARTBEAT` again
+/// each [`HEARTBEAT_EVERY_US`] of mission time within a slot, and every frame numbered per
+/// sender so that the repeats leave no gap or duplicate in a receiver's sequence. The frame
+/// file keeps the flight controller's own frames and numbers.
+#[derive(Default)]
+struct LiveFraming {
+    /// Next sequence number per (system, component).
+    seq: std::collections::BTreeMap<(u8, u8), u8>,
+    /// Each system's last `HEARTBEAT`.
+    heartbeat: std::collections::BTreeMap<u8, FrameRepr>,
+    buf: Vec<u8>,
+}
+
+impl LiveFraming {
+    /// `repr` with the sender's next live sequence number, encoded into `self.buf`.
+    fn encode(&mut self, repr: &FrameRepr) -> &[u8] {
+        let next = self.seq.entry((repr.sysid, repr.compid)).or_insert(0);
+        let mut r = *repr;
+        r.seq = *next;
+        *next = next.wrapping_add(1);
+        self.buf
+            .resize(r.buffer_len().max(policy_core::wire::MAX_FRAME_LEN), 0);
+        match r.emit(&mut self.buf) {
+            Ok(n) => self.buf.get(..n).unwrap_or(&[]),
+            Err(_) => &[],
+        }
+    }
 }
 
 /// The host sink: the frame file, the telemetry log and the UDP link, each optional.
+///
+/// With a clock (a `.tlog`, or `--realtime`), the live outputs (the `.tlog` and UDP) repeat
+/// every UAV's last `HEARTBEAT` each second of mission time within a slot, as an autopilot's
+/// 1 Hz heartbeat, so that a ground station at real time never sees a slot's 4 s of silence
+/// as a lost link; they number every frame per sender themselves ([`LiveFraming`]). The frame
+/// file holds the flight controller's frames exactly.
 pub struct HostSink {
     /// Frame file.
     pub file: Option<FrameFile>,
@@ -419,19 +478,83 @@ pub struct HostSink {
     pub tlog: Option<FrameFile>,
     /// Mission time of the frames (timestamps of the `.tlog`, pacing of the UDP stream).
     pub clock: Option<SlotClock>,
+    live: LiveFraming,
+    /// `HEARTBEAT`s repeated on the live outputs.
+    pub repeated_heartbeats: u64,
+}
+
+impl HostSink {
+    /// A sink writing to the outputs given.
+    pub fn new(
+        file: Option<FrameFile>,
+        udp: Option<UdpLink>,
+        tlog: Option<FrameFile>,
+        clock: Option<SlotClock>,
+    ) -> Self {
+        HostSink {
+            file,
+            udp,
+            tlog,
+            clock,
+            live: LiveFraming::default(),
+            repeated_heartbeats: 0,
+        }
+    }
+
+    /// Sends `repr` (whose frame file bytes are `bytes`) on the live outputs at `time_us`.
+    fn send_live(&mut self, repr: &FrameRepr, bytes: &[u8], time_us: u64) {
+        if self.tlog.is_none() && self.udp.is_none() {
+            return;
+        }
+        let live = if self.clock.is_some() {
+            self.live.encode(repr)
+        } else {
+            bytes
+        };
+        if let Some(t) = self.tlog.as_mut() {
+            t.write_timestamped(time_us, live);
+        }
+        if let Some(u) = self.udp.as_mut() {
+            u.send(live);
+        }
+    }
+
+    /// The heartbeats repeated within slot `slot` (after its first second), each at its time.
+    fn repeat_heartbeats(&mut self, slot: u64) {
+        let Some(c) = self.clock.as_ref() else {
+            return;
+        };
+        let (tau_us, start_us) = (c.tau_us, c.start_us);
+        let beats: Vec<FrameRepr> = self.live.heartbeat.values().copied().collect();
+        let mut at = HEARTBEAT_EVERY_US;
+        while at < tau_us {
+            let mission_us = slot.saturating_mul(tau_us).saturating_add(at);
+            if let Some(c) = self.clock.as_mut() {
+                c.wait_until(mission_us);
+            }
+            for b in &beats {
+                self.send_live(b, &[], start_us.saturating_add(mission_us));
+                self.repeated_heartbeats += 1;
+            }
+            at += HEARTBEAT_EVERY_US;
+        }
+    }
 }
 
 impl FrameSink for HostSink {
     fn frame(&mut self, repr: &FrameRepr, bytes: &[u8]) {
+        if SlotClock::starts_slot(repr) {
+            if let Some(prev) = self.clock.as_ref().and_then(|c| c.slot) {
+                self.repeat_heartbeats(prev);
+            }
+        }
         let time_us = self.clock.as_mut().map_or(0, |c| c.tick(repr));
         if let Some(f) = self.file.as_mut() {
             f.write(bytes);
         }
-        if let Some(t) = self.tlog.as_mut() {
-            t.write_timestamped(time_us, bytes);
-        }
-        if let Some(u) = self.udp.as_mut() {
-            u.send(bytes);
+        self.send_live(repr, bytes, time_us);
+        if matches!(repr.msg, Message::Heartbeat(_)) {
+            self.live.heartbeat.insert(repr.sysid, *repr);
         }
     }
 }

@@ -119,7 +119,7 @@ proptest! {
     }
 }
 
-/// `run --out F` leaves no temporary when interrupted (Ctrl-C: exit 130, no F, no F.tmp*),
+/// `run --out F` leaves no temporary when interrupted (Ctrl-C: exit 130, no F, no .F.tmp*),
 /// and removes the temporaries of runs that were killed outright (their PID is gone).
 #[test]
 fn interrupted_and_killed_runs_leave_no_temporary() {
@@ -128,7 +128,7 @@ fn interrupted_and_killed_runs_leave_no_temporary() {
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("frames.bin");
     // A temporary of a dead process: above any pid_max, so never a live PID.
-    let stale = dir.join("frames.tmp4194305");
+    let stale = dir.join(".frames.bin.tmp4194305");
     std::fs::write(&stale, b"left by a killed run").unwrap();
     let scenario = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../host-trainer/tests/fixtures/paper-seed1.json");
@@ -140,7 +140,7 @@ fn interrupted_and_killed_runs_leave_no_temporary() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let tmp = dir.join(format!("frames.tmp{}", child.id()));
+    let tmp = dir.join(format!(".frames.bin.tmp{}", child.id()));
     let t = std::time::Instant::now();
     while !tmp.is_file() {
         assert!(

@@ -304,7 +304,50 @@ fn tlog_reads_in_mavlogdump_with_no_bad_frame() {
     let text = String::from_utf8_lossy(&out.stdout);
     let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
     assert!(!text.contains("BAD_DATA"), "mavlogdump found bad frames");
-    assert_eq!(lines.len() as u64, total, "one line per frame");
+    // Every frame of the mission, and each UAV's HEARTBEAT repeated each second of a slot
+    // (tau = 4 s: three more per slot gap) so that a ground station never times the link out.
+    let tau_us = summary["tlog"]["tau_us"].as_u64().unwrap();
+    let repeated = summary["tlog"]["repeated_heartbeats"].as_u64().unwrap();
+    let uavs_n = summary["config"]["uavs"].as_u64().unwrap();
+    let per_gap = tau_us.div_ceil(1_000_000) - 1;
+    assert_eq!(repeated, (slots as u64 - 1) * per_gap * uavs_n);
+    assert_eq!(lines.len() as u64, total + repeated, "one line per frame");
+    // As pymavlink reads it: no sender's sequence skips or repeats, and no UAV's heartbeats
+    // are more than a second of mission time apart.
+    let check = r#"
+import sys
+from pymavlink import mavutil
+m = mavutil.mavlink_connection(sys.argv[1])
+last, beats, gaps = {}, {}, 0
+while True:
+    msg = m.recv_match()
+    if msg is None:
+        break
+    k = (msg.get_srcSystem(), msg.get_srcComponent())
+    if k in last and (msg.get_seq() - last[k] - 1) % 256 != 0:
+        gaps += 1
+    last[k] = msg.get_seq()
+    if msg.get_type() == 'HEARTBEAT':
+        beats.setdefault(k, []).append(msg._timestamp)
+worst = max(b - a for v in beats.values() for a, b in zip(v, v[1:]))
+print(gaps, len(beats), round(worst, 6))
+"#;
+    let out = Command::new(&python)
+        .args(["-c", check])
+        .arg(&tlog)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let got = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    assert_eq!(
+        got,
+        format!("0 {uavs_n} 1.0"),
+        "sequence gaps, vehicles, longest heartbeat gap (s)"
+    );
     // Slot 0 at the requested time (2023-11-14 22:13:20 UTC), in mavlogdump's local time:
     // check the date part only through the count of GLOBAL_POSITION_INT and the time span.
     let kinds = |name: &str| {
@@ -319,7 +362,7 @@ fn tlog_reads_in_mavlogdump_with_no_bad_frame() {
         kinds("HOME_POSITION"),
         (slots as u32).div_ceil(GeoOrigin::HOME_EVERY) as usize * uavs
     );
-    assert_eq!(kinds("HEARTBEAT"), slots * uavs);
+    assert_eq!(kinds("HEARTBEAT") as u64, (slots * uavs) as u64 + repeated);
     assert!(
         text.contains("lat : 4737") || text.contains("'lat': 4737"),
         "positions near the origin"

@@ -561,12 +561,12 @@ fn udp_datagrams_are_frames() {
         .set_read_timeout(Some(std::time::Duration::from_millis(500)))
         .unwrap();
     let addr = listener.local_addr().unwrap();
-    let mut sink = mission::HostSink {
-        file: None,
-        udp: Some(mission::UdpLink::open(addr, false).expect("open")),
-        tlog: None,
-        clock: None,
-    };
+    let mut sink = mission::HostSink::new(
+        None,
+        Some(mission::UdpLink::open(addr, false).expect("open")),
+        None,
+        None,
+    );
     // A short mission, so that the socket buffer holds it all.
     let s = mission::simulate(&file.deployment, &spec(BaselineKind::Ga, 8, 1), &mut sink)
         .expect("mission");
