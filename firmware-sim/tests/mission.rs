@@ -514,6 +514,30 @@ fn cli_run_and_replay() {
     }
     assert!(!new.exists());
 
+    // Two outputs of one stem (`m.bin`, `m.tlog`) are written side by side, each whole.
+    let (m_bin, m_tlog, m_json) = (dir.join("m.bin"), dir.join("m.tlog"), dir.join("m.json"));
+    let out = Command::new(exe)
+        .args(["run", "--mission-slots", "20", "--scenario"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&m_bin)
+        .arg("--tlog")
+        .arg(&m_tlog)
+        .arg("--json")
+        .arg(&m_json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let doc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&m_json).unwrap()).unwrap();
+    let bytes = doc["frames"]["bytes"].as_u64().unwrap();
+    assert_eq!(std::fs::metadata(&m_bin).unwrap().len(), bytes);
+    assert!(std::fs::metadata(&m_tlog).unwrap().len() > bytes);
+
     // A summary of the same length but another scenario is named by the frames' heartbeats.
     let other_scenario = dir.join("other_scenario.json");
     small_scenario()
