@@ -343,7 +343,7 @@ struct UavLink {
     /// without a decision this slot).
     velocity_cm_s: [i16; 2],
     /// The depot the UAV calls home (its `HOME_POSITION`): the nearest depot at the mission
-    /// start, then the depot it last landed on.
+    /// start, the one it flies to while it returns, then the depot it landed on.
     home: [u8; 2],
 }
 
@@ -404,7 +404,8 @@ impl FlightController {
     }
 
     /// Also sends what a ground station needs to put the fleet on a map: each UAV's
-    /// `HOME_POSITION` (its depot) in slot 0 and every [`GeoOrigin::HOME_EVERY`] slots, and
+    /// `HOME_POSITION` (its depot) in slot 0, every [`GeoOrigin::HOME_EVERY`] slots and when
+    /// it changes, and
     /// its `GLOBAL_POSITION_INT` after every slot, relative to `origin`. (Feature
     /// `ground-station`, part of `host`: without it the two frames' code is not in the image.)
     #[cfg(feature = "ground-station")]
@@ -537,10 +538,20 @@ impl FlightController {
             if bit(ev.started_homing) {
                 self.send(u, CommandLong::return_to_launch(id).into(), sink);
             }
+            // Returning, home is the depot the shield flies it to (the nearest one, which the
+            // first move settles where two are as near): a ground station shows where the
+            // return ends. (Only a ground station reads it before the landing.)
+            if let Some(s) = world.uav(u).filter(|s| s.status == UavStatus::Homing) {
+                if self.geo().is_some() {
+                    let cfg = world.config();
+                    let depot = policy_core::grid::nearest_depot(cfg.grid_n, cfg.depots, s.cell);
+                    self.set_home(world, u, depot, sink);
+                }
+            }
             if bit(ev.landed) {
                 self.send(u, CommandLong::land(id).into(), sink);
-                if let (Some(link), Some(s)) = (self.links.get_mut(u), world.uav(u)) {
-                    link.home = s.cell;
+                if let Some(s) = world.uav(u) {
+                    self.set_home(world, u, s.cell, sink);
                 }
                 let left = world.uav(u).map_or(0, |s| s.battery);
                 self.summary.min_landing_battery = self.summary.min_landing_battery.min(left);
@@ -610,8 +621,30 @@ impl FlightController {
         }
     }
 
+    /// Makes `cell` UAV `u`'s home; a change is announced at once (`HOME_POSITION`, with a
+    /// ground station), not only at the next periodic one.
+    fn set_home<S: FrameSink + ?Sized>(
+        &mut self,
+        world: &World,
+        u: usize,
+        cell: [u8; 2],
+        sink: &mut S,
+    ) {
+        let Some(link) = self.links.get_mut(u) else {
+            return;
+        };
+        if link.home == cell {
+            return;
+        }
+        link.home = cell;
+        if let Some(geo) = self.geo() {
+            let home = self.home(world, u, &geo);
+            self.send(u, home.into(), sink);
+        }
+    }
+
     /// `HOME_POSITION` of UAV `u`: the depot it calls home (the nearest one at the mission
-    /// start, then the one it last landed on), on the ground.
+    /// start, the one it flies to once it returns, then the one it landed on), on the ground.
     fn home(&self, world: &World, u: usize, geo: &GeoOrigin) -> HomePosition {
         let cfg = world.config();
         let depot = self.links.get(u).map_or([0, 0], |l| l.home);

@@ -76,7 +76,8 @@ struct RunArgs {
     json: Option<PathBuf>,
     /// Put the grid on the Earth for a ground station: the BS at LAT,LON (WGS-84 degrees),
     /// optionally ,ALT metres above mean sea level (default 0). Adds each UAV's HOME_POSITION
-    /// (slot 0, then every 15 slots) and GLOBAL_POSITION_INT (every slot) to the frames.
+    /// (slot 0, every 15 slots, and at once when it changes: a return towards another depot,
+    /// a landing) and GLOBAL_POSITION_INT (every slot) to the frames.
     #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
     origin: Option<String>,
     /// Also write a telemetry log (.tlog: each frame after its 8-byte big-endian timestamp in

@@ -75,8 +75,9 @@ fn ground_station_frames_map_the_fleet_and_leave_the_mission_alone() {
                 }
                 FrameKind::HomePosition => {
                     assert_eq!(a.frames.get(k), 0);
+                    // The periodic ones, and one whenever a home changes (checked below).
                     let every = GeoOrigin::HOME_EVERY;
-                    assert_eq!(b.frames.get(k), slots.div_ceil(every) * uavs, "{policy}");
+                    assert!(b.frames.get(k) >= slots.div_ceil(every) * uavs, "{policy}");
                 }
                 _ => assert_eq!(a.frames.get(k), b.frames.get(k), "{policy}: {k:?}"),
             }
@@ -114,6 +115,12 @@ fn ground_station_frames_map_the_fleet_and_leave_the_mission_alone() {
         let mut moved = [false; 8];
         let mut landed_at: [Option<(f32, f32)>; 8] = [None; 8];
         let (mut checked, mut still, mut homes_after_landing) = (0, 0, 0);
+        // From each RTL to its landing: every home shown is where the UAV lands.
+        let mut shown_home: [Option<(f32, f32)>; 8] = [None; 8];
+        let mut returning = [false; 8];
+        let mut homes_while_returning: Vec<Vec<(f32, f32)>> = vec![Vec::new(); 8];
+        let mut returns_checked = 0;
+        let mut airborne = [false; 8];
         let half = (f32::from(dep.config.grid_n) - 1.0) * 0.5 * dep.config.cell_m;
         let speed_cm_s = (dep.config.physics.speed_mps * 100.0).round() as i16;
         for f in &geo.0 {
@@ -125,9 +132,31 @@ fn ground_station_frames_map_the_fleet_and_leave_the_mission_alone() {
                     last_setpoint[u] = Some((p.x, p.y));
                     moved[u] = true;
                 }
+                Message::CommandLong(c)
+                    if c.command == policy_core::wire::consts::MAV_CMD_NAV_RETURN_TO_LAUNCH =>
+                {
+                    returning[u] = true;
+                    homes_while_returning[u].clear();
+                }
                 Message::GlobalPositionInt(p) => {
                     let north = (p.lat - g.lat_e7) as f32 / g.lat_e7_per_m;
                     let east = (p.lon - g.lon_e7) as f32 / g.lon_e7_per_m;
+                    if p.relative_alt == 0 && airborne[u] && returning[u] {
+                        // Landed from a return: the home shown now is this depot, and once the
+                        // return showed it (the first move settles a tie between two depots),
+                        // it showed no other.
+                        let at = |(hx, hy): (f32, f32)| {
+                            (hx - north).abs() < 0.05 && (hy - east).abs() < 0.05
+                        };
+                        assert!(at(shown_home[u].expect("a home before the landing")));
+                        let shown = &homes_while_returning[u];
+                        if let Some(first) = shown.iter().position(|&h| at(h)) {
+                            assert!(shown[first..].iter().all(|&h| at(h)), "{shown:?}");
+                        }
+                        returning[u] = false;
+                        returns_checked += 1;
+                    }
+                    airborne[u] = p.relative_alt > 0;
                     assert!(north.abs() <= half + 0.02 && east.abs() <= half + 0.02);
                     assert_eq!(p.alt, g.alt_mm + p.relative_alt);
                     assert!(p.relative_alt == 0 || p.relative_alt == 100_000, "{p:?}");
@@ -150,6 +179,10 @@ fn ground_station_frames_map_the_fleet_and_leave_the_mission_alone() {
                     }
                 }
                 Message::HomePosition(h) => {
+                    shown_home[u] = Some((h.x, h.y));
+                    if returning[u] {
+                        homes_while_returning[u].push((h.x, h.y));
+                    }
                     assert_eq!(h.altitude, g.alt_mm);
                     assert_eq!(h.z, 0.0);
                     assert!(
@@ -158,8 +191,9 @@ fn ground_station_frames_map_the_fleet_and_leave_the_mission_alone() {
                     );
                     let north = (h.latitude - g.lat_e7) as f32 / g.lat_e7_per_m;
                     assert!((north - h.x).abs() < 0.02);
-                    if let Some((n, e)) = landed_at[u] {
-                        // Home is the depot it last landed on.
+                    if let (Some((n, e)), false) = (landed_at[u], returning[u]) {
+                        // Home is the depot it last landed on (once it returns, the one it
+                        // flies to: checked at the landing).
                         assert!((h.x - n).abs() < 0.05 && (h.y - e).abs() < 0.05, "{h:?}");
                         homes_after_landing += 1;
                     }
@@ -167,6 +201,10 @@ fn ground_station_frames_map_the_fleet_and_leave_the_mission_alone() {
                 _ => {}
             }
         }
+        assert!(
+            returns_checked > 10,
+            "{policy}: {returns_checked} returns checked"
+        );
         assert!(checked > 1000, "{policy}: {checked} moves checked");
         assert!(still > 10, "{policy}: {still} slots without a move checked");
         assert!(
@@ -358,9 +396,13 @@ print(gaps, len(beats), round(worst, 6))
     };
     let uavs = summary["config"]["uavs"].as_u64().unwrap() as usize;
     assert_eq!(kinds("GLOBAL_POSITION_INT"), slots * uavs);
+    // The periodic ones, and one whenever a home changes; the summary counts them all.
+    assert!(
+        kinds("HOME_POSITION") >= (slots as u32).div_ceil(GeoOrigin::HOME_EVERY) as usize * uavs
+    );
     assert_eq!(
-        kinds("HOME_POSITION"),
-        (slots as u32).div_ceil(GeoOrigin::HOME_EVERY) as usize * uavs
+        kinds("HOME_POSITION") as u64,
+        summary["frames"]["home_position"].as_u64().unwrap()
     );
     assert_eq!(kinds("HEARTBEAT") as u64, (slots * uavs) as u64 + repeated);
     assert!(
