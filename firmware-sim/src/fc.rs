@@ -717,7 +717,14 @@ impl FlightController {
         b.energy_consumed = (energy_j / 100.0 + 0.5) as i32;
         b.time_remaining = if k.battery_enabled && k.hover_quanta > 0 {
             let slots = u32::try_from(level / k.hover_quanta).unwrap_or(0);
-            i32::try_from(slots.saturating_mul(k.tau_ms) / 1000).unwrap_or(i32::MAX)
+            let s = i32::try_from(slots.saturating_mul(k.tau_ms) / 1000).unwrap_or(i32::MAX);
+            // 0 means "no estimate" in MAVLink: a battery with less than a hover slot left
+            // reports 1 s (an empty one 0, its charge state CRITICAL or EMPTY says the rest).
+            if level > 0 {
+                s.max(1)
+            } else {
+                s
+            }
         } else {
             0
         };

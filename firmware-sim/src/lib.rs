@@ -79,7 +79,8 @@
 //! `energy_consumed` = physical UAV energy (propulsion `P(v) tau`, plus relay `E_u` when
 //! scheduling; `policy_core::physics::slot_energy_j`) since the last take-off, in hJ, rounded;
 //! `time_remaining` = how long the battery lasts hovering (the dearest flight mode),
-//! `floor(e_u / ceil(e_F(0))) tau` in s (0, "not provided", with the battery disabled);
+//! `floor(e_u / ceil(e_F(0))) tau` in s, at least 1 s while `e_u > 0` (0 is MAVLink's "not
+//! provided": with the battery disabled, and for an empty battery);
 //! `charge_state` CHARGING on the depot, CRITICAL while flying home, LOW while the margin
 //! `beta` is below twice the recharge threshold, else OK. Voltages, currents, temperature,
 //! `current_consumed` and `mode` keep their "unknown" values: the model has no electrics.

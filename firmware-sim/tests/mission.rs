@@ -668,3 +668,43 @@ fn cli_random_start_replays_from_its_summary() {
     assert_eq!(forced.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&forced.stdout).contains("jump from"));
 }
+
+/// `BATTERY_STATUS.time_remaining` is 0 only for "no estimate": a battery with less than a
+/// hover slot left reports at least 1 s. Without a reserve, UAVs land with a few quanta left.
+#[test]
+fn time_remaining_is_never_zero_with_charge_left() {
+    let file = paper_scenario();
+    let opts = mission::FlightOptions {
+        reserve_percent: Some(0),
+        ..Default::default()
+    };
+    let mut rec = Recorder::default();
+    mission::simulate_with(
+        &file.deployment,
+        &spec(BaselineKind::Tour, 2000, 1),
+        None,
+        &opts,
+        &mut rec,
+    )
+    .expect("mission");
+    let batteries: Vec<_> = rec
+        .frames
+        .iter()
+        .filter_map(|(f, _)| match f.msg {
+            policy_core::wire::Message::BatteryStatus(b) => Some(b),
+            _ => None,
+        })
+        .collect();
+    assert!(!batteries.is_empty());
+    for b in &batteries {
+        // battery_remaining is floor(100 e / e_max): 1 % or more is at least 2 quanta.
+        if b.battery_remaining > 0 {
+            assert!(b.time_remaining >= 1, "{b:?}");
+        }
+    }
+    // The case is flown: a report below one hover slot (4 s) of charge.
+    assert!(
+        batteries.iter().any(|b| (1..4).contains(&b.time_remaining)),
+        "no low battery flown"
+    );
+}
