@@ -249,8 +249,9 @@ pub struct RemoteFleet {
     down: Vec<Link>,
     up: Vec<Link>,
     decoders: Vec<Decoder>,
-    /// The plant's senders by system id: the UAVs' autopilots and the base station.
-    seqs: Vec<Sequencer>,
+    /// The plant's senders by link, then system id (the UAVs' autopilots and the base
+    /// station): each link numbers its own frames, so that a receiver sees no gap.
+    seqs: Vec<Vec<Sequencer>>,
     opts: SplitOptions,
     seed: u64,
     tau_ms: u32,
@@ -299,8 +300,20 @@ impl RemoteFleet {
             down: (0..n).map(|u| Link::new(&opts.link, 2 * u)).collect(),
             up: (0..n).map(|u| Link::new(&opts.link, 2 * u + 1)).collect(),
             decoders: (0..n).map(|_| Decoder::new()).collect(),
-            seqs: (0..=255u8)
-                .map(|id| Sequencer::new(id, consts::MAV_COMP_ID_AUTOPILOT1))
+            seqs: (0..n)
+                .map(|_| {
+                    (0..=255u8)
+                        .map(|id| {
+                            let comp = if id == policy_core::fleet::payload::BASE_STATION_SYSID {
+                                // The base station is no autopilot: its computer sends.
+                                consts::MAV_COMP_ID_ONBOARD_COMPUTER
+                            } else {
+                                consts::MAV_COMP_ID_AUTOPILOT1
+                            };
+                            Sequencer::new(id, comp)
+                        })
+                        .collect()
+                })
                 .collect(),
             controllers,
             opts: opts.clone(),
@@ -330,7 +343,10 @@ impl RemoteFleet {
             .filter(|&(v, from)| t >= from && v < world.n_uavs())
             .map(|(v, _)| sysid(v));
         self.frames.clear();
-        let (seqs, buf, frames) = (&mut self.seqs, &mut self.buf, &mut self.frames);
+        let Some(seqs) = self.seqs.get_mut(u) else {
+            return;
+        };
+        let (buf, frames) = (&mut self.buf, &mut self.frames);
         telemetry_for(world, u, self.seed, turn, self.tau_ms, |id, msg| {
             let bs = id == policy_core::fleet::payload::BASE_STATION_SYSID;
             if (bs && silent) || (Some(id) == stopped && matches!(msg, Message::Tunnel(_))) {

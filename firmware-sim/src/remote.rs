@@ -10,7 +10,10 @@
 //! | a grant (first) | `COMMAND_LONG` `MAV_CMD_USER_1` | `param1` cluster, `param2` the slot |
 //! | every decision (last: it ends the answer) | `SET_POSITION_TARGET_LOCAL_NED` | the cell after the move (the own cell for hovering), as [`SetPositionTargetLocalNed::cell_move`]; `time_boot_ms` = slot × tau (the plant takes only the answer of the slot it asked) |
 //!
-//! The plant ([`crate::plant`]) applies the command only after checking it.
+//! The controller is its UAV's companion computer: MAVLink system `u + 1`, component
+//! `MAV_COMP_ID_ONBOARD_COMPUTER` (191), its commands addressed to the UAV's autopilot
+//! (component 1), which the plant plays. The plant ([`crate::plant`]) applies the command
+//! only after checking it.
 #![deny(
     clippy::std_instead_of_core,
     clippy::alloc_instead_of_core,
@@ -76,7 +79,11 @@ impl<P: Policy> UavController<P> {
             view,
             policy,
             decoder: Decoder::new(),
-            seq: Sequencer::new(sysid(usize::from(cfg.me)), consts::MAV_COMP_ID_AUTOPILOT1),
+            // The companion computer of the UAV, commanding its autopilot (component 1).
+            seq: Sequencer::new(
+                sysid(usize::from(cfg.me)),
+                consts::MAV_COMP_ID_ONBOARD_COMPUTER,
+            ),
             buf: [0; FRAME_BUF_LEN],
             height_m,
             counters: LinkCounters::default(),
@@ -118,6 +125,13 @@ impl<P: Policy> UavController<P> {
         let d = self.view.decide(&mut self.policy)?;
         self.command(&d, out);
         Some(d)
+    }
+
+    /// Announces the controller on its link: its `HEARTBEAT` (a companion computer's, standby,
+    /// with the scenario hash of its deployment), in its own sequence.
+    pub fn announce<S: FrameSink + ?Sized>(&mut self, scenario_hash: u32, out: &mut S) {
+        let hb = policy_core::wire::Heartbeat::companion(consts::MAV_STATE_STANDBY, scenario_hash);
+        self.send(hb.into(), out);
     }
 
     /// The answer to a turn: the grant, if any, then the set-point, which ends the answer (a

@@ -203,3 +203,108 @@ fn faults_on_the_link_strand_nobody_and_grant_nothing_twice() {
         }
     }
 }
+
+/// A controller outside the plant that records its link: UAV 0's in-process controller, fed
+/// and answering through [`plant::ExternalController`].
+struct Recording {
+    fc: firmware_sim::remote::UavController<firmware_sim::baseline::Baseline>,
+    down: std::rc::Rc<std::cell::RefCell<Vec<u8>>>,
+    up: std::rc::Rc<std::cell::RefCell<Vec<u8>>>,
+}
+
+impl plant::ExternalController for Recording {
+    fn exchange(&mut self, bytes: &[u8], _turn_slot: Option<u32>) -> Vec<u8> {
+        self.down.borrow_mut().extend_from_slice(bytes);
+        let mut answer = Vec::new();
+        self.fc
+            .on_bytes(bytes, &mut |b: &[u8]| answer.extend_from_slice(b));
+        self.up.borrow_mut().extend_from_slice(&answer);
+        answer
+    }
+}
+
+/// On a link each sender numbers its frames without gaps (the plant's autopilots and base
+/// station, per link), the base station is no autopilot, and the controller is the UAV's
+/// companion computer (component 191) commanding its autopilot (component 1).
+#[test]
+fn each_link_numbers_its_frames_and_names_its_components() {
+    use policy_core::wire::{consts, Decoder, Message};
+    let file = scenario();
+    let dep = &file.deployment;
+    let s = spec(BaselineKind::Tour, 300, 0);
+    let mut cfg = policy_core::fleet::ViewConfig::new(0);
+    cfg.lambda = s.lambda;
+    let (down, up) = Default::default();
+    let rec = Recording {
+        fc: firmware_sim::remote::UavController::new(
+            dep,
+            policy_core::EpisodeMode::Mission {
+                slots: s.mission_slots,
+            },
+            cfg,
+            firmware_sim::baseline::Baseline::new(BaselineKind::Tour, s.lambda, 0),
+        )
+        .unwrap(),
+        down: std::rc::Rc::clone(&down),
+        up: std::rc::Rc::clone(&up),
+    };
+    let report = plant::simulate_split_with(
+        dep,
+        &s,
+        None,
+        &FlightOptions::default(),
+        &SplitOptions::default(),
+        vec![(0, Box::new(rec))],
+        &mut |_: &[u8]| {},
+        &mut (),
+    )
+    .unwrap();
+    assert_eq!(report.plant.missing, 0);
+    let frames = |bytes: &[u8]| {
+        let mut d = Decoder::new();
+        d.decode(bytes).map(Result::unwrap).collect::<Vec<_>>()
+    };
+    let gaps = |fs: &[policy_core::wire::FrameRepr]| {
+        let mut last = std::collections::HashMap::new();
+        fs.iter()
+            .filter(|f| {
+                let prev = last.insert((f.sysid, f.compid), f.seq);
+                prev.is_some_and(|p: u8| f.seq != p.wrapping_add(1))
+            })
+            .count()
+    };
+    let down = frames(&down.borrow());
+    let up = frames(&up.borrow());
+    assert!(
+        down.len() > 1000 && up.len() > 300,
+        "{} {}",
+        down.len(),
+        up.len()
+    );
+    assert_eq!(
+        gaps(&down),
+        0,
+        "sequence gaps on the link to the controller"
+    );
+    assert_eq!(gaps(&up), 0, "sequence gaps on the link back");
+    for f in &down {
+        let comp = if f.sysid == policy_core::fleet::payload::BASE_STATION_SYSID {
+            consts::MAV_COMP_ID_ONBOARD_COMPUTER
+        } else {
+            consts::MAV_COMP_ID_AUTOPILOT1
+        };
+        assert_eq!(f.compid, comp, "{f:?}");
+    }
+    for f in &up {
+        assert_eq!(
+            (f.sysid, f.compid),
+            (1, consts::MAV_COMP_ID_ONBOARD_COMPUTER)
+        );
+        let target = match &f.msg {
+            Message::CommandLong(c) => (c.target_system, c.target_component),
+            Message::SetPositionTargetLocalNed(p) => (p.target_system, p.target_component),
+            other => panic!("unexpected answer {other:?}"),
+        };
+        assert_eq!(target, (1, consts::MAV_COMP_ID_AUTOPILOT1));
+    }
+}

@@ -13,10 +13,10 @@
 //! `unsafe`: register access to the RCC, GPIOA and USART1.
 #![allow(unsafe_code)]
 
-use firmware_sim::fc::{sysid, FrameSink, BASE_MODE_GROUND, FRAME_BUF_LEN};
+use firmware_sim::fc::FrameSink;
 use firmware_sim::remote::UavController;
 use policy_core::fleet::ViewConfig;
-use policy_core::wire::{consts, FrameRepr, Heartbeat, Sequencer};
+use policy_core::wire::FrameRepr;
 use policy_core::EpisodeMode;
 
 use crate::args::Settings;
@@ -104,16 +104,8 @@ pub fn run<P: policy_core::policy::Policy>(
     };
     report!("LINK uart uav={} slots={}", s.uav, s.slots);
     let mut uart = Uart::init();
-    let mut seq = Sequencer::new(sysid(usize::from(s.uav)), consts::MAV_COMP_ID_AUTOPILOT1);
-    let hello = seq.frame(Heartbeat::quadrotor(
-        BASE_MODE_GROUND,
-        consts::MAV_STATE_STANDBY,
-        crate::deployment::SCENARIO_HASH,
-    ));
-    let mut buf = [0u8; FRAME_BUF_LEN];
-    if let Ok(n) = hello.emit(&mut buf) {
-        uart.write_all(buf.get(..n).unwrap_or(&[]));
-    }
+    // The hello: the controller's own heartbeat, in its own sequence.
+    fc.announce(crate::deployment::SCENARIO_HASH, &mut uart);
     loop {
         let b = uart.read_byte();
         // A turn's window for the instruction counter: from the byte that completes it to

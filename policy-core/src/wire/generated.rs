@@ -20,6 +20,8 @@ pub mod enums {
     pub const MAV_TYPE_QUADROTOR: u8 = 2;
     /// `MAV_TYPE_GCS`: Operator control unit / ground control station
     pub const MAV_TYPE_GCS: u8 = 6;
+    /// `MAV_TYPE_ONBOARD_CONTROLLER`: Onboard companion controller
+    pub const MAV_TYPE_ONBOARD_CONTROLLER: u8 = 18;
     // MAV_AUTOPILOT
     /// `MAV_AUTOPILOT_GENERIC`: Generic autopilot, full support for everything
     pub const MAV_AUTOPILOT_GENERIC: u8 = 0;
@@ -29,6 +31,10 @@ pub mod enums {
     /// `MAV_COMP_ID_AUTOPILOT1`: System flight controller component ("autopilot"). Only one
     /// autopilot is expected in a particular system.
     pub const MAV_COMP_ID_AUTOPILOT1: u8 = 1;
+    /// `MAV_COMP_ID_ONBOARD_COMPUTER`: Component that lives on the onboard computer (companion
+    /// computer) and has some generic functionalities, such as settings system parameters and
+    /// monitoring the status of some processes that don't directly speak mavlink and so on.
+    pub const MAV_COMP_ID_ONBOARD_COMPUTER: u8 = 191;
     // MAV_MODE_FLAG
     /// `MAV_MODE_FLAG_SAFETY_ARMED`: 0b10000000 MAV safety set to armed. Motors are enabled /
     /// running / can start. Ready to fly. Additional note: this flag is to be ignore when sent in

@@ -67,6 +67,20 @@ impl Heartbeat {
             mavlink_version: consts::MAVLINK_VERSION,
         }
     }
+
+    /// The heartbeat of a UAV's companion computer (the flight controller behind the link:
+    /// `MAV_COMP_ID_ONBOARD_COMPUTER`), an onboard controller, no autopilot of its own; its
+    /// `custom_mode` carries the scenario hash too.
+    pub const fn companion(system_status: u8, scenario_hash: u32) -> Self {
+        Heartbeat {
+            custom_mode: scenario_hash,
+            mav_type: consts::MAV_TYPE_ONBOARD_CONTROLLER,
+            autopilot: consts::MAV_AUTOPILOT_INVALID,
+            base_mode: 0,
+            system_status,
+            mavlink_version: consts::MAVLINK_VERSION,
+        }
+    }
 }
 
 impl CommandLong {

@@ -37,13 +37,25 @@ const MESSAGES: &[(&str, &[(&str, &str)])] = &[
 /// The enums whose values the project uses: name, Rust type, and the entries to write (all
 /// when empty).
 const ENUMS: &[(&str, &str, &[&str])] = &[
-    ("MAV_TYPE", "u8", &["MAV_TYPE_QUADROTOR", "MAV_TYPE_GCS"]),
+    (
+        "MAV_TYPE",
+        "u8",
+        &[
+            "MAV_TYPE_QUADROTOR",
+            "MAV_TYPE_GCS",
+            "MAV_TYPE_ONBOARD_CONTROLLER",
+        ],
+    ),
     (
         "MAV_AUTOPILOT",
         "u8",
         &["MAV_AUTOPILOT_GENERIC", "MAV_AUTOPILOT_INVALID"],
     ),
-    ("MAV_COMPONENT", "u8", &["MAV_COMP_ID_AUTOPILOT1"]),
+    (
+        "MAV_COMPONENT",
+        "u8",
+        &["MAV_COMP_ID_AUTOPILOT1", "MAV_COMP_ID_ONBOARD_COMPUTER"],
+    ),
     ("MAV_MODE_FLAG", "u8", &[]),
     ("MAV_STATE", "u8", &[]),
     (
