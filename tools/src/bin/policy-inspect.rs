@@ -9,15 +9,28 @@ const USAGE: &str = "usage: policy-inspect POLICY.bin\n\nPrints the header, laye
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    // Usage errors end as every other error of the project's tools: one line, status 1.
     let path = match args.as_slice() {
-        [p] if p != "-h" && p != "--help" => p.clone(),
         [h] if h == "-h" || h == "--help" => {
             println!("{USAGE}");
             return ExitCode::SUCCESS;
         }
+        [v] if v == "-V" || v == "--version" => {
+            println!("policy-inspect {}", env!("CARGO_PKG_VERSION"));
+            return ExitCode::SUCCESS;
+        }
+        [p] if !p.starts_with('-') => p.clone(),
+        [flag] => {
+            eprintln!(
+                "error: unknown option `{flag}` (usage: policy-inspect POLICY.bin; see --help)"
+            );
+            return ExitCode::from(1);
+        }
         _ => {
-            eprintln!("{USAGE}");
-            return ExitCode::from(2);
+            eprintln!(
+                "error: expected one model blob (usage: policy-inspect POLICY.bin; see --help)"
+            );
+            return ExitCode::from(1);
         }
     };
     let bytes = match std::fs::read(&path) {
