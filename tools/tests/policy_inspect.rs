@@ -22,7 +22,10 @@ fn reports_blobs_and_refuses_bad_ones_and_bad_usage() {
         .join("../host-trainer/tests/fixtures/fixture-h32.bin");
     let (code, out, _) = inspect(&[good.to_str().unwrap()]);
     assert_eq!(code, Some(0), "{out}");
-    assert!(out.contains("UAVQ version 3") && out.contains("scenario hash"), "{out}");
+    assert!(
+        out.contains("UAVQ version 3") && out.contains("scenario hash"),
+        "{out}"
+    );
     // One flipped byte in the version field: damaged, not "newer".
     let mut bytes = std::fs::read(&good).unwrap();
     bytes[5] ^= 0xFF;
