@@ -39,7 +39,7 @@ struct RunArgs {
     #[arg(long)]
     scenario: PathBuf,
     /// Baseline policy: rw, ga, nn or tour.
-    #[arg(long, default_value = "tour")]
+    #[arg(long, default_value = "tour", conflicts_with = "model")]
     policy: String,
     /// Fly a model blob from `host-trainer export` (int8 or f32) instead of a baseline.
     #[arg(long)]

@@ -500,6 +500,19 @@ fn cli_run_and_replay() {
             ],
             "needs --scenario",
         ),
+        (
+            vec![
+                "run".into(),
+                "--scenario".into(),
+                scenario.clone(),
+                "--model".into(),
+                std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("../host-trainer/tests/fixtures/fixture-h32.bin"),
+                "--policy".into(),
+                "ga".into(),
+            ],
+            "cannot be used with",
+        ),
     ] {
         let out = Command::new(exe).args(&args).output().unwrap();
         assert_eq!(out.status.code(), Some(1), "{args:?}");

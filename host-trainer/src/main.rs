@@ -654,7 +654,10 @@ fn cmd_scenario(a: ScenarioArgs) -> Result<()> {
         capacity,
     };
     let cfg = scenario::configure(&preset, &o)?;
-    let file = scenario::generate(cfg, &preset, seed, starts.max(1))?;
+    if starts == 0 {
+        anyhow::bail!("--starts must be at least 1 (k-means++ restarts of the clustering)");
+    }
+    let file = scenario::generate(cfg, &preset, seed, starts)?;
     file.save(&out)?;
     println!("{}", file.summary());
     println!("wrote {}", out.display());
@@ -708,6 +711,20 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         .iter()
         .map(|p| ScenarioFile::load(p))
         .collect::<Result<Vec<_>>>()?;
+    // Pooling averages the deployments' means: only deployments of one configuration (the
+    // same K, U, grid, clusters and physics, other device layouts) make one figure.
+    if let Some((i, _)) = files
+        .iter()
+        .enumerate()
+        .skip(1)
+        .find(|(_, f)| f.deployment.config != files[0].deployment.config)
+    {
+        anyhow::bail!(
+            "--scenario {} has another configuration than {} (K, U, grid, clusters or physics differ): pooled figures need deployments of one configuration; evaluate it on its own",
+            scenario[i].display(),
+            scenario[0].display()
+        );
+    }
     let deps: Vec<&policy_core::Deployment> = files.iter().map(|f| &f.deployment).collect();
     let settings = eval::EvalSettings {
         episodes,
@@ -829,6 +846,11 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
         r.learn_steps,
         r.wall_s / 60.0
     );
+    if r.learn_steps == 0 {
+        eprintln!(
+            "warning: the budget ended before the first learn step (learning_starts, 5 000 slots by default): the network is still its initialisation"
+        );
+    }
     if let (Some(b), Some(s)) = (r.best_score, r.best_slot) {
         println!("best held-out score (age + lambda * power) {b:.4} at slot {s}");
     }

@@ -70,6 +70,9 @@ pub struct SweepOptions {
 
 /// Parses a comma-separated list.
 pub fn parse_list<T: std::str::FromStr>(s: &str, what: &str) -> Result<Vec<T>> {
+    if s.split(',').map(str::trim).any(str::is_empty) && !s.trim().is_empty() {
+        bail!("{what} `{s}` has an empty item: separate the values by single commas");
+    }
     let v: Vec<T> = s
         .split(',')
         .map(str::trim)

@@ -239,12 +239,14 @@ pub fn parse_hidden(s: &str) -> Result<Vec<usize>> {
     let v: Vec<usize> = s
         .split(',')
         .map(str::trim)
-        .filter(|p| !p.is_empty())
         .map(|p| {
-            p.parse::<usize>()
-                .ok()
-                .filter(|&w| w > 0)
-                .with_context(|| format!("bad hidden width `{p}` (expected e.g. 64,128,128)"))
+            p.parse::<usize>().ok().filter(|&w| w > 0).with_context(|| {
+                if p.is_empty() {
+                    format!("--hidden `{s}` has an empty width (expected e.g. 64,128,128)")
+                } else {
+                    format!("bad hidden width `{p}` (expected e.g. 64,128,128)")
+                }
+            })
         })
         .collect::<Result<_>>()?;
     if v.is_empty() {

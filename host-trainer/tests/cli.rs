@@ -344,6 +344,65 @@ fn bad_input_is_a_clear_error_not_a_panic() {
         assert!(err.contains(needle), "{settings}: {err}");
         assert!(!run.exists(), "{settings}: the run folder was created");
     }
+    // Pooling deployments of two configurations, zero k-means restarts, an empty list item:
+    // refused before any work.
+    let other = scenario(&tmp("bad-k40"), &["--k", "40"]);
+    for (args, needle) in [
+        (
+            vec![
+                "eval".to_string(),
+                "--quiet".into(),
+                "--scenario".into(),
+                s.display().to_string(),
+                "--scenario".into(),
+                other.display().to_string(),
+            ],
+            "another configuration",
+        ),
+        (
+            vec![
+                "scenario".into(),
+                "--starts".into(),
+                "0".into(),
+                "--out".into(),
+                d.join("z.json").display().to_string(),
+            ],
+            "--starts",
+        ),
+        (
+            vec![
+                "train".into(),
+                "--scenario".into(),
+                s.display().to_string(),
+                "--hidden".into(),
+                "16,,16".into(),
+                "--out".into(),
+                d.join("run_hidden").display().to_string(),
+            ],
+            "empty width",
+        ),
+        (
+            vec![
+                "sweep".into(),
+                "--scenario".into(),
+                s.display().to_string(),
+                "--lambdas".into(),
+                "5,,10".into(),
+                "--out".into(),
+                d.join("sweep_empty").display().to_string(),
+            ],
+            "empty item",
+        ),
+    ] {
+        let out = bin().args(&args).output().unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.starts_with("error: ") && err.contains(needle),
+            "{args:?}: {err}"
+        );
+    }
+    assert!(!d.join("z.json").exists() && !d.join("run_hidden").exists());
     // Unknown flags: one line, exit code 1, as every other bad input.
     let out = bin().args(["eval", "--bogus"]).output().unwrap();
     assert_eq!(out.status.code(), Some(1));
