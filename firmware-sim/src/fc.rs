@@ -563,6 +563,9 @@ impl FlightController {
                 if let Some(link) = self.links.get_mut(u) {
                     link.energy_j = 0.0;
                 }
+                // It stood disarmed on the depot (its heartbeat said so): an autopilot takes
+                // off only armed.
+                self.send(u, CommandLong::arm(id, true).into(), sink);
                 self.send(u, CommandLong::takeoff(id, self.k.height_m).into(), sink);
             }
             let Some(s) = world.uav(u).copied() else {

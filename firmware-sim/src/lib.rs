@@ -47,8 +47,9 @@
 //! 3. **close**: `World::end_slot` (ages, reward, homing, landing, recharge); the report is
 //!    recorded into `policy_core::Metrics` exactly as `policy_core::policy::run_episode`
 //!    does, so the summary equals `host-trainer eval --episodes 1` to the last bit;
-//! 4. **events and battery**: `NAV_RETURN_TO_LAUNCH`, `NAV_LAND`, `NAV_TAKEOFF` for the UAVs
-//!    that started homing, landed, or took off after recharging; then `BATTERY_STATUS` of
+//! 4. **events and battery**: `NAV_RETURN_TO_LAUNCH`, `NAV_LAND`, `COMPONENT_ARM_DISARM` and
+//!    `NAV_TAKEOFF` for the UAVs that started homing, landed, or took off after recharging
+//!    (armed first: it stood disarmed on the depot); then `BATTERY_STATUS` of
 //!    every UAV (state after the slot), and with a ground station its
 //!    `GLOBAL_POSITION_INT`.
 //!
@@ -65,6 +66,7 @@
 //! | when | message | fields |
 //! |---|---|---|
 //! | every slot, every UAV | `HEARTBEAT` | `type` QUADROTOR, `autopilot` GENERIC; flying: `system_status` ACTIVE, `base_mode` armed + guided + auto (140); flying home: CRITICAL, 140; charging: STANDBY, guided + auto (12) |
+//! | each recharge's end (`took_off`), before the take-off | `COMMAND_LONG` `MAV_CMD_COMPONENT_ARM_DISARM` (400) | `param1` 1 (arm), the others 0; counted as `other_command` |
 //! | slot 0, and each recharge's end (`took_off`) | `COMMAND_LONG` `MAV_CMD_NAV_TAKEOFF` (22) | `param7` = `h_u` (m), `param4..6` NaN (keep heading and position) |
 //! | a UAV starts homing (`started_homing`) | `COMMAND_LONG` `MAV_CMD_NAV_RETURN_TO_LAUNCH` (20) | all params 0 |
 //! | a UAV lands (`landed`) | `COMMAND_LONG` `MAV_CMD_NAV_LAND` (21) | `param4..6` NaN, `param7` 0 |

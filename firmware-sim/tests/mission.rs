@@ -95,7 +95,8 @@ fn pymavlink_decodes_every_frame_of_a_mission() {
             .iter()
             .filter(|(r, _)| FrameKind::of(&r.msg) == k)
             .count();
-        let sent = !matches!(k, FrameKind::OtherCommand | FrameKind::LinkTelemetry);
+        // (The arm commands before take-offs are the only "other" commands.)
+        let sent = !matches!(k, FrameKind::LinkTelemetry);
         assert_eq!(n > 0, sent, "{k:?}: {n} frames");
     }
     let dir = tmp_dir("referee");

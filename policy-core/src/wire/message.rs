@@ -119,6 +119,16 @@ impl CommandLong {
         )
     }
 
+    /// `MAV_CMD_COMPONENT_ARM_DISARM`: arm (`param1` 1) or disarm (0), not forced.
+    pub const fn arm(target_system: u8, arm: bool) -> Self {
+        Self::new(
+            target_system,
+            consts::MAV_COMP_ID_AUTOPILOT1,
+            consts::MAV_CMD_COMPONENT_ARM_DISARM,
+            [if arm { 1.0 } else { 0.0 }, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+    }
+
     /// `MAV_CMD_NAV_LAND` at the current position and heading (yaw, latitude and longitude
     /// NaN, ground altitude 0).
     pub const fn land(target_system: u8) -> Self {
