@@ -553,8 +553,36 @@ impl FrameSink for HostSink {
             f.write(bytes);
         }
         self.send_live(repr, bytes, time_us);
-        if matches!(repr.msg, Message::Heartbeat(_)) {
-            self.live.heartbeat.insert(repr.sysid, *repr);
+        match repr.msg {
+            Message::Heartbeat(_) => {
+                self.live.heartbeat.insert(repr.sysid, *repr);
+            }
+            // The slot's events change what the next heartbeat will say; the repeats within
+            // the slot say it already (as fc's heartbeat does for the state they lead to).
+            Message::CommandLong(c) => {
+                use policy_core::wire::consts;
+                let after = match c.command {
+                    consts::MAV_CMD_NAV_LAND => {
+                        Some((fc::BASE_MODE_GROUND, consts::MAV_STATE_STANDBY))
+                    }
+                    consts::MAV_CMD_NAV_TAKEOFF => {
+                        Some((fc::BASE_MODE_AIRBORNE, consts::MAV_STATE_ACTIVE))
+                    }
+                    consts::MAV_CMD_NAV_RETURN_TO_LAUNCH => {
+                        Some((fc::BASE_MODE_AIRBORNE, consts::MAV_STATE_CRITICAL))
+                    }
+                    _ => None,
+                };
+                if let (Some((base_mode, status)), Some(hb)) =
+                    (after, self.live.heartbeat.get_mut(&repr.sysid))
+                {
+                    if let Message::Heartbeat(h) = &mut hb.msg {
+                        h.base_mode = base_mode;
+                        h.system_status = status;
+                    }
+                }
+            }
+            _ => {}
         }
     }
 }

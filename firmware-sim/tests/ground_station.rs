@@ -356,7 +356,7 @@ fn tlog_reads_in_mavlogdump_with_no_bad_frame() {
 import sys
 from pymavlink import mavutil
 m = mavutil.mavlink_connection(sys.argv[1])
-last, beats, gaps = {}, {}, 0
+last, beats, gaps, expect, wrong = {}, {}, 0, {}, 0
 while True:
     msg = m.recv_match()
     if msg is None:
@@ -365,10 +365,15 @@ while True:
     if k in last and (msg.get_seq() - last[k] - 1) % 256 != 0:
         gaps += 1
     last[k] = msg.get_seq()
+    if msg.get_type() == 'COMMAND_LONG' and msg.command in (21, 22):
+        # After a landing the next heartbeat is disarmed, after a take-off armed.
+        expect[k] = msg.command == 22
     if msg.get_type() == 'HEARTBEAT':
         beats.setdefault(k, []).append(msg._timestamp)
+        if k in expect:
+            wrong += int(bool(msg.base_mode & 128) != expect.pop(k))
 worst = max(b - a for v in beats.values() for a, b in zip(v, v[1:]))
-print(gaps, len(beats), round(worst, 6))
+print(gaps, len(beats), round(worst, 6), wrong)
 "#;
     let out = Command::new(&python)
         .args(["-c", check])
@@ -383,8 +388,8 @@ print(gaps, len(beats), round(worst, 6))
     let got = String::from_utf8_lossy(&out.stdout).trim().to_string();
     assert_eq!(
         got,
-        format!("0 {uavs_n} 1.0"),
-        "sequence gaps, vehicles, longest heartbeat gap (s)"
+        format!("0 {uavs_n} 1.0 0"),
+        "sequence gaps, vehicles, longest heartbeat gap (s), heartbeats contradicting the landing or take-off before them"
     );
     // Slot 0 at the requested time (2023-11-14 22:13:20 UTC), in mavlogdump's local time:
     // check the date part only through the count of GLOBAL_POSITION_INT and the time span.

@@ -101,6 +101,9 @@ pub fn check_outputs(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Res
         .collect();
     let mut seen: Vec<(&str, PathBuf)> = Vec::new();
     for &(flag, path) in outputs {
+        if path.as_os_str().is_empty() {
+            bail!("{flag}: the path is empty");
+        }
         if fs::metadata(path).is_ok_and(|m| m.is_dir()) {
             bail!("{flag} {}: is a directory, not a file", path.display());
         }
@@ -128,21 +131,38 @@ pub fn check_outputs(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Res
     Ok(())
 }
 
-/// The file `p` names, independent of how it is written: its canonical path, or (for a file
-/// that does not exist yet) its folder's canonical path and its name.
+/// The file a write to `p` lands on, independent of how `p` is written: through symbolic
+/// links (as [`write_atomic`] follows them), its canonical path; for a file that does not
+/// exist yet, its nearest existing folder's canonical path and the rest of `p`, `..` taken
+/// by text (parts that do not exist yet cannot be links).
 fn identity(p: &Path) -> Option<PathBuf> {
-    if let Ok(c) = fs::canonicalize(p) {
+    let p = resolve(p).ok()?;
+    if let Ok(c) = fs::canonicalize(&p) {
         return Some(c);
     }
-    let name = p.file_name()?;
-    let dir = p
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    match fs::canonicalize(dir) {
-        Ok(d) => Some(d.join(name)),
-        Err(_) => std::path::absolute(p).ok(),
+    let abs = std::path::absolute(&p).ok()?;
+    let parts: Vec<std::path::Component> = abs.components().collect();
+    let mut existing = PathBuf::new();
+    let mut k = 0;
+    for (i, c) in parts.iter().enumerate() {
+        let next = existing.join(c);
+        if !next.exists() {
+            break;
+        }
+        existing = next;
+        k = i + 1;
     }
+    let mut out = fs::canonicalize(&existing).ok()?;
+    for c in parts.get(k..).unwrap_or(&[]) {
+        match c {
+            std::path::Component::ParentDir => {
+                out.pop();
+            }
+            std::path::Component::CurDir => {}
+            other => out.push(other),
+        }
+    }
+    Some(out)
 }
 
 /// Creates and removes a hidden file in the folder `path` will be written to (or, where that
@@ -290,6 +310,27 @@ mod tests {
             );
         }
         assert_eq!(fs::read(&input).unwrap(), b"{}");
+        // Through a folder that does not exist yet and back (`new/../scenario.json`), and
+        // through a dangling link: still the input, or one output twice.
+        let via_new = d.join("not-yet/../scenario.json");
+        let err = format!(
+            "{:#}",
+            check_outputs(&ins, &[("--json", &via_new)]).unwrap_err()
+        );
+        assert!(err.contains("--scenario"), "{err}");
+        #[cfg(unix)]
+        {
+            let link = d.join("dangling.json");
+            std::os::unix::fs::symlink("later/x.json", &link).unwrap();
+            let target = d.join("later/x.json");
+            let err = format!(
+                "{:#}",
+                check_outputs(&ins, &[("--json", &link), ("--episodes-csv", &target)]).unwrap_err()
+            );
+            assert!(err.contains("name the same file"), "{err}");
+            fs::remove_file(&link).unwrap();
+        }
+        assert!(check_outputs(&ins, &[("--json", Path::new(""))]).is_err());
         // Two outputs on one file, existing or not.
         let a = d.join("a.json");
         let err = format!(

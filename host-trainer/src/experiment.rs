@@ -450,7 +450,7 @@ impl Runner {
         if let Ok(mut a) = active.lock() {
             a.push((bar.clone(), job.run_dir.clone(), job.lambda, slots));
         }
-        let opts = TrainOptions {
+        let mut opts = TrainOptions {
             scenario: job.scenario_path.clone(),
             lambda: job.lambda,
             out: job.run_dir.clone(),
@@ -462,6 +462,13 @@ impl Runner {
             quiet: true,
             ..self.template.clone()
         };
+        // A resumed point keeps evaluating as it did (what chose its best.ckpt).
+        if let (true, Some((every, episodes))) =
+            (resume, training::stored_eval_settings(&job.run_dir))
+        {
+            opts.eval_every = every;
+            opts.eval_episodes = episodes;
+        }
         let r = training::run(&opts).with_context(|| format!("training {}", job.run_dir.display()));
         if let Ok(mut a) = active.lock() {
             a.retain(|(_, d, _, _)| d != &job.run_dir);

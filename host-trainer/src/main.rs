@@ -581,7 +581,13 @@ fn cmd_export(a: ExportArgs) -> Result<()> {
     {
         let f32_out = out.with_extension("f32.bin");
         let rs_out = out.with_extension("rs");
-        let reads = read_files(&checkpoint);
+        let mut reads = read_files(&checkpoint);
+        if checkpoint.is_file() {
+            // Its run folder's config.json (the scenario is read from it without --scenario).
+            if let Some(dir) = checkpoint.parent() {
+                reads.push(dir.join("config.json"));
+            }
+        }
         let mut inputs: Vec<(&str, &std::path::Path)> = reads
             .iter()
             .map(|p| ("--checkpoint", p.as_path()))

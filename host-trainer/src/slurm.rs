@@ -136,6 +136,12 @@ impl Task {
         let starts = policy_core::Starts::from_name(&self.starts).with_context(|| {
             format!("plan task {}: unknown starts `{}`", self.index, self.starts)
         })?;
+        // A resumed point keeps evaluating as it did (what chose its best.ckpt).
+        let (eval_every, eval_episodes) =
+            match (resume, crate::training::stored_eval_settings(&self.run_dir)) {
+                (true, Some(stored)) => stored,
+                _ => (self.eval_every, self.eval_episodes),
+            };
         Ok(TrainOptions {
             budget: self.budget,
             seed: if resume { None } else { self.seed },
@@ -144,8 +150,8 @@ impl Task {
             resume,
             mission_slots: self.mission_slots,
             starts,
-            eval_every: self.eval_every,
-            eval_episodes: self.eval_episodes,
+            eval_every,
+            eval_episodes,
             checkpoint_replay: self.checkpoint_replay,
             quiet: true,
             command_line: std::env::args().collect(),

@@ -69,7 +69,7 @@ pub struct SweepOptions {
 }
 
 /// Parses a comma-separated list.
-pub fn parse_list<T: std::str::FromStr>(s: &str, what: &str) -> Result<Vec<T>> {
+pub fn parse_list<T: std::str::FromStr + PartialEq>(s: &str, what: &str) -> Result<Vec<T>> {
     if s.split(',').map(str::trim).any(str::is_empty) && !s.trim().is_empty() {
         bail!("{what} `{s}` has an empty item: separate the values by single commas");
     }
@@ -88,15 +88,18 @@ pub fn parse_list<T: std::str::FromStr>(s: &str, what: &str) -> Result<Vec<T>> {
     }
     // Each value names one run folder: a repeated one (`5,5`, or `5,5.0`) would collide
     // with its own run half-way through the sweep.
-    let values: Vec<(&str, f64)> = s
+    let parts: Vec<&str> = s
         .split(',')
         .map(str::trim)
         .filter(|p| !p.is_empty())
-        .map(|p| (p, p.parse::<f64>().unwrap_or(f64::NAN)))
         .collect();
-    for (i, (a, x)) in values.iter().enumerate() {
-        if let Some((b, _)) = values.iter().skip(i + 1).find(|(_, y)| y == x) {
-            bail!("{what} lists `{a}` and `{b}`, the same value twice: give each value once");
+    for (i, a) in v.iter().enumerate() {
+        if let Some(j) = v.iter().skip(i + 1).position(|b| b == a) {
+            let (x, y) = (
+                parts.get(i).unwrap_or(&""),
+                parts.get(i + 1 + j).unwrap_or(&""),
+            );
+            bail!("{what} lists `{x}` and `{y}`, the same value twice: give each value once");
         }
     }
     Ok(v)

@@ -327,16 +327,12 @@ fn a_tiny_sweep_reports_dqn_and_baseline_points() {
     let sweep = |slots: &str, reuse: bool| {
         let mut c = bin();
         c.args(["sweep", "--quiet", "--lambdas", "0,50", "--slots", slots])
-            .args(["--deployments", "2", "--jobs", "2"])
-            .args([
-                "--eval-episodes",
-                "3",
-                "--eval-every",
-                "100",
-                "--heldout-episodes",
-                "1",
-            ])
-            .arg("--scenario")
+            .args(["--deployments", "2", "--jobs", "2", "--eval-episodes", "3"]);
+        // A resumed point keeps its own held-out evaluation: `--reuse` runs leave it out.
+        if !reuse {
+            c.args(["--eval-every", "100", "--heldout-episodes", "1"]);
+        }
+        c.arg("--scenario")
             .arg(&scen)
             .arg("--out")
             .arg(&out)
@@ -369,6 +365,19 @@ fn a_tiny_sweep_reports_dqn_and_baseline_points() {
     let err = String::from_utf8_lossy(&again.stderr).to_string();
     ok(again);
     assert_eq!(err.matches("budget spent").count(), 4, "{err}");
+    // The resumed points kept evaluating every 100 slots on 1 episode.
+    for entry in std::fs::read_dir(&out).unwrap().flatten() {
+        let cfg = entry.path().join("config.json");
+        if let Ok(text) = std::fs::read_to_string(&cfg) {
+            let c: serde_json::Value = serde_json::from_str(&text).unwrap();
+            assert_eq!(
+                (c["eval_every"].as_u64(), c["eval_episodes"].as_u64()),
+                (Some(100), Some(1)),
+                "{}",
+                cfg.display()
+            );
+        }
+    }
     let doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
     let points = doc["points"].as_array().unwrap();
