@@ -333,10 +333,14 @@ fn round_half_away(x: f32) -> i32 {
     }
 }
 
-/// The link of one UAV: its MAVLink sequence counter and its energy since the last charge.
+/// The link of one UAV: its MAVLink sequence counters and its energy since the last charge.
 #[derive(Clone, Copy, Debug)]
 struct UavLink {
+    /// The autopilot's (component 1): heartbeat and telemetry.
     seq: Sequencer,
+    /// The companion computer's (component 191), which runs the policy: its commands to the
+    /// autopilot.
+    companion: Sequencer,
     /// UAV propulsion + relay energy since the last take-off (J).
     energy_j: f32,
     /// Velocity of this slot's move, north and east, cm/s (0 hovering, on the ground, or
@@ -381,6 +385,7 @@ impl FlightController {
         let tau_s = cfg.cell_m / cfg.physics.speed_mps;
         let links = core::array::from_fn(|u| UavLink {
             seq: Sequencer::new(sysid(u), consts::MAV_COMP_ID_AUTOPILOT1),
+            companion: Sequencer::new(sysid(u), consts::MAV_COMP_ID_ONBOARD_COMPUTER),
             energy_j: 0.0,
             velocity_cm_s: [0; 2],
             home: [0; 2],
@@ -746,7 +751,14 @@ impl FlightController {
             self.summary.faults = self.summary.faults.saturating_add(1);
             return;
         };
-        let repr = link.seq.frame(msg);
+        // Commands come from the companion computer, addressed to the autopilot; the rest is
+        // the autopilot's own telemetry.
+        let seq = if is_command(&msg) {
+            &mut link.companion
+        } else {
+            &mut link.seq
+        };
+        let repr = seq.frame(msg);
         match repr.emit(&mut self.buf) {
             Ok(n) => {
                 let bytes = self.buf.get(..n).unwrap_or(&[]);
@@ -756,6 +768,15 @@ impl FlightController {
             Err(_) => self.summary.faults = self.summary.faults.saturating_add(1),
         }
     }
+}
+
+/// Whether `msg` is a command (the companion computer's: `COMMAND_LONG`,
+/// `SET_POSITION_TARGET_LOCAL_NED`).
+pub const fn is_command(msg: &Message) -> bool {
+    matches!(
+        msg,
+        Message::CommandLong(_) | Message::SetPositionTargetLocalNed(_)
+    )
 }
 
 /// MAVLink system id of UAV `u` (`u + 1`; 0 is the broadcast address).

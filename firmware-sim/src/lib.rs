@@ -59,8 +59,11 @@
 //!
 //! ## Message mapping
 //!
-//! UAV `u` is MAVLink system `u + 1`, component 1 (`MAV_COMP_ID_AUTOPILOT1`), with its own
-//! sequence counter. Commands are addressed to the UAV's own system id, component 1.
+//! UAV `u` is MAVLink system `u + 1`. Its autopilot, component 1 (`MAV_COMP_ID_AUTOPILOT1`),
+//! sends the heartbeat and the telemetry; the companion computer that runs the policy,
+//! component 191 (`MAV_COMP_ID_ONBOARD_COMPUTER`), sends the commands (`COMMAND_LONG`,
+//! `SET_POSITION_TARGET_LOCAL_NED`), addressed to the autopilot. Each component numbers its
+//! own frames.
 //! `tau = d_g / v` (4 s with Table I).
 //!
 //! | when | message | fields |

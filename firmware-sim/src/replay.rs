@@ -79,10 +79,12 @@ pub struct UavTrack {
     pub battery: Vec<BatteryPoint>,
     /// Frames per kind.
     pub frames: FrameCounts,
-    /// Frames missing by the sequence numbers.
+    /// Frames missing by the sequence numbers (each component numbers its own).
     pub lost_frames: u32,
-    last_seq: Option<u8>,
-    /// Frames whose component id is not 1.
+    /// The last sequence number of the autopilot's frames, then the companion's.
+    last_seq: [Option<u8>; 2],
+    /// Frames from another component than the one that sends them: the autopilot (1) its
+    /// telemetry, the companion computer (191) its commands.
     pub bad_compid: u32,
     /// Commands and set-points addressed to another system or component.
     pub foreign_target: u32,
@@ -209,12 +211,20 @@ impl Replay {
             ..UavTrack::default()
         });
         t.frames.add(kind, len);
-        if let Some(prev) = t.last_seq {
-            t.lost_frames += u32::from(policy_core::wire::frames_lost(prev, f.seq));
-        }
-        t.last_seq = Some(f.seq);
-        if f.compid != consts::MAV_COMP_ID_AUTOPILOT1 {
+        let command = crate::fc::is_command(&f.msg);
+        let sender = if command {
+            consts::MAV_COMP_ID_ONBOARD_COMPUTER
+        } else {
+            consts::MAV_COMP_ID_AUTOPILOT1
+        };
+        if f.compid != sender {
             t.bad_compid += 1;
+        }
+        if let Some(last) = t.last_seq.get_mut(usize::from(command)) {
+            if let Some(prev) = *last {
+                t.lost_frames += u32::from(policy_core::wire::frames_lost(prev, f.seq));
+            }
+            *last = Some(f.seq);
         }
         let mine = |sys: u8, comp: u8| sys == f.sysid && comp == consts::MAV_COMP_ID_AUTOPILOT1;
         match f.msg {
@@ -302,7 +312,7 @@ impl Replay {
         for (id, t) in &self.uavs {
             for (n, what) in [
                 (t.lost_frames, "frames lost (sequence gaps)"),
-                (t.bad_compid, "frames with a component id other than 1"),
+                (t.bad_compid, "frames from another component than the autopilot (1; commands: the companion, 191)"),
                 (t.foreign_target, "commands addressed to another system"),
                 (t.orphans, "frames before the first heartbeat"),
                 (t.bad_setpoints, "set-points not LOCAL_NED position-only"),

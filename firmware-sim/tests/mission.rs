@@ -722,3 +722,42 @@ fn time_remaining_is_never_zero_with_charge_left() {
         "no low battery flown"
     );
 }
+
+/// The autopilot (component 1) sends the heartbeat and the telemetry, the companion computer
+/// (191) the commands, addressed to the autopilot; each numbers its own frames without gaps.
+#[test]
+fn commands_come_from_the_companion_and_telemetry_from_the_autopilot() {
+    use policy_core::wire::{consts, Message};
+    let file = paper_scenario();
+    let mut rec = Recorder::default();
+    mission::simulate(
+        &file.deployment,
+        &spec(BaselineKind::Tour, 300, 1),
+        &mut rec,
+    )
+    .expect("mission");
+    let mut last = std::collections::HashMap::new();
+    let (mut commands, mut telemetry) = (0, 0);
+    for (f, _) in &rec.frames {
+        let target = match &f.msg {
+            Message::CommandLong(c) => Some((c.target_system, c.target_component)),
+            Message::SetPositionTargetLocalNed(p) => Some((p.target_system, p.target_component)),
+            _ => None,
+        };
+        match target {
+            Some(t) => {
+                assert_eq!(f.compid, consts::MAV_COMP_ID_ONBOARD_COMPUTER, "{f:?}");
+                assert_eq!(t, (f.sysid, consts::MAV_COMP_ID_AUTOPILOT1), "{f:?}");
+                commands += 1;
+            }
+            None => {
+                assert_eq!(f.compid, consts::MAV_COMP_ID_AUTOPILOT1, "{f:?}");
+                telemetry += 1;
+            }
+        }
+        if let Some(prev) = last.insert((f.sysid, f.compid), f.seq) {
+            assert_eq!(f.seq, prev.wrapping_add(1), "{f:?}");
+        }
+    }
+    assert!(commands > 300 && telemetry > 1000, "{commands} {telemetry}");
+}
