@@ -800,12 +800,28 @@ fn on_ground(s: &UavState) -> bool {
 /// shield flies it home, STANDBY and disarmed while it charges on a depot; `custom_mode` is
 /// the scenario hash (the frame file names its scenario).
 fn heartbeat(s: &UavState, scenario_hash: u32) -> Heartbeat {
-    let (base, state) = match s.status {
+    let (base, state) = heartbeat_mode(s.status);
+    Heartbeat::quadrotor(base, state, scenario_hash)
+}
+
+/// `base_mode` and `system_status` of a UAV's `HEARTBEAT` in `status`.
+pub const fn heartbeat_mode(status: UavStatus) -> (u8, u8) {
+    match status {
         UavStatus::Flying => (BASE_MODE_AIRBORNE, consts::MAV_STATE_ACTIVE),
         UavStatus::Homing => (BASE_MODE_AIRBORNE, consts::MAV_STATE_CRITICAL),
         UavStatus::Charging { .. } => (BASE_MODE_GROUND, consts::MAV_STATE_STANDBY),
-    };
-    Heartbeat::quadrotor(base, state, scenario_hash)
+    }
+}
+
+/// The status an event command of the loop leads to: `NAV_LAND` on the depot, `NAV_TAKEOFF`
+/// flying, `NAV_RETURN_TO_LAUNCH` homing; other commands change none.
+pub const fn status_after(command: u16) -> Option<UavStatus> {
+    match command {
+        consts::MAV_CMD_NAV_LAND => Some(UavStatus::Charging { left: 0 }),
+        consts::MAV_CMD_NAV_TAKEOFF => Some(UavStatus::Flying),
+        consts::MAV_CMD_NAV_RETURN_TO_LAUNCH => Some(UavStatus::Homing),
+        _ => None,
+    }
 }
 
 /// Starts a mission (or episode) the way `policy_core::policy::run_episode` does: the world,

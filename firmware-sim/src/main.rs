@@ -272,16 +272,17 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         bail!("--energy-noise must be within [0, 1], got {energy_noise}");
     }
     let ground_station = origin.as_deref().map(parse_origin).transpose()?;
-    {
-        let mut inputs = vec![("--scenario", scenario.as_path())];
-        inputs.extend(model.as_deref().map(|m| ("--model", m)));
-        let outputs: Vec<(&str, &std::path::Path)> =
-            [("--out", &out), ("--json", &json), ("--tlog", &tlog)]
-                .into_iter()
-                .filter_map(|(f, p)| p.as_deref().map(|p| (f, p)))
-                .collect();
-        host_common::fsio::check_outputs(&inputs, &outputs)?;
-    }
+    host_common::fsio::check_outputs(
+        &[
+            ("--scenario", Some(&scenario)),
+            ("--model", model.as_deref()),
+        ],
+        &[
+            ("--out", out.as_deref()),
+            ("--json", json.as_deref()),
+            ("--tlog", tlog.as_deref()),
+        ],
+    )?;
     if let Some(speed) = realtime {
         if !(speed.is_finite() && speed > 0.0) {
             bail!("--realtime must be a number above 0, got {speed}");
@@ -499,16 +500,17 @@ fn cmd_replay(a: ReplayArgs) -> Result<bool> {
         jsonl,
         starts,
     } = a;
-    {
-        let mut inputs = vec![("frame file", frames.as_path())];
-        inputs.extend(scenario.as_deref().map(|p| ("--scenario", p)));
-        inputs.extend(summary.as_deref().map(|p| ("--summary", p)));
-        let outputs: Vec<(&str, &std::path::Path)> = [("--plot", &plot_path), ("--jsonl", &jsonl)]
-            .into_iter()
-            .filter_map(|(f, p)| p.as_deref().map(|p| (f, p)))
-            .collect();
-        host_common::fsio::check_outputs(&inputs, &outputs)?;
-    }
+    host_common::fsio::check_outputs(
+        &[
+            ("frame file", Some(&frames)),
+            ("--scenario", scenario.as_deref()),
+            ("--summary", summary.as_deref()),
+        ],
+        &[
+            ("--plot", plot_path.as_deref()),
+            ("--jsonl", jsonl.as_deref()),
+        ],
+    )?;
     if let Some(p) = &plot_path {
         if scenario.is_none() {
             bail!("--plot needs --scenario (the grid, devices and clusters)");

@@ -453,8 +453,7 @@ impl LiveFraming {
         let mut r = *repr;
         r.seq = *next;
         *next = next.wrapping_add(1);
-        self.buf
-            .resize(r.buffer_len().max(policy_core::wire::MAX_FRAME_LEN), 0);
+        self.buf.resize(policy_core::wire::MAX_FRAME_LEN, 0);
         match r.emit(&mut self.buf) {
             Ok(n) => self.buf.get(..n).unwrap_or(&[]),
             Err(_) => &[],
@@ -560,25 +559,12 @@ impl FrameSink for HostSink {
             // The slot's events change what the next heartbeat will say; the repeats within
             // the slot say it already (as fc's heartbeat does for the state they lead to).
             Message::CommandLong(c) => {
-                use policy_core::wire::consts;
-                let after = match c.command {
-                    consts::MAV_CMD_NAV_LAND => {
-                        Some((fc::BASE_MODE_GROUND, consts::MAV_STATE_STANDBY))
-                    }
-                    consts::MAV_CMD_NAV_TAKEOFF => {
-                        Some((fc::BASE_MODE_AIRBORNE, consts::MAV_STATE_ACTIVE))
-                    }
-                    consts::MAV_CMD_NAV_RETURN_TO_LAUNCH => {
-                        Some((fc::BASE_MODE_AIRBORNE, consts::MAV_STATE_CRITICAL))
-                    }
-                    _ => None,
-                };
-                if let (Some((base_mode, status)), Some(hb)) =
-                    (after, self.live.heartbeat.get_mut(&repr.sysid))
-                {
+                if let (Some(after), Some(hb)) = (
+                    fc::status_after(c.command),
+                    self.live.heartbeat.get_mut(&repr.sysid),
+                ) {
                     if let Message::Heartbeat(h) = &mut hb.msg {
-                        h.base_mode = base_mode;
-                        h.system_status = status;
+                        (h.base_mode, h.system_status) = fc::heartbeat_mode(after);
                     }
                 }
             }

@@ -91,16 +91,20 @@ pub fn remove_stale_temporaries(dir: &Path, prefix: &str) {
 /// - each output must be writable: not a directory, and a file can be created in its folder
 ///   (or in the nearest existing folder above it, which the write will create).
 ///
-/// Each entry is `(flag, path)`, the flag naming it in the error. Outputs that exist and are
-/// not regular files (`/dev/null`, a FIFO) are exempt from the first two rules.
-pub fn check_outputs(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Result<()> {
+/// Each entry is `(flag, path)`, the flag naming it in the error; a `None` path (a flag not
+/// given) is skipped. Outputs that exist and are not regular files (`/dev/null`, a FIFO) are
+/// exempt from the first two rules.
+pub fn check_outputs(
+    inputs: &[(&str, Option<&Path>)],
+    outputs: &[(&str, Option<&Path>)],
+) -> Result<()> {
     let special = |p: &Path| fs::metadata(p).is_ok_and(|m| !m.is_file() && !m.is_dir());
     let inputs: Vec<(&str, PathBuf)> = inputs
         .iter()
-        .filter_map(|&(f, p)| identity(p).map(|id| (f, id)))
+        .filter_map(|&(f, p)| identity(p?).map(|id| (f, id)))
         .collect();
     let mut seen: Vec<(&str, PathBuf)> = Vec::new();
-    for &(flag, path) in outputs {
+    for (flag, path) in outputs.iter().filter_map(|&(f, p)| Some((f, p?))) {
         if path.as_os_str().is_empty() {
             bail!("{flag}: the path is empty");
         }
@@ -125,7 +129,7 @@ pub fn check_outputs(inputs: &[(&str, &Path)], outputs: &[(&str, &Path)]) -> Res
                 path.display()
             );
         }
-        probe_writable(flag, path)?;
+        probe_writable(flag, path, &id)?;
         seen.push((flag, id));
     }
     Ok(())
@@ -165,24 +169,12 @@ fn identity(p: &Path) -> Option<PathBuf> {
     Some(out)
 }
 
-/// Creates and removes a hidden file in the folder `path` will be written to (or, where that
-/// does not exist yet, the nearest existing folder above it).
-fn probe_writable(flag: &str, path: &Path) -> Result<()> {
-    let target = resolve(path)?;
-    let mut dir = target
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."))
-        .to_path_buf();
-    while !dir.exists() {
-        match dir.parent() {
-            Some(up) if !up.as_os_str().is_empty() => dir = up.to_path_buf(),
-            _ => {
-                dir = PathBuf::from(".");
-                break;
-            }
-        }
-    }
+/// Creates and removes a hidden file in the folder the write to `path` lands in (its
+/// [`identity`] `id`), or, where that does not exist yet, the nearest existing folder above.
+fn probe_writable(flag: &str, path: &Path, id: &Path) -> Result<()> {
+    let Some(dir) = id.ancestors().skip(1).find(|d| d.exists()) else {
+        bail!("{flag} {}: no folder to write it in", path.display());
+    };
     if !dir.is_dir() {
         bail!(
             "{flag} {}: {} is not a folder",
@@ -295,14 +287,14 @@ mod tests {
         let d = dir("outputs");
         let input = d.join("scenario.json");
         fs::write(&input, b"{}").unwrap();
-        let ins = [("--scenario", input.as_path())];
+        let ins = [("--scenario", Some(input.as_path()))];
         // The same file by another path is still the input.
         let other_way = d.join("sub/../scenario.json");
         fs::create_dir_all(d.join("sub")).unwrap();
         for out in [input.clone(), other_way] {
             let err = format!(
                 "{:#}",
-                check_outputs(&ins, &[("--json", &out)]).unwrap_err()
+                check_outputs(&ins, &[("--json", Some(out.as_path()))]).unwrap_err()
             );
             assert!(
                 err.contains("--json") && err.contains("--scenario"),
@@ -315,7 +307,7 @@ mod tests {
         let via_new = d.join("not-yet/../scenario.json");
         let err = format!(
             "{:#}",
-            check_outputs(&ins, &[("--json", &via_new)]).unwrap_err()
+            check_outputs(&ins, &[("--json", Some(via_new.as_path()))]).unwrap_err()
         );
         assert!(err.contains("--scenario"), "{err}");
         #[cfg(unix)]
@@ -325,27 +317,51 @@ mod tests {
             let target = d.join("later/x.json");
             let err = format!(
                 "{:#}",
-                check_outputs(&ins, &[("--json", &link), ("--episodes-csv", &target)]).unwrap_err()
+                check_outputs(
+                    &ins,
+                    &[
+                        ("--json", Some(link.as_path())),
+                        ("--episodes-csv", Some(target.as_path()))
+                    ]
+                )
+                .unwrap_err()
             );
             assert!(err.contains("name the same file"), "{err}");
             fs::remove_file(&link).unwrap();
         }
-        assert!(check_outputs(&ins, &[("--json", Path::new(""))]).is_err());
+        assert!(check_outputs(&ins, &[("--json", Some(Path::new("")))]).is_err());
         // Two outputs on one file, existing or not.
         let a = d.join("a.json");
         let err = format!(
             "{:#}",
-            check_outputs(&ins, &[("--json", &a), ("--episodes-csv", &a)]).unwrap_err()
+            check_outputs(
+                &ins,
+                &[
+                    ("--json", Some(a.as_path())),
+                    ("--episodes-csv", Some(a.as_path()))
+                ]
+            )
+            .unwrap_err()
         );
         assert!(err.contains("--episodes-csv and --json"), "{err}");
         // Distinct new files, also under a folder still to be created, are fine and leave
         // nothing behind.
         let deep = d.join("new/deeper/b.csv");
-        check_outputs(&ins, &[("--json", &a), ("--episodes-csv", &deep)]).unwrap();
+        check_outputs(
+            &ins,
+            &[
+                ("--json", Some(a.as_path())),
+                ("--episodes-csv", Some(deep.as_path())),
+            ],
+        )
+        .unwrap();
         assert!(!d.join("new").exists());
         assert!(leftovers(&d).is_empty());
         // A folder is not a file.
-        let err = format!("{:#}", check_outputs(&ins, &[("--out", &d)]).unwrap_err());
+        let err = format!(
+            "{:#}",
+            check_outputs(&ins, &[("--out", Some(d.as_path()))]).unwrap_err()
+        );
         assert!(err.contains("directory"), "{err}");
         fs::remove_dir_all(&d).ok();
     }
@@ -354,10 +370,14 @@ mod tests {
     #[test]
     fn unwritable_outputs_are_refused_and_devices_may_repeat() {
         let null = Path::new("/dev/null");
-        check_outputs(&[("--in", null)], &[("--json", null), ("--out", null)]).unwrap();
+        check_outputs(
+            &[("--in", Some(null))],
+            &[("--json", Some(null)), ("--out", Some(null))],
+        )
+        .unwrap();
         let err = format!(
             "{:#}",
-            check_outputs(&[], &[("--json", Path::new("/proc/x"))]).unwrap_err()
+            check_outputs(&[], &[("--json", Some(Path::new("/proc/x")))]).unwrap_err()
         );
         assert!(err.contains("--json /proc/x"), "{err}");
     }

@@ -588,17 +588,20 @@ fn cmd_export(a: ExportArgs) -> Result<()> {
                 reads.push(dir.join("config.json"));
             }
         }
-        let mut inputs: Vec<(&str, &std::path::Path)> = reads
+        let mut inputs: Vec<(&str, Option<&std::path::Path>)> = reads
             .iter()
-            .map(|p| ("--checkpoint", p.as_path()))
+            .map(|p| ("--checkpoint", Some(p.as_path())))
             .collect();
-        inputs.push(("--scenario", &scenario));
-        let mut outputs = vec![("--out", out.as_path()), ("--out's .f32.bin", &f32_out)];
-        if rust {
-            outputs.push(("--out's .rs", &rs_out));
-        }
-        outputs.extend(json.as_deref().map(|p| ("--json", p)));
-        fsio::check_outputs(&inputs, &outputs)?;
+        inputs.push(("--scenario", Some(&scenario)));
+        fsio::check_outputs(
+            &inputs,
+            &[
+                ("--out", Some(&out)),
+                ("--out's .f32.bin", Some(&f32_out)),
+                ("--out's .rs", rust.then_some(rs_out.as_path())),
+                ("--json", json.as_deref()),
+            ],
+        )?;
     }
     let file = ScenarioFile::load(&scenario)?;
     let settings = host_trainer::export::ExportSettings {
@@ -704,14 +707,15 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
                 }
             }
         }
-        let inputs: Vec<(&str, &std::path::Path)> =
-            reads.iter().map(|(f, p)| (*f, p.as_path())).collect();
-        let outputs: Vec<(&str, &std::path::Path)> =
-            [("--json", &json), ("--episodes-csv", &episodes_csv)]
-                .into_iter()
-                .filter_map(|(f, p)| p.as_deref().map(|p| (f, p)))
-                .collect();
-        fsio::check_outputs(&inputs, &outputs)?;
+        let inputs: Vec<(&str, Option<&std::path::Path>)> =
+            reads.iter().map(|(f, p)| (*f, Some(p.as_path()))).collect();
+        fsio::check_outputs(
+            &inputs,
+            &[
+                ("--json", json.as_deref()),
+                ("--episodes-csv", episodes_csv.as_deref()),
+            ],
+        )?;
     }
     let files = scenario
         .iter()

@@ -70,35 +70,26 @@ pub struct SweepOptions {
 
 /// Parses a comma-separated list.
 pub fn parse_list<T: std::str::FromStr + PartialEq>(s: &str, what: &str) -> Result<Vec<T>> {
-    if s.split(',').map(str::trim).any(str::is_empty) && !s.trim().is_empty() {
+    if s.trim().is_empty() {
+        bail!("empty {what} list");
+    }
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.iter().any(|p| p.is_empty()) {
         bail!("{what} `{s}` has an empty item: separate the values by single commas");
     }
-    let v: Vec<T> = s
-        .split(',')
-        .map(str::trim)
-        .filter(|p| !p.is_empty())
+    let v: Vec<T> = parts
+        .iter()
         .map(|p| {
             p.parse::<T>()
                 .ok()
                 .with_context(|| format!("bad {what} value `{p}`"))
         })
         .collect::<Result<_>>()?;
-    if v.is_empty() {
-        bail!("empty {what} list");
-    }
     // Each value names one run folder: a repeated one (`5,5`, or `5,5.0`) would collide
     // with its own run half-way through the sweep.
-    let parts: Vec<&str> = s
-        .split(',')
-        .map(str::trim)
-        .filter(|p| !p.is_empty())
-        .collect();
     for (i, a) in v.iter().enumerate() {
         if let Some(j) = v.iter().skip(i + 1).position(|b| b == a) {
-            let (x, y) = (
-                parts.get(i).unwrap_or(&""),
-                parts.get(i + 1 + j).unwrap_or(&""),
-            );
+            let (x, y) = (parts[i], parts[i + 1 + j]);
             bail!("{what} lists `{x}` and `{y}`, the same value twice: give each value once");
         }
     }

@@ -192,51 +192,23 @@ fn smoke_training_writes_a_run_that_evaluates_resumes_and_is_bound_to_its_scenar
     // it takes the run's own, another one is refused; a resume whose budget is spent fails
     // without touching config.json.
     let config = std::fs::read(run.join("config.json")).unwrap();
-    let e = fails(
+    // A bare resume: no --eval-every, --heldout-episodes or --dqn-config.
+    let resume = |extra: &[&str]| {
         bin()
-            .args([
-                "train",
-                "--lambda",
-                "25",
-                "--resume",
-                "--slots",
-                "400",
-                "--scenario",
-            ])
+            .args(["train", "--lambda", "25", "--resume", "--scenario"])
             .arg(&scen)
             .arg("--out")
             .arg(&run)
+            .args(extra)
             .output()
-            .unwrap(),
-    );
+            .unwrap()
+    };
+    let e = fails(resume(&["--slots", "400"]));
     assert!(e.contains("already spent"), "{e}");
     assert_eq!(std::fs::read(run.join("config.json")).unwrap(), config);
-    let e = fails(
-        bin()
-            .args(["train", "--lambda", "25", "--resume", "--slots", "600"])
-            .args(["--heldout-episodes", "5", "--scenario"])
-            .arg(&scen)
-            .arg("--out")
-            .arg(&run)
-            .output()
-            .unwrap(),
-    );
+    let e = fails(resume(&["--slots", "600", "--heldout-episodes", "5"]));
     assert!(e.contains("held-out evaluation"), "{e}");
-    ok(bin()
-        .args([
-            "train",
-            "--lambda",
-            "25",
-            "--resume",
-            "--slots",
-            "600",
-            "--scenario",
-        ])
-        .arg(&scen)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap());
+    ok(resume(&["--slots", "600"]));
     let cfg: serde_json::Value =
         serde_json::from_slice(&std::fs::read(run.join("config.json")).unwrap()).unwrap();
     assert_eq!(
