@@ -239,12 +239,23 @@ fn check_finite(file: &CheckpointFile) -> Result<(), CheckpointError> {
             online,
             target,
             adam,
+        }
+        | LearnerState::NativeHead {
+            online,
+            target,
+            adam,
+            ..
         } => {
             if !finite(online.params()) || !finite(target.params()) {
                 return Err(CheckpointError::NonFinite("the networks"));
             }
             if !finite(&adam.m) || !finite(&adam.v) {
                 return Err(CheckpointError::NonFinite("the Adam moments"));
+            }
+            if let LearnerState::NativeHead { head, .. } = &file.learner {
+                if !head.is_finite() {
+                    return Err(CheckpointError::NonFinite("the output head"));
+                }
             }
         }
         LearnerState::Burn(b) => {
@@ -264,7 +275,7 @@ fn check_finite(file: &CheckpointFile) -> Result<(), CheckpointError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dqn::config::{Engine, TargetUpdate};
+    use crate::dqn::config::{Engine, QHead, TargetUpdate};
     use crate::dqn::toy::{ToyEnv, ToySpec};
     use crate::dqn::train::{train, Budget, NoCallbacks};
     use std::path::PathBuf;
@@ -297,6 +308,16 @@ mod tests {
 
     #[test]
     fn resume_with_replay_reproduces_the_uninterrupted_run() {
+        for head in [QHead::Plain, QHead::Dueling, QHead::Factored] {
+            resume_reproduces(head);
+        }
+    }
+
+    fn resume_reproduces(head: QHead) {
+        let cfg = |engine| DqnConfig {
+            head,
+            ..cfg(engine)
+        };
         let mut env = ToyEnv::new(spec());
         let straight = train(
             &mut env,
@@ -314,7 +335,7 @@ mod tests {
             &mut NoCallbacks,
         )
         .unwrap();
-        let path = tmp("native");
+        let path = tmp(&format!("native-{head:?}"));
         save_checkpoint(&first, &path, true).unwrap();
         let mut resumed = load_checkpoint(&path).unwrap();
         assert_eq!(resumed.counters(), first.counters());
@@ -332,6 +353,22 @@ mod tests {
             straight.learner().target_layers()
         );
         fs::remove_file(&path).unwrap();
+        // The state names its head; another one is refused, not silently started afresh.
+        let state = first.learner().state().unwrap();
+        let other = if head == QHead::Plain {
+            QHead::Dueling
+        } else {
+            QHead::Plain
+        };
+        let dims = first.learner().online().dims().to_vec();
+        let wrong = DqnConfig {
+            head: other,
+            ..cfg(Engine::Native)
+        };
+        let e = crate::dqn::learn::Learner::from_state(state, &wrong, &dims)
+            .err()
+            .expect("a different head is refused");
+        assert!(e.to_string().contains("head"), "{e}");
     }
 
     #[test]

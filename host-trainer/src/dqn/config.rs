@@ -87,6 +87,25 @@ pub enum WeightInit {
     Torch,
 }
 
+/// How the output layer is parameterised while it learns. Every head computes the Q-values
+/// linearly from the last hidden layer, so a learnt network folds into the plain layer the
+/// model blob holds ([`crate::dqn::learn::native::HeadParams::fold`]); they differ in how one
+/// transition's gradient spreads over the actions (native engine only).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum QHead {
+    /// One weight row per action.
+    #[default]
+    Plain,
+    /// Dueling (Wang et al., 2016) on the last hidden layer: `Q(a) = V + A(a)`, so every
+    /// transition also moves the state's value for all actions.
+    Dueling,
+    /// `Q(m, s) = V + M(m) + S(s) + A(m, s)` over the move `m` and the scheduled cluster `s`
+    /// (action index `m (L + 1) + s`): a transition also moves every action with the same move
+    /// and every action with the same schedule.
+    Factored,
+}
+
 /// How the target network follows the online network.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", tag = "kind")]
@@ -179,6 +198,8 @@ pub struct DqnConfig {
     /// epsilon-greedy. Q-learning is off-policy: the guide only changes which transitions the
     /// buffer holds, not what the network learns to estimate.
     pub guide_fraction: f32,
+    /// Parameterisation of the output layer while learning (the exported network is plain).
+    pub head: QHead,
 }
 
 /// Slots of the default training budget (about 10 minutes on one core of the 2-core
@@ -236,6 +257,7 @@ impl Default for DqnConfig {
             reward_offset: 0.0,
             bootstrap_at_end: true,
             guide_fraction: 0.8,
+            head: QHead::Plain,
         }
     }
 }
@@ -267,6 +289,8 @@ pub enum ConfigError {
     BadRewardScale,
     /// `reward_offset` not finite or of magnitude above 1e6.
     BadRewardOffset,
+    /// A dueling or factored head with the burn engine (the native engine has them).
+    HeadNeedsNative,
 }
 
 impl fmt::Display for ConfigError {
@@ -286,6 +310,9 @@ impl fmt::Display for ConfigError {
             }
             Self::BadRewardScale => "reward_scale must be a positive number of at most 1e6",
             Self::BadRewardOffset => "reward_offset must be a number within [-1e6, 1e6]",
+            Self::HeadNeedsNative => {
+                "a dueling or factored head needs the native engine (head \"plain\" with burn)"
+            }
             Self::DeviceNeedsBurn => {
                 "the native engine runs on the CPU only: use --engine burn for a GPU device"
             }
@@ -387,6 +414,9 @@ impl DqnConfig {
         }
         if self.engine == Engine::Burn && !cfg!(feature = "burn") {
             return Err(ConfigError::BurnNotBuilt);
+        }
+        if self.engine == Engine::Burn && self.head != QHead::Plain {
+            return Err(ConfigError::HeadNeedsNative);
         }
         Ok(())
     }
@@ -506,5 +536,24 @@ mod tests {
             bad(|c| c.device = ComputeDevice::Cuda(0)),
             ConfigError::DeviceNeedsBurn
         );
+        if cfg!(feature = "burn") {
+            assert_eq!(
+                bad(|c| {
+                    c.engine = Engine::Burn;
+                    c.head = QHead::Dueling
+                }),
+                ConfigError::HeadNeedsNative
+            );
+        }
+    }
+
+    #[test]
+    fn heads_read_by_name_and_default_to_plain() {
+        let c: DqnConfig = serde_json::from_str(r#"{"head": "factored"}"#).unwrap();
+        assert_eq!(c.head, QHead::Factored);
+        let c: DqnConfig = serde_json::from_str("{}").unwrap();
+        assert_eq!(c.head, QHead::Plain);
+        let e = serde_json::from_str::<DqnConfig>(r#"{"head": "branching"}"#).unwrap_err();
+        assert!(e.to_string().contains("unknown variant"), "{e}");
     }
 }

@@ -34,7 +34,7 @@ pub use checkpoint::{
     load_checkpoint, load_checkpoint_with_meta, save_checkpoint, save_checkpoint_with_meta,
     CheckpointError,
 };
-pub use config::{ComputeDevice, ConfigError, DqnConfig, Engine, TargetUpdate, WeightInit};
+pub use config::{ComputeDevice, ConfigError, DqnConfig, Engine, QHead, TargetUpdate, WeightInit};
 pub use env::MultiAgentEnv;
 #[cfg(feature = "burn")]
 pub use learn::qnet::QNet;

@@ -15,11 +15,11 @@ pub mod native;
 pub mod qnet;
 pub mod target;
 
-use super::config::{DqnConfig, Engine, WeightInit};
+use super::config::{DqnConfig, Engine, QHead, WeightInit};
 use super::mlp::{Mlp, PlainLayers};
 use super::replay::Batch;
 use super::rng::{stream, Rng};
-pub use native::{AdamState, NativeLearner, StepTimes};
+pub use native::{AdamState, HeadParams, NativeLearner, StepTimes};
 pub use target::{huber, td_targets};
 
 /// The optimiser and loss settings of a learn step (taken from [`DqnConfig`]).
@@ -39,6 +39,8 @@ pub struct StepParams {
     pub max_grad_norm: Option<f32>,
     /// Double DQN target.
     pub double_dqn: bool,
+    /// Parameterisation of the output layer (native engine).
+    pub head: QHead,
 }
 
 impl StepParams {
@@ -52,6 +54,7 @@ impl StepParams {
             huber_delta: cfg.huber_delta,
             max_grad_norm: cfg.max_grad_norm,
             double_dqn: cfg.double_dqn,
+            head: cfg.head,
         }
     }
 }
@@ -99,6 +102,19 @@ pub enum LearnerState {
     },
     /// burn: burnpack records.
     Burn(BurnLearnerState),
+    /// Native with a dueling or factored head: as `Native`, and the head's own parameters
+    /// and Adam moments (the online network holds their fold). Last, so that the variants
+    /// before it keep their tags in checkpoints written before it existed.
+    NativeHead {
+        /// Online network (its output layer the head's fold).
+        online: Mlp,
+        /// Target network.
+        target: Mlp,
+        /// Adam moments and step count of the network (the output layer's unused).
+        adam: AdamState,
+        /// The head.
+        head: HeadParams,
+    },
 }
 
 /// The learner selected by [`DqnConfig::engine`].
@@ -130,7 +146,9 @@ impl Learner {
     pub fn from_online(cfg: &DqnConfig, online: Mlp) -> Result<Self, StateError> {
         let p = StepParams::from_config(cfg);
         match cfg.engine {
-            Engine::Native => Ok(Self::Native(NativeLearner::new(online, p))),
+            Engine::Native => Ok(Self::Native(
+                NativeLearner::with_head(online, p).map_err(StateError)?,
+            )),
             #[cfg(feature = "burn")]
             Engine::Burn => Ok(Self::Burn(burn::BurnLearner::new(&online, p, cfg.device))),
             #[cfg(not(feature = "burn"))]
@@ -177,10 +195,18 @@ impl Learner {
     /// Serialisable state.
     pub fn state(&self) -> Result<LearnerState, StateError> {
         Ok(match self {
-            Self::Native(l) => LearnerState::Native {
-                online: l.online().clone(),
-                target: l.target().clone(),
-                adam: l.adam().clone(),
+            Self::Native(l) => match l.head() {
+                None => LearnerState::Native {
+                    online: l.online().clone(),
+                    target: l.target().clone(),
+                    adam: l.adam().clone(),
+                },
+                Some(h) => LearnerState::NativeHead {
+                    online: l.online().clone(),
+                    target: l.target().clone(),
+                    adam: l.adam().clone(),
+                    head: h.clone(),
+                },
             },
             #[cfg(feature = "burn")]
             Self::Burn(l) => LearnerState::Burn(l.state()?),
@@ -194,25 +220,53 @@ impl Learner {
         dims: &[usize],
     ) -> Result<Self, StateError> {
         let p = StepParams::from_config(cfg);
+        let check = |online: &Mlp, target: &Mlp, adam: &AdamState| {
+            let n = online.params().len();
+            if online.dims() != dims
+                || target.dims() != dims
+                || adam.m.len() != n
+                || adam.v.len() != n
+            {
+                return Err(StateError(
+                    "native state does not match the layer widths".into(),
+                ));
+            }
+            Ok(())
+        };
+        let head_differs = |saved: QHead| {
+            StateError(format!(
+                "the checkpoint was trained with head {saved:?} and the configuration asks for \
+                 {:?}: the head cannot change within a run",
+                cfg.head
+            ))
+        };
         match state {
             LearnerState::Native {
                 online,
                 target,
                 adam,
             } => {
-                let n = online.params().len();
-                if online.dims() != dims
-                    || target.dims() != dims
-                    || adam.m.len() != n
-                    || adam.v.len() != n
-                {
-                    return Err(StateError(
-                        "native state does not match the layer widths".into(),
-                    ));
+                check(&online, &target, &adam)?;
+                if cfg.head != QHead::Plain {
+                    return Err(head_differs(QHead::Plain));
                 }
                 Ok(Self::Native(NativeLearner::from_parts(
                     online, target, adam, p,
                 )))
+            }
+            LearnerState::NativeHead {
+                online,
+                target,
+                adam,
+                head,
+            } => {
+                check(&online, &target, &adam)?;
+                if cfg.head != head.kind() {
+                    return Err(head_differs(head.kind()));
+                }
+                let mut l = NativeLearner::from_parts(online, target, adam, p);
+                l.set_head(head).map_err(StateError)?;
+                Ok(Self::Native(l))
             }
             #[cfg(feature = "burn")]
             LearnerState::Burn(s) => Ok(Self::Burn(burn::BurnLearner::from_state(

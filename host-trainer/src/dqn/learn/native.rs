@@ -7,6 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::super::config::QHead;
 use super::super::linalg::matmul;
 use super::super::mlp::{Mlp, Workspace};
 use super::super::replay::Batch;
@@ -37,6 +38,143 @@ pub struct NativeLearner {
     deltas: Vec<Vec<f32>>,
     dq: Vec<f32>,
     y: Vec<f32>,
+    /// The output layer's own parameters when the head is not plain.
+    head: Option<HeadParams>,
+}
+
+/// The output layer of a dueling or factored head ([`QHead`]) in its own parameters: raw
+/// rows `r` of `n_in` weights and a bias each, and for every action the raw rows whose sum is
+/// its output row. Adam runs on the raw rows; after each step they fold into the online
+/// network's plain output layer, which acts, feeds the target network, and is what the
+/// exporter and the flight controller see. The fold of the initial raw rows is the initial
+/// output layer, so a head changes how the layer learns, never the network it starts from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HeadParams {
+    kind: QHead,
+    n_in: usize,
+    n_actions: usize,
+    /// Raw rows per action.
+    per_action: usize,
+    /// `rows[a * per_action..][..per_action]`: the raw rows of action `a`.
+    rows: Vec<u32>,
+    n_raw: usize,
+    /// Raw weights, `[n_in][n_raw]` as the network's layers are laid out.
+    w: Vec<f32>,
+    /// Raw biases.
+    b: Vec<f32>,
+    /// Adam moments over `w` then `b` (the step count is the network's).
+    m: Vec<f32>,
+    v: Vec<f32>,
+    #[serde(skip)]
+    grad: Vec<f32>,
+}
+
+impl HeadParams {
+    /// The head `kind` for `online`'s output layer (`None` for the plain head). A factored
+    /// head needs `5 (L + 1)` actions, as the shield's action index has.
+    pub fn new(kind: QHead, online: &Mlp) -> Result<Option<Self>, String> {
+        let top = online.n_layers() - 1;
+        let (n_in, na) = (online.dims()[top], online.n_outputs());
+        let moves = policy_core::shield::Move::ALL.len();
+        let (per_action, n_raw, rows): (usize, usize, Vec<u32>) = match kind {
+            QHead::Plain => return Ok(None),
+            // V, then one row per action.
+            QHead::Dueling => (2, 1 + na, (0..na).flat_map(|a| [0, 1 + a as u32]).collect()),
+            // V, a row per move, per schedule, then per action.
+            QHead::Factored => {
+                if na % moves != 0 {
+                    return Err(format!(
+                        "a factored head needs a multiple of {moves} actions (moves x schedules), not {na}"
+                    ));
+                }
+                let per = na / moves;
+                let (m0, s0, a0) = (1, 1 + moves, 1 + moves + per);
+                (
+                    4,
+                    a0 + na,
+                    (0..na)
+                        .flat_map(|a| [0, m0 + a / per, s0 + a % per, a0 + a].map(|r| r as u32))
+                        .collect(),
+                )
+            }
+        };
+        let (wq, bq) = online.layer(top);
+        let own = n_raw - na;
+        let mut w = vec![0.0; n_in * n_raw];
+        let mut b = vec![0.0; n_raw];
+        for k in 0..n_in {
+            w[k * n_raw + own..(k + 1) * n_raw].copy_from_slice(&wq[k * na..(k + 1) * na]);
+        }
+        b[own..].copy_from_slice(bq);
+        let n = w.len() + b.len();
+        Ok(Some(Self {
+            kind,
+            n_in,
+            n_actions: na,
+            per_action,
+            rows,
+            n_raw,
+            w,
+            b,
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            grad: vec![0.0; n],
+        }))
+    }
+
+    /// Which head.
+    pub fn kind(&self) -> QHead {
+        self.kind
+    }
+
+    /// Whether every parameter and moment is finite.
+    pub fn is_finite(&self) -> bool {
+        [&self.w, &self.b, &self.m, &self.v]
+            .iter()
+            .all(|v| v.iter().all(|x| x.is_finite()))
+    }
+
+    fn fits(&self, online: &Mlp) -> bool {
+        let top = online.n_layers() - 1;
+        let n = self.n_in * self.n_raw + self.n_raw;
+        online.dims()[top] == self.n_in
+            && online.n_outputs() == self.n_actions
+            && self.rows.len() == self.n_actions * self.per_action
+            && self.rows.iter().all(|&r| (r as usize) < self.n_raw)
+            && self.w.len() + self.b.len() == n
+            && self.m.len() == n
+            && self.v.len() == n
+    }
+
+    /// Writes the plain output layer these raw rows stand for into `online`.
+    pub fn fold(&self, online: &mut Mlp) {
+        let top = online.n_layers() - 1;
+        let off = online.offset(top);
+        let (na, n_raw, k_rows) = (self.n_actions, self.n_raw, self.per_action);
+        let (wq, bq) =
+            online.params_mut()[off..off + self.n_in * na + na].split_at_mut(self.n_in * na);
+        for (a, rows) in self.rows.chunks_exact(k_rows).enumerate() {
+            for k in 0..self.n_in {
+                let raw = &self.w[k * n_raw..(k + 1) * n_raw];
+                wq[k * na + a] = rows.iter().map(|&r| raw[r as usize]).sum();
+            }
+            bq[a] = rows.iter().map(|&r| self.b[r as usize]).sum();
+        }
+    }
+
+    /// Adds one sample's output gradient `g` at action `a` with input `h` to the raw gradient.
+    #[inline(always)]
+    fn accumulate(&mut self, a: usize, g: f32, h: &[f32]) {
+        let n_raw = self.n_raw;
+        let (gw, gb) = self.grad.split_at_mut(self.n_in * n_raw);
+        for &r in &self.rows[a * self.per_action..(a + 1) * self.per_action] {
+            let r = r as usize;
+            gb[r] += g;
+            for (k, &hk) in h.iter().enumerate() {
+                gw[k * n_raw + r] += g * hk;
+            }
+        }
+    }
 }
 
 /// Milliseconds spent in the parts of the last learn steps (accumulated; for the benchmark).
@@ -79,7 +217,46 @@ impl NativeLearner {
             deltas: vec![Vec::new(); n_layers],
             dq: Vec::new(),
             y: Vec::new(),
+            head: None,
         }
+    }
+
+    /// [`new`](Self::new) with the head `p.head` on `online`'s output layer.
+    pub fn with_head(online: Mlp, p: StepParams) -> Result<Self, String> {
+        let head = HeadParams::new(p.head, &online)?;
+        let mut l = Self::new(online, p);
+        l.head = head;
+        Ok(l)
+    }
+
+    /// Continues with a saved head, whose fold the online network must already hold.
+    pub fn set_head(&mut self, head: HeadParams) -> Result<(), String> {
+        if !head.fits(&self.online) {
+            return Err("the saved output head does not match the network".into());
+        }
+        let mut folded = self.online.clone();
+        head.fold(&mut folded);
+        let top = self.online.n_layers() - 1;
+        let (a, b) = (folded.layer(top), self.online.layer(top));
+        let close = |x: &[f32], y: &[f32]| {
+            x.iter()
+                .zip(y)
+                .all(|(p, q)| (p - q).abs() <= 1e-5 * (1.0 + q.abs()))
+        };
+        if !(close(a.0, b.0) && close(a.1, b.1)) {
+            return Err("the saved output head is not the network's output layer".into());
+        }
+        let n = head.w.len() + head.b.len();
+        self.head = Some(HeadParams {
+            grad: vec![0.0; n],
+            ..head
+        });
+        Ok(())
+    }
+
+    /// The output head's own parameters, when it is not plain.
+    pub fn head(&self) -> Option<&HeadParams> {
+        self.head.as_ref()
     }
 
     /// The online network.
@@ -158,7 +335,8 @@ impl NativeLearner {
     fn clip_and_adam(&mut self) {
         let mut coef = 1.0f32;
         if let Some(max_norm) = self.p.max_grad_norm {
-            let norm = sum_squares(&self.grads).sqrt() as f32;
+            let head = self.head.as_ref().map_or(0.0, |h| sum_squares(&h.grad));
+            let norm = (sum_squares(&self.grads) + head).sqrt() as f32;
             coef = (max_norm / (norm + 1e-6)).min(1.0);
         }
         self.adam.t += 1;
@@ -168,17 +346,28 @@ impl NativeLearner {
         let step = (self.p.lr as f64 / bc1) as f32;
         let inv_bc2_sqrt = (1.0 / bc2_sqrt) as f32;
         let (b1, b2, eps) = (self.p.beta1, self.p.beta2, self.p.eps);
-        let params = self.online.params_mut();
-        for (((p, &g), m), v) in params
-            .iter_mut()
-            .zip(&self.grads)
-            .zip(&mut self.adam.m)
-            .zip(&mut self.adam.v)
-        {
-            let g = g * coef;
-            *m = flush(b1 * *m + (1.0 - b1) * g);
-            *v = flush(b2 * *v + (1.0 - b2) * g * g);
-            *p -= step * *m / (v.sqrt() * inv_bc2_sqrt + eps);
+        let adam = |params: &mut [f32], grads: &[f32], ms: &mut [f32], vs: &mut [f32]| {
+            for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(ms).zip(vs) {
+                let g = g * coef;
+                *m = flush(b1 * *m + (1.0 - b1) * g);
+                *v = flush(b2 * *v + (1.0 - b2) * g * g);
+                *p -= step * *m / (v.sqrt() * inv_bc2_sqrt + eps);
+            }
+        };
+        adam(
+            self.online.params_mut(),
+            &self.grads,
+            &mut self.adam.m,
+            &mut self.adam.v,
+        );
+        if let Some(h) = &mut self.head {
+            let nw = h.w.len();
+            let (gw, gb) = h.grad.split_at(nw);
+            let (mw, mb) = h.m.split_at_mut(nw);
+            let (vw, vb) = h.v.split_at_mut(nw);
+            adam(&mut h.w, gw, mw, vw);
+            adam(&mut h.b, gb, mb, vb);
+            h.fold(&mut self.online);
         }
     }
 
@@ -238,12 +427,21 @@ impl NativeLearner {
             let (w, _) = self.online.layer(top);
             gw.fill(0.0);
             gb.fill(0.0);
+            if let Some(head) = &mut self.head {
+                // The output layer learns in the head's rows; its plain gradient stays zero.
+                head.grad.fill(0.0);
+            }
             for i in 0..b {
                 let (a, g) = (batch.actions[i] as usize, dq[i]);
                 let h = &input[i * n_in..(i + 1) * n_in];
-                gb[a] += g;
-                for (k, &hk) in h.iter().enumerate() {
-                    gw[k * n_out + a] += g * hk;
+                match &mut self.head {
+                    None => {
+                        gb[a] += g;
+                        for (k, &hk) in h.iter().enumerate() {
+                            gw[k * n_out + a] += g * hk;
+                        }
+                    }
+                    Some(head) => head.accumulate(a, g, h),
                 }
                 if top > 0 {
                     // delta_{top-1}[i] = g * W[:, a] * relu'(h).
@@ -355,6 +553,7 @@ pub(crate) mod tests {
             huber_delta: 1.0,
             max_grad_norm,
             double_dqn,
+            head: QHead::Plain,
         }
     }
 
@@ -399,6 +598,124 @@ pub(crate) mod tests {
                 "param {k}: fd {fd} vs {}",
                 grad[k]
             );
+        }
+    }
+
+    fn with(head: QHead) -> StepParams {
+        StepParams {
+            head,
+            ..params(None, true)
+        }
+    }
+
+    #[test]
+    fn a_head_starts_from_the_plain_output_layer_and_folds_back_into_it() {
+        let mut rng = Rng::new(3, 0);
+        let init = Mlp::init(&[6, 9, 15], &mut rng).unwrap();
+        for kind in [QHead::Dueling, QHead::Factored] {
+            let l = NativeLearner::with_head(init.clone(), with(kind)).unwrap();
+            let h = l.head().expect("a head");
+            let mut folded = init.clone();
+            folded.params_mut().fill(0.0);
+            h.fold(&mut folded);
+            assert_eq!(folded.layer(1), init.layer(1), "{kind:?}");
+        }
+        assert!(NativeLearner::with_head(init.clone(), with(QHead::Plain))
+            .unwrap()
+            .head()
+            .is_none());
+        // 15 actions are 5 moves x 3 schedules; 14 are not.
+        let odd = Mlp::init(&[6, 9, 14], &mut rng).unwrap();
+        let e = NativeLearner::with_head(odd, with(QHead::Factored)).unwrap_err();
+        assert!(e.contains("multiple of 5"), "{e}");
+    }
+
+    /// One learn step on a batch that takes only action `a`, through a network without hidden
+    /// layers (the output layer is the whole network): how much each action's output row moved.
+    fn moved_rows(kind: QHead, a: usize) -> Vec<f32> {
+        let mut rng = Rng::new(4, 0);
+        let (d, na) = (5, 15);
+        let init = Mlp::init(&[d, na], &mut rng).unwrap();
+        let mut batch = random_batch(&mut rng, 16, d, na);
+        batch.actions.iter_mut().for_each(|x| *x = a as u32);
+        let mut l = NativeLearner::with_head(init.clone(), with(kind)).unwrap();
+        l.learn(&batch);
+        let (w0, b0) = init.layer(0);
+        let (w1, b1) = l.online().layer(0);
+        (0..na)
+            .map(|j| {
+                let dw: f32 = (0..d)
+                    .map(|k| (w1[k * na + j] - w0[k * na + j]).abs())
+                    .sum();
+                dw + (b1[j] - b0[j]).abs()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn heads_spread_one_action_s_update_as_they_say() {
+        // Action 7 = move 2, schedule 1 (3 per move).
+        let plain = moved_rows(QHead::Plain, 7);
+        assert!(plain[7] > 0.0);
+        assert!(plain.iter().enumerate().all(|(j, &x)| j == 7 || x == 0.0));
+        // Dueling: the value row moves every action, the taken one most.
+        let duel = moved_rows(QHead::Dueling, 7);
+        assert!(duel.iter().all(|&x| x > 0.0));
+        assert!(duel.iter().enumerate().all(|(j, &x)| j == 7 || x < duel[7]));
+        // Factored: the same move (6, 8) or schedule (1, 4, 10, 13) moves more than neither.
+        let f = moved_rows(QHead::Factored, 7);
+        let (same_move, same_sched, neither) = (f[6], f[4], f[0]);
+        assert!(f[7] > same_move && f[7] > same_sched);
+        assert!(same_move > neither && same_sched > neither && neither > 0.0);
+        assert!((f[6] - f[8]).abs() < 1e-6 && (f[1] - f[13]).abs() < 1e-6);
+    }
+
+    #[test]
+    fn head_gradient_matches_finite_differences() {
+        // The raw rows' gradient against central differences of the loss through the fold.
+        let mut rng = Rng::new(9, 0);
+        let dims = [4, 6, 10];
+        let init = Mlp::init(&dims, &mut rng).unwrap();
+        let batch = random_batch(&mut rng, 8, 4, 10);
+        let loss_at = |net: &Mlp| {
+            let mut ws = Workspace::default();
+            let q_online_next = net.forward(&batch.states[8 * 4..], 8, &mut ws).to_vec();
+            let q_target_next = init
+                .forward(&batch.states[8 * 4..], 8, &mut Workspace::default())
+                .to_vec();
+            let mut y = vec![0.0; 8];
+            td_targets(&q_online_next, &q_target_next, &batch, &mut y);
+            let q = net.forward(&batch.states[..8 * 4], 8, &mut ws).to_vec();
+            (0..8)
+                .map(|i| huber(q[i * 10 + batch.actions[i] as usize] - y[i], 1.0) as f64)
+                .sum::<f64>()
+                / 8.0
+        };
+        for kind in [QHead::Dueling, QHead::Factored] {
+            let mut l = NativeLearner::with_head(init.clone(), with(kind)).unwrap();
+            let head0 = l.head().unwrap().clone();
+            l.learn(&batch);
+            let grad = l.head().unwrap().grad.clone();
+            let nw = head0.w.len();
+            for k in (0..grad.len()).step_by(3) {
+                let at = |delta: f32| {
+                    let mut h = head0.clone();
+                    if k < nw {
+                        h.w[k] += delta;
+                    } else {
+                        h.b[k - nw] += delta;
+                    }
+                    let mut net = init.clone();
+                    h.fold(&mut net);
+                    loss_at(&net)
+                };
+                let fd = (at(1e-3) - at(-1e-3)) / 2e-3;
+                assert!(
+                    (fd as f32 - grad[k]).abs() < 2e-3,
+                    "{kind:?} raw {k}: fd {fd} vs {}",
+                    grad[k]
+                );
+            }
         }
     }
 }
