@@ -415,6 +415,7 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
         }
         extra.insert("split".into(), j);
     }
+    sink.end_mission();
     if let Some(f) = sink.file.take() {
         f.finish()?;
     }

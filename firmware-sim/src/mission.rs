@@ -466,8 +466,10 @@ impl LiveFraming {
 /// With a clock (a `.tlog`, or `--realtime`), the live outputs (the `.tlog` and UDP) repeat
 /// every UAV's last `HEARTBEAT` each second of mission time within a slot, as an autopilot's
 /// 1 Hz heartbeat, so that a ground station at real time never sees a slot's 4 s of silence
-/// as a lost link; they number every frame per sender themselves ([`LiveFraming`]). The frame
-/// file holds the flight controller's frames exactly.
+/// as a lost link; they number every frame per sender themselves ([`LiveFraming`]), and send
+/// each `GLOBAL_POSITION_INT` at the time it reports, the end of its slot (after the slot's
+/// repeated heartbeats; [`HostSink::end_mission`] sends the last slot's). The frame file holds
+/// the flight controller's frames exactly, in their order.
 pub struct HostSink {
     /// Frame file.
     pub file: Option<FrameFile>,
@@ -480,6 +482,10 @@ pub struct HostSink {
     live: LiveFraming,
     /// `HEARTBEAT`s repeated on the live outputs.
     pub repeated_heartbeats: u64,
+    /// With a clock, the slot's `GLOBAL_POSITION_INT`s: they tell where each UAV is at the
+    /// slot's end (their `time_boot_ms`), so the live outputs send them then, not at the
+    /// slot's start with its commands.
+    positions: Vec<FrameRepr>,
 }
 
 impl HostSink {
@@ -497,7 +503,31 @@ impl HostSink {
             clock,
             live: LiveFraming::default(),
             repeated_heartbeats: 0,
+            positions: Vec::new(),
         }
+    }
+
+    /// Sends the positions held back, each at its own time (`time_boot_ms` after slot 0).
+    fn send_positions(&mut self) {
+        let Some(start_us) = self.clock.as_ref().map(|c| c.start_us) else {
+            return;
+        };
+        for p in core::mem::take(&mut self.positions) {
+            let Message::GlobalPositionInt(g) = p.msg else {
+                continue;
+            };
+            let mission_us = u64::from(g.time_boot_ms).saturating_mul(1000);
+            if let Some(c) = self.clock.as_mut() {
+                c.wait_until(mission_us);
+            }
+            self.send_live(&p, &[], start_us.saturating_add(mission_us));
+        }
+    }
+
+    /// Ends the live outputs: the last slot's positions, at the slot's end. Call it once the
+    /// mission is over, before the `.tlog` is finished.
+    pub fn end_mission(&mut self) {
+        self.send_positions();
     }
 
     /// Sends `repr` (whose frame file bytes are `bytes`) on the live outputs at `time_us`.
@@ -537,6 +567,7 @@ impl HostSink {
             }
             at += HEARTBEAT_EVERY_US;
         }
+        self.send_positions();
     }
 }
 
@@ -551,7 +582,11 @@ impl FrameSink for HostSink {
         if let Some(f) = self.file.as_mut() {
             f.write(bytes);
         }
-        self.send_live(repr, bytes, time_us);
+        if self.clock.is_some() && matches!(repr.msg, Message::GlobalPositionInt(_)) {
+            self.positions.push(*repr);
+        } else {
+            self.send_live(repr, bytes, time_us);
+        }
         match repr.msg {
             Message::Heartbeat(_) => {
                 self.live.heartbeat.insert(repr.sysid, *repr);

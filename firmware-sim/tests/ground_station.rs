@@ -356,11 +356,18 @@ fn tlog_reads_in_mavlogdump_with_no_bad_frame() {
 import sys
 from pymavlink import mavutil
 m = mavutil.mavlink_connection(sys.argv[1])
+start = int(sys.argv[2]) / 1e6
 last, beats, gaps, expect, wrong = {}, {}, 0, {}, 0
+stamp, back, off_time = None, 0, 0
 while True:
     msg = m.recv_match()
     if msg is None:
         break
+    # The log's clock never runs back, and a position is logged when it is true.
+    back += int(stamp is not None and msg._timestamp < stamp)
+    stamp = msg._timestamp
+    if msg.get_type() == 'GLOBAL_POSITION_INT':
+        off_time += int(abs(msg._timestamp - (start + msg.time_boot_ms / 1000)) > 1e-3)
     k = (msg.get_srcSystem(), msg.get_srcComponent())
     if k in last and (msg.get_seq() - last[k] - 1) % 256 != 0:
         gaps += 1
@@ -373,11 +380,13 @@ while True:
         if k in expect:
             wrong += int(bool(msg.base_mode & 128) != expect.pop(k))
 worst = max(b - a for v in beats.values() for a, b in zip(v, v[1:]))
-print(gaps, len(beats), round(worst, 6), wrong)
+print(gaps, len(beats), round(worst, 6), wrong, back, off_time)
 "#;
+    let start_us = summary["tlog"]["start_unix_us"].as_u64().unwrap();
     let out = Command::new(&python)
         .args(["-c", check])
         .arg(&tlog)
+        .arg(start_us.to_string())
         .output()
         .unwrap();
     assert!(
@@ -388,8 +397,8 @@ print(gaps, len(beats), round(worst, 6), wrong)
     let got = String::from_utf8_lossy(&out.stdout).trim().to_string();
     assert_eq!(
         got,
-        format!("0 {uavs_n} 1.0 0"),
-        "sequence gaps, vehicles, longest heartbeat gap (s), heartbeats contradicting the landing or take-off before them"
+        format!("0 {uavs_n} 1.0 0 0 0"),
+        "sequence gaps, vehicles, longest heartbeat gap (s), heartbeats contradicting the landing or take-off before them, timestamps running back, positions logged at another time than their own"
     );
     // Slot 0 at the requested time (2023-11-14 22:13:20 UTC), in mavlogdump's local time:
     // check the date part only through the count of GLOBAL_POSITION_INT and the time span.
