@@ -225,7 +225,10 @@ pub const DEFAULT_SLOTS: u64 = 600_000;
 /// - `n_step` 3; `exploration_slots` half of [`DEFAULT_SLOTS`] (with a short schedule the
 ///   greedy policy locks onto a few clusters before the network knows which are old);
 ///   `learning_starts` 5 000; hard target copies every 1 000 learn steps; `reward_scale` 0.2
-///   (per-slot rewards of about -1 put TD errors in Huber's quadratic range); no shaping.
+///   (per-slot rewards of about -1 put TD errors in Huber's quadratic range); no shaping;
+/// - `head` plain: in paper mode (λ = 10) the dueling and factored heads traded age for power
+///   against it; on missions the factored head dominates it, so the reproduction's flight runs
+///   use that one (docs/TRAINING.md, "Output heads").
 impl Default for DqnConfig {
     fn default() -> Self {
         Self {

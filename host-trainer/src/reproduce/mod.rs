@@ -298,7 +298,7 @@ impl Plan {
             mission_slots: mission,
             flight_mission_slots,
             flight_train_slots: flight_slots,
-            flight_dqn_overrides: budget_overrides(f, flight_slots),
+            flight_dqn_overrides: flight_overrides(f, flight_slots),
             calib_episodes: calib,
             agreement_episodes: agree,
             agreement_missions: missions.min(5),
@@ -494,6 +494,15 @@ fn budget_overrides(f: Fidelity, slots: u64) -> serde_json::Map<String, Value> {
     if f == Fidelity::Test {
         over.insert("buffer_size".into(), json!(5_000));
     }
+    over
+}
+
+/// The DQN settings of the flight runs: [`budget_overrides`], and the factored output head
+/// (docs/TRAINING.md, "Output heads": on missions it dominates the plain head pooled over the
+/// three deployments; in paper mode it did not help, so the paper-trained runs keep theirs).
+fn flight_overrides(f: Fidelity, slots: u64) -> serde_json::Map<String, Value> {
+    let mut over = budget_overrides(f, slots);
+    over.insert("head".into(), json!(crate::dqn::QHead::Factored));
     over
 }
 
