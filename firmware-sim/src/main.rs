@@ -435,6 +435,7 @@ fn cmd_run(a: RunArgs) -> Result<bool> {
                 "start_unix_us": start_us,
                 "tau_us": tau_us,
                 "repeated_heartbeats": sink.repeated_heartbeats,
+                "companion_heartbeats": sink.companion_heartbeats,
                 "heartbeat_every_us": mission::HEARTBEAT_EVERY_US,
             }),
         );

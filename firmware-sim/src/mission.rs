@@ -10,7 +10,7 @@ use anyhow::{bail, Context, Result};
 use policy_core::metrics::Metrics;
 use policy_core::policy::Policy;
 use policy_core::rng::{episode_seed, Stream};
-use policy_core::wire::{FrameRepr, Message};
+use policy_core::wire::{consts, FrameRepr, Heartbeat, Message};
 use policy_core::{Deployment, EpisodeMode, Starts, World};
 use serde_json::{json, Value};
 
@@ -468,8 +468,10 @@ impl LiveFraming {
 /// 1 Hz heartbeat, so that a ground station at real time never sees a slot's 4 s of silence
 /// as a lost link; they number every frame per sender themselves ([`LiveFraming`]), and send
 /// each `GLOBAL_POSITION_INT` at the time it reports, the end of its slot (after the slot's
-/// repeated heartbeats; [`HostSink::end_mission`] sends the last slot's). The frame file holds
-/// the flight controller's frames exactly, in their order.
+/// repeated heartbeats; [`HostSink::end_mission`] sends the last slot's). Beside each UAV's
+/// heartbeat, sent or repeated, they send its companion computer's (component 191, which sends
+/// the UAV's commands). The frame file holds the flight controller's frames exactly, in their
+/// order.
 pub struct HostSink {
     /// Frame file.
     pub file: Option<FrameFile>,
@@ -482,6 +484,9 @@ pub struct HostSink {
     live: LiveFraming,
     /// `HEARTBEAT`s repeated on the live outputs.
     pub repeated_heartbeats: u64,
+    /// Companion computers' `HEARTBEAT`s on the live outputs (one beside each of their
+    /// autopilot's, sent or repeated).
+    pub companion_heartbeats: u64,
     /// With a clock, the slot's `GLOBAL_POSITION_INT`s: they tell where each UAV is at the
     /// slot's end (their `time_boot_ms`), so the live outputs send them then, not at the
     /// slot's start with its commands.
@@ -503,7 +508,33 @@ impl HostSink {
             clock,
             live: LiveFraming::default(),
             repeated_heartbeats: 0,
+            companion_heartbeats: 0,
             positions: Vec::new(),
+        }
+    }
+
+    /// After UAV `autopilot`'s `HEARTBEAT` (with a clock): its companion computer's, the
+    /// component that sends the UAV's commands (191, [`Heartbeat::companion`], active, with
+    /// the same scenario hash), so that a ground station knows every component it hears from.
+    fn send_companion(&mut self, autopilot: &FrameRepr, time_us: u64) {
+        let Message::Heartbeat(h) = autopilot.msg else {
+            return;
+        };
+        if self.clock.is_none() || autopilot.compid != consts::MAV_COMP_ID_AUTOPILOT1 {
+            return;
+        }
+        let companion = FrameRepr {
+            seq: 0,
+            sysid: autopilot.sysid,
+            compid: consts::MAV_COMP_ID_ONBOARD_COMPUTER,
+            msg: Message::Heartbeat(Heartbeat::companion(
+                consts::MAV_STATE_ACTIVE,
+                h.custom_mode,
+            )),
+        };
+        self.send_live(&companion, &[], time_us);
+        if self.tlog.is_some() || self.udp.is_some() {
+            self.companion_heartbeats += 1;
         }
     }
 
@@ -564,6 +595,7 @@ impl HostSink {
             for b in &beats {
                 self.send_live(b, &[], start_us.saturating_add(mission_us));
                 self.repeated_heartbeats += 1;
+                self.send_companion(b, start_us.saturating_add(mission_us));
             }
             at += HEARTBEAT_EVERY_US;
         }
@@ -586,6 +618,7 @@ impl FrameSink for HostSink {
             self.positions.push(*repr);
         } else {
             self.send_live(repr, bytes, time_us);
+            self.send_companion(repr, time_us);
         }
         match repr.msg {
             Message::Heartbeat(_) => {

@@ -346,10 +346,17 @@ fn tlog_reads_in_mavlogdump_with_no_bad_frame() {
     // (tau = 4 s: three more per slot gap) so that a ground station never times the link out.
     let tau_us = summary["tlog"]["tau_us"].as_u64().unwrap();
     let repeated = summary["tlog"]["repeated_heartbeats"].as_u64().unwrap();
+    let companion = summary["tlog"]["companion_heartbeats"].as_u64().unwrap();
     let uavs_n = summary["config"]["uavs"].as_u64().unwrap();
     let per_gap = tau_us.div_ceil(1_000_000) - 1;
     assert_eq!(repeated, (slots as u64 - 1) * per_gap * uavs_n);
-    assert_eq!(lines.len() as u64, total + repeated, "one line per frame");
+    // Each UAV's companion computer beats beside its autopilot, sent or repeated.
+    assert_eq!(companion, slots as u64 * uavs_n + repeated);
+    assert_eq!(
+        lines.len() as u64,
+        total + repeated + companion,
+        "one line per frame"
+    );
     // As pymavlink reads it: no sender's sequence skips or repeats, and no UAV's heartbeats
     // are more than a second of mission time apart.
     let check = r#"
@@ -358,7 +365,7 @@ from pymavlink import mavutil
 m = mavutil.mavlink_connection(sys.argv[1])
 start = int(sys.argv[2]) / 1e6
 last, beats, gaps, expect, wrong = {}, {}, 0, {}, 0
-stamp, back, off_time = None, 0, 0
+stamp, back, off_time, unknown, seen = None, 0, 0, 0, 0
 while True:
     msg = m.recv_match()
     if msg is None:
@@ -369,18 +376,22 @@ while True:
     if msg.get_type() == 'GLOBAL_POSITION_INT':
         off_time += int(abs(msg._timestamp - (start + msg.time_boot_ms / 1000)) > 1e-3)
     k = (msg.get_srcSystem(), msg.get_srcComponent())
+    # Every component that sends has announced itself with a heartbeat first.
+    unknown += int(msg.get_type() != 'HEARTBEAT' and k not in beats)
     if k in last and (msg.get_seq() - last[k] - 1) % 256 != 0:
         gaps += 1
     last[k] = msg.get_seq()
     if msg.get_type() == 'COMMAND_LONG' and msg.command in (21, 22):
-        # After a landing the next heartbeat is disarmed, after a take-off armed.
-        expect[k] = msg.command == 22
+        # After a landing the commanded autopilot's next heartbeat is disarmed, after a
+        # take-off armed.
+        expect[(msg.target_system, msg.target_component)] = msg.command == 22
     if msg.get_type() == 'HEARTBEAT':
         beats.setdefault(k, []).append(msg._timestamp)
         if k in expect:
+            seen += 1
             wrong += int(bool(msg.base_mode & 128) != expect.pop(k))
 worst = max(b - a for v in beats.values() for a, b in zip(v, v[1:]))
-print(gaps, len(beats), round(worst, 6), wrong, back, off_time)
+print(gaps, len(beats), round(worst, 6), wrong, back, off_time, unknown, seen)
 "#;
     let start_us = summary["tlog"]["start_unix_us"].as_u64().unwrap();
     let out = Command::new(&python)
@@ -395,10 +406,16 @@ print(gaps, len(beats), round(worst, 6), wrong, back, off_time)
         String::from_utf8_lossy(&out.stderr)
     );
     let got = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    // The last field: heartbeats checked against the landing or take-off before them.
+    let (got, seen) = got.rsplit_once(' ').unwrap();
+    assert!(
+        seen.parse::<u32>().unwrap() > 10,
+        "only {seen} heartbeats followed a landing or take-off"
+    );
     assert_eq!(
         got,
-        format!("0 {uavs_n} 1.0 0 0 0"),
-        "sequence gaps, vehicles, longest heartbeat gap (s), heartbeats contradicting the landing or take-off before them, timestamps running back, positions logged at another time than their own"
+        format!("0 {} 1.0 0 0 0 0", 2 * uavs_n),
+        "sequence gaps, components (each UAV's autopilot and companion computer), longest heartbeat gap (s), heartbeats contradicting the landing or take-off before them, timestamps running back, positions logged at another time than their own, frames from a component before its first heartbeat"
     );
     // Slot 0 at the requested time (2023-11-14 22:13:20 UTC), in mavlogdump's local time:
     // check the date part only through the count of GLOBAL_POSITION_INT and the time span.
@@ -418,7 +435,10 @@ print(gaps, len(beats), round(worst, 6), wrong, back, off_time)
         kinds("HOME_POSITION") as u64,
         summary["frames"]["home_position"].as_u64().unwrap()
     );
-    assert_eq!(kinds("HEARTBEAT") as u64, (slots * uavs) as u64 + repeated);
+    assert_eq!(
+        kinds("HEARTBEAT") as u64,
+        (slots * uavs) as u64 + repeated + companion
+    );
     assert!(
         text.contains("lat : 4737") || text.contains("'lat': 4737"),
         "positions near the origin"
