@@ -13,6 +13,9 @@
 #   LAMBDA        weight of the power term (required; a decimal number, e.g. 7.5)
 #   SLOTS         training slots per policy (required)
 #   REWARD_SCALE  reward scale of training (default: the trainer's, 0.2)
+#   HEAD          output head of training: plain, dueling or factored (default: the trainer's,
+#                 plain, as the shipped folders; the reproduction's flight runs use factored,
+#                 docs/TRAINING.md "Output heads")
 #   OUT           output folder, new or without runs of this LAMBDA (default runs/flight-l$LAMBDA);
 #                 its runs/ keeps the scenarios, the run folders and their logs
 #   JOBS          trainings at a time (default 2)
@@ -54,6 +57,10 @@ done
 [[ "$seed" =~ ^(0|[1-9][0-9]*)$ ]] || { echo "error: SEED '$seed' is not a whole number" >&2; exit 2; }
 decimal='^(0|[1-9][0-9]*)(\.[0-9]+)?$'
 [[ "$LAMBDA" =~ $decimal ]] || { echo "error: LAMBDA '$LAMBDA' is not a decimal number (e.g. 7.5)" >&2; exit 2; }
+case "${HEAD:-}" in
+    ""|plain|dueling|factored) ;;
+    *) echo "error: HEAD '$HEAD' is not plain, dueling or factored" >&2; exit 2 ;;
+esac
 if [ -n "${REWARD_SCALE:-}" ]; then
     [[ "$REWARD_SCALE" =~ $decimal ]] || { echo "error: REWARD_SCALE '$REWARD_SCALE' is not a decimal number (e.g. 0.35)" >&2; exit 2; }
 fi
@@ -91,6 +98,7 @@ cd "$out"
 {
     printf '{"exploration_slots": %d' $((SLOTS / 2))
     [ -z "${REWARD_SCALE:-}" ] || printf ', "reward_scale": %s' "$REWARD_SCALE"
+    [ -z "${HEAD:-}" ] || printf ', "head": "%s"' "$HEAD"
     printf '}\n'
 } > "runs/dqn_$tag.json"
 for d in 0 1 2; do

@@ -627,7 +627,8 @@ fn no_policy_beats_the_least_weighted_age_in_any_slot() {
 /// `tools/flight-policies.sh`, at a test budget: the folder holds, per deployment of the
 /// paper preset (the shipped flight folders' deployments), the blob (bound to that deployment
 /// only), its f32 weights, the export's report and the run's configuration (λ, budget,
-/// exploration over half of it, the trainer's reward scale), and `missions.json` pools the three
+/// exploration over half of it, the trainer's reward scale, the head asked for), and
+/// `missions.json` pools the three
 /// deployments' own blobs with the baselines. A bad budget or λ is refused before anything is
 /// written, and so is a second run into the same folder.
 #[test]
@@ -635,12 +636,13 @@ fn flight_policies_tool_writes_a_folder_of_three_deployments() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let dir = tmp("flight-tool");
     let out = dir.join("flight-l7.5");
-    let run = |lambda: &str, slots: &str| {
+    let run_with = |lambda: &str, slots: &str, head: &str| {
         Command::new("bash")
             .arg(root.join("tools/flight-policies.sh"))
             .env("HOST_TRAINER", env!("CARGO_BIN_EXE_host-trainer"))
             .env("LAMBDA", lambda)
             .env("SLOTS", slots)
+            .env("HEAD", head)
             .env("MISSIONS", "2")
             .env("MISSION_SLOTS", "100")
             .env("POLICIES", "tour,nn")
@@ -648,12 +650,19 @@ fn flight_policies_tool_writes_a_folder_of_three_deployments() {
             .output()
             .unwrap()
     };
-    for (lambda, slots, why) in [
-        ("7.5", "many", "'many' is not a positive whole number"),
-        ("7.5", "010", "'010' is not a positive whole number"),
-        ("-1", "2000", "LAMBDA '-1' is not a decimal number"),
+    let run = |lambda: &str, slots: &str| run_with(lambda, slots, "factored");
+    for (lambda, slots, head, why) in [
+        ("7.5", "many", "", "'many' is not a positive whole number"),
+        ("7.5", "010", "", "'010' is not a positive whole number"),
+        ("-1", "2000", "", "LAMBDA '-1' is not a decimal number"),
+        (
+            "7.5",
+            "2000",
+            "branching",
+            "HEAD 'branching' is not plain, dueling or factored",
+        ),
     ] {
-        let bad = run(lambda, slots);
+        let bad = run_with(lambda, slots, head);
         assert_eq!(bad.status.code(), Some(2), "{lambda} {slots}");
         assert!(String::from_utf8_lossy(&bad.stderr).contains(why), "{why}");
         assert!(!out.exists(), "nothing is written for a refused setting");
@@ -698,6 +707,7 @@ fn flight_policies_tool_writes_a_folder_of_three_deployments() {
         assert_eq!(config["budget"]["slots"], 2000);
         assert_eq!(config["mission_slots"], 200);
         assert_eq!(config["dqn"]["exploration_slots"], 1000);
+        assert_eq!(config["dqn"]["head"], "factored");
         let scale = config["dqn"]["reward_scale"].as_f64().unwrap();
         assert!(
             (scale - 0.2).abs() < 1e-6,
