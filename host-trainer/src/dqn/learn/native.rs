@@ -557,6 +557,24 @@ pub(crate) mod tests {
         }
     }
 
+    /// The learn step's mean Huber loss of `net` on `batch` (Double DQN), the target network
+    /// held at `target`: what finite differences of the gradient are taken of.
+    fn batch_loss(net: &Mlp, target: &Mlp, batch: &Batch) -> f64 {
+        let (b, d, na) = (batch.size, batch.obs_dim, batch.n_actions);
+        let mut ws = Workspace::default();
+        let q_online_next = net.forward(&batch.states[b * d..], b, &mut ws).to_vec();
+        let q_target_next = target
+            .forward(&batch.states[b * d..], b, &mut Workspace::default())
+            .to_vec();
+        let mut y = vec![0.0; b];
+        td_targets(&q_online_next, &q_target_next, batch, &mut y);
+        let q = net.forward(&batch.states[..b * d], b, &mut ws).to_vec();
+        (0..b)
+            .map(|i| huber(q[i * na + batch.actions[i] as usize] - y[i], 1.0) as f64)
+            .sum::<f64>()
+            / b as f64
+    }
+
     #[test]
     fn gradient_matches_finite_differences() {
         // Plain SGD view: with lr tiny the Adam step is irrelevant; compare the stored
@@ -566,21 +584,7 @@ pub(crate) mod tests {
         let init = Mlp::init(&dims, &mut rng).unwrap();
         let batch = random_batch(&mut rng, 8, 4, 3);
         let p = params(None, true);
-        let loss_at = |net: &Mlp| {
-            // The target net stays at the base point.
-            let mut ws = Workspace::default();
-            let q_online_next = net.forward(&batch.states[8 * 4..], 8, &mut ws).to_vec();
-            let q_target_next = init
-                .forward(&batch.states[8 * 4..], 8, &mut Workspace::default())
-                .to_vec();
-            let mut y = vec![0.0; 8];
-            td_targets(&q_online_next, &q_target_next, &batch, &mut y);
-            let q = net.forward(&batch.states[..8 * 4], 8, &mut ws).to_vec();
-            (0..8)
-                .map(|i| huber(q[i * 3 + batch.actions[i] as usize] - y[i], 1.0) as f64)
-                .sum::<f64>()
-                / 8.0
-        };
+        let loss_at = |net: &Mlp| batch_loss(net, &init, &batch);
         let mut learner = NativeLearner::new(init.clone(), p);
         learner.learn(&batch);
         let grad = learner.last_gradient().to_vec();
@@ -677,20 +681,7 @@ pub(crate) mod tests {
         let dims = [4, 6, 10];
         let init = Mlp::init(&dims, &mut rng).unwrap();
         let batch = random_batch(&mut rng, 8, 4, 10);
-        let loss_at = |net: &Mlp| {
-            let mut ws = Workspace::default();
-            let q_online_next = net.forward(&batch.states[8 * 4..], 8, &mut ws).to_vec();
-            let q_target_next = init
-                .forward(&batch.states[8 * 4..], 8, &mut Workspace::default())
-                .to_vec();
-            let mut y = vec![0.0; 8];
-            td_targets(&q_online_next, &q_target_next, &batch, &mut y);
-            let q = net.forward(&batch.states[..8 * 4], 8, &mut ws).to_vec();
-            (0..8)
-                .map(|i| huber(q[i * 10 + batch.actions[i] as usize] - y[i], 1.0) as f64)
-                .sum::<f64>()
-                / 8.0
-        };
+        let loss_at = |net: &Mlp| batch_loss(net, &init, &batch);
         for kind in [QHead::Dueling, QHead::Factored] {
             let mut l = NativeLearner::with_head(init.clone(), with(kind)).unwrap();
             let head0 = l.head().unwrap().clone();
