@@ -533,9 +533,7 @@ impl HostSink {
             )),
         };
         self.send_live(&companion, &[], time_us);
-        if self.tlog.is_some() || self.udp.is_some() {
-            self.companion_heartbeats += 1;
-        }
+        self.companion_heartbeats += 1;
     }
 
     /// Sends the positions held back, each at its own time (`time_boot_ms` after slot 0).
