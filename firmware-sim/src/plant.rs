@@ -27,7 +27,7 @@ use policy_core::policy::Policy;
 use policy_core::rng::Pcg32;
 use policy_core::shield::{Action, ActionMask, Move};
 use policy_core::wire::{
-    consts, CommandLong, Decoder, FrameRepr, Message, Sequencer, SetPositionTargetLocalNed,
+    consts, CommandLong, Decoder, Message, Sequencer, SetPositionTargetLocalNed,
 };
 use policy_core::{Deployment, EpisodeMode, World};
 use serde_json::{json, Value};
@@ -37,9 +37,13 @@ use crate::fc::{sysid, FrameSink, MissionLog, MissionSummary, FRAME_BUF_LEN};
 use crate::mission::{self, FlightOptions, MissionSpec};
 use crate::remote::{LinkCounters, UavController};
 
-/// The messages the plant reads from a controller's answer (their `BIT`s): the others are
-/// not decoded.
-const ANSWER_MESSAGES: u32 = CommandLong::BIT | SetPositionTargetLocalNed::BIT;
+/// A command of a controller's answer, as the plant reads it (the answer's other messages
+/// are not decoded).
+#[derive(Clone, Copy, Debug)]
+enum Command {
+    SetPoint(SetPositionTargetLocalNed),
+    Grant(CommandLong),
+}
 
 /// Faults of a link, drawn per frame from its own seeded stream.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -262,8 +266,8 @@ pub struct RemoteFleet {
     answer_frames: Frames,
     /// What the link delivers.
     bytes: Vec<u8>,
-    /// The answer's frames, decoded.
-    answer: Vec<FrameRepr>,
+    /// The answer's commands, decoded, with their senders' system ids.
+    answer: Vec<(u8, Command)>,
     buf: [u8; FRAME_BUF_LEN],
 }
 
@@ -353,7 +357,7 @@ impl RemoteFleet {
                 return;
             }
             if let Some(seq) = seqs.get_mut(usize::from(id)) {
-                if let Ok(n) = seq.frame(msg).emit(buf) {
+                if let Ok(n) = seq.emit(&msg, buf) {
                     frames.push(buf.get(..n).unwrap_or(&[]));
                 }
             }
@@ -379,10 +383,18 @@ impl RemoteFleet {
             return;
         };
         let delivered = up.carry(&self.answer_frames, &mut self.bytes);
-        self.answer.extend(
-            dec.decode_only::<ANSWER_MESSAGES>(delivered)
-                .filter_map(Result::ok),
-        );
+        let answer = &mut self.answer;
+        dec.decode_raw(delivered, |r| {
+            let Ok(f) = r else { return };
+            let command = match f.msg_id {
+                SetPositionTargetLocalNed::ID => {
+                    Command::SetPoint(SetPositionTargetLocalNed::decode(f.payload))
+                }
+                CommandLong::ID => Command::Grant(CommandLong::decode(f.payload)),
+                _ => return,
+            };
+            answer.push((f.sysid, command));
+        });
     }
 
     /// The action UAV `u`'s answer commands in slot `t`, checked (see the module docs).
@@ -396,9 +408,9 @@ impl RemoteFleet {
         let c = &mut self.counters;
         let mut mv = None;
         let mut schedule = None;
-        for f in self.answer.iter().filter(|f| f.sysid == id) {
-            match &f.msg {
-                Message::SetPositionTargetLocalNed(sp)
+        for (_, command) in self.answer.iter().filter(|(sysid, _)| *sysid == id) {
+            match command {
+                Command::SetPoint(sp)
                     if mv.is_none() && sp.time_boot_ms == t.wrapping_mul(self.tau_ms) =>
                 {
                     let target = policy_core::grid::cell_at_offset_m(cfg, [sp.y, sp.x]);
@@ -415,7 +427,7 @@ impl RemoteFleet {
                         }
                     }
                 }
-                Message::CommandLong(cmd)
+                Command::Grant(cmd)
                     if schedule.is_none()
                         && cmd.command == consts::MAV_CMD_USER_1
                         && cmd.param2 == t as f32 =>

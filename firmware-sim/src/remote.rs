@@ -23,7 +23,7 @@
     clippy::panic
 )]
 
-use policy_core::fleet::{Decision, FleetView, ViewConfig, ViewCounters, TELEMETRY_MESSAGES};
+use policy_core::fleet::{Decision, FleetView, ViewConfig, ViewCounters};
 use policy_core::policy::Policy;
 use policy_core::wire::{
     consts, CommandLong, Decoder, Message, Sequencer, SetPositionTargetLocalNed, WireError,
@@ -112,15 +112,15 @@ impl<P: Policy> UavController<P> {
         bytes: &[u8],
         out: &mut S,
     ) -> Option<Decision> {
-        for r in self.decoder.decode_only::<TELEMETRY_MESSAGES>(bytes) {
-            match r {
-                Ok(f) => {
-                    self.counters.frames_in = self.counters.frames_in.saturating_add(1);
-                    self.view.on_frame(&f);
-                }
-                Err(_) => self.counters.bad_frames = self.counters.bad_frames.saturating_add(1),
-            }
-        }
+        // Undecoded frames, read by the view where they lie (a decoded `TUNNEL` would be
+        // copied whole, several times); those of other messages are refused as a decoder of
+        // the telemetry messages only refuses them.
+        let (view, counters) = (&mut self.view, &mut self.counters);
+        self.decoder
+            .decode_raw(bytes, |r| match r.and_then(|f| view.on_raw(&f)) {
+                Ok(()) => counters.frames_in = counters.frames_in.saturating_add(1),
+                Err(_) => counters.bad_frames = counters.bad_frames.saturating_add(1),
+            });
         self.view.reset_policy(&mut self.policy);
         let d = self.view.decide(&mut self.policy)?;
         self.command(&d, out);

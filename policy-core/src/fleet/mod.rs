@@ -36,7 +36,9 @@ pub mod payload;
 use crate::deployment::Deployment;
 use crate::policy::{step_toward, Policy};
 use crate::shield::{Action, Move};
-use crate::wire::{FrameRepr, LocalPositionNed, Message};
+use crate::wire::{
+    FrameRepr, LocalPositionNed, Message, RawFrame, Tunnel, WireError, TUNNEL_PAYLOAD_LEN,
+};
 use crate::world::{EpisodeMode, UavStatus, World};
 use crate::{ConfigError, MAX_CLUSTERS, MAX_UAVS};
 use payload::{BaseStation, UavReport, BASE_STATION_SYSID, NO_TURN};
@@ -71,6 +73,15 @@ impl ViewConfig {
 /// only these ([`crate::wire::Decoder::decode_only`]) and the other decoders stay out of
 /// the image.
 pub const TELEMETRY_MESSAGES: u32 = LocalPositionNed::BIT | crate::wire::Tunnel::BIT;
+
+/// The bits `first .. first + n` of a `u64` (those below 64).
+fn bit_range(first: usize, n: usize) -> u64 {
+    let below = |k: usize| match u32::try_from(k) {
+        Ok(k) if k < 64 => (1u64 << k) - 1,
+        _ => u64::MAX,
+    };
+    below(first.saturating_add(n)) & !below(first)
+}
 
 /// Slots without an own battery report after which the view flies home.
 pub const DEFAULT_STALE_BATTERY_SLOTS: u32 = 3;
@@ -234,26 +245,67 @@ impl FleetView {
     /// Applies one decoded frame.
     pub fn on_frame(&mut self, f: &FrameRepr) {
         let applied = match &f.msg {
-            Message::Tunnel(t) if f.sysid == BASE_STATION_SYSID => {
-                match BaseStation::from_tunnel(t) {
-                    Some(bs) => self.on_base_station(&bs),
+            Message::Tunnel(t) => match t.payload.get(..usize::from(t.payload_length)) {
+                Some(p) => self.on_tunnel(f.sysid, t.payload_type, p),
+                None => Applied::Malformed,
+            },
+            Message::LocalPositionNed(p) => self.on_local_position(f.sysid, p),
+            _ => Applied::Ignored,
+        };
+        self.count(applied);
+    }
+
+    /// Applies one checked frame not decoded yet ([`crate::wire::Decoder::decode_raw`]) as
+    /// [`FleetView::on_frame`] applies it decoded, without the copies of a decoded `TUNNEL`
+    /// (its payload is read where it lies). A message outside [`TELEMETRY_MESSAGES`] is
+    /// [`WireError::UnknownMessage`] and not counted, as a decoder of only those reports it.
+    pub fn on_raw(&mut self, f: &RawFrame<'_>) -> Result<(), WireError> {
+        let applied = match f.msg_id {
+            Tunnel::ID => {
+                let mut buf = [0u8; TUNNEL_PAYLOAD_LEN];
+                match Tunnel::payload_of(f.payload, &mut buf) {
+                    Some((payload_type, p)) => self.on_tunnel(f.sysid, payload_type, p),
                     None => Applied::Malformed,
                 }
             }
-            Message::Tunnel(t) => match UavReport::from_tunnel(t) {
-                Some(r) if usize::from(r.uav) + 1 == usize::from(f.sysid) => self.on_report(&r),
-                _ => Applied::Malformed,
-            },
-            Message::LocalPositionNed(p) if usize::from(f.sysid) == self.me() + 1 => {
-                self.on_position(p.time_boot_ms, p.x, p.y)
+            LocalPositionNed::ID => {
+                self.on_local_position(f.sysid, &LocalPositionNed::decode(f.payload))
             }
-            _ => Applied::Ignored,
+            id => return Err(WireError::UnknownMessage(id)),
         };
+        self.count(applied);
+        Ok(())
+    }
+
+    fn count(&mut self, applied: Applied) {
         let c = &mut self.counters;
         match applied {
             Applied::Yes => c.applied = c.applied.saturating_add(1),
             Applied::Ignored => c.ignored = c.ignored.saturating_add(1),
             Applied::Malformed => c.malformed = c.malformed.saturating_add(1),
+        }
+    }
+
+    /// A `TUNNEL` from `sysid`: `payload_type` and its first `payload_length` bytes.
+    fn on_tunnel(&mut self, sysid: u8, payload_type: u16, payload: &[u8]) -> Applied {
+        if sysid == BASE_STATION_SYSID {
+            return match BaseStation::from_payload(payload_type, payload) {
+                Some(bs) => self.on_base_station(&bs),
+                None => Applied::Malformed,
+            };
+        }
+        match UavReport::from_payload(payload_type, payload) {
+            Some(r) if usize::from(r.uav) + 1 == usize::from(sysid) => self.on_report(&r),
+            _ => Applied::Malformed,
+        }
+    }
+
+    /// A `LOCAL_POSITION_NED` from `sysid`: the own autopilot's is the own position.
+    fn on_local_position(&mut self, sysid: u8, p: &LocalPositionNed) -> Applied {
+        if usize::from(sysid) == self.me() + 1 {
+            self.on_position(p.time_boot_ms, p.x, p.y)
+        } else {
+            Applied::Ignored
         }
     }
 
@@ -291,11 +343,7 @@ impl FleetView {
         let set = self
             .world
             .sync_ages(usize::from(bs.first), bs.ages.get(..n).unwrap_or(&[]));
-        for l in usize::from(bs.first)..usize::from(bs.first) + set {
-            if l < 64 {
-                self.ages_have |= 1 << l;
-            }
-        }
+        self.ages_have |= bit_range(usize::from(bs.first), set);
         if bs.turn != NO_TURN && usize::from(bs.turn) == self.me() {
             self.turn = Some(bs.slot);
         }

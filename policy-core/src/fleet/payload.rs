@@ -57,11 +57,20 @@ const UAV_STATE_LEN: usize = 16;
 
 /// The payload of `t` after its tag, if `t` carries one of kind `kind`.
 fn tagged(t: &Tunnel, kind: u8) -> Option<&[u8]> {
-    if t.payload_type != TUNNEL_PAYLOAD_TYPE {
+    tagged_payload(
+        t.payload_type,
+        t.payload.get(..usize::from(t.payload_length))?,
+        kind,
+    )
+}
+
+/// `payload` (a `TUNNEL`'s first `payload_length` bytes) after its tag, if it is of type
+/// `payload_type` and carries a tag of kind `kind`.
+fn tagged_payload(payload_type: u16, payload: &[u8], kind: u8) -> Option<&[u8]> {
+    if payload_type != TUNNEL_PAYLOAD_TYPE {
         return None;
     }
-    let p = t.payload.get(..usize::from(t.payload_length))?;
-    let (tag, body) = p.split_at_checked(TAG_LEN)?;
+    let (tag, body) = payload.split_at_checked(TAG_LEN)?;
     (tag.get(..3) == Some(&TAG[..]) && tag.get(3) == Some(&kind)).then_some(body)
 }
 
@@ -121,7 +130,18 @@ impl BaseStation {
     /// The chunk in `t`, if it is one: the payload type, a length that holds its ages, at
     /// most [`AGES_PER_CHUNK`] of them, and none beyond cluster `L`.
     pub fn from_tunnel(t: &Tunnel) -> Option<BaseStation> {
-        let p = tagged(t, KIND_BASE_STATION)?;
+        Self::parse(tagged(t, KIND_BASE_STATION)?)
+    }
+
+    /// [`BaseStation::from_tunnel`] of a `TUNNEL` given by its `payload_type` and the first
+    /// `payload_length` bytes of its payload (as [`crate::wire::Tunnel::payload_of`] gives
+    /// them).
+    pub fn from_payload(payload_type: u16, payload: &[u8]) -> Option<BaseStation> {
+        Self::parse(tagged_payload(payload_type, payload, KIND_BASE_STATION)?)
+    }
+
+    /// The chunk in the body `p` (after the tag).
+    fn parse(p: &[u8]) -> Option<BaseStation> {
         let r = Reader { buf: p };
         let (turn, clusters, first, count) = (r.u8(20)?, r.u8(21)?, r.u8(22)?, r.u8(23)?);
         if usize::from(count) > AGES_PER_CHUNK
@@ -130,9 +150,10 @@ impl BaseStation {
         {
             return None;
         }
+        // The length check above makes the ages exactly the bytes after the header.
         let mut ages = [0u16; AGES_PER_CHUNK];
-        for (i, a) in ages.iter_mut().enumerate().take(usize::from(count)) {
-            *a = r.u16(BS_HEADER + 2 * i)?;
+        for (a, b) in ages.iter_mut().zip(p.get(BS_HEADER..)?.chunks_exact(2)) {
+            *a = u16::from_le_bytes([b.first().copied()?, b.get(1).copied()?]);
         }
         Some(BaseStation {
             seed: r.u64(0)?,
@@ -188,7 +209,18 @@ impl UavReport {
 
     /// The report in `t`, if it is one (payload type, exact length, a known status).
     pub fn from_tunnel(t: &Tunnel) -> Option<UavReport> {
-        let p = tagged(t, KIND_UAV_STATE)?;
+        Self::parse(tagged(t, KIND_UAV_STATE)?)
+    }
+
+    /// [`UavReport::from_tunnel`] of a `TUNNEL` given by its `payload_type` and the first
+    /// `payload_length` bytes of its payload (as [`crate::wire::Tunnel::payload_of`] gives
+    /// them).
+    pub fn from_payload(payload_type: u16, payload: &[u8]) -> Option<UavReport> {
+        Self::parse(tagged_payload(payload_type, payload, KIND_UAV_STATE)?)
+    }
+
+    /// The report in the body `p` (after the tag).
+    fn parse(p: &[u8]) -> Option<UavReport> {
         if p.len() != UAV_STATE_LEN {
             return None;
         }
@@ -217,12 +249,13 @@ struct Writer<'a> {
 }
 
 impl Writer<'_> {
+    /// Writes `bytes` whole at the cursor, or nothing when they do not fit (both payloads
+    /// fit the `TUNNEL`'s 128 bytes, so that does not happen).
     fn put(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            if let Some(slot) = self.buf.get_mut(self.at) {
-                *slot = b;
-                self.at += 1;
-            }
+        let end = self.at.saturating_add(bytes.len());
+        if let Some(d) = self.buf.get_mut(self.at..end) {
+            d.copy_from_slice(bytes);
+            self.at = end;
         }
     }
 }
@@ -237,9 +270,6 @@ impl Reader<'_> {
     }
     fn u8(&self, at: usize) -> Option<u8> {
         self.buf.get(at).copied()
-    }
-    fn u16(&self, at: usize) -> Option<u16> {
-        self.array(at).map(u16::from_le_bytes)
     }
     fn u32(&self, at: usize) -> Option<u32> {
         self.array(at).map(u32::from_le_bytes)

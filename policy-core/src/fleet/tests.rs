@@ -274,3 +274,130 @@ fn malformed_telemetry_is_counted_not_applied() {
     assert_eq!(v.counters().malformed, 3);
     assert_eq!(v.world().uavs(), before.uavs());
 }
+
+#[test]
+fn bit_range_is_the_loop_over_its_bits() {
+    for first in 0..70 {
+        for n in 0..70 {
+            let mut want = 0u64;
+            for l in first..first + n {
+                if l < 64 {
+                    want |= 1 << l;
+                }
+            }
+            assert_eq!(super::bit_range(first, n), want, "first {first} n {n}");
+        }
+    }
+    assert_eq!(super::bit_range(usize::MAX, 3), 0);
+}
+
+/// A view fed undecoded frames (`Decoder::decode_raw`, `FleetView::on_raw`) ends as one fed
+/// the decoded frames (`on_frame`): the same decisions, world and counters, over a mission
+/// whose telemetry also carries frames to refuse (a malformed chunk and report, a payload
+/// length beyond the field, a report from the wrong system, a message that is no telemetry),
+/// each sent whole and cut short by zero-truncation.
+#[test]
+fn raw_frames_apply_as_decoded_ones() {
+    let seed = 11;
+    let (dep, mut w) = mission(seed);
+    let mut decoded = FleetView::new(&dep, w.mode(), ViewConfig::new(0)).unwrap();
+    let mut raw = decoded.clone();
+    let (mut p1, mut p2) = (Tour::new(25.0), Tour::new(25.0));
+    let mut seqs: [Sequencer; 256] = core::array::from_fn(|i| Sequencer::new(i as u8, 1));
+    let (mut d1, mut d2) = (Decoder::new(), Decoder::new());
+    let mut refused_raw = 0u32;
+    let mut buf = [0u8; 300];
+    let mut both = |msg: Message, sysid: u8, a: &mut FleetView, b: &mut FleetView| {
+        let n = seqs[usize::from(sysid)].frame(msg).emit(&mut buf).unwrap();
+        for f in d1.decode(&buf[..n]) {
+            a.on_frame(&f.unwrap());
+        }
+        d2.decode_raw(&buf[..n], |f| {
+            if b.on_raw(&f.unwrap()).is_err() {
+                refused_raw += 1;
+            }
+        });
+    };
+    let mut slots = 0;
+    while !w.is_done() && slots < 300 {
+        let turn = w.slot() > 0;
+        let u = 0;
+        telemetry_for(&w, u, seed, turn, decoded.tau_ms(), |sysid, msg| {
+            both(msg, sysid, &mut decoded, &mut raw);
+        });
+        // Frames to refuse, after the good ones.
+        let t = w.slot();
+        let mut bad_bs = BaseStation {
+            seed,
+            slot: t,
+            claimed: 0,
+            turn: NO_TURN,
+            clusters: w.n_clusters() as u8,
+            first: 0,
+            count: 3,
+            ages: [7; payload::AGES_PER_CHUNK],
+        }
+        .to_tunnel();
+        bad_bs.payload_length -= 1;
+        both(
+            Message::Tunnel(bad_bs),
+            BASE_STATION_SYSID,
+            &mut decoded,
+            &mut raw,
+        );
+        let mut long = bad_bs;
+        long.payload_length = 200;
+        both(
+            Message::Tunnel(long),
+            BASE_STATION_SYSID,
+            &mut decoded,
+            &mut raw,
+        );
+        let report = UavReport {
+            slot: t,
+            uav: 1,
+            cell: [0, 0],
+            battery: 9,
+            status: UavStatus::Flying,
+            acted: false,
+        };
+        both(
+            Message::Tunnel(report.to_tunnel()),
+            1,
+            &mut decoded,
+            &mut raw,
+        );
+        both(
+            Message::Heartbeat(crate::wire::Heartbeat::default()),
+            2,
+            &mut decoded,
+            &mut raw,
+        );
+        if turn {
+            let a = decoded.decide(&mut p1);
+            assert_eq!(raw.decide(&mut p2), a, "slot {t}");
+        } else {
+            assert_eq!(decoded.reset_policy(&mut p1), raw.reset_policy(&mut p2));
+        }
+        assert_eq!(raw.world().uavs(), decoded.world().uavs(), "slot {t}");
+        assert_eq!(raw.world().ages(), decoded.world().ages(), "slot {t}");
+        let mask = w.mask(0);
+        let a = mask.shield(Tour::new(25.0).decide(&w, 0, &mask));
+        if w.needs_decision(0) {
+            w.act_with_mask(0, a, &mask).unwrap();
+        }
+        let m1 = w.mask(1);
+        if w.needs_decision(1) {
+            w.act_with_mask(1, m1.fallback(), &m1).unwrap();
+        }
+        w.end_slot();
+        slots += 1;
+    }
+    // The heartbeat is no telemetry: the raw view refuses it, the decoded one ignores it.
+    let (a, b) = (decoded.counters(), raw.counters());
+    assert_eq!((refused_raw, slots), (300, 300));
+    assert_eq!(b.ignored + refused_raw, a.ignored);
+    assert_eq!((b.applied, b.malformed), (a.applied, a.malformed));
+    assert!(a.malformed >= 3 * slots, "{a:?}");
+    assert!(a.applied > 3 * slots, "{a:?}");
+}

@@ -4,6 +4,19 @@
 //! zero-extension of truncated payloads. A [`Writer`] past the end of its output drops bytes;
 //! every message writes into an array of its own full length, so that never happens.
 
+/// `payload` zero-extended (or cut) to `N` bytes: MAVLink 2's zero-extension of a truncated
+/// payload in one copy, so that a [`Reader`] over the result reads every field whole, at
+/// offsets known when it is compiled (no run-time length, no call to `memcpy` per field).
+#[inline]
+pub(crate) fn zero_extended<const N: usize>(payload: &[u8]) -> [u8; N] {
+    let mut out = [0u8; N];
+    let n = payload.len().min(N);
+    if let (Some(d), Some(s)) = (out.get_mut(..n), payload.get(..n)) {
+        d.copy_from_slice(s);
+    }
+    out
+}
+
 /// Reads little-endian values in sequence; missing bytes read as zero.
 pub(crate) struct Reader<'a> {
     buf: &'a [u8],

@@ -1,6 +1,8 @@
 //! Stream decoder: frames out of an arbitrary byte stream (serial link, UDP, a log file).
 
-use super::frame::{check_header, parse_frame_only, FrameRepr, HEADER_LEN, MAGIC, MAX_FRAME_LEN};
+use super::frame::{
+    check_header, parse_raw, FrameRepr, RawFrame, HEADER_LEN, MAGIC, MAX_FRAME_LEN,
+};
 use super::generated::ALL_MESSAGES;
 use super::WireError;
 
@@ -58,7 +60,8 @@ impl Decoder {
 
     /// [`Decoder::decode`] decoding only the messages of `SET` (their `BIT`s, see
     /// [`super::Message::parse_payload_only`]): a whole, checksummed frame of another
-    /// message is [`WireError::UnknownMessage`].
+    /// message is [`WireError::UnknownMessage`], once, and scanning goes on after it (the
+    /// frame is whole and valid: no frame starts inside it).
     pub fn decode_only<'d, 'b, const SET: u32>(
         &'d mut self,
         data: &'b [u8],
@@ -77,6 +80,25 @@ impl Decoder {
 
     /// [`Decoder::poll`] decoding only the messages of `SET`.
     pub fn poll_only<const SET: u32>(&mut self) -> Option<Result<FrameRepr, WireError>> {
+        self.poll_with(&mut |r: Result<RawFrame<'_>, WireError>| {
+            r.and_then(|raw| raw.repr_only::<SET>())
+        })
+    }
+
+    /// Everything that the bytes of `data` complete, in stream order, each handed to `f` as
+    /// [`Decoder::decode`] would return it but undecoded: a [`RawFrame`] borrowed from the
+    /// input or from the decoder's buffer, checked as a frame of any known message.
+    pub fn decode_raw(&mut self, data: &[u8], mut f: impl FnMut(Result<RawFrame<'_>, WireError>)) {
+        let mut d = self.decode(data);
+        while d.next_with(&mut f).is_some() {}
+    }
+
+    /// [`Decoder::poll`], the result handed to `f` as a frame borrowed from the buffer; `f`'s
+    /// answer is returned.
+    fn poll_with<R>(
+        &mut self,
+        f: &mut impl FnMut(Result<RawFrame<'_>, WireError>) -> R,
+    ) -> Option<R> {
         loop {
             let len = self.len.min(DECODER_BUF_LEN);
             let buf = self.buf.get(..len).unwrap_or(&[]);
@@ -84,16 +106,12 @@ impl Decoder {
                 Ok(None) => return None,
                 Ok(Some((frame_len, _))) if frame_len > len => return None,
                 Ok(Some(_)) => {
-                    return match parse_frame_only::<SET>(buf) {
-                        Ok((repr, n)) => {
-                            self.consume(n);
-                            Some(Ok(repr))
-                        }
-                        Err(e) => {
-                            self.consume(1);
-                            Some(Err(e))
-                        }
+                    let (r, n) = match parse_raw(buf) {
+                        Ok((raw, n)) => (f(Ok(raw)), n),
+                        Err(e) => (f(Err(e)), 1),
                     };
+                    self.consume(n);
+                    return Some(r);
                 }
                 Err(WireError::BadMagic) => {
                     let n = buf.iter().position(|&b| b == MAGIC).unwrap_or(len);
@@ -104,7 +122,7 @@ impl Decoder {
                 }
                 Err(e) => {
                     self.consume(1);
-                    return Some(Err(e));
+                    return Some(f(Err(e)));
                 }
             }
         }
@@ -224,8 +242,21 @@ impl<const SET: u32> Iterator for Decode<'_, '_, SET> {
     type Item = Result<FrameRepr, WireError>;
 
     fn next(&mut self) -> Option<Self::Item> {
+        self.next_with(&mut |r: Result<RawFrame<'_>, WireError>| {
+            r.and_then(|raw| raw.repr_only::<SET>())
+        })
+    }
+}
+
+impl<const SET: u32> Decode<'_, '_, SET> {
+    /// The next result, handed to `f` undecoded ([`Decoder::decode_raw`]); `f`'s answer is
+    /// returned, `None` once the input is used up.
+    fn next_with<R>(
+        &mut self,
+        f: &mut impl FnMut(Result<RawFrame<'_>, WireError>) -> R,
+    ) -> Option<R> {
         loop {
-            if let Some(result) = self.decoder.poll_only::<SET>() {
+            if let Some(result) = self.decoder.poll_with(f) {
                 return Some(result);
             }
             if self.input.is_empty() {
@@ -238,15 +269,16 @@ impl<const SET: u32> Iterator for Decode<'_, '_, SET> {
             // there (so its checksum is not computed twice). Garbage before a start marker and
             // a frame that goes on past the input take the buffered path.
             if self.decoder.len == 0 {
-                match parse_frame_only::<SET>(self.input) {
-                    Ok((repr, n)) => {
-                        self.input = self.input.get(n..).unwrap_or(&[]);
-                        return Some(Ok(repr));
+                let input = self.input;
+                match parse_raw(input) {
+                    Ok((raw, n)) => {
+                        self.input = input.get(n..).unwrap_or(&[]);
+                        return Some(f(Ok(raw)));
                     }
                     Err(WireError::BadMagic | WireError::Truncated) => {}
                     Err(e) => {
-                        self.input = self.input.get(1..).unwrap_or(&[]);
-                        return Some(Err(e));
+                        self.input = input.get(1..).unwrap_or(&[]);
+                        return Some(f(Err(e)));
                     }
                 }
             }

@@ -300,18 +300,8 @@ impl FrameRepr {
     pub fn parse_only<const SET: u32, T: AsRef<[u8]> + ?Sized>(
         frame: &Frame<&T>,
     ) -> Result<FrameRepr, WireError> {
-        let bytes = frame.buffer.as_ref();
-        let (_, info) = check_header(bytes)?.ok_or(WireError::Truncated)?;
-        frame.check_len()?;
-        if !frame.verify_checksum(info.crc_extra) {
-            return Err(WireError::BadCrc);
-        }
-        Ok(FrameRepr {
-            seq: frame.seq(),
-            sysid: frame.sysid(),
-            compid: frame.compid(),
-            msg: Message::parse_payload_only::<SET>(info.id, frame.payload())?,
-        })
+        let (raw, _) = parse_raw(frame.buffer.as_ref())?;
+        raw.repr_only::<SET>()
     }
 
     /// Length of the emitted frame (header, zero-truncated payload, checksum).
@@ -324,50 +314,62 @@ impl FrameRepr {
     ///
     /// Errors: [`WireError::BufferTooSmall`]; `buf` is then left unchanged.
     pub fn emit(&self, buf: &mut [u8]) -> Result<usize, WireError> {
-        // Encoded in place when the buffer holds the frame of the full payload (the usual
-        // frame buffer), else through a payload buffer of its own: a buffer too small for the
-        // frame is left untouched.
-        let room = HEADER_LEN + usize::from(self.msg.info().len) + CHECKSUM_LEN;
-        let in_place = if buf.len() >= room {
-            buf.get_mut(HEADER_LEN..)
-                .and_then(|out| self.msg.encode_into(out))
-        } else {
-            None
-        };
-        let separate;
-        let (len, copy) = match in_place {
-            Some(full) => (
-                buf.get(HEADER_LEN..HEADER_LEN + full)
-                    .map_or(full, super::message::truncated_len),
-                None,
-            ),
-            None => {
-                separate = self.msg.encode_full();
-                let payload = separate.truncated();
-                (payload.len(), Some(payload))
-            }
-        };
-        // At most MAX_PAYLOAD_LEN (255) bytes; the error cannot happen.
-        let len_byte = u8::try_from(len).map_err(|_| WireError::BadLength)?;
-        let total = HEADER_LEN + len + CHECKSUM_LEN;
-        let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;
-        let mut frame = Frame::new_unchecked(out);
-        frame.set_magic(MAGIC);
-        frame.set_payload_len(len_byte);
-        frame.set_incompat_flags(0);
-        frame.set_compat_flags(0);
-        frame.set_seq(self.seq);
-        frame.set_sysid(self.sysid);
-        frame.set_compid(self.compid);
-        frame.set_msg_id(self.msg.msg_id());
-        if let Some(payload) = copy {
-            for (d, s) in frame.payload_mut().iter_mut().zip(payload) {
-                *d = *s;
-            }
-        }
-        frame.fill_checksum(self.msg.crc_extra());
-        Ok(total)
+        emit_message(self.seq, self.sysid, self.compid, &self.msg, buf)
     }
+}
+
+/// [`FrameRepr::emit`] of the frame of `msg` with these header fields, without the
+/// [`FrameRepr`] (a copy of the message, as large as the largest one).
+pub(crate) fn emit_message(
+    seq: u8,
+    sysid: u8,
+    compid: u8,
+    msg: &Message,
+    buf: &mut [u8],
+) -> Result<usize, WireError> {
+    // Encoded in place when the buffer holds the frame of the full payload (the usual
+    // frame buffer), else through a payload buffer of its own: a buffer too small for the
+    // frame is left untouched.
+    let room = HEADER_LEN + usize::from(msg.info().len) + CHECKSUM_LEN;
+    let in_place = if buf.len() >= room {
+        buf.get_mut(HEADER_LEN..)
+            .and_then(|out| msg.encode_into(out))
+    } else {
+        None
+    };
+    let separate;
+    let (len, copy) = match in_place {
+        Some(full) => (
+            buf.get(HEADER_LEN..HEADER_LEN + full)
+                .map_or(full, super::message::truncated_len),
+            None,
+        ),
+        None => {
+            separate = msg.encode_full();
+            let payload = separate.truncated();
+            (payload.len(), Some(payload))
+        }
+    };
+    // At most MAX_PAYLOAD_LEN (255) bytes; the error cannot happen.
+    let len_byte = u8::try_from(len).map_err(|_| WireError::BadLength)?;
+    let total = HEADER_LEN + len + CHECKSUM_LEN;
+    let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;
+    let mut frame = Frame::new_unchecked(out);
+    frame.set_magic(MAGIC);
+    frame.set_payload_len(len_byte);
+    frame.set_incompat_flags(0);
+    frame.set_compat_flags(0);
+    frame.set_seq(seq);
+    frame.set_sysid(sysid);
+    frame.set_compid(compid);
+    frame.set_msg_id(msg.msg_id());
+    if let Some(payload) = copy {
+        for (d, s) in frame.payload_mut().iter_mut().zip(payload) {
+            *d = *s;
+        }
+    }
+    frame.fill_checksum(msg.crc_extra());
+    Ok(total)
 }
 
 /// Parses the frame at the start of `bytes` and returns it with the number of bytes it
@@ -381,9 +383,68 @@ pub fn parse_frame(bytes: &[u8]) -> Result<(FrameRepr, usize), WireError> {
 
 /// [`parse_frame`] decoding only the messages of `SET` ([`Message::parse_payload_only`]).
 pub fn parse_frame_only<const SET: u32>(bytes: &[u8]) -> Result<(FrameRepr, usize), WireError> {
-    let (len, _) = check_header(bytes)?.ok_or(WireError::Truncated)?;
-    let frame = Frame::new_checked(bytes.get(..len).ok_or(WireError::Truncated)?)?;
-    Ok((FrameRepr::parse_only::<SET, [u8]>(&frame)?, len))
+    let (raw, len) = parse_raw(bytes)?;
+    Ok((raw.repr_only::<SET>()?, len))
+}
+
+/// A whole frame whose header and checksum are checked, its payload not decoded: borrowed
+/// from the bytes it came in, as sent (zero-truncated). A reader that needs a few fields of a
+/// long message (a `TUNNEL`'s payload) takes them from here without the copies of a
+/// [`FrameRepr`], whose message is as large as the largest one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RawFrame<'a> {
+    /// Packet sequence number.
+    pub seq: u8,
+    /// Sender's system id.
+    pub sysid: u8,
+    /// Sender's component id.
+    pub compid: u8,
+    /// Message id: one this layer knows ([`message_info`]).
+    pub msg_id: u32,
+    /// The payload as sent: at most the message's length, missing trailing bytes are zero.
+    pub payload: &'a [u8],
+}
+
+impl RawFrame<'_> {
+    /// The frame decoded.
+    pub fn repr(&self) -> Result<FrameRepr, WireError> {
+        self.repr_only::<ALL_MESSAGES>()
+    }
+
+    /// The frame decoded if its message is one of `SET` ([`Message::parse_payload_only`]),
+    /// else [`WireError::UnknownMessage`].
+    pub fn repr_only<const SET: u32>(&self) -> Result<FrameRepr, WireError> {
+        Ok(FrameRepr {
+            seq: self.seq,
+            sysid: self.sysid,
+            compid: self.compid,
+            msg: Message::parse_payload_only::<SET>(self.msg_id, self.payload)?,
+        })
+    }
+}
+
+/// Checks the frame at the start of `bytes` (header, length, checksum) and returns it
+/// undecoded with the number of bytes it occupies; bytes after it are not looked at.
+///
+/// Errors as [`FrameRepr::parse`], in the same order.
+pub fn parse_raw(bytes: &[u8]) -> Result<(RawFrame<'_>, usize), WireError> {
+    let (len, info) = check_header(bytes)?.ok_or(WireError::Truncated)?;
+    let whole = bytes.get(..len).ok_or(WireError::Truncated)?;
+    let frame = Frame::new_checked(whole)?;
+    if !frame.verify_checksum(info.crc_extra) {
+        return Err(WireError::BadCrc);
+    }
+    let end = field::PAYLOAD + usize::from(frame.payload_len());
+    Ok((
+        RawFrame {
+            seq: frame.seq(),
+            sysid: frame.sysid(),
+            compid: frame.compid(),
+            msg_id: info.id,
+            payload: whole.get(field::PAYLOAD..end).unwrap_or(&[]),
+        },
+        len,
+    ))
 }
 
 #[cfg(test)]

@@ -5,7 +5,7 @@
 
 //! Codecs and enum values generated from the MAVLink XML definitions.
 
-use super::bytes::{Reader, Writer};
+use super::bytes::{zero_extended, Reader, Writer};
 use super::message::{write_payload, MessageInfo, Payload};
 use super::WireError;
 
@@ -215,7 +215,8 @@ impl Heartbeat {
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
     pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
+        let full = zero_extended::<{ Self::LEN }>(payload);
+        let mut r = Reader::new(&full);
         Heartbeat {
             custom_mode: r.u32(),
             mav_type: r.u8(),
@@ -296,7 +297,8 @@ impl CommandLong {
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
     pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
+        let full = zero_extended::<{ Self::LEN }>(payload);
+        let mut r = Reader::new(&full);
         CommandLong {
             param1: r.f32(),
             param2: r.f32(),
@@ -398,7 +400,8 @@ impl SetPositionTargetLocalNed {
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
     pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
+        let full = zero_extended::<{ Self::LEN }>(payload);
+        let mut r = Reader::new(&full);
         SetPositionTargetLocalNed {
             time_boot_ms: r.u32(),
             x: r.f32(),
@@ -516,7 +519,8 @@ impl BatteryStatus {
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
     pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
+        let full = zero_extended::<{ Self::LEN }>(payload);
+        let mut r = Reader::new(&full);
         BatteryStatus {
             current_consumed: r.i32(),
             energy_consumed: r.i32(),
@@ -610,7 +614,8 @@ impl GlobalPositionInt {
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
     pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
+        let full = zero_extended::<{ Self::LEN }>(payload);
+        let mut r = Reader::new(&full);
         GlobalPositionInt {
             time_boot_ms: r.u32(),
             lat: r.i32(),
@@ -711,7 +716,8 @@ impl HomePosition {
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
     pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
+        let full = zero_extended::<{ Self::LEN }>(payload);
+        let mut r = Reader::new(&full);
         HomePosition {
             latitude: r.i32(),
             longitude: r.i32(),
@@ -793,7 +799,8 @@ impl LocalPositionNed {
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
     pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
+        let full = zero_extended::<{ Self::LEN }>(payload);
+        let mut r = Reader::new(&full);
         LocalPositionNed {
             time_boot_ms: r.u32(),
             x: r.f32(),
@@ -874,7 +881,8 @@ impl Tunnel {
     /// Decodes a payload; missing trailing bytes (extensions included) read as zero,
     /// extra bytes are ignored.
     pub fn decode(payload: &[u8]) -> Self {
-        let mut r = Reader::new(payload);
+        let full = zero_extended::<{ Self::LEN }>(payload);
+        let mut r = Reader::new(&full);
         Tunnel {
             payload_type: r.u16(),
             target_system: r.u8(),

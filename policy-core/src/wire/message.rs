@@ -53,6 +53,39 @@ pub fn truncated_len(payload: &[u8]) -> usize {
         .min(payload.len())
 }
 
+/// Length of a `TUNNEL`'s `payload` field.
+pub const TUNNEL_PAYLOAD_LEN: usize = 128;
+
+impl Tunnel {
+    /// `payload_type` and the first `payload_length` bytes of `payload` of the `TUNNEL` whose
+    /// payload came as `wire` (as sent, possibly truncated), without decoding the whole
+    /// message: the bytes are zero-extended into `out`. `None` when `payload_length` is more
+    /// than the field holds.
+    ///
+    /// Wire order (MAVLink's, by field size): `payload_type` (u16), `target_system`,
+    /// `target_component`, `payload_length`, `payload`.
+    pub fn payload_of<'o>(
+        wire: &[u8],
+        out: &'o mut [u8; TUNNEL_PAYLOAD_LEN],
+    ) -> Option<(u16, &'o [u8])> {
+        const TYPE: usize = 0;
+        const LENGTH: usize = 4;
+        const PAYLOAD: usize = 5;
+        let byte = |i: usize| wire.get(i).copied().unwrap_or(0);
+        let payload_type = u16::from_le_bytes([byte(TYPE), byte(TYPE + 1)]);
+        let len = usize::from(byte(LENGTH));
+        let sent = wire.get(PAYLOAD..).unwrap_or(&[]);
+        let n = sent.len().min(len).min(TUNNEL_PAYLOAD_LEN);
+        if let (Some(d), Some(s)) = (out.get_mut(..n), sent.get(..n)) {
+            d.copy_from_slice(s);
+        }
+        if let Some(rest) = out.get_mut(n..len.min(TUNNEL_PAYLOAD_LEN)) {
+            rest.fill(0);
+        }
+        Some((payload_type, out.get(..len)?))
+    }
+}
+
 impl Heartbeat {
     /// The heartbeat of one of the project's UAVs: a generic quadrotor whose `custom_mode`
     /// (free for `MAV_AUTOPILOT_GENERIC`) carries the scenario hash it flies, so a frame file
@@ -296,6 +329,31 @@ pub(crate) mod tests {
     use super::*;
 
     proptest::proptest! {
+        /// `Tunnel::payload_of` reads what the decoder decodes, for every truncation of a
+        /// payload and every `payload_length`, in range or not.
+        #[test]
+        fn tunnel_payload_of_is_the_decoded_payload(
+            payload_type in 0u16..=3,
+            length in 0u8..=255,
+            body in proptest::collection::vec(
+                proptest::prop_oneof![2 => proptest::strategy::Just(0u8), 1 => 1u8..=255],
+                0..=128,
+            ),
+            cut in 0usize..=140,
+        ) {
+            let mut t = Tunnel { payload_type, payload_length: length, ..Tunnel::default() };
+            t.payload[..body.len()].copy_from_slice(&body);
+            let full = t.encode();
+            let wire = &full[..cut.min(full.len())];
+            let decoded = Tunnel::decode(wire);
+            let mut out = [0xAA; TUNNEL_PAYLOAD_LEN];
+            let got = Tunnel::payload_of(wire, &mut out);
+            let want = decoded
+                .payload
+                .get(..usize::from(decoded.payload_length))
+                .map(|p| (decoded.payload_type, p));
+            proptest::prop_assert_eq!(got, want);
+        }
         /// The word-at-a-time scan gives MAVLink 2's truncated length: the last non-zero byte
         /// kept, at least one byte, for payloads of every length with zeros anywhere.
         #[test]

@@ -78,16 +78,16 @@ mod referee;
 
 pub use decoder::{Decode, Decoder, DECODER_BUF_LEN};
 pub use error::WireError;
-pub use frame::parse_frame_only;
 pub use frame::{
     parse_frame, Frame, FrameRepr, CHECKSUM_LEN, HEADER_LEN, INCOMPAT_FLAG_SIGNED, MAGIC,
     MAX_FRAME_LEN, SIGNATURE_LEN,
 };
+pub use frame::{parse_frame_only, parse_raw, RawFrame};
 pub use generated::ALL_MESSAGES;
 pub use message::{
     message_info, truncated_len, BatteryStatus, CommandLong, FieldValue, GlobalPositionInt,
     Heartbeat, HomePosition, LocalPositionNed, Message, MessageInfo, SetPositionTargetLocalNed,
-    Tunnel, MAX_PAYLOAD_LEN,
+    Tunnel, MAX_PAYLOAD_LEN, TUNNEL_PAYLOAD_LEN,
 };
 pub use sequencer::{frames_lost, Sequencer};
 

@@ -1,7 +1,8 @@
 //! Per-sender packet sequence numbers.
 
-use super::frame::FrameRepr;
+use super::frame::{emit_message, FrameRepr};
 use super::message::Message;
+use super::WireError;
 
 /// The sending side of one MAVLink system (one UAV): its ids and its wrapping sequence
 /// counter. Each frame it stamps gets the next sequence number, 0 after 255.
@@ -45,6 +46,18 @@ impl Sequencer {
         seq
     }
 
+    /// Writes the frame of `msg` from this system with the next sequence number to the front
+    /// of `buf` and returns its length, as [`Sequencer::frame`] then [`FrameRepr::emit`] do,
+    /// without building the [`FrameRepr`]. The sequence number is taken only when the frame
+    /// is written.
+    ///
+    /// Errors: [`WireError::BufferTooSmall`]; `buf` is then left unchanged.
+    pub fn emit(&mut self, msg: &Message, buf: &mut [u8]) -> Result<usize, WireError> {
+        let n = emit_message(self.next, self.sysid, self.compid, msg, buf)?;
+        self.next = self.next.wrapping_add(1);
+        Ok(n)
+    }
+
     /// Wraps `msg` in a frame from this system with the next sequence number.
     pub fn frame(&mut self, msg: impl Into<Message>) -> FrameRepr {
         FrameRepr {
@@ -77,6 +90,22 @@ mod tests {
         let f = s.frame(Heartbeat::default());
         assert_eq!((f.seq, f.sysid, f.compid), (0, 3, 1));
         assert_eq!(s.frame(Heartbeat::default()).seq, 1);
+    }
+
+    #[test]
+    fn test_emit_is_frame_then_emit() {
+        let (mut a, mut b) = (Sequencer::new(7, 191), Sequencer::new(7, 191));
+        let msg = Message::Heartbeat(Heartbeat::default());
+        let (mut x, mut y) = ([0u8; 64], [0u8; 64]);
+        for _ in 0..3 {
+            let n = a.emit(&msg, &mut x).unwrap();
+            assert_eq!(b.frame(msg).emit(&mut y), Ok(n));
+            assert_eq!(x[..n], y[..n]);
+        }
+        // A buffer too small takes no sequence number and writes nothing.
+        let mut small = [0u8; 4];
+        assert_eq!(a.emit(&msg, &mut small), Err(WireError::BufferTooSmall));
+        assert_eq!((a.peek(), small), (3, [0; 4]));
     }
 
     #[test]

@@ -373,7 +373,7 @@ fn generate(defs: &Definitions) -> Result<String, String> {
          \n\
          //! Codecs and enum values generated from the MAVLink XML definitions.\n\
          \n\
-         use super::bytes::{Reader, Writer};\n\
+         use super::bytes::{zero_extended, Reader, Writer};\n\
          use super::message::{write_payload, MessageInfo, Payload};\n\
          use super::WireError;\n\n",
     );
@@ -494,7 +494,8 @@ fn generate(defs: &Definitions) -> Result<String, String> {
         out.push_str(
             "    /// Decodes a payload; missing trailing bytes (extensions included) read as zero,\n    \
              /// extra bytes are ignored.\n    pub fn decode(payload: &[u8]) -> Self {\n        \
-             let mut r = Reader::new(payload);\n",
+             let full = zero_extended::<{ Self::LEN }>(payload);\n        \
+             let mut r = Reader::new(&full);\n",
         );
         let _ = writeln!(out, "        {rust} {{");
         for f in &fields {
