@@ -22,13 +22,11 @@
 //! mission (tests/split.rs).
 
 use anyhow::{bail, Result};
-use policy_core::fleet::{telemetry_for, ViewConfig, ViewCounters};
+use policy_core::fleet::{telemetry_for, Telemetry, ViewConfig, ViewCounters};
 use policy_core::policy::Policy;
 use policy_core::rng::Pcg32;
 use policy_core::shield::{Action, ActionMask, Move};
-use policy_core::wire::{
-    consts, CommandLong, Decoder, Message, Sequencer, SetPositionTargetLocalNed,
-};
+use policy_core::wire::{consts, CommandLong, Decoder, Sequencer, SetPositionTargetLocalNed};
 use policy_core::{Deployment, EpisodeMode, World};
 use serde_json::{json, Value};
 
@@ -353,11 +351,11 @@ impl RemoteFleet {
         let (buf, frames) = (&mut self.buf, &mut self.frames);
         telemetry_for(world, u, self.seed, turn, self.tau_ms, |id, msg| {
             let bs = id == policy_core::fleet::payload::BASE_STATION_SYSID;
-            if (bs && silent) || (Some(id) == stopped && matches!(msg, Message::Tunnel(_))) {
+            if (bs && silent) || (Some(id) == stopped && matches!(msg, Telemetry::Tunnel(_))) {
                 return;
             }
             if let Some(seq) = seqs.get_mut(usize::from(id)) {
-                if let Ok(n) = seq.emit(&msg, buf) {
+                if let Ok(n) = msg.emit(seq, buf) {
                     frames.push(buf.get(..n).unwrap_or(&[]));
                 }
             }

@@ -208,7 +208,7 @@ fn rust_mavlink_reads_the_telemetry_link() {
     while !world.is_done() {
         for u in 0..world.n_uavs() {
             telemetry_for(&world, u, 77, u == 0, 4000, |id, msg| {
-                let repr = seqs[usize::from(id)].frame(msg);
+                let repr = seqs[usize::from(id)].frame(msg.message());
                 let n = repr.emit(&mut buf).expect("fits");
                 rec.frame(&repr, &buf[..n]);
             });

@@ -37,7 +37,8 @@ use crate::deployment::Deployment;
 use crate::policy::{step_toward, Policy};
 use crate::shield::{Action, Move};
 use crate::wire::{
-    FrameRepr, LocalPositionNed, Message, RawFrame, Tunnel, WireError, TUNNEL_PAYLOAD_LEN,
+    FrameRepr, LocalPositionNed, Message, RawFrame, Sequencer, Tunnel, WireError,
+    TUNNEL_PAYLOAD_LEN,
 };
 use crate::world::{EpisodeMode, UavStatus, World};
 use crate::{ConfigError, MAX_CLUSTERS, MAX_UAVS};
@@ -508,8 +509,48 @@ impl FleetView {
     }
 }
 
+/// One frame of [`telemetry_for`], not encoded yet.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Telemetry<'a> {
+    /// A `TUNNEL` broadcast (target 0, component 0, payload type
+    /// [`payload::TUNNEL_PAYLOAD_TYPE`]) whose payload field is these bytes, then zeros: a
+    /// [`UavReport`] or a [`BaseStation`] chunk.
+    Tunnel(&'a [u8]),
+    /// The UAV's own `LOCAL_POSITION_NED`.
+    Position(LocalPositionNed),
+}
+
+impl Telemetry<'_> {
+    /// The message.
+    pub fn message(&self) -> Message {
+        match self {
+            Telemetry::Tunnel(p) => {
+                let mut t = Tunnel {
+                    payload_type: payload::TUNNEL_PAYLOAD_TYPE,
+                    payload_length: p.len().min(TUNNEL_PAYLOAD_LEN) as u8,
+                    ..Tunnel::default()
+                };
+                for (d, s) in t.payload.iter_mut().zip(p.iter()) {
+                    *d = *s;
+                }
+                Message::Tunnel(t)
+            }
+            Telemetry::Position(p) => Message::LocalPositionNed(*p),
+        }
+    }
+
+    /// Writes its frame from `seq` to the front of `buf` ([`Sequencer::emit`] of
+    /// [`Telemetry::message`], a `TUNNEL` without building the message).
+    pub fn emit(&self, seq: &mut Sequencer, buf: &mut [u8]) -> Result<usize, WireError> {
+        match self {
+            Telemetry::Tunnel(p) => seq.emit_tunnel(payload::TUNNEL_PAYLOAD_TYPE, [0, 0], p, buf),
+            Telemetry::Position(p) => seq.emit(&Message::LocalPositionNed(*p), buf),
+        }
+    }
+}
+
 /// The frames a plant sends UAV `u`'s flight controller, each as `(sender system id,
-/// message)` to `emit`: every UAV's [`UavReport`] (its state now), `u`'s `LOCAL_POSITION_NED`
+/// frame)` to `emit`: every UAV's [`UavReport`] (its state now), `u`'s `LOCAL_POSITION_NED`
 /// and the base station's chunks. For a turn (`turn` true) the base station's chunks come
 /// last, the turn in the last one, so that the controller decides with everything of the
 /// turn; an announcement (`turn` false: the mission start) sends them first, so that a new
@@ -522,7 +563,7 @@ pub fn telemetry_for(
     seed: u64,
     turn: bool,
     tau_ms: u32,
-    mut emit: impl FnMut(u8, Message),
+    mut emit: impl FnMut(u8, Telemetry<'_>),
 ) {
     if !turn {
         base_station_chunks(world, u, seed, false, &mut emit);
@@ -538,7 +579,11 @@ pub fn telemetry_for(
             status: s.status,
             acted: s.acted,
         };
-        emit((v as u8).wrapping_add(1), Message::Tunnel(r.to_tunnel()));
+        let mut buf = [0; TUNNEL_PAYLOAD_LEN];
+        emit(
+            (v as u8).wrapping_add(1),
+            Telemetry::Tunnel(r.write(&mut buf)),
+        );
     }
     if let Some(s) = world.uav(u) {
         let [gx, gy] = crate::grid::cell_offset_m(cfg, s.cell);
@@ -556,7 +601,7 @@ pub fn telemetry_for(
             vy: 0.0,
             vz: 0.0,
         };
-        emit((u as u8).wrapping_add(1), Message::LocalPositionNed(p));
+        emit((u as u8).wrapping_add(1), Telemetry::Position(p));
     }
     base_station_chunks(world, u, seed, turn, &mut emit);
 }
@@ -568,7 +613,7 @@ fn base_station_chunks(
     u: usize,
     seed: u64,
     turn: bool,
-    emit: &mut impl FnMut(u8, Message),
+    emit: &mut impl FnMut(u8, Telemetry<'_>),
 ) {
     let ages = world.ages();
     let l = ages.len();
@@ -596,7 +641,8 @@ fn base_station_chunks(
             count: part.len() as u8,
             ages: a,
         };
-        emit(BASE_STATION_SYSID, Message::Tunnel(bs.to_tunnel()));
+        let mut buf = [0; TUNNEL_PAYLOAD_LEN];
+        emit(BASE_STATION_SYSID, Telemetry::Tunnel(bs.write(&mut buf)));
     }
 }
 

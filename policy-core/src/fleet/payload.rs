@@ -33,7 +33,7 @@
 //! | 8 | i32 | battery (quanta) |
 //! | 12 | u32 | slots left on the charger (0 unless charging) |
 
-use crate::wire::Tunnel;
+use crate::wire::{Tunnel, TUNNEL_PAYLOAD_LEN};
 use crate::world::UavStatus;
 
 /// `TUNNEL.payload_type` of both payloads: `MAV_TUNNEL_PAYLOAD_TYPE_UNKNOWN`.
@@ -74,16 +74,26 @@ fn tagged_payload(payload_type: u16, payload: &[u8], kind: u8) -> Option<&[u8]> 
     (tag.get(..3) == Some(&TAG[..]) && tag.get(3) == Some(&kind)).then_some(body)
 }
 
-/// A `TUNNEL` broadcast (target system 0) tagged with `kind`, its body still zero.
-fn tunnel(kind: u8) -> Tunnel {
+/// The `TUNNEL` broadcast (target system 0) of `payload` (a tagged payload as
+/// [`BaseStation::write`] and [`UavReport::write`] write it).
+fn tunnel(payload: &[u8]) -> Tunnel {
     let mut t = Tunnel {
         payload_type: TUNNEL_PAYLOAD_TYPE,
+        payload_length: payload.len().min(TUNNEL_PAYLOAD_LEN) as u8,
         ..Tunnel::default()
     };
-    for (d, s) in t.payload.iter_mut().zip(TAG.iter().chain(&[kind])) {
+    for (d, s) in t.payload.iter_mut().zip(payload) {
         *d = *s;
     }
     t
+}
+
+/// A writer of a tagged payload of kind `kind` into `buf`, its cursor after the tag.
+fn tagged_writer(buf: &mut [u8; TUNNEL_PAYLOAD_LEN], kind: u8) -> Writer<'_> {
+    let mut w = Writer { buf, at: 0 };
+    w.put(&TAG);
+    w.put(&[kind]);
+    w
 }
 
 /// One chunk of the base station's broadcast.
@@ -110,12 +120,15 @@ pub struct BaseStation {
 impl BaseStation {
     /// The chunk as a `TUNNEL` broadcast (target system 0).
     pub fn to_tunnel(&self) -> Tunnel {
-        let mut t = tunnel(KIND_BASE_STATION);
+        let mut buf = [0; TUNNEL_PAYLOAD_LEN];
+        tunnel(self.write(&mut buf))
+    }
+
+    /// Writes the chunk's tagged payload (the `TUNNEL`'s first `payload_length` bytes) into
+    /// `buf` and returns it.
+    pub fn write<'b>(&self, buf: &'b mut [u8; TUNNEL_PAYLOAD_LEN]) -> &'b [u8] {
         let count = usize::from(self.count).min(AGES_PER_CHUNK);
-        let mut w = Writer {
-            buf: &mut t.payload,
-            at: TAG_LEN,
-        };
+        let mut w = tagged_writer(buf, KIND_BASE_STATION);
         w.put(&self.seed.to_le_bytes());
         w.put(&self.slot.to_le_bytes());
         w.put(&self.claimed.to_le_bytes());
@@ -123,8 +136,7 @@ impl BaseStation {
         for a in self.ages.iter().take(count) {
             w.put(&a.to_le_bytes());
         }
-        t.payload_length = w.at as u8;
-        t
+        w.written()
     }
 
     /// The chunk in `t`, if it is one: the payload type, a length that holds its ages, at
@@ -188,23 +200,25 @@ pub struct UavReport {
 impl UavReport {
     /// The report as a `TUNNEL` broadcast.
     pub fn to_tunnel(&self) -> Tunnel {
-        let mut t = tunnel(KIND_UAV_STATE);
+        let mut buf = [0; TUNNEL_PAYLOAD_LEN];
+        tunnel(self.write(&mut buf))
+    }
+
+    /// Writes the report's tagged payload (the `TUNNEL`'s first `payload_length` bytes) into
+    /// `buf` and returns it.
+    pub fn write<'b>(&self, buf: &'b mut [u8; TUNNEL_PAYLOAD_LEN]) -> &'b [u8] {
         let (status, left) = match self.status {
             UavStatus::Flying => (0u8, 0u32),
             UavStatus::Homing => (1, 0),
             UavStatus::Charging { left } => (2, left),
         };
-        let mut w = Writer {
-            buf: &mut t.payload,
-            at: TAG_LEN,
-        };
+        let mut w = tagged_writer(buf, KIND_UAV_STATE);
         w.put(&self.slot.to_le_bytes());
         let flags = status | if self.acted { 0x80 } else { 0 };
         w.put(&[self.uav, flags, self.cell[0], self.cell[1]]);
         w.put(&self.battery.to_le_bytes());
         w.put(&left.to_le_bytes());
-        t.payload_length = w.at as u8;
-        t
+        w.written()
     }
 
     /// The report in `t`, if it is one (payload type, exact length, a known status).
@@ -248,7 +262,12 @@ struct Writer<'a> {
     at: usize,
 }
 
-impl Writer<'_> {
+impl<'a> Writer<'a> {
+    /// The bytes written so far.
+    fn written(self) -> &'a [u8] {
+        self.buf.get(..self.at).unwrap_or(&[])
+    }
+
     /// Writes `bytes` whole at the cursor, or nothing when they do not fit (both payloads
     /// fit the `TUNNEL`'s 128 bytes, so that does not happen).
     fn put(&mut self, bytes: &[u8]) {

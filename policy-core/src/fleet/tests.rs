@@ -37,6 +37,7 @@ fn feed(
     let mut buf = [0u8; 300];
     let tau = view.tau_ms();
     telemetry_for(w, u, seed, turn, tau, |sysid, msg| {
+        let msg = msg.message();
         if !keep(sysid, &msg) {
             return;
         }
@@ -210,7 +211,7 @@ fn duplicates_and_old_frames_change_nothing_and_no_turn_no_decision() {
     // Slot 0's frames recorded, then the slot played.
     let mut old = heapless::Vec::<Message, 8>::new();
     telemetry_for(&w, 1, seed, true, v.tau_ms(), |_, m| {
-        let _ = old.push(m);
+        let _ = old.push(m.message());
     });
     let g = w.mask(0).fallback();
     w.act(0, g).unwrap();
@@ -323,7 +324,7 @@ fn raw_frames_apply_as_decoded_ones() {
         let turn = w.slot() > 0;
         let u = 0;
         telemetry_for(&w, u, seed, turn, decoded.tau_ms(), |sysid, msg| {
-            both(msg, sysid, &mut decoded, &mut raw);
+            both(msg.message(), sysid, &mut decoded, &mut raw);
         });
         // Frames to refuse, after the good ones.
         let t = w.slot();

@@ -11,7 +11,9 @@
 
 use super::crc;
 use super::generated::ALL_MESSAGES;
-use super::message::{message_info, Message, MessageInfo};
+use super::message::{
+    message_info, truncated_len, Message, MessageInfo, Tunnel, TUNNEL_PAYLOAD_LEN,
+};
 use super::WireError;
 
 /// Byte positions of the header fields.
@@ -369,6 +371,61 @@ pub(crate) fn emit_message(
         }
     }
     frame.fill_checksum(msg.crc_extra());
+    Ok(total)
+}
+
+/// The frame of a `TUNNEL` whose payload field is `payload` followed by zeros (so
+/// `payload_length` is `payload.len()`), written to the front of `buf` without building the
+/// message: the bytes [`emit_message`] writes for that `TUNNEL`, with the payload copied once.
+///
+/// Errors: [`WireError::BadLength`] for a payload longer than the field (nothing written),
+/// [`WireError::BufferTooSmall`] (`buf` left unchanged).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn emit_tunnel(
+    seq: u8,
+    sysid: u8,
+    compid: u8,
+    payload_type: u16,
+    target: [u8; 2],
+    payload: &[u8],
+    buf: &mut [u8],
+) -> Result<usize, WireError> {
+    // Wire order: payload_type, target_system, target_component, payload_length, payload.
+    const FIELDS: usize = 5;
+    let length = u8::try_from(payload.len())
+        .ok()
+        .filter(|&n| usize::from(n) <= TUNNEL_PAYLOAD_LEN)
+        .ok_or(WireError::BadLength)?;
+    let [t0, t1] = payload_type.to_le_bytes();
+    let fields = [t0, t1, target[0], target[1], length];
+    // Zero-truncation: the payload field's zeros after `payload` are never sent, and
+    // `payload`'s own trailing zeros nor the fields' when the payload is all zero.
+    let len = match payload.iter().rposition(|&b| b != 0) {
+        Some(i) => FIELDS + i + 1,
+        None => truncated_len(&fields),
+    };
+    let total = HEADER_LEN + len + CHECKSUM_LEN;
+    let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;
+    let mut frame = Frame::new_unchecked(out);
+    frame.set_magic(MAGIC);
+    frame.set_payload_len(len as u8);
+    frame.set_incompat_flags(0);
+    frame.set_compat_flags(0);
+    frame.set_seq(seq);
+    frame.set_sysid(sysid);
+    frame.set_compid(compid);
+    frame.set_msg_id(Tunnel::ID);
+    let body = frame.payload_mut();
+    let (head, rest) = body
+        .split_at_mut_checked(len.min(FIELDS))
+        .unwrap_or((&mut [], &mut []));
+    for (d, s) in head.iter_mut().zip(fields) {
+        *d = s;
+    }
+    if let Some(sent) = payload.get(..rest.len()) {
+        rest.copy_from_slice(sent);
+    }
+    frame.fill_checksum(Tunnel::CRC_EXTRA);
     Ok(total)
 }
 

@@ -1,6 +1,6 @@
 //! Per-sender packet sequence numbers.
 
-use super::frame::{emit_message, FrameRepr};
+use super::frame::{emit_message, emit_tunnel, FrameRepr};
 use super::message::Message;
 use super::WireError;
 
@@ -58,6 +58,32 @@ impl Sequencer {
         Ok(n)
     }
 
+    /// [`Sequencer::emit`] of a `TUNNEL` to `target` (system, component) whose payload field is
+    /// `payload` followed by zeros (`payload_length` = `payload.len()`), without building the
+    /// message (136 bytes, most of them zeros that zero-truncation never sends).
+    ///
+    /// Errors: [`WireError::BadLength`] for more than 128 bytes, [`WireError::BufferTooSmall`];
+    /// nothing is written then and no sequence number taken.
+    pub fn emit_tunnel(
+        &mut self,
+        payload_type: u16,
+        target: [u8; 2],
+        payload: &[u8],
+        buf: &mut [u8],
+    ) -> Result<usize, WireError> {
+        let n = emit_tunnel(
+            self.next,
+            self.sysid,
+            self.compid,
+            payload_type,
+            target,
+            payload,
+            buf,
+        )?;
+        self.next = self.next.wrapping_add(1);
+        Ok(n)
+    }
+
     /// Wraps `msg` in a frame from this system with the next sequence number.
     pub fn frame(&mut self, msg: impl Into<Message>) -> FrameRepr {
         FrameRepr {
@@ -106,6 +132,46 @@ mod tests {
         let mut small = [0u8; 4];
         assert_eq!(a.emit(&msg, &mut small), Err(WireError::BufferTooSmall));
         assert_eq!((a.peek(), small), (3, [0; 4]));
+    }
+
+    proptest::proptest! {
+        /// `emit_tunnel` writes the bytes of the `TUNNEL` message's frame, for payloads of
+        /// every length with zeros anywhere (all zero included); too long is refused.
+        #[test]
+        fn emit_tunnel_is_emit_of_the_message(
+            payload_type in 0u16..=2,
+            target in proptest::array::uniform2(0u8..=1),
+            payload in proptest::collection::vec(
+                proptest::prop_oneof![3 => proptest::strategy::Just(0u8), 1 => 1u8..=255],
+                0..=130,
+            ),
+        ) {
+            let (mut a, mut b) = (Sequencer::new(9, 191), Sequencer::new(9, 191));
+            let (mut x, mut y) = ([0u8; 300], [0u8; 300]);
+            let got = a.emit_tunnel(payload_type, target, &payload, &mut x);
+            if payload.len() > super::super::TUNNEL_PAYLOAD_LEN {
+                proptest::prop_assert_eq!(got, Err(WireError::BadLength));
+                proptest::prop_assert_eq!(a.peek(), 0);
+                return Ok(());
+            }
+            let mut t = super::super::Tunnel {
+                payload_type,
+                target_system: target[0],
+                target_component: target[1],
+                payload_length: payload.len() as u8,
+                ..Default::default()
+            };
+            t.payload[..payload.len()].copy_from_slice(&payload);
+            let n = b.emit(&Message::Tunnel(t), &mut y).unwrap();
+            proptest::prop_assert_eq!(got, Ok(n));
+            proptest::prop_assert_eq!(&x[..n], &y[..n]);
+            // Too small a buffer: nothing written, no number taken.
+            let mut small = std::vec![0u8; n - 1];
+            let r = a.emit_tunnel(payload_type, target, &payload, &mut small);
+            proptest::prop_assert_eq!(r, Err(WireError::BufferTooSmall));
+            proptest::prop_assert_eq!(a.peek(), 1);
+            proptest::prop_assert!(small.iter().all(|&b| b == 0));
+        }
     }
 
     #[test]
