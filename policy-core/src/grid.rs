@@ -24,12 +24,13 @@ pub fn cell_at_offset_m(cfg: &ScenarioConfig, offset_m: [f32; 2]) -> Option<[u8;
         if !k.is_finite() || k < -0.25 || k > f32::from(cfg.grid_n) - 0.75 {
             return None;
         }
-        let r = libm::floorf(k + 0.5);
-        if (k - r).abs() > 0.25 {
+        // k + 0.5 is in [0.25, grid_n - 0.25] by the range check above: positive, so the
+        // conversion (which truncates) is its floor, the nearest cell, in [0, grid_n - 1].
+        let nearest = (k + 0.5) as u8;
+        if (k - f32::from(nearest)).abs() > 0.25 {
             return None;
         }
-        // In [0, grid_n - 1] by the range check above.
-        *c = r as u8;
+        *c = nearest;
     }
     Some(cell)
 }
@@ -82,4 +83,56 @@ pub fn nearest_cell(cfg: &ScenarioConfig, p: [f32; 2]) -> [u8; 2] {
         }
     };
     [idx(p[0]), idx(p[1])]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// [`cell_at_offset_m`] as it was written first, with `floorf`.
+    fn with_floor(cfg: &ScenarioConfig, offset_m: [f32; 2]) -> Option<[u8; 2]> {
+        let half = (f32::from(cfg.grid_n) - 1.0) * 0.5;
+        let mut cell = [0u8; 2];
+        for (c, &x) in cell.iter_mut().zip(&offset_m) {
+            let k = x / cfg.cell_m + half;
+            if !k.is_finite() || k < -0.25 || k > f32::from(cfg.grid_n) - 0.75 {
+                return None;
+            }
+            let r = libm::floorf(k + 0.5);
+            if (k - r).abs() > 0.25 {
+                return None;
+            }
+            *c = r as u8;
+        }
+        Some(cell)
+    }
+
+    proptest::proptest! {
+        /// The cell of an offset is the one `floorf` gives, on and off the grid, near the
+        /// quarter-cell bounds and at every cell centre.
+        #[test]
+        fn cell_at_offset_is_the_floor_of_the_nearest(
+            x in -1200.0f32..1200.0,
+            y in -1200.0f32..1200.0,
+            i in 0u8..10,
+            j in 0u8..10,
+            near in -0.3f32..0.3,
+        ) {
+            let cfg = ScenarioConfig::paper();
+            proptest::prop_assert_eq!(cell_at_offset_m(&cfg, [x, y]), with_floor(&cfg, [x, y]));
+            let [cx, cy] = cell_offset_m(&cfg, [i, j]);
+            let p = [cx + near * cfg.cell_m, cy - near * cfg.cell_m];
+            proptest::prop_assert_eq!(cell_at_offset_m(&cfg, p), with_floor(&cfg, p));
+            proptest::prop_assert_eq!(cell_at_offset_m(&cfg, [cx, cy]), Some([i, j]));
+        }
+    }
+
+    #[test]
+    fn cell_at_offset_refuses_what_is_not_a_number() {
+        let cfg = ScenarioConfig::paper();
+        for v in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            assert_eq!(cell_at_offset_m(&cfg, [v, 0.0]), None);
+            assert_eq!(cell_at_offset_m(&cfg, [0.0, v]), None);
+        }
+    }
 }
