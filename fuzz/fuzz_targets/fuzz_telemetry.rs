@@ -8,7 +8,11 @@
 //! * a decision is of the slot of a turn and commands a cell on the grid at most one move away;
 //! * a hold, a return home or a decision on stale ages never grants;
 //! * a policy decision is legal under the view's own shield mask;
-//! * a slot is decided once: asking again gives the same decision.
+//! * a slot is decided once: asking again gives the same decision;
+//! * a second view fed the same frames undecoded (`parse_raw` / `Decoder::decode_raw`,
+//!   `FleetView::on_raw`, the flight controller's path) makes the same decisions from the same
+//!   world and counts the same, but for frames of other messages, which it refuses instead
+//!   of ignoring.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -16,7 +20,7 @@ use policy_core::fleet::payload::{BaseStation, UavReport, AGES_PER_CHUNK, BASE_S
 use policy_core::fleet::{DecisionKind, FleetView, ViewConfig};
 use policy_core::grid::{cell_offset_m, manhattan};
 use policy_core::policy::Greedy;
-use policy_core::wire::{Decoder, FrameRepr, LocalPositionNed, Message};
+use policy_core::wire::{parse_raw, Decoder, FrameRepr, LocalPositionNed, Message, MAX_FRAME_LEN};
 use policy_core::world::UavStatus;
 use policy_core::{Deployment, Device, EpisodeMode, ScenarioConfig};
 
@@ -79,8 +83,21 @@ fuzz_target!(|data: &[u8]| {
     let n = dep.config.grid_n;
     let l = usize::from(dep.config.clusters);
     let tau = view.tau_ms();
+    let mut raw_view = view.clone();
+    let mut refused = 0u32;
     let mut policy = Greedy;
+    let mut raw_policy = Greedy;
     let mut decoder = Decoder::new();
+    let mut raw_decoder = Decoder::new();
+    // Both views get every frame: decoded, and as the bytes it encodes to, undecoded.
+    // (Returns 1 when the raw view refuses the frame.)
+    let apply = |view: &mut FleetView, raw_view: &mut FleetView, f: &FrameRepr| -> u32 {
+        view.on_frame(f);
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = f.emit(&mut buf).expect("a frame fits MAX_FRAME_LEN");
+        let (raw, _) = parse_raw(&buf[..n]).expect("an emitted frame parses");
+        u32::from(raw_view.on_raw(&raw).is_err())
+    };
     let mut s = Script(data.get(1..).unwrap_or(&[]));
     let mut decided: Vec<(u32, policy_core::fleet::Decision)> = Vec::new();
     while !s.0.is_empty() {
@@ -108,7 +125,7 @@ fuzz_target!(|data: &[u8]| {
                     acted: s.u8() % 2 == 1,
                 };
                 let sysid = if s.u8() % 8 == 0 { s.u8() } else { uav + 1 };
-                view.on_frame(&frame(sysid, Message::Tunnel(r.to_tunnel())));
+                refused += apply(&mut view, &mut raw_view, &frame(sysid, Message::Tunnel(r.to_tunnel())));
             }
             1 => {
                 let first = s.u8() % (l as u8 + 2);
@@ -131,7 +148,7 @@ fuzz_target!(|data: &[u8]| {
                 if s.u8() % 8 == 0 {
                     t.payload_length = s.u8();
                 }
-                view.on_frame(&frame(BASE_STATION_SYSID, Message::Tunnel(t)));
+                refused += apply(&mut view, &mut raw_view, &frame(BASE_STATION_SYSID, Message::Tunnel(t)));
             }
             2 => {
                 let p = LocalPositionNed {
@@ -143,7 +160,7 @@ fuzz_target!(|data: &[u8]| {
                     vy: 0.0,
                     vz: 0.0,
                 };
-                view.on_frame(&frame(me + 1, Message::LocalPositionNed(p)));
+                refused += apply(&mut view, &mut raw_view, &frame(me + 1, Message::LocalPositionNed(p)));
             }
             3 => {
                 let k = usize::from(s.u8() % 64).min(s.0.len());
@@ -152,10 +169,25 @@ fuzz_target!(|data: &[u8]| {
                 for f in decoder.decode(raw).flatten() {
                     view.on_frame(&f);
                 }
+                raw_decoder.decode_raw(raw, |f| {
+                    if let Ok(f) = f {
+                        if raw_view.on_raw(&f).is_err() {
+                            refused += 1;
+                        }
+                    }
+                });
             }
             _ => {
                 view.reset_policy(&mut policy);
-                let Some(d) = view.decide(&mut policy) else {
+                raw_view.reset_policy(&mut raw_policy);
+                let d = view.decide(&mut policy);
+                assert_eq!(raw_view.decide(&mut raw_policy), d, "raw and decoded views differ");
+                assert_eq!(raw_view.world().uavs(), view.world().uavs());
+                assert_eq!(raw_view.world().ages(), view.world().ages());
+                let (a, b) = (view.counters(), raw_view.counters());
+                assert_eq!(b.ignored + refused, a.ignored, "{a:?} {b:?} {refused}");
+                assert_eq!((b.applied, b.malformed), (a.applied, a.malformed));
+                let Some(d) = d else {
                     continue;
                 };
                 // A slot of a mission is decided once: asked again (a duplicated turn), the
