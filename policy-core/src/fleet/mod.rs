@@ -524,17 +524,7 @@ impl Telemetry<'_> {
     /// The message.
     pub fn message(&self) -> Message {
         match self {
-            Telemetry::Tunnel(p) => {
-                let mut t = Tunnel {
-                    payload_type: payload::TUNNEL_PAYLOAD_TYPE,
-                    payload_length: p.len().min(TUNNEL_PAYLOAD_LEN) as u8,
-                    ..Tunnel::default()
-                };
-                for (d, s) in t.payload.iter_mut().zip(p.iter()) {
-                    *d = *s;
-                }
-                Message::Tunnel(t)
-            }
+            Telemetry::Tunnel(p) => Message::Tunnel(payload::tunnel(p)),
             Telemetry::Position(p) => Message::LocalPositionNed(*p),
         }
     }

@@ -75,8 +75,8 @@ fn tagged_payload(payload_type: u16, payload: &[u8], kind: u8) -> Option<&[u8]> 
 }
 
 /// The `TUNNEL` broadcast (target system 0) of `payload` (a tagged payload as
-/// [`BaseStation::write`] and [`UavReport::write`] write it).
-fn tunnel(payload: &[u8]) -> Tunnel {
+/// [`BaseStation::write`] and [`UavReport::write`] write it; at most 128 bytes are kept).
+pub(crate) fn tunnel(payload: &[u8]) -> Tunnel {
     let mut t = Tunnel {
         payload_type: TUNNEL_PAYLOAD_TYPE,
         payload_length: payload.len().min(TUNNEL_PAYLOAD_LEN) as u8,
