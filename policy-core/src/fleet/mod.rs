@@ -70,9 +70,10 @@ impl ViewConfig {
     }
 }
 
-/// The messages a flight controller reads from the telemetry link (their `BIT`s): decode
-/// only these ([`crate::wire::Decoder::decode_only`]) and the other decoders stay out of
-/// the image.
+/// The messages a flight controller reads from the telemetry link (their `BIT`s):
+/// [`FleetView::on_raw`] reads these and refuses the others, and a decoder of only these
+/// ([`crate::wire::Decoder::decode_only`]) feeds [`FleetView::on_frame`]; either way the
+/// other decoders stay out of the image.
 pub const TELEMETRY_MESSAGES: u32 = LocalPositionNed::BIT | crate::wire::Tunnel::BIT;
 
 /// The bits `first .. first + n` of a `u64` (those below 64).
