@@ -230,6 +230,19 @@ impl<T: AsRef<[u8]> + AsMut<[u8]>> Frame<T> {
             .unwrap_or(&mut [])
     }
 
+    /// Writes the header of an unsigned frame: the start marker, `payload_len`, flags 0,
+    /// `seq`, system and component ids (`[seq, sysid, compid]`) and `msg_id`.
+    fn set_header(&mut self, payload_len: u8, [seq, sysid, compid]: [u8; 3], msg_id: u32) {
+        self.set_magic(MAGIC);
+        self.set_payload_len(payload_len);
+        self.set_incompat_flags(0);
+        self.set_compat_flags(0);
+        self.set_seq(seq);
+        self.set_sysid(sysid);
+        self.set_compid(compid);
+        self.set_msg_id(msg_id);
+    }
+
     /// Computes the checksum with `crc_extra` and writes it after the payload.
     pub fn fill_checksum(&mut self, crc_extra: u8) {
         let at = field::PAYLOAD + usize::from(self.payload_len());
@@ -357,14 +370,7 @@ pub(crate) fn emit_message(
     let total = HEADER_LEN + len + CHECKSUM_LEN;
     let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;
     let mut frame = Frame::new_unchecked(out);
-    frame.set_magic(MAGIC);
-    frame.set_payload_len(len_byte);
-    frame.set_incompat_flags(0);
-    frame.set_compat_flags(0);
-    frame.set_seq(seq);
-    frame.set_sysid(sysid);
-    frame.set_compid(compid);
-    frame.set_msg_id(msg.msg_id());
+    frame.set_header(len_byte, [seq, sysid, compid], msg.msg_id());
     if let Some(payload) = copy {
         for (d, s) in frame.payload_mut().iter_mut().zip(payload) {
             *d = *s;
@@ -407,14 +413,7 @@ pub(crate) fn emit_tunnel(
     let total = HEADER_LEN + len + CHECKSUM_LEN;
     let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;
     let mut frame = Frame::new_unchecked(out);
-    frame.set_magic(MAGIC);
-    frame.set_payload_len(len as u8);
-    frame.set_incompat_flags(0);
-    frame.set_compat_flags(0);
-    frame.set_seq(seq);
-    frame.set_sysid(sysid);
-    frame.set_compid(compid);
-    frame.set_msg_id(Tunnel::ID);
+    frame.set_header(len as u8, [seq, sysid, compid], Tunnel::ID);
     let body = frame.payload_mut();
     let (head, rest) = body
         .split_at_mut_checked(len.min(FIELDS))
