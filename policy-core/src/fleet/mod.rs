@@ -78,11 +78,8 @@ pub const TELEMETRY_MESSAGES: u32 = LocalPositionNed::BIT | crate::wire::Tunnel:
 
 /// The bits `first .. first + n` of a `u64` (those below 64).
 fn bit_range(first: usize, n: usize) -> u64 {
-    let below = |k: usize| match u32::try_from(k) {
-        Ok(k) if k < 64 => (1u64 << k) - 1,
-        _ => u64::MAX,
-    };
-    below(first.saturating_add(n)) & !below(first)
+    use crate::shield::cluster_set;
+    cluster_set(first.saturating_add(n)) & !cluster_set(first)
 }
 
 /// Slots without an own battery report after which the view flies home.
