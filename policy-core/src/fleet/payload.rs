@@ -133,9 +133,7 @@ impl BaseStation {
         w.put(&self.slot.to_le_bytes());
         w.put(&self.claimed.to_le_bytes());
         w.put(&[self.turn, self.clusters, self.first, count as u8]);
-        for a in self.ages.iter().take(count) {
-            w.put(&a.to_le_bytes());
-        }
+        w.put_u16s(self.ages.get(..count).unwrap_or(&[]));
         w.written()
     }
 
@@ -274,6 +272,18 @@ impl<'a> Writer<'a> {
         let end = self.at.saturating_add(bytes.len());
         if let Some(d) = self.buf.get_mut(self.at..end) {
             d.copy_from_slice(bytes);
+            self.at = end;
+        }
+    }
+
+    /// Writes `values` little-endian at the cursor, all or nothing as [`Writer::put`] (one
+    /// pass over the ages of a chunk, not a bounds check per age).
+    fn put_u16s(&mut self, values: &[u16]) {
+        let end = self.at.saturating_add(2 * values.len());
+        if let Some(d) = self.buf.get_mut(self.at..end) {
+            for (d, v) in d.chunks_exact_mut(2).zip(values) {
+                d.copy_from_slice(&v.to_le_bytes());
+            }
             self.at = end;
         }
     }

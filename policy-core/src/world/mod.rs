@@ -598,18 +598,13 @@ impl World {
     pub fn sync_ages(&mut self, first: usize, ages: &[u16]) -> usize {
         let l = self.clusters.len();
         let a_max = self.cfg.age_max.max(1);
-        let mut n = 0;
-        for (i, &a) in ages.iter().enumerate() {
-            let k = first.saturating_add(i);
-            if k >= l {
-                break;
-            }
-            if let Some(slot) = self.ages.get_mut(k) {
-                *slot = a.clamp(1, a_max);
-                n += 1;
-            }
+        let Some(to) = self.ages.get_mut(first.min(l)..l) else {
+            return 0;
+        };
+        for (slot, &a) in to.iter_mut().zip(ages) {
+            *slot = a.clamp(1, a_max);
         }
-        n
+        to.len().min(ages.len())
     }
 
     /// A telemetry replica: the slot and the clusters claimed so far in it (bits beyond the

@@ -545,3 +545,32 @@ fn random_starts_stay_where_a_single_far_depot_is_reachable() {
         "the far corner is out of reach"
     );
 }
+
+#[test]
+fn sync_ages_sets_the_clusters_that_exist_clamped() {
+    let (_, mut w) = paper_world();
+    let l = w.n_clusters();
+    let a_max = w.config().age_max;
+    // Against the element-wise rule: cluster `first + i` gets `ages[i]` clamped to
+    // `1..=A_max` while it exists; the others keep their age.
+    for first in [0, 1, l - 3, l - 1, l, l + 5] {
+        for n in [0, 1, 3, 7] {
+            let mut before = [0u16; MAX_CLUSTERS];
+            before[..l].copy_from_slice(w.ages());
+            let mut buf = [0u16; 7];
+            for (i, a) in buf.iter_mut().enumerate() {
+                *a = [0, 2, a_max + 9][i % 3] + (first + i) as u16 % 2;
+            }
+            let ages = &buf[..n];
+            let set = w.sync_ages(first, ages);
+            assert_eq!(set, n.min(l.saturating_sub(first)), "first {first} n {n}");
+            for (k, (&now, &was)) in w.ages().iter().zip(&before).enumerate() {
+                let want = match k.checked_sub(first).and_then(|i| ages.get(i)) {
+                    Some(&a) => a.clamp(1, a_max),
+                    None => was,
+                };
+                assert_eq!(now, want, "cluster {k}, first {first} n {n}");
+            }
+        }
+    }
+}
