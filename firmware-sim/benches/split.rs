@@ -7,9 +7,14 @@
 //! Prints the median wall time per mission and the split / in-process ratio, then per turn
 //! (one UAV's decision) the in-process time and what the split adds to it (the 2x target
 //! leaves the in-process time for it).
+//!
+//! Then the same missions as a user runs them: the `firmware-sim run` command, with and
+//! without `--split`, writing its frames to a file (`--out`), start-up and scenario loading
+//! included. The two runs of each mission alternate, so that both see the machine alike.
 
 use std::hint::black_box;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 use std::time::Instant;
 
 use firmware_sim::mission::{self, FlightOptions, MissionSpec};
@@ -105,4 +110,54 @@ fn main() {
             median(added_per_turn) * 1e6,
         );
     }
+    // The command as a user runs it.
+    let dir = std::env::temp_dir().join(format!("split-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temporary folder");
+    let blob_path = fixture("fixture-h32.bin");
+    for (name, model) in [("tour", None), ("int8 h32", Some(blob_path.as_path()))] {
+        if !only.is_empty() && !only.iter().any(|o| name.starts_with(o.as_str())) {
+            continue;
+        }
+        let (mut here, mut there) = (Vec::new(), Vec::new());
+        for episode in 0..missions {
+            here.push(run_command(&dir, episode, model, false));
+            there.push(run_command(&dir, episode, model, true));
+        }
+        let (h, s) = (median(here), median(there));
+        println!(
+            "  {name:<9} `firmware-sim run`: in process {:>6.2} ms   --split {:>6.2} ms   ratio {:.2}",
+            h * 1e3,
+            s * 1e3,
+            s / h
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Wall time of one `firmware-sim run` of test episode `episode` (seed 1, 2000 slots), its
+/// frames written to a file in `dir`.
+fn run_command(dir: &Path, episode: u64, model: Option<&Path>, split: bool) -> f64 {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_firmware-sim"));
+    c.arg("run")
+        .arg("--scenario")
+        .arg(fixture("paper-seed1.json"))
+        .args(["--mission-slots", "2000", "--seed", "1", "--episode"])
+        .arg(episode.to_string())
+        .arg("--out")
+        .arg(dir.join("frames.bin"));
+    if let Some(m) = model {
+        c.arg("--model").arg(m);
+    }
+    if split {
+        c.arg("--split");
+    }
+    let t = Instant::now();
+    let out = c.output().expect("firmware-sim runs");
+    let s = t.elapsed().as_secs_f64();
+    assert!(
+        out.status.success(),
+        "firmware-sim run failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    s
 }
