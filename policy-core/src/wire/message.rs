@@ -59,13 +59,13 @@ pub const TUNNEL_PAYLOAD_LEN: usize = 128;
 impl Tunnel {
     /// `payload_type` and the first `payload_length` bytes of `payload` of the `TUNNEL` whose
     /// payload came as `wire` (as sent, possibly truncated), without decoding the whole
-    /// message: the bytes are zero-extended into `out`. `None` when `payload_length` is more
-    /// than the field holds.
+    /// message: borrowed from `wire` when it holds them all, else zero-extended into `out`.
+    /// `None` when `payload_length` is more than the field holds.
     ///
     /// Wire order (MAVLink's, by field size): `payload_type` (u16), `target_system`,
     /// `target_component`, `payload_length`, `payload`.
     pub fn payload_of<'o>(
-        wire: &[u8],
+        wire: &'o [u8],
         out: &'o mut [u8; TUNNEL_PAYLOAD_LEN],
     ) -> Option<(u16, &'o [u8])> {
         const TYPE: usize = 0;
@@ -75,6 +75,11 @@ impl Tunnel {
         let payload_type = u16::from_le_bytes([byte(TYPE), byte(TYPE + 1)]);
         let len = usize::from(byte(LENGTH));
         let sent = wire.get(PAYLOAD..).unwrap_or(&[]);
+        if len <= TUNNEL_PAYLOAD_LEN {
+            if let Some(whole) = sent.get(..len) {
+                return Some((payload_type, whole));
+            }
+        }
         let n = sent.len().min(len).min(TUNNEL_PAYLOAD_LEN);
         if let (Some(d), Some(s)) = (out.get_mut(..n), sent.get(..n)) {
             d.copy_from_slice(s);
