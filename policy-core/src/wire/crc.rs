@@ -70,7 +70,7 @@ pub fn accumulate_slice(crc: u16, data: &[u8]) -> u16 {
 /// bytes' lookups depend on the running checksum: the others are XORed together first and
 /// those two last, so that a step's dependency chain is one lookup and two XORs. Written as
 /// one XOR after another from the first byte, the compiler keeps that order, and the chain
-/// runs through all eight (a checksum about 1.9 times slower on a superscalar host).
+/// runs through all eight (1.3 to 1.4 times slower on the 2-core host, docs/RESULTS.md).
 #[cfg(target_pointer_width = "64")]
 #[inline(always)]
 fn step(crc: u16, c: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
