@@ -356,7 +356,7 @@ pub(crate) fn emit_message(
     let (len, copy) = match in_place {
         Some(full) => (
             buf.get(HEADER_LEN..HEADER_LEN + full)
-                .map_or(full, super::message::truncated_len),
+                .map_or(full, truncated_len),
             None,
         ),
         None => {
