@@ -317,16 +317,7 @@ pub fn mask(s: &ShieldInput<'_>) -> ActionMask {
     let costs = s.costs;
     // A plain slot's cost does not depend on the cell.
     let plain_cost = |moved: bool| costs.slot_cost(moved, false, 0.0);
-    // With a battery that covers the dearest slot (scheduling from the far corner) and the
-    // longest way home on the grid (2 (N - 1) cells), every move on the grid is kept for both
-    // kinds of slot: the checks below could not fail.
-    let roomy = s.cfg.battery_enabled && !s.homing && {
-        let dearest = costs
-            .slot_cost(true, true, costs.max_c2)
-            .max(costs.slot_cost(false, true, costs.max_c2));
-        let longest = 2 * i64::from(n.saturating_sub(1));
-        i64::from(s.battery) - i64::from(dearest) - longest * i64::from(costs.c_move) >= 0
-    };
+    let roomy = roomy(s);
     for mv in Move::ALL {
         let Some(next) = mv.apply(s.cell, n) else {
             continue;
@@ -367,6 +358,65 @@ pub fn mask(s: &ShieldInput<'_>) -> ActionMask {
         return ActionMask::idle(l);
     }
     mask
+}
+
+/// With a battery that covers the dearest slot (scheduling from the far corner) and the
+/// longest way home on the grid (2 (N - 1) cells), every move on the grid is kept for both
+/// kinds of slot: [`mask`]'s per-move checks could not fail.
+fn roomy(s: &ShieldInput<'_>) -> bool {
+    let costs = s.costs;
+    s.cfg.battery_enabled && !s.homing && {
+        let dearest = costs
+            .slot_cost(true, true, costs.max_c2)
+            .max(costs.slot_cost(false, true, costs.max_c2));
+        let longest = 2 * i64::from(s.cfg.grid_n.saturating_sub(1));
+        i64::from(s.battery) - i64::from(dearest) - longest * i64::from(costs.c_move) >= 0
+    }
+}
+
+/// Whether `mask(s)` allows `a`, without the whole mask when it does: the rule of [`mask`]
+/// for `a`'s move and kind of slot alone, and the mask only when that rule refuses `a` (a
+/// mask left empty by the rule is [`ActionMask::idle`], whose hovering the rule refuses). For a
+/// caller that checks one proposed action, as a plant checks a command it received.
+pub fn allows(s: &ShieldInput<'_>, a: Action) -> bool {
+    allowed_by_rule(s, a) || mask(s).is_legal(a)
+}
+
+/// [`mask`]'s rule for the one action `a`: its cluster free, its move on the grid, and the
+/// move kept for its kind of slot (the same checks in the same arithmetic).
+fn allowed_by_rule(s: &ShieldInput<'_>, a: Action) -> bool {
+    let free = cluster_set(usize::from(s.n_clusters)) & !s.claimed;
+    if let Some(l) = a.schedule {
+        if l >= s.n_clusters || (free >> l) & 1 == 0 {
+            return false;
+        }
+    }
+    let n = s.cfg.grid_n;
+    let Some(next) = a.mv.apply(s.cell, n) else {
+        return false;
+    };
+    let costs = s.costs;
+    let scheduled = a.schedule.is_some();
+    if roomy(s) || (!s.cfg.battery_enabled && !s.homing) {
+        return true;
+    }
+    let depot_distance = |cell| grid::depot_distance(n, s.cfg.depots, cell);
+    let h_next = depot_distance(next);
+    if s.homing && h_next >= depot_distance(s.cell) {
+        return false;
+    }
+    if !s.cfg.battery_enabled {
+        return true;
+    }
+    let moved = a.mv != Move::Hover;
+    let reserve = h_next as i32 * costs.c_move;
+    let cost = if scheduled {
+        let p = grid::cell_offset_m(s.cfg, next);
+        costs.slot_cost(moved, true, p[0] * p[0] + p[1] * p[1])
+    } else {
+        costs.slot_cost(moved, false, 0.0)
+    };
+    s.battery - cost - reserve >= 0
 }
 
 /// The set of clusters `0..l` (bit `l`), all 64 for `l >= 64`.
@@ -543,6 +593,48 @@ mod tests {
                 n_clusters: 25,
             };
             proptest::prop_assert_eq!(mask(&input), mask_by_the_rule(&input));
+        }
+    }
+
+    proptest::proptest! {
+        /// [`allows`] is the mask's verdict for every action (every move, no schedule and
+        /// every cluster up to past `L`), in the states of `mask_is_the_rule`, the empty masks
+        /// that become [`ActionMask::idle`] included.
+        #[test]
+        fn allows_is_the_masks_verdict(
+            grid_n in 2u8..=16,
+            depots in 0u8..=4,
+            x in 0u8..16,
+            y in 0u8..16,
+            battery in -20i32..400,
+            homing: bool,
+            battery_enabled in proptest::prelude::prop::bool::weighted(0.9),
+            claimed in proptest::prelude::any::<u64>(),
+            n_clusters in 1u8..=25,
+            cell_m in 20.0f32..300.0,
+        ) {
+            let mut cfg = crate::config::ScenarioConfig::paper();
+            cfg.grid_n = grid_n;
+            cfg.depots = depots;
+            cfg.cell_m = cell_m;
+            cfg.battery_enabled = battery_enabled;
+            let costs = crate::physics::EnergyCosts::new(&cfg);
+            let input = ShieldInput {
+                cfg: &cfg,
+                costs: &costs,
+                cell: [x % grid_n, y % grid_n],
+                battery,
+                homing,
+                claimed,
+                n_clusters,
+            };
+            let m = mask(&input);
+            for mv in Move::ALL {
+                for schedule in core::iter::once(None).chain((0..n_clusters + 2).map(Some)) {
+                    let a = Action { mv, schedule };
+                    proptest::prop_assert_eq!(allows(&input, a), m.is_legal(a), "{:?}", a);
+                }
+            }
         }
     }
 

@@ -707,11 +707,29 @@ impl World {
     }
 
     fn mask_of(&self, u: usize) -> ActionMask {
+        match self.shield_input(u) {
+            Some(input) => shield::mask(&input),
+            None => ActionMask::idle(self.clusters.len() as u8),
+        }
+    }
+
+    /// Whether [`World::mask`] allows `a` for UAV `u`, computing the whole mask only when the
+    /// shield's rule for `a` alone refuses it ([`shield::allows`]).
+    pub fn allows(&self, u: usize, a: Action) -> bool {
+        if !self.needs_decision(u) {
+            return a == Action::IDLE;
+        }
+        match self.shield_input(u) {
+            Some(input) => shield::allows(&input, a),
+            None => a == Action::IDLE,
+        }
+    }
+
+    /// What the shield reads of UAV `u` now (`None`: no such UAV).
+    fn shield_input(&self, u: usize) -> Option<ShieldInput<'_>> {
         let l = self.clusters.len() as u8;
-        let Some(s) = self.uavs.get(u) else {
-            return ActionMask::idle(l);
-        };
-        shield::mask(&ShieldInput {
+        let s = self.uavs.get(u)?;
+        Some(ShieldInput {
             cfg: &self.cfg,
             costs: &self.costs,
             cell: s.cell,
@@ -736,9 +754,15 @@ impl World {
 
     /// UAV `u` takes action `a` in this slot. The move happens at once (later UAVs see the new
     /// cell); a scheduled cluster is claimed and its devices upload to the UAV's new cell.
+    /// The action is checked as [`World::mask`] would, the whole mask computed only for an
+    /// action that the shield's rule for it alone refuses ([`World::allows`]).
     pub fn act(&mut self, u: usize, a: Action) -> Result<(), ActError> {
-        let mask = self.mask(u);
-        self.act_with_mask(u, a, &mask)
+        self.check_decider(u)?;
+        if !self.allows(u, a) {
+            return Err(ActError::Illegal);
+        }
+        self.apply(u, a);
+        Ok(())
     }
 
     /// [`World::act`] with the mask the caller already holds — which must be `self.mask(u)` of
@@ -750,12 +774,7 @@ impl World {
         a: Action,
         mask: &ActionMask,
     ) -> Result<(), ActError> {
-        if u >= self.uavs.len() {
-            return Err(ActError::NoSuchUav(u as u8));
-        }
-        if !self.needs_decision(u) {
-            return Err(ActError::NotDeciding(u as u8));
-        }
+        self.check_decider(u)?;
         if !mask.is_legal(a) {
             return Err(ActError::Illegal);
         }
@@ -763,15 +782,21 @@ impl World {
         Ok(())
     }
 
-    /// Like [`World::act`], but an illegal action is replaced by the shield's fallback.
-    /// Returns the action actually taken.
-    pub fn act_shielded(&mut self, u: usize, a: Action) -> Result<Action, ActError> {
+    /// `u` is a UAV that decides now.
+    fn check_decider(&self, u: usize) -> Result<(), ActError> {
         if u >= self.uavs.len() {
             return Err(ActError::NoSuchUav(u as u8));
         }
         if !self.needs_decision(u) {
             return Err(ActError::NotDeciding(u as u8));
         }
+        Ok(())
+    }
+
+    /// Like [`World::act`], but an illegal action is replaced by the shield's fallback.
+    /// Returns the action actually taken.
+    pub fn act_shielded(&mut self, u: usize, a: Action) -> Result<Action, ActError> {
+        self.check_decider(u)?;
         let taken = self.mask(u).shield(a);
         self.apply(u, taken);
         Ok(taken)
