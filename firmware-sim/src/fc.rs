@@ -20,7 +20,7 @@
 
 use policy_core::physics;
 use policy_core::policy::Policy;
-use policy_core::shield::{Action, Move};
+use policy_core::shield::{ActError, Action, ActionMask, Move};
 use policy_core::wire::{
     consts, BatteryStatus, CommandLong, FrameRepr, GlobalPositionInt, Heartbeat, HomePosition,
     Message, Sequencer, SetPositionTargetLocalNed, CHECKSUM_LEN, HEADER_LEN, MAX_PAYLOAD_LEN,
@@ -454,7 +454,9 @@ impl FlightController {
     /// 2. decision: each UAV that decides reads the world (its cell and battery, the BS's
     ///    ages and this slot's claims), its policy proposes, the shield
     ///    ([`World::mask`], [`policy_core::ActionMask::shield`]) filters, [`World::act`]
-    ///    commands; a move sends `SET_POSITION_TARGET_LOCAL_NED`, a schedule the uplink grant;
+    ///    commands (a proposal made without the mask, [`Policy::decide_unmasked`], is checked
+    ///    alone, and the mask computed only to replace it if it is refused); a move sends
+    ///    `SET_POSITION_TARGET_LOCAL_NED`, a schedule the uplink grant;
     /// 3. [`World::end_slot`] closes the slot (ages, reward, homing, landing, recharge);
     /// 4. events and battery: `NAV_RETURN_TO_LAUNCH` / `NAV_LAND` / `NAV_TAKEOFF` for the
     ///    UAVs that started homing / landed / took off again, then each UAV's `BATTERY_STATUS`.
@@ -510,13 +512,31 @@ impl FlightController {
             if !world.needs_decision(u) {
                 continue;
             }
-            let mask = world.mask(u);
-            let proposed = policy.decide(world, u, &mask);
-            let action = mask.shield(proposed);
+            // The shield filters the proposal: `act` checks a proposal made without the mask
+            // (a remote controller's command) alone, and the mask is computed to replace it
+            // only if it is refused.
+            let shielded = |world: &mut World, proposed: Action, mask: &ActionMask| {
+                let action = mask.shield(proposed);
+                (action, world.act_with_mask(u, action, mask))
+            };
+            let (proposed, (action, acted)) = match policy.decide_unmasked(world, u) {
+                Some(proposed) => match world.act(u, proposed) {
+                    Err(ActError::Illegal) => {
+                        let mask = world.mask(u);
+                        (proposed, shielded(world, proposed, &mask))
+                    }
+                    acted => (proposed, (proposed, acted)),
+                },
+                None => {
+                    let mask = world.mask(u);
+                    let proposed = policy.decide(world, u, &mask);
+                    (proposed, shielded(world, proposed, &mask))
+                }
+            };
             if action != proposed {
                 self.summary.shield_overrides = self.summary.shield_overrides.saturating_add(1);
             }
-            if world.act_with_mask(u, action, &mask).is_err() {
+            if acted.is_err() {
                 self.summary.faults = self.summary.faults.saturating_add(1);
                 continue;
             }

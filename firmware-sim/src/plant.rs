@@ -134,8 +134,8 @@ impl Link {
     fn carry<'a>(&mut self, frames: &'a Frames, out: &'a mut Vec<u8>) -> &'a [u8] {
         if self.rate <= 0.0 && !self.holding {
             self.stats.frames += frames.ends.len() as u64;
-            self.stats.bytes += frames.bytes.len() as u64;
-            return &frames.bytes;
+            self.stats.bytes += frames.len as u64;
+            return frames.bytes();
         }
         out.clear();
         for f in frames.iter() {
@@ -185,29 +185,56 @@ impl Link {
 }
 
 /// Frames one after the other in one buffer (reused from exchange to exchange: a turn
-/// allocates nothing once the buffers have grown).
+/// allocates nothing once the buffers have grown). The buffer keeps its longest length, the
+/// frames are its first `len` bytes: a frame is emitted straight into it
+/// ([`Frames::emit_with`]), without zeroing the room it may take.
 #[derive(Clone, Debug, Default)]
 struct Frames {
-    bytes: Vec<u8>,
+    buf: Vec<u8>,
+    len: usize,
     ends: Vec<usize>,
 }
 
 impl Frames {
     fn clear(&mut self) {
-        self.bytes.clear();
+        self.len = 0;
         self.ends.clear();
     }
 
+    /// The frames' bytes.
+    fn bytes(&self) -> &[u8] {
+        self.buf.get(..self.len).unwrap_or(&[])
+    }
+
+    /// Room for `n` more bytes after the frames.
+    fn room(&mut self, n: usize) -> &mut [u8] {
+        let end = self.len + n;
+        if self.buf.len() < end {
+            self.buf.resize(end, 0);
+        }
+        self.buf.get_mut(self.len..end).unwrap_or(&mut [])
+    }
+
+    /// Appends the frame that `emit` writes to the front of the room it is given (a frame
+    /// buffer's worth) and whose length it returns; nothing when it returns `None`.
+    fn emit_with(&mut self, emit: impl FnOnce(&mut [u8]) -> Option<usize>) {
+        if let Some(n) = emit(self.room(FRAME_BUF_LEN)).filter(|&n| n <= FRAME_BUF_LEN) {
+            self.len += n;
+            self.ends.push(self.len);
+        }
+    }
+
     fn push(&mut self, frame: &[u8]) {
-        self.bytes.extend_from_slice(frame);
-        self.ends.push(self.bytes.len());
+        self.room(frame.len()).copy_from_slice(frame);
+        self.len += frame.len();
+        self.ends.push(self.len);
     }
 
     fn iter(&self) -> impl Iterator<Item = &[u8]> + '_ {
         let starts = core::iter::once(0).chain(self.ends.iter().copied());
         starts
             .zip(self.ends.iter().copied())
-            .map(|(a, b)| self.bytes.get(a..b).unwrap_or(&[]))
+            .map(|(a, b)| self.buf.get(a..b).unwrap_or(&[]))
     }
 }
 
@@ -266,7 +293,6 @@ pub struct RemoteFleet {
     bytes: Vec<u8>,
     /// The answer's commands, decoded, with their senders' system ids.
     answer: Vec<(u8, Command)>,
-    buf: [u8; FRAME_BUF_LEN],
 }
 
 impl RemoteFleet {
@@ -326,7 +352,6 @@ impl RemoteFleet {
             answer_frames: Frames::default(),
             bytes: Vec::new(),
             answer: Vec::new(),
-            buf: [0; FRAME_BUF_LEN],
         })
     }
 
@@ -348,16 +373,14 @@ impl RemoteFleet {
         let Some(seqs) = self.seqs.get_mut(u) else {
             return;
         };
-        let (buf, frames) = (&mut self.buf, &mut self.frames);
+        let frames = &mut self.frames;
         telemetry_for(world, u, self.seed, turn, self.tau_ms, |id, msg| {
             let bs = id == policy_core::fleet::payload::BASE_STATION_SYSID;
             if (bs && silent) || (Some(id) == stopped && matches!(msg, Telemetry::Tunnel(_))) {
                 return;
             }
             if let Some(seq) = seqs.get_mut(usize::from(id)) {
-                if let Ok(n) = msg.emit(seq, buf) {
-                    frames.push(buf.get(..n).unwrap_or(&[]));
-                }
+                frames.emit_with(|room| msg.emit(seq, room).ok());
             }
         });
         let (Some(down), Some(fc)) = (self.down.get_mut(u), self.controllers.get_mut(u)) else {
@@ -454,6 +477,13 @@ impl RemoteFleet {
         }
     }
 
+    /// UAV `u`'s turn: its controller asked over the link, its answer checked.
+    fn turn(&mut self, world: &World, u: usize) -> Action {
+        self.counters.turns += 1;
+        self.exchange(world, u, true);
+        self.action_of(world, u)
+    }
+
     /// Puts `controller` in place of UAV `u`'s in-process controller.
     pub fn set_external(
         &mut self,
@@ -525,9 +555,13 @@ impl Policy for RemoteFleet {
     }
 
     fn decide(&mut self, world: &World, u: usize, _mask: &ActionMask) -> Action {
-        self.counters.turns += 1;
-        self.exchange(world, u, true);
-        self.action_of(world, u)
+        self.turn(world, u)
+    }
+
+    /// The controller's command does not depend on the plant's mask: the loop checks it
+    /// alone.
+    fn decide_unmasked(&mut self, world: &World, u: usize) -> Option<Action> {
+        Some(self.turn(world, u))
     }
 }
 

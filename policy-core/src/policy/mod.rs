@@ -28,6 +28,15 @@ pub trait Policy {
     /// The action of UAV `u`, given its shield mask. An illegal answer is replaced by the
     /// shield's fallback, so a policy cannot strand a UAV.
     fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action;
+
+    /// The action of UAV `u` from a policy that does not read the shield's mask to choose it
+    /// (a plant that asks the UAV's flight controller over its link): a loop that gets one
+    /// checks that action alone ([`World::act`]) and computes the mask only to replace a
+    /// refused one. `None`, the default: the loop computes the mask and asks
+    /// [`Policy::decide`]. Either way the same action reaches the world.
+    fn decide_unmasked(&mut self, _world: &World, _u: usize) -> Option<Action> {
+        None
+    }
 }
 
 /// Runs one slot: every deciding UAV in index order asks `policy`, the shield filters, the
