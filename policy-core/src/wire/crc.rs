@@ -13,10 +13,10 @@ pub const fn accumulate(crc: u16, byte: u8) -> u16 {
     (crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)
 }
 
-/// Bytes per step of [`accumulate_slice`]: 8 on 64-bit hosts (4 KiB of tables), 4 on the
+/// Bytes per step of [`accumulate_slice`]: 16 on 64-bit hosts (8 KiB of tables), 4 on the
 /// 32-bit microcontrollers (2 KiB of flash).
 #[cfg(target_pointer_width = "64")]
-const STEP: usize = 8;
+const STEP: usize = 16;
 #[cfg(not(target_pointer_width = "64"))]
 const STEP: usize = 4;
 
@@ -62,7 +62,17 @@ pub fn accumulate_slice(crc: u16, data: &[u8]) -> u16 {
     for c in &mut chunks {
         crc = step(crc, c, &at);
     }
-    tail(crc, chunks.remainder(), &at)
+    let rest = chunks.remainder();
+    // On the hosts, 8 of the last 15 bytes in a half step.
+    #[cfg(target_pointer_width = "64")]
+    let rest = match rest.split_first_chunk::<8>() {
+        Some((half, rest)) => {
+            crc = step8(crc, half, &at);
+            rest
+        }
+        None => rest,
+    };
+    tail(crc, rest, &at)
 }
 
 /// One step of [`accumulate_slice`] over `STEP` bytes, written out (a loop over the bytes
@@ -70,18 +80,35 @@ pub fn accumulate_slice(crc: u16, data: &[u8]) -> u16 {
 /// bytes' lookups depend on the running checksum: the others are XORed together first and
 /// those two last, so that a step's dependency chain is one lookup and two XORs. Written as
 /// one XOR after another from the first byte, the compiler keeps that order, and the chain
-/// runs through all eight (1.3 to 1.4 times slower on the 2-core host, docs/RESULTS.md).
+/// runs through all of the step's lookups (1.3 to 1.4 times slower for 8-byte steps on the
+/// 2-core host, docs/RESULTS.md).
+///
+/// On the hosts a step is 16 bytes: 1.1 to 1.4 times (median 1.2) faster than 8 on a split
+/// turn's mix of frame lengths, alternating, on the 2-core host; a remainder of 8 to 15 bytes
+/// takes an 8-byte step ([`step8`]) before the tail.
 #[cfg(target_pointer_width = "64")]
 #[inline(always)]
 fn step(crc: u16, c: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
     match *c {
-        [a, b, d, e, f, g, h, i] => {
+        [a, b, d, e, f, g, h, i, j, k, l, m, n, o, p, q] => {
             let [lo, hi] = crc.to_le_bytes();
-            let rest = (at(5, d) ^ at(4, e)) ^ (at(3, f) ^ at(2, g)) ^ (at(1, h) ^ at(0, i));
-            rest ^ (at(7, a ^ lo) ^ at(6, b ^ hi))
+            let x = ((at(13, d) ^ at(12, e)) ^ (at(11, f) ^ at(10, g)))
+                ^ ((at(9, h) ^ at(8, i)) ^ (at(7, j) ^ at(6, k)));
+            let y = ((at(5, l) ^ at(4, m)) ^ (at(3, n) ^ at(2, o))) ^ (at(1, p) ^ at(0, q));
+            (x ^ y) ^ (at(15, a ^ lo) ^ at(14, b ^ hi))
         }
         _ => crc,
     }
+}
+
+/// [`step`] over 8 bytes (the tables of at most 7 zero bytes after).
+#[cfg(target_pointer_width = "64")]
+#[inline(always)]
+fn step8(crc: u16, c: &[u8; 8], at: &impl Fn(usize, u8) -> u16) -> u16 {
+    let [a, b, d, e, f, g, h, i] = *c;
+    let [lo, hi] = crc.to_le_bytes();
+    let rest = (at(5, d) ^ at(4, e)) ^ (at(3, f) ^ at(2, g)) ^ (at(1, h) ^ at(0, i));
+    rest ^ (at(7, a ^ lo) ^ at(6, b ^ hi))
 }
 
 #[cfg(not(target_pointer_width = "64"))]
@@ -96,7 +123,7 @@ fn step(crc: u16, c: &[u8], at: &impl Fn(usize, u8) -> u16) -> u16 {
     }
 }
 
-/// The last bytes of [`accumulate_slice`] (fewer than `STEP`) in one step as well: from two
+/// The last bytes of [`accumulate_slice`] (fewer than 8) in one step as well: from two
 /// bytes on, the checksum is all folded into the first two, so the tables of `r - 1 - i`
 /// zero bytes after byte `i` give it, as in [`step`]; one byte is [`accumulate`] from the
 /// table.
@@ -160,7 +187,8 @@ mod tests {
             );
             c = accumulate(c, b) ^ (step as u16);
             data[step as usize % 64] = b;
-            // Every length, so that both the steps of STEP bytes and the tail are covered.
+            // Every length, so that the steps of STEP bytes, the half step and the tail are
+            // covered.
             let n = step as usize % 65;
             let bitwise = data[..n].iter().fold(c, |c, &x| accumulate(c, x));
             assert_eq!(accumulate_slice(c, &data[..n]), bitwise, "length {n}");
