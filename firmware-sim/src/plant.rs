@@ -376,7 +376,7 @@ impl RemoteFleet {
         let frames = &mut self.frames;
         telemetry_for(world, u, self.seed, turn, self.tau_ms, |id, msg| {
             let bs = id == policy_core::fleet::payload::BASE_STATION_SYSID;
-            if (bs && silent) || (Some(id) == stopped && matches!(msg, Telemetry::Tunnel(_))) {
+            if (bs && silent) || (Some(id) == stopped && matches!(msg, Telemetry::Report(_))) {
                 return;
             }
             if let Some(seq) = seqs.get_mut(usize::from(id)) {

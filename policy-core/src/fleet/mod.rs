@@ -42,7 +42,7 @@ use crate::wire::{
 };
 use crate::world::{EpisodeMode, UavStatus, World};
 use crate::{ConfigError, MAX_CLUSTERS, MAX_UAVS};
-use payload::{BaseStation, UavReport, BASE_STATION_SYSID, NO_TURN};
+use payload::{BaseStation, BaseStationChunk, UavReport, BASE_STATION_SYSID, NO_TURN};
 
 /// How a view is set up.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -510,10 +510,11 @@ impl FleetView {
 /// One frame of [`telemetry_for`], not encoded yet.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Telemetry<'a> {
-    /// A `TUNNEL` broadcast (target 0, component 0, payload type
-    /// [`payload::TUNNEL_PAYLOAD_TYPE`]) whose payload field is these bytes, then zeros: a
-    /// [`UavReport`] or a [`BaseStation`] chunk.
-    Tunnel(&'a [u8]),
+    /// A UAV's state broadcast, in a `TUNNEL` (target 0, component 0, payload type
+    /// [`payload::TUNNEL_PAYLOAD_TYPE`]).
+    Report(UavReport),
+    /// A chunk of the base station's broadcast, in a `TUNNEL` as a report.
+    BaseStation(BaseStationChunk<'a>),
     /// The UAV's own `LOCAL_POSITION_NED`.
     Position(LocalPositionNed),
 }
@@ -522,16 +523,23 @@ impl Telemetry<'_> {
     /// The message.
     pub fn message(&self) -> Message {
         match self {
-            Telemetry::Tunnel(p) => Message::Tunnel(payload::tunnel(p)),
+            Telemetry::Report(r) => Message::Tunnel(r.to_tunnel()),
+            Telemetry::BaseStation(c) => Message::Tunnel(c.to_tunnel()),
             Telemetry::Position(p) => Message::LocalPositionNed(*p),
         }
     }
 
-    /// Writes its frame from `seq` to the front of `buf` ([`Sequencer::emit`] of
-    /// [`Telemetry::message`], a `TUNNEL` without building the message).
+    /// Writes its frame from `seq` to the front of `buf`: [`Sequencer::emit`] of
+    /// [`Telemetry::message`], a `TUNNEL`'s payload written straight into the frame
+    /// ([`Sequencer::emit_tunnel_with`]; `buf` must hold the frame of a whole payload field,
+    /// 145 bytes).
     pub fn emit(&self, seq: &mut Sequencer, buf: &mut [u8]) -> Result<usize, WireError> {
+        const TYPE: u16 = payload::TUNNEL_PAYLOAD_TYPE;
         match self {
-            Telemetry::Tunnel(p) => seq.emit_tunnel(payload::TUNNEL_PAYLOAD_TYPE, [0, 0], p, buf),
+            Telemetry::Report(r) => seq.emit_tunnel_with(TYPE, [0, 0], |f| r.write_into(f), buf),
+            Telemetry::BaseStation(c) => {
+                seq.emit_tunnel_with(TYPE, [0, 0], |f| c.write_into(f), buf)
+            }
             Telemetry::Position(p) => seq.emit(&Message::LocalPositionNed(*p), buf),
         }
     }
@@ -567,11 +575,7 @@ pub fn telemetry_for(
             status: s.status,
             acted: s.acted,
         };
-        let mut buf = [0; TUNNEL_PAYLOAD_LEN];
-        emit(
-            (v as u8).wrapping_add(1),
-            Telemetry::Tunnel(r.write(&mut buf)),
-        );
+        emit((v as u8).wrapping_add(1), Telemetry::Report(r));
     }
     if let Some(s) = world.uav(u) {
         let [gx, gy] = crate::grid::cell_offset_m(cfg, s.cell);
@@ -611,11 +615,7 @@ fn base_station_chunks(
         let part = ages
             .get(first..l.min(first + payload::AGES_PER_CHUNK))
             .unwrap_or(&[]);
-        let mut a = [0u16; payload::AGES_PER_CHUNK];
-        for (d, &s) in a.iter_mut().zip(part) {
-            *d = s;
-        }
-        let bs = BaseStation {
+        let chunk = BaseStationChunk {
             seed,
             slot: world.slot(),
             claimed: world.claimed(),
@@ -626,11 +626,9 @@ fn base_station_chunks(
             },
             clusters: l as u8,
             first: first as u8,
-            count: part.len() as u8,
-            ages: a,
+            ages: part,
         };
-        let mut buf = [0; TUNNEL_PAYLOAD_LEN];
-        emit(BASE_STATION_SYSID, Telemetry::Tunnel(bs.write(&mut buf)));
+        emit(BASE_STATION_SYSID, Telemetry::BaseStation(chunk));
     }
 }
 

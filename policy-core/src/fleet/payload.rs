@@ -89,7 +89,7 @@ pub(crate) fn tunnel(payload: &[u8]) -> Tunnel {
 }
 
 /// A writer of a tagged payload of kind `kind` into `buf`, its cursor after the tag.
-fn tagged_writer(buf: &mut [u8; TUNNEL_PAYLOAD_LEN], kind: u8) -> Writer<'_> {
+fn tagged_writer(buf: &mut [u8], kind: u8) -> Writer<'_> {
     let mut w = Writer { buf, at: 0 };
     w.put(&TAG);
     w.put(&[kind]);
@@ -127,14 +127,21 @@ impl BaseStation {
     /// Writes the chunk's tagged payload (the `TUNNEL`'s first `payload_length` bytes) into
     /// `buf` and returns it.
     pub fn write<'b>(&self, buf: &'b mut [u8; TUNNEL_PAYLOAD_LEN]) -> &'b [u8] {
+        self.chunk().write(buf)
+    }
+
+    /// The chunk with its ages borrowed.
+    pub fn chunk(&self) -> BaseStationChunk<'_> {
         let count = usize::from(self.count).min(AGES_PER_CHUNK);
-        let mut w = tagged_writer(buf, KIND_BASE_STATION);
-        w.put(&self.seed.to_le_bytes());
-        w.put(&self.slot.to_le_bytes());
-        w.put(&self.claimed.to_le_bytes());
-        w.put(&[self.turn, self.clusters, self.first, count as u8]);
-        w.put_u16s(self.ages.get(..count).unwrap_or(&[]));
-        w.written()
+        BaseStationChunk {
+            seed: self.seed,
+            slot: self.slot,
+            claimed: self.claimed,
+            turn: self.turn,
+            clusters: self.clusters,
+            first: self.first,
+            ages: self.ages.get(..count).unwrap_or(&[]),
+        }
     }
 
     /// The chunk in `t`, if it is one: the payload type, a length that holds its ages, at
@@ -178,6 +185,54 @@ impl BaseStation {
     }
 }
 
+/// A [`BaseStation`] chunk as its sender writes it: the ages borrowed (a plant's world's),
+/// written straight into the frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BaseStationChunk<'a> {
+    /// Mission seed.
+    pub seed: u64,
+    /// Slot.
+    pub slot: u32,
+    /// Clusters claimed so far in the slot.
+    pub claimed: u64,
+    /// The UAV that decides now ([`NO_TURN`]: none).
+    pub turn: u8,
+    /// Clusters `L`.
+    pub clusters: u8,
+    /// First cluster of [`BaseStationChunk::ages`].
+    pub first: u8,
+    /// `A_first ..`, at most [`AGES_PER_CHUNK`] of them (the rest is not sent).
+    pub ages: &'a [u16],
+}
+
+impl BaseStationChunk<'_> {
+    /// The chunk as a `TUNNEL` broadcast (target system 0).
+    pub fn to_tunnel(&self) -> Tunnel {
+        let mut buf = [0; TUNNEL_PAYLOAD_LEN];
+        tunnel(self.write(&mut buf))
+    }
+
+    /// Writes the chunk's tagged payload into `buf` and returns it, as
+    /// [`BaseStation::write`].
+    pub fn write<'b>(&self, buf: &'b mut [u8; TUNNEL_PAYLOAD_LEN]) -> &'b [u8] {
+        let n = self.write_into(buf);
+        buf.get(..n).unwrap_or(&[])
+    }
+
+    /// Writes the chunk's tagged payload to the front of `out` (a `TUNNEL`'s payload field,
+    /// 128 bytes) and returns its length; what does not fit is not written.
+    pub fn write_into(&self, out: &mut [u8]) -> usize {
+        let ages = self.ages.get(..AGES_PER_CHUNK).unwrap_or(self.ages);
+        let mut w = tagged_writer(out, KIND_BASE_STATION);
+        w.put(&self.seed.to_le_bytes());
+        w.put(&self.slot.to_le_bytes());
+        w.put(&self.claimed.to_le_bytes());
+        w.put(&[self.turn, self.clusters, self.first, ages.len() as u8]);
+        w.put_u16s(ages);
+        w.at
+    }
+}
+
 /// One UAV's state broadcast.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct UavReport {
@@ -205,18 +260,25 @@ impl UavReport {
     /// Writes the report's tagged payload (the `TUNNEL`'s first `payload_length` bytes) into
     /// `buf` and returns it.
     pub fn write<'b>(&self, buf: &'b mut [u8; TUNNEL_PAYLOAD_LEN]) -> &'b [u8] {
+        let n = self.write_into(buf);
+        buf.get(..n).unwrap_or(&[])
+    }
+
+    /// Writes the report's tagged payload to the front of `out` (a `TUNNEL`'s payload field)
+    /// and returns its length; what does not fit is not written.
+    pub fn write_into(&self, out: &mut [u8]) -> usize {
         let (status, left) = match self.status {
             UavStatus::Flying => (0u8, 0u32),
             UavStatus::Homing => (1, 0),
             UavStatus::Charging { left } => (2, left),
         };
-        let mut w = tagged_writer(buf, KIND_UAV_STATE);
+        let mut w = tagged_writer(out, KIND_UAV_STATE);
         w.put(&self.slot.to_le_bytes());
         let flags = status | if self.acted { 0x80 } else { 0 };
         w.put(&[self.uav, flags, self.cell[0], self.cell[1]]);
         w.put(&self.battery.to_le_bytes());
         w.put(&left.to_le_bytes());
-        w.written()
+        w.at
     }
 
     /// The report in `t`, if it is one (payload type, exact length, a known status).
@@ -261,11 +323,6 @@ struct Writer<'a> {
 }
 
 impl<'a> Writer<'a> {
-    /// The bytes written so far.
-    fn written(self) -> &'a [u8] {
-        self.buf.get(..self.at).unwrap_or(&[])
-    }
-
     /// Writes `bytes` whole at the cursor, or nothing when they do not fit (both payloads
     /// fit the `TUNNEL`'s 128 bytes, so that does not happen).
     fn put(&mut self, bytes: &[u8]) {

@@ -402,3 +402,45 @@ fn raw_frames_apply_as_decoded_ones() {
     assert!(a.malformed >= 3 * slots, "{a:?}");
     assert!(a.applied > 3 * slots, "{a:?}");
 }
+
+/// `Telemetry::emit` (a `TUNNEL`'s payload written straight into the frame) writes the bytes
+/// of `Sequencer::emit` of `Telemetry::message`, into a buffer that held other bytes before,
+/// for every frame of a mission's announcements and turns: one base-station chunk (the
+/// paper's 25 clusters) and two (more clusters than a chunk holds).
+#[test]
+fn telemetry_emit_is_emit_of_the_message() {
+    for clusters in [25u8, crate::MAX_CLUSTERS.min(60) as u8] {
+        let mut cfg = ScenarioConfig::paper();
+        cfg.clusters = clusters;
+        let dep = simple_deployment(cfg, 3);
+        let mut w = World::new(&dep, EpisodeMode::Mission { slots: 120 }).unwrap();
+        w.set_starts(Starts::Random);
+        w.reset(11);
+        let mut chunks = 0;
+        while !w.is_done() {
+            for u in 0..w.n_uavs() {
+                for turn in [false, true] {
+                    telemetry_for(&w, u, 11, turn, 4000, |sysid, msg| {
+                        let (mut a, mut b) = (Sequencer::new(sysid, 1), Sequencer::new(sysid, 1));
+                        let mut direct = [0x5Au8; 300];
+                        let mut built = [0u8; 300];
+                        let n = msg.emit(&mut a, &mut direct).unwrap();
+                        let m = b.emit(&msg.message(), &mut built).unwrap();
+                        assert_eq!(&direct[..n], &built[..m], "{msg:?}");
+                        chunks += usize::from(matches!(msg, Telemetry::BaseStation(_)));
+                    });
+                }
+                if w.needs_decision(u) {
+                    let a = w.mask(u).fallback();
+                    w.act(u, a).unwrap();
+                }
+            }
+            w.end_slot();
+        }
+        let per = usize::from(clusters).div_ceil(payload::AGES_PER_CHUNK);
+        assert!(
+            chunks >= 120 * per,
+            "{chunks} chunks for {clusters} clusters"
+        );
+    }
+}

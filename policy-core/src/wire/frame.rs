@@ -396,36 +396,90 @@ pub(crate) fn emit_tunnel(
     payload: &[u8],
     buf: &mut [u8],
 ) -> Result<usize, WireError> {
-    // Wire order: payload_type, target_system, target_component, payload_length, payload.
-    const FIELDS: usize = 5;
     let length = u8::try_from(payload.len())
         .ok()
         .filter(|&n| usize::from(n) <= TUNNEL_PAYLOAD_LEN)
         .ok_or(WireError::BadLength)?;
-    let [t0, t1] = payload_type.to_le_bytes();
-    let fields = [t0, t1, target[0], target[1], length];
-    // Zero-truncation: the payload field's zeros after `payload` are never sent, and
-    // `payload`'s own trailing zeros nor the fields' when the payload is all zero.
-    let len = match payload.iter().rposition(|&b| b != 0) {
-        Some(i) => FIELDS + i + 1,
-        None => truncated_len(&fields),
-    };
+    let fields = tunnel_fields(payload_type, target, length);
+    let len = tunnel_sent_len(&fields, payload);
     let total = HEADER_LEN + len + CHECKSUM_LEN;
     let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;
-    let mut frame = Frame::new_unchecked(out);
-    frame.set_header(len as u8, [seq, sysid, compid], Tunnel::ID);
-    let body = frame.payload_mut();
-    let (head, rest) = body
-        .split_at_mut_checked(len.min(FIELDS))
-        .unwrap_or((&mut [], &mut []));
-    for (d, s) in head.iter_mut().zip(fields) {
-        *d = s;
-    }
+    // The payload's sent bytes after the fields (none when it is all zero).
+    let rest = out
+        .get_mut(HEADER_LEN + TUNNEL_FIELDS..HEADER_LEN + len)
+        .unwrap_or(&mut []);
     if let Some(sent) = payload.get(..rest.len()) {
         rest.copy_from_slice(sent);
     }
-    frame.fill_checksum(Tunnel::CRC_EXTRA);
+    finish_tunnel([seq, sysid, compid], fields, len, out);
     Ok(total)
+}
+
+/// [`emit_tunnel`] of the payload that `write` writes to the front of the payload field it is
+/// given (all of its 128 bytes, in place in `buf`) and whose length it returns: the payload
+/// goes straight into the frame, without a buffer of its own. The bytes are those
+/// [`emit_tunnel`] writes for that payload.
+///
+/// Errors: [`WireError::BufferTooSmall`] when `buf` cannot hold the frame of a whole payload
+/// field (`write` not called, `buf` unchanged); [`WireError::BadLength`] when `write` returns
+/// more than the field (the frame is not finished).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn emit_tunnel_with(
+    seq: u8,
+    sysid: u8,
+    compid: u8,
+    payload_type: u16,
+    target: [u8; 2],
+    write: impl FnOnce(&mut [u8]) -> usize,
+    buf: &mut [u8],
+) -> Result<usize, WireError> {
+    let at = HEADER_LEN + TUNNEL_FIELDS;
+    let field = buf
+        .get_mut(at..at + TUNNEL_PAYLOAD_LEN + CHECKSUM_LEN)
+        .and_then(|f| f.get_mut(..TUNNEL_PAYLOAD_LEN))
+        .ok_or(WireError::BufferTooSmall)?;
+    let n = write(field);
+    let payload = field.get(..n).ok_or(WireError::BadLength)?;
+    let length = u8::try_from(n).map_err(|_| WireError::BadLength)?;
+    let fields = tunnel_fields(payload_type, target, length);
+    let len = tunnel_sent_len(&fields, payload);
+    let total = HEADER_LEN + len + CHECKSUM_LEN;
+    let out = buf.get_mut(..total).ok_or(WireError::BufferTooSmall)?;
+    finish_tunnel([seq, sysid, compid], fields, len, out);
+    Ok(total)
+}
+
+/// A `TUNNEL`'s fields before its payload, in wire order: payload_type, target_system,
+/// target_component, payload_length.
+const TUNNEL_FIELDS: usize = 5;
+
+fn tunnel_fields(payload_type: u16, target: [u8; 2], length: u8) -> [u8; TUNNEL_FIELDS] {
+    let [t0, t1] = payload_type.to_le_bytes();
+    [t0, t1, target[0], target[1], length]
+}
+
+/// Bytes of a `TUNNEL`'s payload sent after zero-truncation: the field's zeros after
+/// `payload` are never sent, nor `payload`'s own trailing zeros, nor the fields' when the
+/// payload is all zero.
+fn tunnel_sent_len(fields: &[u8; TUNNEL_FIELDS], payload: &[u8]) -> usize {
+    match payload.iter().rposition(|&b| b != 0) {
+        Some(i) => TUNNEL_FIELDS + i + 1,
+        None => truncated_len(fields),
+    }
+}
+
+/// Writes the header, the fields (as far as `len` reaches) and the checksum of a `TUNNEL`
+/// frame whose sent payload bytes after the fields already lie in `out` (the frame, `len`
+/// payload bytes).
+fn finish_tunnel(ids: [u8; 3], fields: [u8; TUNNEL_FIELDS], len: usize, out: &mut [u8]) {
+    let mut frame = Frame::new_unchecked(out);
+    // At most 5 + 128 bytes: the cast keeps the value.
+    frame.set_header(len as u8, ids, Tunnel::ID);
+    let head = frame.payload_mut();
+    for (d, s) in head.iter_mut().take(len.min(TUNNEL_FIELDS)).zip(fields) {
+        *d = s;
+    }
+    frame.fill_checksum(Tunnel::CRC_EXTRA);
 }
 
 /// Parses the frame at the start of `bytes` and returns it with the number of bytes it

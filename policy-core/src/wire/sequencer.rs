@@ -1,6 +1,6 @@
 //! Per-sender packet sequence numbers.
 
-use super::frame::{emit_message, emit_tunnel, FrameRepr};
+use super::frame::{emit_message, emit_tunnel, emit_tunnel_with, FrameRepr};
 use super::message::Message;
 use super::WireError;
 
@@ -78,6 +78,33 @@ impl Sequencer {
             payload_type,
             target,
             payload,
+            buf,
+        )?;
+        self.next = self.next.wrapping_add(1);
+        Ok(n)
+    }
+
+    /// [`Sequencer::emit_tunnel`] of the payload that `write` writes straight into the frame:
+    /// it gets the whole payload field (128 bytes, in place in `buf`) and returns the
+    /// payload's length. The same bytes as [`Sequencer::emit_tunnel`] of that payload.
+    ///
+    /// Errors: [`WireError::BufferTooSmall`] when `buf` cannot hold the frame of a whole
+    /// payload field (`write` is not called); [`WireError::BadLength`] when `write` returns
+    /// more than 128. No sequence number is taken then.
+    pub fn emit_tunnel_with(
+        &mut self,
+        payload_type: u16,
+        target: [u8; 2],
+        write: impl FnOnce(&mut [u8]) -> usize,
+        buf: &mut [u8],
+    ) -> Result<usize, WireError> {
+        let n = emit_tunnel_with(
+            self.next,
+            self.sysid,
+            self.compid,
+            payload_type,
+            target,
+            write,
             buf,
         )?;
         self.next = self.next.wrapping_add(1);
@@ -165,6 +192,19 @@ mod tests {
             let n = b.emit(&Message::Tunnel(t), &mut y).unwrap();
             proptest::prop_assert_eq!(got, Ok(n));
             proptest::prop_assert_eq!(&x[..n], &y[..n]);
+            // Written in place: the same bytes, whatever the buffer held before.
+            let mut z = [0xA5u8; 300];
+            let c = Sequencer::new(9, 191).emit_tunnel_with(
+                payload_type,
+                target,
+                |field| {
+                    field[..payload.len()].copy_from_slice(&payload);
+                    payload.len()
+                },
+                &mut z,
+            );
+            proptest::prop_assert_eq!(c, Ok(n));
+            proptest::prop_assert_eq!(&z[..n], &y[..n]);
             // Too small a buffer: nothing written, no number taken.
             let mut small = std::vec![0u8; n - 1];
             let r = a.emit_tunnel(payload_type, target, &payload, &mut small);
@@ -172,6 +212,22 @@ mod tests {
             proptest::prop_assert_eq!(a.peek(), 1);
             proptest::prop_assert!(small.iter().all(|&b| b == 0));
         }
+    }
+
+    #[test]
+    fn emit_tunnel_with_refuses_a_short_buffer_and_a_long_payload() {
+        let mut a = Sequencer::new(9, 191);
+        // A frame buffer that cannot hold the whole payload field: `write` is not called.
+        let mut short = [0u8; 10 + 5 + 128 + 1];
+        let r = a.emit_tunnel_with(0, [0, 0], |_| unreachable!(), &mut short);
+        assert_eq!((r, a.peek()), (Err(WireError::BufferTooSmall), 0));
+        assert!(short.iter().all(|&b| b == 0));
+        let mut buf = [0u8; 10 + 5 + 128 + 2];
+        let r = a.emit_tunnel_with(0, [0, 0], |field| field.len() + 1, &mut buf);
+        assert_eq!((r, a.peek()), (Err(WireError::BadLength), 0));
+        // The whole field, all zero: only the fields up to `payload_length` (128) are sent.
+        let r = a.emit_tunnel_with(0, [0, 0], |field| field.len(), &mut buf);
+        assert_eq!((r, a.peek()), (Ok(10 + 5 + 2), 1));
     }
 
     #[test]
