@@ -20,7 +20,7 @@
 
 use policy_core::physics;
 use policy_core::policy::Policy;
-use policy_core::shield::{ActError, Action, ActionMask, Move};
+use policy_core::shield::{ActError, Action, Move};
 use policy_core::wire::{
     consts, BatteryStatus, CommandLong, FrameRepr, GlobalPositionInt, Heartbeat, HomePosition,
     Message, Sequencer, SetPositionTargetLocalNed, CHECKSUM_LEN, HEADER_LEN, MAX_PAYLOAD_LEN,
@@ -512,25 +512,21 @@ impl FlightController {
             if !world.needs_decision(u) {
                 continue;
             }
-            // The shield filters the proposal: `act` checks a proposal made without the mask
-            // (a remote controller's command) alone, and the mask is computed to replace it
-            // only if it is refused.
-            let shielded = |world: &mut World, proposed: Action, mask: &ActionMask| {
-                let action = mask.shield(proposed);
-                (action, world.act_with_mask(u, action, mask))
-            };
-            let (proposed, (action, acted)) = match policy.decide_unmasked(world, u) {
-                Some(proposed) => match world.act(u, proposed) {
-                    Err(ActError::Illegal) => {
-                        let mask = world.mask(u);
-                        (proposed, shielded(world, proposed, &mask))
-                    }
-                    acted => (proposed, (proposed, acted)),
-                },
-                None => {
+            // A proposal made without the mask (a remote controller's command) is checked alone
+            // by `act`. Otherwise, or when `act` refuses it, the mask is computed, the policy
+            // asked with it if it has not proposed yet, and the shield filters the proposal.
+            let unmasked = policy.decide_unmasked(world, u);
+            let checked = unmasked.map(|p| (p, world.act(u, p)));
+            let (proposed, action, acted) = match checked {
+                Some((p, acted)) if acted != Err(ActError::Illegal) => (p, p, acted),
+                _ => {
                     let mask = world.mask(u);
-                    let proposed = policy.decide(world, u, &mask);
-                    (proposed, shielded(world, proposed, &mask))
+                    let proposed = match unmasked {
+                        Some(p) => p,
+                        None => policy.decide(world, u, &mask),
+                    };
+                    let action = mask.shield(proposed);
+                    (proposed, action, world.act_with_mask(u, action, &mask))
                 }
             };
             if action != proposed {
