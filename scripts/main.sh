@@ -19,8 +19,9 @@ cargo build --release -p host-trainer
 bin=target/release/host-trainer
 # shellcheck disable=SC2086 # the flags are words on purpose
 $bin reproduce --out report/ ${REPRODUCE_FLAGS---pretrained}
-# With the shipped policies: also fly the shipped flight folders (pretrained/flight-l7.5/,
-# which dominate Tour, and pretrained/flight-l1000/, which dominate NN) beside the
+# With the shipped policies: also fly the shipped flight folders (pretrained/flight-l5/ and
+# pretrained/flight-l7.5/, which dominate Tour, and pretrained/flight-l1000/, which dominate
+# NN) beside the
 # reproduction's flight policy and the baselines, in the same 20 recharge missions of 2000
 # slots per deployment, pooled (report/flight_policies.txt and .json); then the shipped
 # paper-mode folder (pretrained/paper-l10/).
@@ -33,7 +34,7 @@ if [ "${REPRODUCE_FLAGS---pretrained}" = --pretrained ]; then
     echo "The shipped flight policies, pooled over the 3 deployments (20 missions of 2000 slots each):"
     $bin eval "${deployments[@]}" \
         --lambda 25 --mission-slots 2000 --episodes 20 --quiet \
-        --policy 'blob:pretrained/flight-l7.5/d{d}_l7.5_m200.bin,blob:pretrained/flight-l1000/d{d}_l1000_m200.bin,blob:pretrained/d{d}_l25_m200.bin,tour,ga,nn,rw' \
+        --policy 'blob:pretrained/flight-l5/d{d}_l5_m200.bin,blob:pretrained/flight-l7.5/d{d}_l7.5_m200.bin,blob:pretrained/flight-l1000/d{d}_l1000_m200.bin,blob:pretrained/d{d}_l25_m200.bin,tour,ga,nn,rw' \
         --json report/flight_policies.json | sed -n '/^pooled/,$p' | tee report/flight_policies.txt
     # And the shipped paper-mode policies of pretrained/paper-l10/ (which dominate GA) beside
     # the reproduction's lambda = 10 DQN and the baselines, in 2500 random-start paper episodes

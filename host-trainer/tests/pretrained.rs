@@ -210,6 +210,18 @@ fn flight_policies_at_lambda_7_5_fly_their_shipped_missions() {
     );
 }
 
+/// `pretrained/flight-l5/` (the λ = 7.5 policies beside them): see [`check_policy_folder`].
+#[test]
+fn flight_policies_at_lambda_5_fly_their_shipped_missions() {
+    check_policy_folder(
+        "flight-l5",
+        "d{d}_l5_m200.bin",
+        "missions.json",
+        &["tour", "ga", "nn", "rw"],
+        Some("blob:flight-l7.5/d{d}_l7.5_m200.bin"),
+    );
+}
+
 /// `pretrained/flight-l1000/`: see [`check_policy_folder`].
 #[test]
 fn flight_policies_at_lambda_1000_fly_their_shipped_missions() {
@@ -238,7 +250,7 @@ fn paper_policies_at_lambda_10_give_their_shipped_episodes() {
 /// A folder of policies beside the reproduction's (`pretrained/NAME/`, blobs `blob`, one per
 /// deployment through `{d}`): each blob binds to its own deployment only, and running the
 /// folder's evaluation (`eval_file`: paper episodes or missions, as its settings say) again
-/// (each deployment's own blobs, then `other`, one of the reproduction's shipped policies as
+/// (each deployment's own blobs, then `other`, another shipped policy as
 /// `KIND:FILE` under `pretrained/`, if any, then the baselines) gives every policy's age and
 /// power per deployment and pooled, and every comparison's mean differences, half-widths and
 /// verdict, per deployment and pooled.
