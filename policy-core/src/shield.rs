@@ -309,42 +309,17 @@ pub struct ShieldInput<'a> {
 /// (unreachable, see the module docs), hovering idle is the least harm.
 pub fn mask(s: &ShieldInput<'_>) -> ActionMask {
     let l = s.n_clusters;
-    let n = s.cfg.grid_n;
-    let depot_distance = |cell| grid::depot_distance(n, s.cfg.depots, cell);
-    let here = if s.homing { depot_distance(s.cell) } else { 0 };
+    let here = home_distance(s);
+    let roomy = roomy(s);
     let mut plain = 0u8;
     let mut sched = 0u8;
-    let costs = s.costs;
-    // A plain slot's cost does not depend on the cell.
-    let plain_cost = |moved: bool| costs.slot_cost(moved, false, 0.0);
-    let roomy = roomy(s);
     for mv in Move::ALL {
-        let Some(next) = mv.apply(s.cell, n) else {
-            continue;
-        };
+        let (p, q) = kept(s, mv, here, roomy);
         let bit = 1u8 << mv as u8;
-        if roomy || (!s.cfg.battery_enabled && !s.homing) {
-            plain |= bit;
-            sched |= bit;
-            continue;
-        }
-        let h_next = depot_distance(next);
-        if s.homing && h_next >= here {
-            continue;
-        }
-        if !s.cfg.battery_enabled {
-            plain |= bit;
-            sched |= bit;
-            continue;
-        }
-        let moved = mv != Move::Hover;
-        let p = grid::cell_offset_m(s.cfg, next);
-        let c2 = p[0] * p[0] + p[1] * p[1];
-        let reserve = h_next as i32 * costs.c_move;
-        if s.battery - plain_cost(moved) - reserve >= 0 {
+        if p {
             plain |= bit;
         }
-        if s.battery - costs.slot_cost(moved, true, c2) - reserve >= 0 {
+        if q {
             sched |= bit;
         }
     }
@@ -358,6 +333,48 @@ pub fn mask(s: &ShieldInput<'_>) -> ActionMask {
         return ActionMask::idle(l);
     }
     mask
+}
+
+/// The way home from the UAV's cell when it flies home ([`kept`]'s `here`), else 0.
+fn home_distance(s: &ShieldInput<'_>) -> u32 {
+    if s.homing {
+        grid::depot_distance(s.cfg.grid_n, s.cfg.depots, s.cell)
+    } else {
+        0
+    }
+}
+
+/// The rule of [`mask`] for one move: whether it is kept for a plain slot and for a
+/// scheduling slot. It must stay on the grid; a homing UAV must come closer to a depot than
+/// `here` ([`home_distance`]); and the battery after the slot must still cover the flight
+/// home from the new cell. With `roomy` ([`roomy`]), or with the battery off and not homing,
+/// every move on the grid is kept.
+#[inline(always)]
+fn kept(s: &ShieldInput<'_>, mv: Move, here: u32, roomy: bool) -> (bool, bool) {
+    let n = s.cfg.grid_n;
+    let Some(next) = mv.apply(s.cell, n) else {
+        return (false, false);
+    };
+    if roomy || (!s.cfg.battery_enabled && !s.homing) {
+        return (true, true);
+    }
+    let h_next = grid::depot_distance(n, s.cfg.depots, next);
+    if s.homing && h_next >= here {
+        return (false, false);
+    }
+    if !s.cfg.battery_enabled {
+        return (true, true);
+    }
+    let costs = s.costs;
+    let moved = mv != Move::Hover;
+    let p = grid::cell_offset_m(s.cfg, next);
+    let c2 = p[0] * p[0] + p[1] * p[1];
+    let reserve = h_next as i32 * costs.c_move;
+    // A plain slot's cost does not depend on the cell.
+    (
+        s.battery - costs.slot_cost(moved, false, 0.0) - reserve >= 0,
+        s.battery - costs.slot_cost(moved, true, c2) - reserve >= 0,
+    )
 }
 
 /// With a battery that covers the dearest slot (scheduling from the far corner) and the
@@ -375,48 +392,26 @@ fn roomy(s: &ShieldInput<'_>) -> bool {
 }
 
 /// Whether `mask(s)` allows `a`, without the whole mask when it does: the rule of [`mask`]
-/// for `a`'s move and kind of slot alone, and the mask only when that rule refuses `a` (a
-/// mask left empty by the rule is [`ActionMask::idle`], whose hovering the rule refuses). For a
-/// caller that checks one proposed action, as a plant checks a command it received.
+/// for `a`'s move ([`kept`]) and cluster alone, and the mask only when that rule refuses `a`
+/// (a mask left empty by the rule is [`ActionMask::idle`], whose hovering the rule refuses).
+/// For a caller that checks one proposed action, as a plant checks a command it received.
 pub fn allows(s: &ShieldInput<'_>, a: Action) -> bool {
     allowed_by_rule(s, a) || mask(s).is_legal(a)
 }
 
-/// [`mask`]'s rule for the one action `a`: its cluster free, its move on the grid, and the
-/// move kept for its kind of slot (the same checks in the same arithmetic).
 fn allowed_by_rule(s: &ShieldInput<'_>, a: Action) -> bool {
-    let free = cluster_set(usize::from(s.n_clusters)) & !s.claimed;
     if let Some(l) = a.schedule {
+        let free = cluster_set(usize::from(s.n_clusters)) & !s.claimed;
         if l >= s.n_clusters || (free >> l) & 1 == 0 {
             return false;
         }
     }
-    let n = s.cfg.grid_n;
-    let Some(next) = a.mv.apply(s.cell, n) else {
-        return false;
-    };
-    let costs = s.costs;
-    let scheduled = a.schedule.is_some();
-    if roomy(s) || (!s.cfg.battery_enabled && !s.homing) {
-        return true;
-    }
-    let depot_distance = |cell| grid::depot_distance(n, s.cfg.depots, cell);
-    let h_next = depot_distance(next);
-    if s.homing && h_next >= depot_distance(s.cell) {
-        return false;
-    }
-    if !s.cfg.battery_enabled {
-        return true;
-    }
-    let moved = a.mv != Move::Hover;
-    let reserve = h_next as i32 * costs.c_move;
-    let cost = if scheduled {
-        let p = grid::cell_offset_m(s.cfg, next);
-        costs.slot_cost(moved, true, p[0] * p[0] + p[1] * p[1])
+    let (plain, sched) = kept(s, a.mv, home_distance(s), roomy(s));
+    if a.schedule.is_some() {
+        sched
     } else {
-        costs.slot_cost(moved, false, 0.0)
-    };
-    s.battery - cost - reserve >= 0
+        plain
+    }
 }
 
 /// The set of clusters `0..l` (bit `l`), all 64 for `l >= 64`.
