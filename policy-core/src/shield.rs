@@ -556,6 +556,23 @@ mod tests {
         }
     }
 
+    /// The paper's scenario with this grid, depot count, cell size and battery switch, and its
+    /// energy costs (the states of the shield's property tests).
+    fn paper_with(
+        grid_n: u8,
+        depots: u8,
+        cell_m: f32,
+        battery_enabled: bool,
+    ) -> (crate::config::ScenarioConfig, crate::physics::EnergyCosts) {
+        let mut cfg = crate::config::ScenarioConfig::paper();
+        cfg.grid_n = grid_n;
+        cfg.depots = depots;
+        cfg.cell_m = cell_m;
+        cfg.battery_enabled = battery_enabled;
+        let costs = crate::physics::EnergyCosts::new(&cfg);
+        (cfg, costs)
+    }
+
     proptest::proptest! {
         /// [`mask`] (with its shortcut for a roomy battery) gives the rule's mask for every
         /// cell, battery, homing flag, depot count and grid of the paper's physics, battery on
@@ -572,12 +589,7 @@ mod tests {
             claimed in proptest::prelude::any::<u64>(),
             cell_m in 20.0f32..300.0,
         ) {
-            let mut cfg = crate::config::ScenarioConfig::paper();
-            cfg.grid_n = grid_n;
-            cfg.depots = depots;
-            cfg.cell_m = cell_m;
-            cfg.battery_enabled = battery_enabled;
-            let costs = crate::physics::EnergyCosts::new(&cfg);
+            let (cfg, costs) = paper_with(grid_n, depots, cell_m, battery_enabled);
             let input = ShieldInput {
                 cfg: &cfg,
                 costs: &costs,
@@ -608,12 +620,7 @@ mod tests {
             n_clusters in 1u8..=25,
             cell_m in 20.0f32..300.0,
         ) {
-            let mut cfg = crate::config::ScenarioConfig::paper();
-            cfg.grid_n = grid_n;
-            cfg.depots = depots;
-            cfg.cell_m = cell_m;
-            cfg.battery_enabled = battery_enabled;
-            let costs = crate::physics::EnergyCosts::new(&cfg);
+            let (cfg, costs) = paper_with(grid_n, depots, cell_m, battery_enabled);
             let input = ShieldInput {
                 cfg: &cfg,
                 costs: &costs,
