@@ -88,6 +88,22 @@ pub(crate) fn tunnel(payload: &[u8]) -> Tunnel {
     t
 }
 
+/// The bytes a payload writer (`write_into`: writes to the front of the slice it is given
+/// and returns the length) writes into `buf`.
+fn written(
+    buf: &mut [u8; TUNNEL_PAYLOAD_LEN],
+    write_into: impl FnOnce(&mut [u8]) -> usize,
+) -> &[u8] {
+    let n = write_into(buf);
+    buf.get(..n).unwrap_or(&[])
+}
+
+/// The `TUNNEL` broadcast of the payload a writer writes ([`written`], [`tunnel`]).
+fn tunnel_of(write_into: impl FnOnce(&mut [u8]) -> usize) -> Tunnel {
+    let mut buf = [0; TUNNEL_PAYLOAD_LEN];
+    tunnel(written(&mut buf, write_into))
+}
+
 /// A writer of a tagged payload of kind `kind` into `buf`, its cursor after the tag.
 fn tagged_writer(buf: &mut [u8], kind: u8) -> Writer<'_> {
     let mut w = Writer { buf, at: 0 };
@@ -120,8 +136,7 @@ pub struct BaseStation {
 impl BaseStation {
     /// The chunk as a `TUNNEL` broadcast (target system 0).
     pub fn to_tunnel(&self) -> Tunnel {
-        let mut buf = [0; TUNNEL_PAYLOAD_LEN];
-        tunnel(self.write(&mut buf))
+        self.chunk().to_tunnel()
     }
 
     /// Writes the chunk's tagged payload (the `TUNNEL`'s first `payload_length` bytes) into
@@ -208,15 +223,13 @@ pub struct BaseStationChunk<'a> {
 impl BaseStationChunk<'_> {
     /// The chunk as a `TUNNEL` broadcast (target system 0).
     pub fn to_tunnel(&self) -> Tunnel {
-        let mut buf = [0; TUNNEL_PAYLOAD_LEN];
-        tunnel(self.write(&mut buf))
+        tunnel_of(|out| self.write_into(out))
     }
 
     /// Writes the chunk's tagged payload into `buf` and returns it, as
     /// [`BaseStation::write`].
     pub fn write<'b>(&self, buf: &'b mut [u8; TUNNEL_PAYLOAD_LEN]) -> &'b [u8] {
-        let n = self.write_into(buf);
-        buf.get(..n).unwrap_or(&[])
+        written(buf, |out| self.write_into(out))
     }
 
     /// Writes the chunk's tagged payload to the front of `out` (a `TUNNEL`'s payload field,
@@ -253,15 +266,13 @@ pub struct UavReport {
 impl UavReport {
     /// The report as a `TUNNEL` broadcast.
     pub fn to_tunnel(&self) -> Tunnel {
-        let mut buf = [0; TUNNEL_PAYLOAD_LEN];
-        tunnel(self.write(&mut buf))
+        tunnel_of(|out| self.write_into(out))
     }
 
     /// Writes the report's tagged payload (the `TUNNEL`'s first `payload_length` bytes) into
     /// `buf` and returns it.
     pub fn write<'b>(&self, buf: &'b mut [u8; TUNNEL_PAYLOAD_LEN]) -> &'b [u8] {
-        let n = self.write_into(buf);
-        buf.get(..n).unwrap_or(&[])
+        written(buf, |out| self.write_into(out))
     }
 
     /// Writes the report's tagged payload to the front of `out` (a `TUNNEL`'s payload field)
