@@ -392,7 +392,7 @@ fn roomy(s: &ShieldInput<'_>) -> bool {
 }
 
 /// Whether `mask(s)` allows `a`, without the whole mask when it does: the rule of [`mask`]
-/// for `a`'s move ([`kept`]) and cluster alone, and the mask only when that rule refuses `a`
+/// for `a`'s move (`kept`) and cluster alone, and the mask only when that rule refuses `a`
 /// (a mask left empty by the rule is [`ActionMask::idle`], whose hovering the rule refuses).
 /// For a caller that checks one proposed action, as a plant checks a command it received.
 pub fn allows(s: &ShieldInput<'_>, a: Action) -> bool {
