@@ -1,10 +1,6 @@
 //! CRC-16/MCRF4XX (the "X.25" checksum of MAVLink): polynomial 0x1021 reflected (0x8408),
 //! initial value 0xFFFF, no final XOR.
 
-#[cfg(all(feature = "std", target_arch = "x86_64"))]
-#[allow(unsafe_code)]
-mod x86;
-
 /// Initial value of the MAVLink checksum.
 pub const CRC_INIT: u16 = 0xFFFF;
 
@@ -52,22 +48,8 @@ const TABLES: [[u16; 256]; STEP] = {
 /// value as [`accumulate`] byte by byte (the CRC is linear: `accumulate(c, b)` is
 /// `(c >> 8) ^ accumulate(0, b ^ c as u8)`, and a byte followed by `k` others contributes
 /// its table entry of `k` zero bytes).
-///
-/// On x86-64 hosts with PCLMULQDQ (feature `std`), 16 bytes or more go by carry-less
-/// multiplication instead (the `crc::x86` module of the source tells how), with the same
-/// value.
 #[inline]
 pub fn accumulate_slice(crc: u16, data: &[u8]) -> u16 {
-    #[cfg(all(feature = "std", target_arch = "x86_64"))]
-    if let Some(c) = x86::accumulate_slice(crc, data) {
-        return c;
-    }
-    tables(crc, data)
-}
-
-/// [`accumulate_slice`] from the tables.
-#[inline]
-fn tables(crc: u16, data: &[u8]) -> u16 {
     let at = |k: usize, i: u8| {
         TABLES
             .get(k)
@@ -210,9 +192,6 @@ mod tests {
             let n = step as usize % 65;
             let bitwise = data[..n].iter().fold(c, |c, &x| accumulate(c, x));
             assert_eq!(accumulate_slice(c, &data[..n]), bitwise, "length {n}");
-            // The tables themselves, which the hosts with carry-less multiplication use only
-            // below 16 bytes.
-            assert_eq!(tables(c, &data[..n]), bitwise, "tables, length {n}");
         }
         for c in [0u16, 0xFFFF, 0x8408, 0x1234] {
             for b in 0..=255u8 {
