@@ -204,3 +204,51 @@ pub fn load_policy(path: &Path, dep: &Deployment) -> Result<Box<dyn Policy>> {
     let (net, _) = load_network(path, dep)?;
     Ok(Box::new(DqnPolicy::new(net)))
 }
+
+/// EXPERIMENT: Q + beta on Tour's action.
+#[derive(Clone, Debug)]
+pub struct Anchored {
+    inner: DqnPolicy,
+    tour: policy_core::policy::Tour,
+    beta: f32,
+}
+
+impl Anchored {
+    /// .
+    pub fn new(net: Mlp, tour: policy_core::policy::Tour, beta: f32) -> Self {
+        Self {
+            inner: DqnPolicy::new(net),
+            tour,
+            beta,
+        }
+    }
+}
+
+impl Policy for Anchored {
+    fn name(&self) -> &'static str {
+        "anchored"
+    }
+    fn reset(&mut self, world: &World, seed: u64) {
+        self.tour.reset(world, seed);
+    }
+    fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action {
+        let t = self.tour.decide(world, u, mask);
+        let ti = t.index(world.n_clusters());
+        let p = &mut self.inner;
+        let n = world.observe(u, &mut p.obs);
+        p.obs[n..].fill(0.0);
+        let q = p.net.forward(&p.obs, 1, &mut p.ws);
+        let mut best: Option<(usize, f32)> = None;
+        for (a, &v) in q.iter().enumerate() {
+            if !mask.is_legal_index(a) {
+                continue;
+            }
+            let v = v + if a == ti { self.beta } else { 0.0 };
+            if best.is_none_or(|(_, b)| v > b) {
+                best = Some((a, v));
+            }
+        }
+        best.and_then(|(a, _)| Action::from_index(a, world.n_clusters()))
+            .unwrap_or_else(|| mask.fallback())
+    }
+}
