@@ -26,8 +26,6 @@ pub enum PolicySpec {
     Dqn(PathBuf),
     /// A model blob (int8 or f32) as the flight controller runs it.
     Blob(PathBuf),
-    /// EXPERIMENT: a DQN anchored to Tour: argmax of Q + beta on Tour's action.
-    Anchored(PathBuf, f32),
     /// The rollout planning reference ([`crate::rollout`]): look-ahead in slots and base policy.
     Rollout {
         /// Look-ahead `H` (slots).
@@ -47,7 +45,6 @@ impl PolicySpec {
             PolicySpec::Tour => "tour".into(),
             PolicySpec::Dqn(p) => format!("dqn:{}", p.display()),
             PolicySpec::Blob(p) => format!("blob:{}", p.display()),
-            PolicySpec::Anchored(p, b) => format!("anchor:{b}:{}", p.display()),
             PolicySpec::Rollout { horizon, base } => {
                 if *horizon == crate::rollout::DEFAULT_HORIZON && base == "tour" {
                     "rollout".into()
@@ -60,17 +57,14 @@ impl PolicySpec {
 
     /// Whether the policy is tied to one deployment (a trained network).
     pub fn is_trained(&self) -> bool {
-        matches!(
-            self,
-            PolicySpec::Dqn(_) | PolicySpec::Blob(_) | PolicySpec::Anchored(..)
-        )
+        matches!(self, PolicySpec::Dqn(_) | PolicySpec::Blob(_))
     }
 
     /// Whether the trained policy's path names one network per deployment: it holds
     /// [`DEPLOYMENT_PLACEHOLDER`].
     pub fn is_per_deployment(&self) -> bool {
         match self {
-            PolicySpec::Dqn(p) | PolicySpec::Blob(p) | PolicySpec::Anchored(p, _) => {
+            PolicySpec::Dqn(p) | PolicySpec::Blob(p) => {
                 p.to_string_lossy().contains(DEPLOYMENT_PLACEHOLDER)
             }
             _ => false,
@@ -89,7 +83,6 @@ impl PolicySpec {
         match self {
             PolicySpec::Dqn(p) => PolicySpec::Dqn(at(p)),
             PolicySpec::Blob(p) => PolicySpec::Blob(at(p)),
-            PolicySpec::Anchored(p, b) => PolicySpec::Anchored(at(p), *b),
             other => other.clone(),
         }
     }
@@ -129,11 +122,6 @@ pub fn parse_policies(s: &str) -> Result<Vec<PolicySpec>> {
             "nn" => PolicySpec::Nn,
             "tour" => PolicySpec::Tour,
             p if p == "rollout" || p.starts_with("rollout:") => parse_rollout(p)?,
-            p if p.starts_with("anchor:") => {
-                let mut it = p.splitn(3, ':').skip(1);
-                let b: f32 = it.next().unwrap_or("").parse()?;
-                PolicySpec::Anchored(PathBuf::from(it.next().unwrap_or("")), b)
-            }
             p if p.starts_with("dqn:") || p.starts_with("blob:") => {
                 let (kind, path) = p.split_once(':').unwrap_or((p, ""));
                 if path.trim().is_empty() {
@@ -171,14 +159,6 @@ pub fn make_policy(
         PolicySpec::Tour => Box::new(Tour::new(lambda)),
         PolicySpec::Dqn(path) => crate::dqn_policy::load_policy(path, dep)?,
         PolicySpec::Blob(path) => load_blob_policy(path, dep)?,
-        PolicySpec::Anchored(path, beta) => {
-            let (net, _) = crate::dqn_policy::load_network(path, dep)?;
-            Box::new(crate::dqn_policy::Anchored::new(
-                net,
-                Tour::new(lambda),
-                *beta,
-            ))
-        }
         PolicySpec::Rollout { horizon, base } => Box::new(crate::rollout::Rollout::new(
             crate::rollout::Base::parse(base, lambda, seed)?,
             *horizon,
