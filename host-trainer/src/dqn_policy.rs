@@ -146,8 +146,7 @@ pub fn load_network(path: &Path, dep: &Deployment) -> Result<(Mlp, CheckpointMet
     }
     let net = trainer.learner().online().clone();
     let world = World::new(dep, policy_core::EpisodeMode::Paper)?;
-    let extra = if epstats_on() { 2 } else { 0 };
-    if net.n_inputs() != world.obs_dim() + extra || net.n_outputs() != world.n_actions() {
+    if net.n_inputs() != world.obs_dim() || net.n_outputs() != world.n_actions() {
         bail!(
             "{}: network {:?} does not fit observation {} / actions {}",
             file.display(),
@@ -159,46 +158,12 @@ pub fn load_network(path: &Path, dep: &Deployment) -> Result<(Mlp, CheckpointMet
     Ok((net, meta))
 }
 
-/// EXPERIMENT (EXP_EPSTATS set): two more observation features, the episode's slots so far
-/// and its mean weighted age so far.
-pub fn epstats_on() -> bool {
-    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *ON.get_or_init(|| std::env::var_os("EXP_EPSTATS").is_some())
-}
-
-/// EXPERIMENT: the episode's statistics so far (slots before the current one).
-#[derive(Clone, Debug, Default)]
-pub struct EpStats {
-    sum: f64,
-    n: u32,
-}
-
-impl EpStats {
-    /// The two features.
-    pub fn features(&self, a_max: f32) -> [f32; 2] {
-        let t = (self.n as f32 / 40.0).min(1.0);
-        let avg = if self.n == 0 {
-            0.0
-        } else {
-            (self.sum / f64::from(self.n)) as f32 / a_max
-        };
-        [t, avg.clamp(0.0, 1.0)]
-    }
-    /// Adds one slot's weighted age (at its decision time).
-    pub fn add(&mut self, wa: f32) {
-        self.sum += f64::from(wa);
-        self.n += 1;
-    }
-}
-
 /// Greedy masked-argmax policy of a Q-network.
 #[derive(Clone, Debug)]
 pub struct DqnPolicy {
     net: Mlp,
     ws: Workspace,
     obs: Vec<f32>,
-    stats: EpStats,
-    cur: Option<(u32, f32)>,
 }
 
 impl DqnPolicy {
@@ -209,8 +174,6 @@ impl DqnPolicy {
             net,
             ws: Workspace::default(),
             obs,
-            stats: EpStats::default(),
-            cur: None,
         }
     }
 
@@ -225,31 +188,9 @@ impl Policy for DqnPolicy {
         "dqn"
     }
 
-    fn reset(&mut self, _world: &World, _seed: u64) {
-        self.stats = EpStats::default();
-        self.cur = None;
-    }
-
     fn decide(&mut self, world: &World, u: usize, mask: &ActionMask) -> Action {
         let n = world.observe(u, &mut self.obs);
         self.obs[n..].fill(0.0);
-        if epstats_on() {
-            let t = world.slot();
-            if self.cur.is_some_and(|(s, _)| t < s) {
-                self.stats = EpStats::default();
-                self.cur = None;
-            }
-            if self.cur.map(|(s, _)| s) != Some(t) {
-                if let Some((_, wa)) = self.cur {
-                    self.stats.add(wa);
-                }
-                self.cur = Some((t, world.weighted_age()));
-            }
-            let f = self.stats.features(f32::from(world.config().age_max));
-            if let Some(o) = self.obs.get_mut(n..n + 2) {
-                o.copy_from_slice(&f);
-            }
-        }
         let q = self.net.forward(&self.obs, 1, &mut self.ws);
         masked_argmax_f32(q, |a| mask.is_legal_index(a))
             .and_then(|a| Action::from_index(a, world.n_clusters()))

@@ -38,11 +38,6 @@ pub struct WorldEnv {
     /// Decisions the world refused and the shield replaced (stays 0 when the trainer only
     /// picks legal actions, as it does).
     shielded: u64,
-    /// EXPERIMENT: the episode's statistics so far; the running mean reward.
-    stats: crate::dqn_policy::EpStats,
-    ep_sum: f64,
-    ep_n: u32,
-    avg_shaped: f32,
 }
 
 impl WorldEnv {
@@ -57,10 +52,6 @@ impl WorldEnv {
             truncate: false,
             guide: None,
             shielded: 0,
-            stats: Default::default(),
-            ep_sum: 0.0,
-            ep_n: 0,
-            avg_shaped: 0.0,
         })
     }
 
@@ -118,11 +109,6 @@ impl MultiAgentEnv for WorldEnv {
 
     fn obs_dim(&self) -> usize {
         self.world.obs_dim()
-            + if crate::dqn_policy::epstats_on() {
-                2
-            } else {
-                0
-            }
     }
 
     fn n_actions(&self) -> usize {
@@ -130,9 +116,6 @@ impl MultiAgentEnv for WorldEnv {
     }
 
     fn reset(&mut self, seed: u64) {
-        self.stats = Default::default();
-        self.ep_sum = 0.0;
-        self.ep_n = 0;
         self.world.reset(seed);
         if let Some(g) = self.guide.as_mut() {
             g.reset(&self.world, seed);
@@ -156,10 +139,6 @@ impl MultiAgentEnv for WorldEnv {
     fn observe(&self, u: usize, out: &mut [f32]) {
         let n = self.world.observe(u, out);
         out[n..].fill(0.0);
-        if crate::dqn_policy::epstats_on() {
-            let f = self.stats.features(f32::from(self.world.config().age_max));
-            out[n..n + 2].copy_from_slice(&f);
-        }
     }
 
     fn legal(&self, u: usize, out: &mut [bool]) {
@@ -179,16 +158,7 @@ impl MultiAgentEnv for WorldEnv {
 
     fn end_slot(&mut self) -> SlotReport {
         let before = self.world.weighted_age();
-        self.stats.add(before);
         let r = self.world.end_slot();
-        let prev = if self.ep_n == 0 {
-            0.0
-        } else {
-            self.ep_sum / f64::from(self.ep_n)
-        };
-        self.ep_sum += f64::from(r.reward);
-        self.ep_n += 1;
-        self.avg_shaped = (self.ep_sum / f64::from(self.ep_n) - prev) as f32;
         self.shaped = match self.shaping {
             None => r.reward,
             // Phi(s) = -c A(s); Phi = 0 past the end of the episode.
@@ -211,9 +181,6 @@ impl MultiAgentEnv for WorldEnv {
     }
 
     fn train_reward(&self, report: &SlotReport) -> f32 {
-        if std::env::var_os("EXP_AVGREWARD").is_some() {
-            return self.avg_shaped;
-        }
         match self.shaping {
             None => report.reward,
             Some(_) => self.shaped,
