@@ -74,20 +74,6 @@ fn tagged_payload(payload_type: u16, payload: &[u8], kind: u8) -> Option<&[u8]> 
     (tag.get(..3) == Some(&TAG[..]) && tag.get(3) == Some(&kind)).then_some(body)
 }
 
-/// The `TUNNEL` broadcast (target system 0) of `payload` (a tagged payload as
-/// [`BaseStation::write`] and [`UavReport::write`] write it; at most 128 bytes are kept).
-pub(crate) fn tunnel(payload: &[u8]) -> Tunnel {
-    let mut t = Tunnel {
-        payload_type: TUNNEL_PAYLOAD_TYPE,
-        payload_length: payload.len().min(TUNNEL_PAYLOAD_LEN) as u8,
-        ..Tunnel::default()
-    };
-    for (d, s) in t.payload.iter_mut().zip(payload) {
-        *d = *s;
-    }
-    t
-}
-
 /// The bytes a payload writer (`write_into`: writes to the front of the slice it is given
 /// and returns the length) writes into `buf`.
 fn written(
@@ -98,10 +84,16 @@ fn written(
     buf.get(..n).unwrap_or(&[])
 }
 
-/// The `TUNNEL` broadcast of the payload a writer writes ([`written`], [`tunnel`]).
+/// The `TUNNEL` broadcast (target system 0) of the tagged payload a writer writes (as
+/// [`BaseStationChunk::write_into`] and [`UavReport::write_into`] do), written straight into
+/// the message's payload field.
 fn tunnel_of(write_into: impl FnOnce(&mut [u8]) -> usize) -> Tunnel {
-    let mut buf = [0; TUNNEL_PAYLOAD_LEN];
-    tunnel(written(&mut buf, write_into))
+    let mut t = Tunnel {
+        payload_type: TUNNEL_PAYLOAD_TYPE,
+        ..Tunnel::default()
+    };
+    t.payload_length = write_into(&mut t.payload).min(TUNNEL_PAYLOAD_LEN) as u8;
+    t
 }
 
 /// A writer of a tagged payload of kind `kind` into `buf`, its cursor after the tag.
