@@ -53,9 +53,7 @@ impl Sequencer {
     ///
     /// Errors: [`WireError::BufferTooSmall`]; `buf` is then left unchanged.
     pub fn emit(&mut self, msg: &Message, buf: &mut [u8]) -> Result<usize, WireError> {
-        let n = emit_message(self.next, self.sysid, self.compid, msg, buf)?;
-        self.next = self.next.wrapping_add(1);
-        Ok(n)
+        self.stamped(|seq, sysid, compid| emit_message(seq, sysid, compid, msg, buf))
     }
 
     /// [`Sequencer::emit`] of a `TUNNEL` to `target` (system, component) whose payload field is
@@ -71,17 +69,9 @@ impl Sequencer {
         payload: &[u8],
         buf: &mut [u8],
     ) -> Result<usize, WireError> {
-        let n = emit_tunnel(
-            self.next,
-            self.sysid,
-            self.compid,
-            payload_type,
-            target,
-            payload,
-            buf,
-        )?;
-        self.next = self.next.wrapping_add(1);
-        Ok(n)
+        self.stamped(|seq, sysid, compid| {
+            emit_tunnel(seq, sysid, compid, payload_type, target, payload, buf)
+        })
     }
 
     /// [`Sequencer::emit_tunnel`] of the payload that `write` writes straight into the frame:
@@ -98,15 +88,18 @@ impl Sequencer {
         write: impl FnOnce(&mut [u8]) -> usize,
         buf: &mut [u8],
     ) -> Result<usize, WireError> {
-        let n = emit_tunnel_with(
-            self.next,
-            self.sysid,
-            self.compid,
-            payload_type,
-            target,
-            write,
-            buf,
-        )?;
+        self.stamped(|seq, sysid, compid| {
+            emit_tunnel_with(seq, sysid, compid, payload_type, target, write, buf)
+        })
+    }
+
+    /// The frame `emit` writes from this sender's ids and next sequence number; the number
+    /// is taken only when it succeeds (an error writes nothing and takes none).
+    fn stamped(
+        &mut self,
+        emit: impl FnOnce(u8, u8, u8) -> Result<usize, WireError>,
+    ) -> Result<usize, WireError> {
+        let n = emit(self.next, self.sysid, self.compid)?;
         self.next = self.next.wrapping_add(1);
         Ok(n)
     }
